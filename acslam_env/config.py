@@ -1,0 +1,160 @@
+"""Every setting of the env, its unit, its default and its allowed range, in one dataclass.
+
+``EnvConfig.from_kwargs(**settings)`` rejects unknown names and out-of-range values with a
+``ConfigError`` (also a ``ValueError``) that names the setting and what is allowed.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any
+
+from acslam_env.errors import ConfigError
+
+
+def _setting(default: Any, doc: str, unit: str = "", lo: float | None = None,
+             hi: float | None = None, choices: tuple | None = None, optional: bool = False):
+    return field(
+        default=default,
+        metadata={"doc": doc, "unit": unit, "lo": lo, "hi": hi, "choices": choices,
+                  "optional": optional},
+    )
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of ``acslam_env.parallel_env``; see each field's ``metadata['doc']``."""
+
+    map: str = _setting("hospital", "preset name (see acslam_env.presets()) or a map_server yaml")
+    map_seed: int | None = _setting(
+        None, "seed of a fresh procedural layout for a preset; None: the preset's own layout",
+        optional=True, lo=0)
+    num_robots: int = _setting(3, "number of robots", lo=1, hi=32)
+    coordination: str = _setting(
+        "async", "async: decide when any robot is idle; sync: when all are",
+        choices=("async", "sync"))
+    slam: str = _setting(
+        "perfect", "localization: perfect (true pose) or odometry (dead reckoning)",
+        choices=("perfect", "odometry"))
+    max_time_s: float = _setting(1200.0, "episode length (truncation)", "s", lo=1.0)
+    dt_s: float = _setting(0.25, "simulation tick", "s", lo=0.01, hi=1.0)
+    max_candidates: int = _setting(32, "size of the candidate table", lo=1, hi=1024)
+    server_period_s: float = _setting(1.0, "period of the server cycle", "s", lo=0.01)
+    server_capacity: int = _setting(
+        1, "goal requests served per server cycle in async mode", lo=1, hi=64)
+    server_time_per_point_s: float = _setting(
+        0.0, "simulated server time charged per evaluated frontier point", "s", lo=0.0)
+    lidar_beams: int = _setting(360, "beams per scan", lo=1, hi=4096)
+    lidar_fov_rad: float = _setting(2 * math.pi, "lidar field of view", "rad", lo=0.01,
+                                    hi=2 * math.pi)
+    lidar_range_m: float = _setting(8.0, "lidar maximum range", "m", lo=0.1, hi=100.0)
+    lidar_noise_std_m: float = _setting(0.01, "lidar range noise (std)", "m", lo=0.0, hi=1.0)
+    robot_radius_m: float = _setting(0.2, "robot footprint radius", "m", lo=0.01, hi=2.0)
+    max_speed_mps: float = _setting(0.5, "robot speed limit", "m/s", lo=0.01, hi=10.0)
+    max_turn_rate_radps: float = _setting(1.5, "robot turn-rate limit", "rad/s", lo=0.01,
+                                          hi=20.0)
+    odometry_alphas: tuple[float, float, float, float] = _setting(
+        (0.02, 0.002, 0.02, 0.002),
+        "α1..α4 of the odometry noise model (Probabilistic Robotics, 5.4)", lo=0.0, hi=1.0)
+    goal_tolerance_m: float = _setting(0.3, "a goal is reached within this distance", "m",
+                                       lo=0.01, hi=5.0)
+    goal_timeout_s: float = _setting(120.0, "a goal not reached by then is given up", "s",
+                                     lo=1.0)
+    stuck_timeout_s: float = _setting(
+        15.0, "a goal is aborted after this long without 0.1 m of progress", "s", lo=1.0)
+    unknown_cost: float = _setting(2.0, "path cost of an unknown cell relative to a free one",
+                                   lo=1.0, hi=1000.0)
+    frontier_min_radius_px: float = _setting(
+        5.0, "frontier contours smaller than this enclosing radius are dropped", "px", lo=0.0)
+    candidate_merge_radius_m: float = _setting(
+        0.5, "candidates closer than this are merged into one", "m", lo=0.0, hi=10.0)
+    info_radius_m: float = _setting(
+        1.0, "radius of the unknown-fraction feature around a candidate", "m", lo=0.05, hi=10.0)
+    done_coverage: float = _setting(
+        0.99, "terminate once this share of the reachable free area is explored", lo=0.0,
+        hi=1.0)
+    start_poses: tuple | None = _setting(
+        None, "explicit start poses ((x, y, yaw), ...) in the world frame; None: seeded",
+        "m, m, rad", optional=True)
+    start_spread_m: float = _setting(1.0, "seeded start poses lie within this of each other",
+                                     "m", lo=0.0, hi=50.0)
+    reward_travel_weight: float = _setting(
+        0.0, "reward term: minus this times the metres the team travelled in the step", "1/m",
+        lo=0.0)
+    obs_map_crop_px: int = _setting(
+        0, "side of the egocentric merged-map crop in the observation; 0: none", "px", lo=0,
+        hi=512)
+    obs_map_crop_m: float = _setting(16.0, "side of that crop", "m", lo=0.5, hi=200.0)
+    render_mode: str | None = _setting(None, "rgb_array, human or None",
+                                       choices=("rgb_array", "human"), optional=True)
+
+    @classmethod
+    def from_kwargs(cls, **settings: Any) -> EnvConfig:
+        known = {f.name for f in fields(cls)}
+        for name in settings:
+            if name not in known:
+                close = difflib.get_close_matches(name, known, n=3)
+                hint = f"; did you mean {', '.join(close)}?" if close else ""
+                raise ConfigError(
+                    f"unknown setting {name!r}{hint} Valid settings: {', '.join(sorted(known))}"
+                )
+        config = cls(**settings)
+        config.validate()
+        return config
+
+    def validate(self) -> None:
+        for f in fields(self):
+            _check(f.name, getattr(self, f.name), f.default, f.metadata)
+        if self.start_poses is not None and len(self.start_poses) != self.num_robots:
+            raise ConfigError(
+                f"start_poses has {len(self.start_poses)} poses; num_robots is {self.num_robots}"
+            )
+
+    @classmethod
+    def table(cls) -> list[tuple[str, str, Any, str]]:
+        """(name, unit, default, meaning) of every setting, for documentation."""
+        return [
+            (f.name, f.metadata["unit"], f.default if f.default is not MISSING else None,
+             f.metadata["doc"]) for f in fields(cls)
+        ]
+
+
+def _check(name: str, value: Any, default: Any, meta: dict) -> None:
+    if value is None:
+        if meta["optional"]:
+            return
+        raise ConfigError(f"setting {name!r} may not be None")
+    choices, lo, hi = meta["choices"], meta["lo"], meta["hi"]
+    if choices is not None:
+        if value not in choices:
+            raise ConfigError(f"setting {name!r} is {value!r}; allowed: {', '.join(choices)}")
+        return
+    if name == "map":
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"setting 'map' must be a preset name or a yaml path, got {value!r}")
+        return
+    if name == "start_poses":
+        for i, pose in enumerate(value):
+            if len(pose) != 3 or not all(_is_number(v) and math.isfinite(v) for v in pose):
+                raise ConfigError(f"start_poses[{i}] must be (x, y, yaw) of finite numbers, "
+                                  f"got {pose!r}")
+        return
+    values = value if isinstance(default, tuple) else (value,)
+    if isinstance(default, tuple) and len(values) != len(default):
+        raise ConfigError(f"setting {name!r} needs {len(default)} values, got {value!r}")
+    wants_int = isinstance(default, int) and not isinstance(default, bool) or name == "map_seed"
+    for v in values:
+        if wants_int and not (isinstance(v, int) and not isinstance(v, bool)):
+            raise ConfigError(f"setting {name!r} must be an integer, got {v!r}")
+        if not _is_number(v) or not math.isfinite(v):
+            raise ConfigError(f"setting {name!r} must be a finite number, got {v!r}")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise ConfigError(
+                f"setting {name!r} is {v!r}; allowed range: [{lo}, {'inf' if hi is None else hi}]"
+            )
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)

@@ -1,0 +1,373 @@
+"""``acslam_v0``: multi-robot active collaborative SLAM as a PettingZoo ``ParallelEnv``.
+
+Robots explore an unknown building. Each maps it with its own lidar and localization; a central
+server merges their frontiers into one candidate table and assigns goals. A ``step`` is a
+*decision point*, not a tick: the simulation runs ``dt_s`` ticks until a decision is due
+(``coordination="async"``: some robot is idle; ``"sync"``: every robot is) at a server cycle.
+
+Agents: ``robot_0 … robot_{n-1}``; priority follows the index.
+
+Action space: ``Discrete(max_candidates + 1)``: an index into the candidate table, or
+``max_candidates`` = WAIT (stay idle, ask again at the next server cycle). Actions of robots that
+are not idle are ignored; so is a masked index (recorded as an ``invalid_action`` event). In
+async mode at most ``server_capacity`` goals are served per cycle, in agent-index order; the rest
+wait (``deferred`` events).
+
+Observation space (``Dict``), K = ``max_candidates``:
+
+| key | shape, dtype | content |
+|---|---|---|
+| ``candidates`` | (K, 7) float32 | per candidate: valid (0/1); dx, dy [m] in the robot's heading frame; path length on its own map [m] (-1: robot not idle, or unreachable); unknown fraction of the merged map within ``info_radius_m``; distance to the nearest other robot [m] and to the nearest other robot's goal [m] (-1: none) |
+| ``self`` | (8,) float32 | idle (0/1); x, y [m] and cos, sin of yaw, estimated, world frame; goal dx, dy [m] in the heading frame (0 when idle); elapsed share of ``max_time_s`` |
+| ``action_mask`` | (K + 1,) int8 | 1 where the action is allowed: reachable candidates of an idle robot, and WAIT (always) |
+| ``map`` (when ``obs_map_crop_px`` > 0) | (1, P, P) uint8 | egocentric crop of the merged map, heading up: free 255, unknown 128, occupied 0 |
+
+Reward: the team's newly explored area of the merged map [m²] since the last step, minus
+``reward_travel_weight`` times the metres travelled; every agent gets the same reward.
+Terminated when ``done_coverage`` of the reachable free area is explored, or when every robot is
+idle and no candidate is reachable; truncated at ``max_time_s``.
+``infos[agent]``: ``coverage`` (share of reachable free area), ``explored_m2``, ``time_s``,
+``events`` (this robot's events of the step), ``candidates_xy_m`` (K', 2) world positions.
+
+Arguments: every field of ``acslam_env.config.EnvConfig`` (see the README's settings table).
+
+Version history: v0, first release.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import parallel_to_aec, wrappers
+
+from acslam_env.config import EnvConfig
+from acslam_env.errors import ActionError, ConfigError
+from acslam_env.rendering import draw_frame, map_image
+from acslam_env.server import Server
+from acslam_env.simulation import Candidates, Event, Plan, Simulation
+from acslam_env.world import OccupancyGrid, load_map, make_preset, presets
+
+CANDIDATE_FEATURES = 7
+SELF_FEATURES = 8
+
+
+@dataclass
+class Decision:
+    """What every agent sees at one decision point."""
+
+    merged: OccupancyGrid
+    candidates: Candidates
+    plans: dict[int, Plan]  # idle robots only
+    unknown_fraction: np.ndarray
+    explored_m2: float
+    coverage: float
+
+
+def load_world(map_name: str, map_seed: int | None = None) -> OccupancyGrid:
+    """A preset's floor plan, or the map_server yaml at that path."""
+    if map_name in presets():
+        return make_preset(map_name, seed=map_seed)
+    if map_name.endswith((".yaml", ".yml")) or Path(map_name).exists():
+        return load_map(map_name)
+    raise ConfigError(
+        f"setting 'map' is {map_name!r}: neither a preset ({', '.join(presets())}) "
+        "nor the path of a map_server .yaml file"
+    )
+
+
+class ACSlamEnv(ParallelEnv):
+    """The AC-SLAM env. Build it with ``acslam_env.parallel_env(**settings)``."""
+
+    metadata = {
+        "name": "acslam_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 4,
+        "is_parallelizable": True,
+    }
+
+    def __init__(self, **settings: Any) -> None:
+        self.config = EnvConfig.from_kwargs(**settings)
+        self.render_mode = self.config.render_mode
+        self.world = load_world(self.config.map, self.config.map_seed)
+        self.sim = Simulation(self.config, self.world)
+        self.server = Server(self)
+        self.possible_agents = [f"robot_{i}" for i in range(self.config.num_robots)]
+        self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        self._np_random: np.random.Generator | None = None
+        self._window = None
+        k = self.config.max_candidates
+        obs = {
+            "candidates": spaces.Box(-np.inf, np.inf, (k, CANDIDATE_FEATURES), np.float32),
+            "self": spaces.Box(-np.inf, np.inf, (SELF_FEATURES,), np.float32),
+            "action_mask": spaces.Box(0, 1, (k + 1,), np.int8),
+        }
+        if self.config.obs_map_crop_px > 0:
+            p = self.config.obs_map_crop_px
+            obs["map"] = spaces.Box(0, 255, (1, p, p), np.uint8)
+        # One space object per agent, made once: PettingZoo requires the same object each call.
+        self._observation_spaces = {a: spaces.Dict(obs) for a in self.possible_agents}
+        self._action_spaces = {a: spaces.Discrete(k + 1) for a in self.possible_agents}
+
+    # ----------------------------------------------------------------------- spaces
+    def agent_index(self, agent: str) -> int:
+        try:
+            return self._index[agent]
+        except KeyError:
+            raise ActionError(
+                f"unknown agent {agent!r}; agents are {', '.join(self.possible_agents)}"
+            ) from None
+
+    def observation_space(self, agent: str) -> spaces.Dict:
+        return self._observation_spaces[self.possible_agents[self.agent_index(agent)]]
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return self._action_spaces[self.possible_agents[self.agent_index(agent)]]
+
+    @property
+    def wait_action(self) -> int:
+        return self.config.max_candidates
+
+    # ----------------------------------------------------------------------- API
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, dict], dict[str, dict]]:
+        if seed is not None or self._np_random is None:
+            self._np_random, _ = seeding.np_random(seed)
+        self.sim.reset(self._np_random)
+        self.server.reset()
+        self.agents = self.possible_agents[:]
+        self.decision = self._decide()
+        self._distance_m = self._team_distance_m()
+        obs = self._observations()
+        infos = self._infos([])
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def step(self, actions: dict[str, int]):
+        if not self.agents:
+            raise ActionError("the episode is over: call reset() before step()")
+        events = self._apply(actions)
+        self.sim.advance_to_decision()
+        events += self.sim.events
+        self.sim.events = []
+        previous = self.decision
+        self.decision = self._decide()
+        distance = self._team_distance_m()
+        reward = (self.decision.explored_m2 - previous.explored_m2
+                  - self.config.reward_travel_weight * (distance - self._distance_m))
+        self._distance_m = distance
+
+        explored = self.decision.coverage >= self.config.done_coverage
+        stuck = all(r.idle for r in self.sim.robots) and not any(
+            np.isfinite(plan.lengths_m).any() for plan in self.decision.plans.values())
+        terminated = explored or stuck
+        truncated = not terminated and self.sim.time_s >= self.config.max_time_s - 1e-9
+        obs = self._observations()
+        infos = self._infos(events)
+        agents = self.agents
+        rewards = {a: float(reward) for a in agents}
+        terminations = {a: terminated for a in agents}
+        truncations = {a: truncated for a in agents}
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        frame = draw_frame(self.sim, self.decision.merged, self.decision.candidates.xy_m)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._window[0])
+            self._window = None
+
+    # ----------------------------------------------------------------- internals
+    def _apply(self, actions: dict[str, int]) -> list[Event]:
+        """Validate the actions and serve goal requests in priority (index) order."""
+        n_actions = self.config.max_candidates + 1
+        chosen: dict[int, int] = {}
+        for agent, action in actions.items():
+            index = self.agent_index(agent)
+            if agent not in self.agents:
+                raise ActionError(f"agent {agent!r} is done; live agents: {self.agents}")
+            if isinstance(action, np.ndarray) and action.shape == ():
+                action = action.item()
+            if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+                raise ActionError(f"action for {agent!r} must be an integer in "
+                                  f"[0, {n_actions - 1}], got {action!r}")
+            if not 0 <= action < n_actions:
+                raise ActionError(f"action {action} for {agent!r} is out of range; valid: "
+                                  f"[0, {n_actions - 1}] ({n_actions - 1} = WAIT)")
+            chosen[index] = int(action)
+        events: list[Event] = []
+        now = self.sim.time_s
+        capacity = (self.config.server_capacity if self.config.coordination == "async"
+                    else len(self.sim.robots))
+        for index in sorted(chosen):
+            action, robot = chosen[index], self.sim.robots[index]
+            if action == self.wait_action or not robot.idle:
+                continue
+            if not self._mask(index)[action]:
+                events.append(Event(now, index, "invalid_action", {"action": action}))
+                continue
+            if capacity == 0:
+                events.append(Event(now, index, "deferred", {"action": action}))
+                continue
+            goal = self.decision.candidates.xy_m[action]
+            self.sim.assign(index, self.decision.plans[index], action, goal)
+            capacity -= 1
+            events.append(Event(now, index, "goal_assigned", {"goal_xy_m": goal.tolist()}))
+        return events
+
+    def _decide(self) -> Decision:
+        sim = self.sim
+        merged = sim.merged_grid()
+        candidates = sim.candidates()
+        plans = {r.index: sim.plan(r.index, candidates.xy_m) for r in sim.robots if r.idle}
+        return Decision(
+            merged=merged,
+            candidates=candidates,
+            plans=plans,
+            unknown_fraction=sim.unknown_fraction(merged, candidates.xy_m,
+                                                  self.config.info_radius_m),
+            explored_m2=sim.explored_m2(merged),
+            coverage=sim.coverage(merged),
+        )
+
+    def _team_distance_m(self) -> float:
+        return float(sum(robot.distance_m for robot in self.sim.robots))
+
+    def _mask(self, index: int) -> np.ndarray:
+        mask = np.zeros(self.config.max_candidates + 1, dtype=np.int8)
+        mask[-1] = 1
+        plan = self.decision.plans.get(index)
+        if plan is not None and self.sim.robots[index].idle:
+            mask[: len(plan.lengths_m)] = np.isfinite(plan.lengths_m)
+        return mask
+
+    def _observations(self) -> dict[str, dict[str, np.ndarray]]:
+        return {agent: self._observe(self._index[agent]) for agent in self.agents}
+
+    def _observe(self, index: int) -> dict[str, np.ndarray]:
+        sim, cfg, dec = self.sim, self.config, self.decision
+        robot = sim.robots[index]
+        pose = sim.estimated_world_pose(index)
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        xy = dec.candidates.xy_m
+        n = len(xy)
+        table = np.zeros((cfg.max_candidates, CANDIDATE_FEATURES), dtype=np.float32)
+        if n:
+            d = xy - pose[:2]
+            table[:n, 0] = 1.0
+            table[:n, 1] = c * d[:, 0] + s * d[:, 1]
+            table[:n, 2] = -s * d[:, 0] + c * d[:, 1]
+            plan = dec.plans.get(index)
+            lengths = plan.lengths_m if plan is not None else np.full(n, np.inf)
+            table[:n, 3] = np.where(np.isfinite(lengths), lengths, -1.0)
+            table[:n, 4] = dec.unknown_fraction
+            others = [j for j in range(len(sim.robots)) if j != index]
+            table[:n, 5] = _nearest(xy, [sim.estimated_world_pose(j)[:2] for j in others])
+            table[:n, 6] = _nearest(xy, [sim.robots[j].goal_world_xy_m for j in others
+                                         if not sim.robots[j].idle])
+        goal_dx = goal_dy = 0.0
+        if not robot.idle:
+            g = robot.goal_world_xy_m - pose[:2]
+            goal_dx, goal_dy = c * g[0] + s * g[1], -s * g[0] + c * g[1]
+        own = np.array([float(robot.idle), pose[0], pose[1], c, s, goal_dx, goal_dy,
+                        sim.time_s / cfg.max_time_s], dtype=np.float32)
+        obs = {"candidates": table, "self": own, "action_mask": self._mask(index)}
+        if cfg.obs_map_crop_px > 0:
+            obs["map"] = self._map_crop(pose)
+        return obs
+
+    def _map_crop(self, pose: np.ndarray) -> np.ndarray:
+        """Egocentric crop of the merged map, heading up, ``obs_map_crop_m`` on a side."""
+        merged, cfg = self.decision.merged, self.config
+        p = cfg.obs_map_crop_px
+        image = map_image(merged.cells)  # row 0 = lowest y
+        px_per_m = p / cfg.obs_map_crop_m
+        center = merged.world_to_cell(pose[:2])
+        # Rotate so the heading points to the crop's top (row p-1 after the flip below).
+        m = cv2.getRotationMatrix2D((float(center[1]), float(center[0])),
+                                    np.degrees(pose[2]) - 90.0,
+                                    px_per_m * merged.resolution_m)
+        m[0, 2] += p / 2 - center[1]
+        m[1, 2] += p / 2 - center[0]
+        crop = cv2.warpAffine(image, m, (p, p), flags=cv2.INTER_NEAREST,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=128)
+        return crop[::-1][None].copy()
+
+    def _infos(self, events: list[Event]) -> dict[str, dict]:
+        dec = self.decision
+        infos = {}
+        for agent in self.agents:
+            index = self._index[agent]
+            infos[agent] = {
+                "coverage": dec.coverage,
+                "explored_m2": dec.explored_m2,
+                "time_s": self.sim.time_s,
+                "events": [
+                    {"time_s": e.time_s, "kind": e.kind, **e.detail}
+                    for e in events if e.robot == index
+                ],
+                "candidates_xy_m": dec.candidates.xy_m.copy(),
+            }
+        return infos
+
+    def _show(self, frame: np.ndarray) -> None:
+        try:
+            import matplotlib.pyplot as plt
+        except ImportError as err:
+            raise ImportError(
+                "render_mode='human' needs matplotlib: pip install 'acslam-env[eval]'"
+            ) from err
+        if self._window is None:
+            fig, ax = plt.subplots()
+            ax.set_axis_off()
+            self._window = (fig, ax.imshow(frame))
+        else:
+            self._window[1].set_data(frame)
+        plt.pause(1.0 / self.metadata["render_fps"])
+
+
+def _nearest(xy: np.ndarray, points: list[np.ndarray]) -> np.ndarray:
+    """Distance from each of ``xy`` (K, 2) to the nearest of ``points``; -1 when there are none."""
+    if not points:
+        return np.full(len(xy), -1.0)
+    pts = np.asarray(points)
+    return np.sqrt(((xy[:, None, :] - pts[None]) ** 2).sum(-1)).min(axis=1)
+
+
+def parallel_env(**settings: Any) -> ACSlamEnv:
+    """The env as a PettingZoo ``ParallelEnv``; settings as in ``EnvConfig``."""
+    return ACSlamEnv(**settings)
+
+
+def raw_env(**settings: Any):
+    """The AEC form of the env, without wrappers."""
+    return parallel_to_aec(parallel_env(**settings))
+
+
+def env(**settings: Any):
+    """The AEC form with PettingZoo's standard checking wrappers."""
+    aec = raw_env(**settings)
+    aec = wrappers.AssertOutOfBoundsWrapper(aec)
+    return wrappers.OrderEnforcingWrapper(aec)

@@ -1,0 +1,566 @@
+"""Grid path planning on a robot's own occupancy map: inflated costs, 8-connected Dijkstra.
+
+The planner of the frontier-based exploration literature (Yamauchi, "A frontier-based approach for
+autonomous exploration", CIRA 1997), as the Placed & Castellanos (IROS 2021) pipeline uses it to
+reach and to rank frontier goals: obstacles are inflated by the robot's radius, unknown space is
+passable at a cost, and one Dijkstra search (Dijkstra, "A note on two problems in connexion with
+graphs", Numerische Mathematik 1959) from the robot's cell gives the path length to every goal.
+
+Conventions:
+
+- Cells are ``(row, col)`` with row = y, row 0 the lowest y (see :mod:`acslam_env.world.grid`);
+  flat indices are ``row * W + col``.
+- Costs are per cell, dimensionless: 1.0 for a free cell, ``unknown_cost`` for an unknown cell,
+  ``np.inf`` for an impassable one. A step between two 8-neighbours costs its length in cells
+  (1 or sqrt 2) times the mean of the two cells' costs, so ``dist`` is in *weighted cells*: a path
+  over free cells has a cost equal to its length in cells.
+- ``cost`` / ``dist`` is what a coordinator *chooses* by; ``length_m`` (the geometric length of the
+  same path, steps counted as 1 or sqrt 2 times the resolution, [m]) is what it *reports*.
+- A diagonal step is forbidden when both cells it squeezes between are impassable (no corner
+  cutting).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+from numba import njit
+
+from acslam_env.errors import ConfigError
+from acslam_env.world.grid import FREE, UNKNOWN, cell_to_world
+
+__all__ = [
+    "PathLengths",
+    "dijkstra",
+    "extract_path",
+    "path_is_blocked",
+    "path_lengths_m",
+    "path_to_waypoints_m",
+    "traversal_cost",
+]
+
+# Tolerance [cells] on the inflation radius, so a cell at exactly ``robot_radius`` is blocked
+# despite float32 rounding in the distance transform.
+_RADIUS_EPS_CELLS = 1e-4
+
+
+# ---------------------------------------------------------------------------------------------
+# Costs
+# ---------------------------------------------------------------------------------------------
+
+
+def traversal_cost(
+    cells: np.ndarray,
+    robot_radius_m: float,
+    resolution_m: float,
+    unknown_cost: float = 2.0,
+) -> np.ndarray:
+    """Per-cell traversal cost of a map, with obstacles inflated by the robot's radius.
+
+    Args:
+        cells: int8 (H, W) map, values FREE / OCCUPIED / UNKNOWN. Any other value is treated as an
+            obstacle (conservatively, as the OpenCV frontier detector does).
+        robot_radius_m: robot radius [m], >= 0. A cell whose centre lies within this distance of
+            the centre of an obstacle cell is impassable (exact Euclidean distance transform).
+        resolution_m: side of one cell [m], > 0.
+        unknown_cost: cost of an unknown cell [-], > 0; ``np.inf`` makes unknown space impassable.
+
+    Returns:
+        float32 (H, W): ``np.inf`` for obstacles and their inflation, 1.0 for free cells,
+        ``unknown_cost`` for unknown cells.
+    """
+    cells = np.asarray(cells)
+    if cells.ndim != 2:
+        raise ValueError(f"cells must be a 2-D array, got shape {cells.shape}")
+    if not robot_radius_m >= 0:
+        raise ConfigError(f"robot_radius_m must be >= 0, got {robot_radius_m}")
+    if not resolution_m > 0:
+        raise ConfigError(f"resolution_m must be > 0, got {resolution_m}")
+    if not unknown_cost > 0:
+        raise ConfigError(f"unknown_cost must be > 0 (inf allowed), got {unknown_cost}")
+
+    unknown = cells == UNKNOWN
+    obstacle = ~unknown & (cells != FREE)
+    cost = np.where(unknown, np.float32(unknown_cost), np.float32(1.0)).astype(np.float32)
+    if obstacle.any():
+        # Distance [cells] from each cell centre to the nearest obstacle cell centre: exact L2.
+        not_obstacle = (~obstacle).astype(np.uint8)
+        dist_cells = cv2.distanceTransform(not_obstacle, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        radius_cells = robot_radius_m / resolution_m
+        cost[dist_cells <= radius_cells + _RADIUS_EPS_CELLS] = np.inf
+    return cost
+
+
+# ---------------------------------------------------------------------------------------------
+# Dijkstra kernel (numba): indexed binary heap with decrease-key
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _heap_sift_up(keys, nodes, pos, i):  # pragma: no cover - compiled
+    key = keys[i]
+    node = nodes[i]
+    while i > 0:
+        p = (i - 1) >> 1
+        if keys[p] <= key:
+            break
+        keys[i] = keys[p]
+        nodes[i] = nodes[p]
+        pos[nodes[i]] = i
+        i = p
+    keys[i] = key
+    nodes[i] = node
+    pos[node] = i
+
+
+@njit(cache=True)
+def _heap_sift_down(keys, nodes, pos, i, size):  # pragma: no cover - compiled
+    key = keys[i]
+    node = nodes[i]
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and keys[child + 1] < keys[child]:
+            child += 1
+        if keys[child] >= key:
+            break
+        keys[i] = keys[child]
+        nodes[i] = nodes[child]
+        pos[nodes[i]] = i
+        i = child
+    keys[i] = key
+    nodes[i] = node
+    pos[node] = i
+
+
+@njit(cache=True)
+def _dijkstra_kernel(
+    cost, start, goal_cells, goal_ids, n_goals, early_exit
+):  # pragma: no cover - compiled
+    """8-connected Dijkstra on ``cost`` (H, W) float32 from flat cell ``start``.
+
+    Goals are groups of cells: ``goal_cells`` (M,) flat indices sorted ascending, ``goal_ids``
+    (M,) the group each belongs to (0..n_goals-1). A group is *reached* when its first cell is
+    settled: that cell has the lowest cost of the group. With ``early_exit`` the search stops when
+    every group that has a cell is reached.
+
+    Tentative costs live only in the heap (float64); a cell's cost is written to the float32
+    output when it is settled, so cells not settled at an early exit read as unreached without a
+    pass over the grid, and only O(N) memsets of int32/float32/bool are paid per call.
+
+    Returns (dist float32 (N,), parent int32 (N,), reached int64 (n_goals,) flat cell per group
+    or -1).
+    """
+    H, W = cost.shape
+    N = H * W
+    flat = cost.ravel()
+    inf = np.inf
+    UNSEEN = -1  # state codes in ``pos``; >= 0 is the cell's index in the heap
+    SETTLED = -2
+
+    dist = np.full(N, inf, np.float32)
+    parent = np.full(N, -1, np.int32)
+    pos = np.full(N, UNSEEN, np.int32)
+    heap_keys = np.empty(N, np.float64)
+    heap_nodes = np.empty(N, np.int32)
+
+    reached = np.full(n_goals, -1, np.int64)
+    is_goal_cell = np.zeros(N, np.bool_)
+    has_cell = np.zeros(n_goals, np.bool_)
+    for j in range(goal_cells.shape[0]):
+        is_goal_cell[goal_cells[j]] = True
+        has_cell[goal_ids[j]] = True
+    remaining = 0
+    for k in range(n_goals):
+        if has_cell[k]:
+            remaining += 1
+
+    # The start is passable even when its cost says otherwise (robot brushing an inflated wall).
+    start_cost = np.float64(flat[start])
+    if not start_cost < inf:
+        start_cost = 1.0
+
+    dr = np.array([-1, 1, 0, 0, -1, -1, 1, 1])
+    dc = np.array([0, 0, -1, 1, -1, 1, -1, 1])
+
+    heap_keys[0] = 0.0
+    heap_nodes[0] = start
+    pos[start] = 0
+    size = 1
+
+    while size > 0:
+        u = np.int64(heap_nodes[0])
+        du = heap_keys[0]
+        size -= 1
+        pos[u] = SETTLED
+        dist[u] = du
+        if size > 0:
+            heap_keys[0] = heap_keys[size]
+            heap_nodes[0] = heap_nodes[size]
+            pos[heap_nodes[0]] = 0
+            _heap_sift_down(heap_keys, heap_nodes, pos, 0, size)
+
+        if is_goal_cell[u]:
+            j = np.searchsorted(goal_cells, u)
+            while j < goal_cells.shape[0] and goal_cells[j] == u:
+                k = goal_ids[j]
+                if reached[k] < 0:
+                    reached[k] = u
+                    remaining -= 1
+                j += 1
+            if early_exit and remaining <= 0:
+                break
+
+        cu = start_cost if u == start else np.float64(flat[u])
+        r = u // W
+        c = u - r * W
+        for n in range(8):
+            rr = r + dr[n]
+            cc = c + dc[n]
+            if rr < 0 or rr >= H or cc < 0 or cc >= W:
+                continue
+            v = rr * W + cc
+            pv = pos[v]
+            if pv == SETTLED:
+                continue
+            cv = np.float64(flat[v])
+            if not cv < inf:
+                continue
+            if n >= 4:
+                # No corner cutting: both orthogonal cells impassable -> no diagonal step.
+                a = rr * W + c
+                b = r * W + cc
+                if not (a == start or flat[a] < inf) and not (b == start or flat[b] < inf):
+                    continue
+                step = 1.4142135623730951
+            else:
+                step = 1.0
+            nd = du + step * 0.5 * (cu + cv)
+            if pv == UNSEEN:
+                parent[v] = u
+                heap_keys[size] = nd
+                heap_nodes[size] = v
+                pos[v] = size
+                size += 1
+                _heap_sift_up(heap_keys, heap_nodes, pos, np.int64(size - 1))
+            elif nd < heap_keys[pv]:
+                parent[v] = u
+                heap_keys[pv] = nd
+                _heap_sift_up(heap_keys, heap_nodes, pos, np.int64(pv))
+
+    # Early exit: cells still in the heap hold tentative parents; they read as unreached.
+    for i in range(size):
+        parent[heap_nodes[i]] = -1
+    return dist, parent, reached
+
+
+@njit(cache=True)
+def _path_lengths_cells(parent_flat, W, cells):  # pragma: no cover - compiled
+    """Geometric length [cells] of the parent chain from each of ``cells`` back to the start."""
+    out = np.empty(cells.shape[0], np.float64)
+    for k in range(cells.shape[0]):
+        v = cells[k]
+        length = 0.0
+        p = parent_flat[v]
+        while p >= 0:
+            if (v - p) == 1 or (p - v) == 1 or (v - p) == W or (p - v) == W:
+                length += 1.0
+            else:
+                length += 1.4142135623730951
+            v = p
+            p = parent_flat[v]
+        out[k] = length
+    return out
+
+
+def _check_cost(cost: np.ndarray) -> np.ndarray:
+    cost = np.ascontiguousarray(cost, dtype=np.float32)
+    if cost.ndim != 2 or cost.size == 0:
+        raise ValueError(f"cost must be a non-empty 2-D array, got shape {cost.shape}")
+    if not (cost >= 0).all():
+        raise ValueError("cost must be >= 0 everywhere (np.inf for impassable), with no NaN")
+    return cost
+
+
+def _check_start(cost: np.ndarray, start_rc: tuple[int, int]) -> int:
+    r, c = (int(v) for v in start_rc)
+    H, W = cost.shape
+    if not (0 <= r < H and 0 <= c < W):
+        raise ValueError(f"start_rc {start_rc} is outside the grid of shape {cost.shape}")
+    return r * W + c
+
+
+def _run(
+    cost: np.ndarray,
+    start_rc: tuple[int, int],
+    goal_cells: np.ndarray,
+    goal_ids: np.ndarray,
+    n_goals: int,
+    early_exit: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    start = _check_start(cost, start_rc)
+    order = np.argsort(goal_cells, kind="stable")
+    dist, parent, reached = _dijkstra_kernel(
+        cost,
+        np.int64(start),
+        np.ascontiguousarray(goal_cells[order], dtype=np.int64),
+        np.ascontiguousarray(goal_ids[order], dtype=np.int64),
+        np.int64(n_goals),
+        early_exit,
+    )
+    return dist.reshape(cost.shape), parent.reshape(cost.shape), reached
+
+
+def dijkstra(
+    cost: np.ndarray,
+    start_rc: tuple[int, int],
+    targets_rc: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """8-connected Dijkstra from ``start_rc`` over a per-cell cost map (compiled with numba).
+
+    A step between 8-neighbours costs (1 or sqrt 2) x the mean of the two cells' costs; cells with
+    ``np.inf`` cost are never entered, and a diagonal step between two impassable cells is
+    forbidden. An impassable start cell is searched from anyway, as if it were free (cost 1).
+
+    Args:
+        cost: (H, W) per-cell cost (e.g. from :func:`traversal_cost`), >= 0, ``np.inf`` impassable.
+        start_rc: (row, col) of the start cell, inside the grid.
+        targets_rc: optional (K, 2) integer (row, col) cells inside the grid. When given, the search
+            stops as soon as every target cell is settled (or the reachable space is exhausted);
+            then only cells settled before the stop carry a distance, the rest read as unreached.
+            An empty (0, 2) array settles only the start.
+
+    Returns:
+        ``(dist_cells, parent)``: ``dist_cells`` float32 (H, W), the path cost [weighted cells]
+        (equal to the length in cells over free space), ``np.inf`` where unreached;
+        ``parent`` int32 (H, W), flat index (``row * W + col``) of each cell's predecessor on its
+        cheapest path, -1 for the start and for unreached cells.
+    """
+    cost = _check_cost(cost)
+    if targets_rc is None:
+        empty = np.zeros(0, np.int64)
+        dist, parent, _ = _run(cost, start_rc, empty, empty, 0, False)
+        return dist, parent
+    targets = np.asarray(targets_rc).reshape(-1, 2).astype(np.int64)
+    H, W = cost.shape
+    inside = (targets[:, 0] >= 0) & (targets[:, 0] < H) & (targets[:, 1] >= 0) & (targets[:, 1] < W)
+    if not inside.all():
+        raise ValueError(f"targets_rc outside the grid of shape {cost.shape}: {targets[~inside]}")
+    flat_targets = targets[:, 0] * W + targets[:, 1]
+    ids = np.arange(len(flat_targets), dtype=np.int64)
+    dist, parent, _ = _run(cost, start_rc, flat_targets, ids, len(flat_targets), True)
+    return dist, parent
+
+
+# ---------------------------------------------------------------------------------------------
+# Paths
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _walk_parents(parent_flat, goal, max_len):  # pragma: no cover - compiled
+    out = np.empty(max_len, np.int64)
+    n = 0
+    v = goal
+    while v >= 0 and n < max_len:
+        out[n] = v
+        n += 1
+        v = parent_flat[v]
+    if v >= 0:  # a cycle: not a parent array from a Dijkstra search
+        return out[:0]
+    return out[:n][::-1].copy()
+
+
+def extract_path(
+    parent: np.ndarray,
+    goal_rc: tuple[int, int] | np.ndarray,
+    start_rc: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """The cell path from the search's start to ``goal_rc``, by following ``parent``.
+
+    Args:
+        parent: int32 (H, W) predecessor array from :func:`dijkstra` / :func:`path_lengths_m`.
+        goal_rc: (row, col) of the goal cell; a cell outside the grid (e.g. ``(-1, -1)``, the
+            unreached marker of :func:`path_lengths_m`) gives an empty path.
+        start_rc: the search's start cell, if known. A cell with no predecessor is either the start
+            or unreached; with ``start_rc`` that is decided exactly, without it a predecessor-less
+            goal counts as the start only when some cell was reached through it.
+
+    Returns:
+        int64 (N, 2) (row, col) cells from the start to the goal, consecutive cells 8-neighbours;
+        (0, 2) when the goal was not reached.
+    """
+    parent = np.asarray(parent)
+    H, W = parent.shape
+    r, c = (int(v) for v in np.asarray(goal_rc).reshape(2))
+    if not (0 <= r < H and 0 <= c < W):
+        return np.zeros((0, 2), np.int64)
+    goal = r * W + c
+    flat = np.ascontiguousarray(parent.ravel(), dtype=np.int32)
+    if flat[goal] < 0:
+        if start_rc is not None:
+            is_start = (int(start_rc[0]), int(start_rc[1])) == (r, c)
+        else:
+            is_start = bool(np.any(flat == goal))
+        if not is_start:
+            return np.zeros((0, 2), np.int64)
+        return np.array([[r, c]], np.int64)
+    cells = _walk_parents(flat, np.int64(goal), np.int64(H * W))
+    return np.stack([cells // W, cells % W], axis=1)
+
+
+class PathLengths(NamedTuple):
+    """What :func:`path_lengths_m` returns; unpacks as a 4-tuple.
+
+    Attributes:
+        length_m: float64 (K,) geometric length [m] of the cheapest path to each goal (steps as 1
+            or sqrt 2 times the resolution), ``np.inf`` when unreachable. For reporting.
+        reached_rc: int64 (K, 2) the cell the path ends in: the cheapest reached cell within the
+            goal's window; (-1, -1) when unreachable.
+        dist: float32 (H, W) Dijkstra cost [weighted cells] as :func:`dijkstra` returns it.
+        parent: int32 (H, W) predecessors as :func:`dijkstra` returns them.
+    """
+
+    length_m: np.ndarray
+    reached_rc: np.ndarray
+    dist: np.ndarray
+    parent: np.ndarray
+
+    @property
+    def cost_cells(self) -> np.ndarray:
+        """float64 (K,) path cost [weighted cells] to each goal (``np.inf`` when unreachable).
+
+        This is what a coordinator should choose by (it sees unknown space as dearer)."""
+        out = np.full(len(self.length_m), np.inf)
+        ok = self.reached_rc[:, 0] >= 0
+        out[ok] = self.dist[self.reached_rc[ok, 0], self.reached_rc[ok, 1]]
+        return out
+
+
+def _disc_offsets(radius_cells: int) -> np.ndarray:
+    g = int(radius_cells)
+    d = np.arange(-g, g + 1)
+    dr, dc = np.meshgrid(d, d, indexing="ij")
+    keep = dr**2 + dc**2 <= g * g
+    return np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
+
+
+def path_lengths_m(
+    cost: np.ndarray,
+    start_rc: tuple[int, int],
+    goals_rc: np.ndarray,
+    resolution_m: float,
+    goal_radius_cells: int,
+) -> PathLengths:
+    """Path lengths [m] from ``start_rc`` to many goals, with one early-exit Dijkstra search.
+
+    Frontier goals often sit on unknown or inflated cells, so each goal is reached at the
+    cheapest reachable cell within a disc of ``goal_radius_cells`` around it (cells with
+    ``dr² + dc² <= goal_radius_cells²``). The search stops as soon as every goal whose disc meets
+    the grid has been reached (the first settled cell of a disc is its cheapest), or when the
+    reachable space is exhausted.
+
+    Args:
+        cost: (H, W) per-cell cost (:func:`traversal_cost`).
+        start_rc: (row, col) start cell, inside the grid.
+        goals_rc: (K, 2) goal cells (row, col); fractional cell coordinates (e.g. frontier
+            centroids from :func:`acslam_env.frontiers.detect_frontiers`) are rounded to the
+            nearest cell. Goals may lie outside the grid: their disc is clipped to it.
+        resolution_m: cell side [m], > 0.
+        goal_radius_cells: radius of the goal disc [cells], >= 0 (0: the goal cell itself).
+
+    Returns:
+        :class:`PathLengths` ``(length_m, reached_rc, dist, parent)``; its ``cost_cells`` property
+        gives the weighted cost to each goal (for choosing; ``length_m`` is for reporting).
+    """
+    if not resolution_m > 0:
+        raise ConfigError(f"resolution_m must be > 0, got {resolution_m}")
+    if int(goal_radius_cells) != goal_radius_cells or goal_radius_cells < 0:
+        raise ConfigError(f"goal_radius_cells must be an integer >= 0, got {goal_radius_cells}")
+    cost = _check_cost(cost)
+    H, W = cost.shape
+    goals = np.asarray(goals_rc, dtype=np.float64).reshape(-1, 2)
+    if not np.isfinite(goals).all():
+        raise ValueError("goals_rc must be finite")
+    goals_i = np.rint(goals).astype(np.int64)
+    K = len(goals_i)
+
+    offsets = _disc_offsets(int(goal_radius_cells))
+    window = goals_i[:, None, :] + offsets[None, :, :]  # (K, P, 2)
+    ids = np.broadcast_to(np.arange(K, dtype=np.int64)[:, None], window.shape[:2])
+    inside = (
+        (window[..., 0] >= 0) & (window[..., 0] < H) & (window[..., 1] >= 0) & (window[..., 1] < W)
+    )
+    flat_cells = window[..., 0][inside] * W + window[..., 1][inside]
+    dist, parent, reached = _run(cost, start_rc, flat_cells, ids[inside], K, True)
+
+    ok = reached >= 0
+    reached_rc = np.full((K, 2), -1, np.int64)
+    reached_rc[ok, 0] = reached[ok] // W
+    reached_rc[ok, 1] = reached[ok] % W
+    length_m = np.full(K, np.inf)
+    length_m[ok] = _path_lengths_cells(parent.ravel(), np.int64(W), reached[ok]) * resolution_m
+    return PathLengths(length_m, reached_rc, dist, parent)
+
+
+def path_to_waypoints_m(
+    path_rc: np.ndarray,
+    resolution_m: float,
+    origin_xy_m: tuple[float, float],
+    spacing_m: float = 0.25,
+) -> np.ndarray:
+    """Subsample a cell path to world waypoints about ``spacing_m`` apart along the path.
+
+    The first cell (where the robot stands) is left out; a waypoint is kept at the first cell at
+    or past each multiple of ``spacing_m`` of path length, and the last cell is always kept.
+
+    Args:
+        path_rc: (N, 2) integer (row, col) cells, as :func:`extract_path` returns them.
+        resolution_m: cell side [m], > 0.
+        origin_xy_m: world (x, y) [m] of the lower-left corner of cell (0, 0).
+        spacing_m: target spacing between waypoints along the path [m], > 0.
+
+    Returns:
+        float64 (M, 2) world (x, y) [m] of the waypoint cell centres; (0, 2) for an empty path,
+        the single cell for a one-cell path.
+    """
+    if not resolution_m > 0:
+        raise ConfigError(f"resolution_m must be > 0, got {resolution_m}")
+    if not spacing_m > 0:
+        raise ConfigError(f"spacing_m must be > 0, got {spacing_m}")
+    path = np.asarray(path_rc, dtype=np.int64).reshape(-1, 2)
+    if len(path) == 0:
+        return np.zeros((0, 2), np.float64)
+    if len(path) == 1:
+        return cell_to_world(path, resolution_m, origin_xy_m)
+    steps_m = np.hypot(*np.diff(path, axis=0).T.astype(np.float64)) * resolution_m
+    along_m = np.concatenate([[0.0], np.cumsum(steps_m)])  # (N,) length at each cell
+    # Index of the first cell at or past each multiple of the spacing (1e-9: float slack).
+    marks = np.arange(1, int(along_m[-1] / spacing_m + 1e-9) + 1) * spacing_m
+    idx = np.searchsorted(along_m, marks - 1e-9, side="left")
+    idx = np.unique(np.append(idx[idx < len(path)], len(path) - 1))
+    return cell_to_world(path[idx], resolution_m, origin_xy_m)
+
+
+def path_is_blocked(cost: np.ndarray, path_rc: np.ndarray) -> bool:
+    """Whether any cell of ``path_rc`` is impassable (infinite cost) or off the grid.
+
+    Pass the cells still ahead of the robot (its own cell may lie in an inflated zone it is
+    leaving): a ``True`` is the signal to replan.
+
+    Args:
+        cost: (H, W) per-cell cost (:func:`traversal_cost` of the current map).
+        path_rc: (N, 2) integer (row, col) cells; an empty path is never blocked.
+    """
+    path = np.asarray(path_rc, dtype=np.int64).reshape(-1, 2)
+    if len(path) == 0:
+        return False
+    cost = np.asarray(cost)
+    H, W = cost.shape
+    inside = (path[:, 0] >= 0) & (path[:, 0] < H) & (path[:, 1] >= 0) & (path[:, 1] < W)
+    if not inside.all():
+        return True
+    return bool(not np.isfinite(cost[path[:, 0], path[:, 1]]).all())

@@ -1,0 +1,198 @@
+"""A differential-drive robot: unicycle kinematics, path following, odometry with noise.
+
+The robot steers from its *estimated* pose (what its SLAM believes) while its *true* pose moves
+in the ground truth, where a wall stops it. Odometry is the true motion corrupted by the
+odometry motion model of Thrun, Burgard & Fox, *Probabilistic Robotics* (2005), sec. 5.4:
+the motion between two poses is split into rotation δrot1, translation δtrans, rotation δrot2,
+each perturbed with zero-mean Gaussian noise of variance
+
+    σ²(δrot1)  = α1 δrot1² + α2 δtrans²
+    σ²(δtrans) = α3 δtrans² + α4 (δrot1² + δrot2²)
+    σ²(δrot2)  = α1 δrot2² + α2 δtrans²
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from acslam_env.geometry import relative, wrap_angle
+
+
+class GoalOutcome(enum.Enum):
+    REACHED = "goal_reached"
+    ABORTED = "goal_aborted"  # no progress, or the goal became unreachable
+    TIMED_OUT = "goal_timed_out"
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Physical and control parameters (defaults: a RosBot-class robot).
+
+    Attributes:
+        radius_m: footprint radius [m].
+        max_speed_mps: forward speed limit [m/s].
+        max_turn_rate_radps: turn-rate limit [rad/s].
+        lookahead_m: pure-pursuit look-ahead along the path [m].
+        goal_tolerance_m: the goal counts as reached within this distance [m].
+        odometry_alphas: (α1, α2, α3, α4) of the odometry noise model (see module docstring).
+    """
+
+    radius_m: float = 0.2
+    max_speed_mps: float = 0.5
+    max_turn_rate_radps: float = 1.5
+    lookahead_m: float = 0.5
+    goal_tolerance_m: float = 0.3
+    odometry_alphas: tuple[float, float, float, float] = (0.02, 0.002, 0.02, 0.002)
+
+
+def follow_path(
+    pose: np.ndarray, waypoints: np.ndarray, spec: RobotSpec
+) -> tuple[float, float, int]:
+    """Pure-pursuit command towards the path.
+
+    Args:
+        pose: (3,) estimated pose in the path's frame.
+        waypoints: (M, 2) remaining path [m], M >= 1.
+
+    Returns:
+        (v [m/s], w [rad/s], index of the first waypoint still ahead).
+    """
+    d = np.hypot(waypoints[:, 0] - pose[0], waypoints[:, 1] - pose[1])
+    # Drop waypoints already passed: everything before the closest one.
+    first = int(np.argmin(d))
+    ahead = np.nonzero(d[first:] >= spec.lookahead_m)[0]
+    target = waypoints[first + ahead[0]] if ahead.size else waypoints[-1]
+    heading_error = float(wrap_angle(np.arctan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]))
+    w = float(np.clip(2.0 * heading_error, -spec.max_turn_rate_radps, spec.max_turn_rate_radps))
+    # Turn in place when facing away; slow down in proportion to the heading error otherwise.
+    v = 0.0 if abs(heading_error) > np.pi / 3 else spec.max_speed_mps * np.cos(heading_error)
+    v = min(v, float(d[-1]) / 0.5 * spec.max_speed_mps)  # ease into the goal
+    return max(v, 0.0), w, first
+
+
+def unicycle_step(pose: np.ndarray, v_mps: float, w_radps: float, dt_s: float) -> np.ndarray:
+    """Exact unicycle motion over dt with constant (v, w): an arc, or a line when w = 0."""
+    x, y, th = pose
+    if abs(w_radps) < 1e-9:
+        return np.array([x + v_mps * dt_s * np.cos(th), y + v_mps * dt_s * np.sin(th), th])
+    th_new = th + w_radps * dt_s
+    r = v_mps / w_radps
+    return np.array(
+        [x + r * (np.sin(th_new) - np.sin(th)), y - r * (np.cos(th_new) - np.cos(th)),
+         float(wrap_angle(th_new))]
+    )
+
+
+def noisy_odometry(
+    motion: np.ndarray, alphas: tuple[float, float, float, float], rng: np.random.Generator
+) -> np.ndarray:
+    """Relative motion (3,) in the robot's previous frame -> the same, as odometry measures it."""
+    dx, dy, dth = motion
+    trans = float(np.hypot(dx, dy))
+    rot1 = float(np.arctan2(dy, dx)) if trans > 1e-6 else 0.0
+    rot2 = float(wrap_angle(dth - rot1))
+    a1, a2, a3, a4 = alphas
+    rot1_n = rot1 + rng.normal(0.0, np.sqrt(a1 * rot1**2 + a2 * trans**2))
+    trans_n = trans + rng.normal(0.0, np.sqrt(a3 * trans**2 + a4 * (rot1**2 + rot2**2)))
+    rot2_n = rot2 + rng.normal(0.0, np.sqrt(a1 * rot2**2 + a2 * trans**2))
+    return np.array(
+        [trans_n * np.cos(rot1_n), trans_n * np.sin(rot1_n), float(wrap_angle(rot1_n + rot2_n))]
+    )
+
+
+class Robot:
+    """One robot's state: true pose (world frame), estimated pose (its own map frame), its goal.
+
+    Attributes:
+        index: priority index (robot_0 first).
+        true_pose: (3,) ground-truth pose in the world frame.
+        est_pose: (3,) pose its localization believes, in its own frame (its start pose).
+        waypoints: (M, 2) remaining path in its own frame, empty when idle.
+        goal_xy_m: goal in its own frame, or None when idle.
+        distance_m: total true distance travelled [m].
+    """
+
+    def __init__(self, index: int, true_pose: np.ndarray, spec: RobotSpec) -> None:
+        self.index = index
+        self.spec = spec
+        self.true_pose = np.asarray(true_pose, dtype=np.float64).copy()
+        self.start_pose = self.true_pose.copy()
+        self.est_pose = np.zeros(3)
+        self.waypoints = np.empty((0, 2))
+        self.goal_xy_m: np.ndarray | None = None
+        self.goal_world_xy_m: np.ndarray | None = None
+        self.goal_started_s = 0.0
+        self.best_goal_distance_m = np.inf
+        self.last_progress_s = 0.0
+        self.distance_m = 0.0
+        self.trajectory: list[np.ndarray] = [self.true_pose[:2].copy()]
+
+    @property
+    def idle(self) -> bool:
+        return self.goal_xy_m is None
+
+    def set_goal(
+        self, goal_xy_m: np.ndarray, goal_world_xy_m: np.ndarray, waypoints: np.ndarray, now_s: float
+    ) -> None:
+        self.goal_xy_m = np.asarray(goal_xy_m, dtype=np.float64)
+        self.goal_world_xy_m = np.asarray(goal_world_xy_m, dtype=np.float64)
+        self.waypoints = waypoints
+        self.goal_started_s = now_s
+        self.last_progress_s = now_s
+        self.best_goal_distance_m = np.inf
+
+    def remaining_path_m(self) -> float:
+        """Length of the rest of the path from the estimated pose [m]."""
+        if len(self.waypoints) == 0:
+            return float(np.hypot(*(self.goal_xy_m - self.est_pose[:2])))
+        to_first = np.hypot(*(self.waypoints[0] - self.est_pose[:2]))
+        return float(to_first + np.hypot(*np.diff(self.waypoints, axis=0).T).sum())
+
+    def clear_goal(self) -> None:
+        self.goal_xy_m = None
+        self.goal_world_xy_m = None
+        self.waypoints = np.empty((0, 2))
+
+    def command(self) -> tuple[float, float]:
+        """(v, w) towards the current path; (0, 0) when idle."""
+        if self.idle or len(self.waypoints) == 0:
+            return 0.0, 0.0
+        v, w, first = follow_path(self.est_pose, self.waypoints, self.spec)
+        self.waypoints = self.waypoints[first:]
+        return v, w
+
+    def move(
+        self, v_mps: float, w_radps: float, dt_s: float, is_free: Callable[[float, float], bool]
+    ) -> np.ndarray:
+        """Move the true pose; a wall stops the translation. Returns the true relative motion."""
+        new_pose = unicycle_step(self.true_pose, v_mps, w_radps, dt_s)
+        if not is_free(new_pose[0], new_pose[1]):
+            new_pose = np.array([self.true_pose[0], self.true_pose[1], new_pose[2]])
+        motion = relative(self.true_pose, new_pose)
+        self.distance_m += float(np.hypot(motion[0], motion[1]))
+        self.true_pose = new_pose
+        self.trajectory.append(new_pose[:2].copy())
+        return motion
+
+    def goal_status(
+        self, now_s: float, goal_timeout_s: float, stuck_timeout_s: float
+    ) -> GoalOutcome | None:
+        """The outcome of the current goal at ``now_s``, or None while it is still under way."""
+        if self.idle:
+            return None
+        if float(np.hypot(*(self.goal_xy_m - self.est_pose[:2]))) <= self.spec.goal_tolerance_m:
+            return GoalOutcome.REACHED
+        # Progress is measured along the path: around a wall the straight-line distance grows.
+        remaining = self.remaining_path_m()
+        if remaining < self.best_goal_distance_m - 0.1:
+            self.best_goal_distance_m = remaining
+            self.last_progress_s = now_s
+        if now_s - self.goal_started_s >= goal_timeout_s:
+            return GoalOutcome.TIMED_OUT
+        if now_s - self.last_progress_s >= stuck_timeout_s:
+            return GoalOutcome.ABORTED
+        return None

@@ -1,0 +1,337 @@
+"""The simulation core: robots, sensing, mapping and the ticks between decisions.
+
+It knows nothing of PettingZoo: the env (``acslam_env.env``) maps agent names to robot indices
+and drives it. One tick (``dt_s``):
+
+1. each robot steers along its path from its estimated pose; its true pose moves in the
+   ground truth, where a wall stops it; odometry measures the true motion with noise;
+2. the lidar is cast against the ground truth for every robot at once;
+3. localization updates each robot's estimated pose in its own frame;
+4. each robot's log-odds map integrates its scan at the estimated pose;
+5. goals are checked: reached, aborted (no progress, path blocked and unreachable), timed out.
+
+At a decision point the maps are merged in the world frame and the candidate table is built from
+every robot's frontiers (``decision_state``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from acslam_env import planning
+from acslam_env.config import EnvConfig
+from acslam_env.frontiers import detect_frontiers
+from acslam_env.geometry import compose, inverse, transform_points
+from acslam_env.robot import GoalOutcome, Robot, RobotSpec, noisy_odometry
+from acslam_env.sensors import Lidar, LidarSpec
+from acslam_env.slam.localization import LOCALIZATION
+from acslam_env.slam.merge import merge_logodds
+from acslam_env.slam.occupancy import OCC_THRESHOLD, LogOddsMap, classify
+from acslam_env.world import (
+    FREE,
+    UNKNOWN,
+    OccupancyGrid,
+    center_free_mask,
+    reachable_free_mask,
+    sample_start_poses,
+    validate_start_poses,
+)
+
+REPLAN_CHECK_PERIOD_S = 1.0  # how often a moving robot checks its path against its new map
+LOCAL_MAP_MARGIN_M = 3.0  # room around the building in each robot's map, for drift
+
+
+@dataclass
+class Event:
+    """Something that happened to a robot: ``kind`` is a GoalOutcome value or an env event."""
+
+    time_s: float
+    robot: int
+    kind: str
+    detail: dict = field(default_factory=dict)
+
+
+@dataclass
+class Plan:
+    """One idle robot's shortest paths from its pose, on the crop of its map it has seen."""
+
+    offset_rc: tuple[int, int]  # crop's (row, col) in the robot's full map
+    parent: np.ndarray
+    lengths_m: np.ndarray  # (K,) to each candidate, inf when unreachable
+    reached_rc: np.ndarray  # (K, 2) cell (crop) where each candidate's path ends
+
+
+@dataclass
+class Candidates:
+    """The shared candidate table, in the world frame, in its deterministic order."""
+
+    xy_m: np.ndarray  # (K, 2)
+    radius_px: np.ndarray  # (K,) enclosing radius of the frontier contour
+    source: np.ndarray  # (K,) index of the robot whose map produced it
+
+
+class Simulation:
+    """Robots exploring one ground-truth world."""
+
+    def __init__(self, config: EnvConfig, world: OccupancyGrid) -> None:
+        self.config = config
+        self.world = world
+        self.dt_s = config.dt_s
+        self.robot_spec = RobotSpec(
+            radius_m=config.robot_radius_m,
+            max_speed_mps=config.max_speed_mps,
+            max_turn_rate_radps=config.max_turn_rate_radps,
+            goal_tolerance_m=config.goal_tolerance_m,
+            odometry_alphas=tuple(config.odometry_alphas),
+        )
+        self.lidar = Lidar(
+            world,
+            LidarSpec(config.lidar_beams, config.lidar_fov_rad, config.lidar_range_m,
+                      config.lidar_noise_std_m),
+        )
+        # Where the robot's centre may be without its disc touching a wall (ground truth).
+        self.center_free = center_free_mask(world, config.robot_radius_m)
+        self.goal_radius_cells = int(
+            np.ceil((config.robot_radius_m + config.goal_tolerance_m) / world.resolution_m)
+        )
+        self.robots: list[Robot] = []
+
+    # ----------------------------------------------------------------------------- reset
+    def reset(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        cfg = self.config
+        if cfg.start_poses is not None:
+            starts = np.asarray(cfg.start_poses, dtype=np.float64)
+            validate_start_poses(self.world, starts, cfg.robot_radius_m)
+        else:
+            starts = sample_start_poses(self.world, cfg.num_robots, rng, cfg.robot_radius_m,
+                                        spread_m=cfg.start_spread_m)
+        self.reachable = reachable_free_mask(self.world, starts[:, :2], cfg.robot_radius_m)
+        self.reachable_area_m2 = float(self.reachable.sum()) * self.world.cell_area_m2
+        self.robots = [Robot(i, pose, self.robot_spec) for i, pose in enumerate(starts)]
+        self.localization = [LOCALIZATION[cfg.slam](pose) for pose in starts]
+        # Known initial poses: each robot's frame in the world is its start pose.
+        self.world_from_local = [pose.copy() for pose in starts]
+        self.maps = [self._new_local_map(pose) for pose in starts]
+        self.start_after_s = np.zeros(len(self.robots))
+        self.time_s = 0.0
+        self.next_cycle_s = 0.0
+        self.server_busy_until_s = 0.0
+        self.events: list[Event] = []
+        self._next_replan_check_s = REPLAN_CHECK_PERIOD_S
+        self._sense()
+
+    def _new_local_map(self, start_pose: np.ndarray) -> LogOddsMap:
+        """A map in the robot's frame, large enough for the whole building seen from its start."""
+        w, h = self.world.size_m
+        ox, oy = self.world.origin_xy_m
+        corners = np.array([[ox, oy], [ox + w, oy], [ox, oy + h], [ox + w, oy + h]])
+        local = transform_points(inverse(start_pose), corners)
+        lo = local.min(axis=0) - LOCAL_MAP_MARGIN_M
+        hi = local.max(axis=0) + LOCAL_MAP_MARGIN_M
+        res = self.world.resolution_m
+        shape = tuple(np.ceil((hi - lo) / res).astype(int)[::-1])
+        return LogOddsMap(shape, res, (float(lo[0]), float(lo[1])))
+
+    # ------------------------------------------------------------------------------ ticks
+    def _is_free(self, x: float, y: float) -> bool:
+        r, c = self.world.world_to_cell(np.array([x, y]))
+        rows, cols = self.center_free.shape
+        return 0 <= r < rows and 0 <= c < cols and bool(self.center_free[r, c])
+
+    def _sense(self) -> None:
+        true_poses = np.array([robot.true_pose for robot in self.robots])
+        ranges, hits = self.lidar.scan(true_poses, self.rng)
+        for i, robot in enumerate(self.robots):
+            self.maps[i].integrate(robot.est_pose, self.lidar.angles_rad, ranges[i], hits[i])
+
+    def tick(self) -> None:
+        cfg = self.config
+        for i, robot in enumerate(self.robots):
+            if self.time_s >= self.start_after_s[i]:
+                v, w = robot.command()
+            else:
+                v, w = 0.0, 0.0  # the server is still computing this robot's goal
+            motion = robot.move(v, w, self.dt_s, self._is_free)
+            odometry = noisy_odometry(motion, self.robot_spec.odometry_alphas, self.rng)
+            robot.est_pose = self.localization[i].update(odometry, robot.true_pose)
+        self.time_s += self.dt_s
+        self._sense()
+        if self.time_s >= self._next_replan_check_s:
+            self._next_replan_check_s += REPLAN_CHECK_PERIOD_S
+            for robot in self.robots:
+                if not robot.idle and self._path_blocked(robot):
+                    self._replan(robot)
+        for robot in self.robots:
+            outcome = robot.goal_status(self.time_s, cfg.goal_timeout_s, cfg.stuck_timeout_s)
+            if outcome is not None:
+                self._finish_goal(robot, outcome)
+
+    def _finish_goal(self, robot: Robot, outcome: GoalOutcome, **detail) -> None:
+        self.events.append(Event(self.time_s, robot.index, outcome.value,
+                                 {"goal_xy_m": robot.goal_world_xy_m.tolist(), **detail}))
+        robot.clear_goal()
+
+    def decision_due(self) -> bool:
+        idle = [robot.idle for robot in self.robots]
+        return all(idle) if self.config.coordination == "sync" else any(idle)
+
+    def advance_to_decision(self) -> None:
+        """Tick until the next server cycle at which a decision is due, or the time is up."""
+        period = self.config.server_period_s
+        while self.time_s < self.config.max_time_s - 1e-9:
+            self.tick()
+            if self.time_s + 1e-9 >= self.next_cycle_s:
+                self.next_cycle_s = (np.floor(self.time_s / period + 1e-9) + 1) * period
+                if self.time_s + 1e-9 >= self.server_busy_until_s and self.decision_due():
+                    return
+
+    def charge_server(self, points: int) -> None:
+        """Charge the simulated clock for server work on ``points`` frontier points."""
+        cost = points * self.config.server_time_per_point_s
+        self.server_busy_until_s = max(self.server_busy_until_s, self.time_s) + cost
+
+    # ---------------------------------------------------------------------- planning
+    def _crop(self, index: int, margin_cells: int = 20) -> tuple[int, int, int, int]:
+        """Box (r0, c0, r1, c1) of robot ``index``'s map worth planning on: what it has seen."""
+        lmap = self.maps[index]
+        r0, c0, r1, c1 = lmap.seen_box
+        rows, cols = lmap.logodds.shape
+        return (max(r0 - margin_cells, 0), max(c0 - margin_cells, 0),
+                min(r1 + margin_cells, rows), min(c1 + margin_cells, cols))
+
+    def plan(self, index: int, goals_world_xy: np.ndarray) -> Plan:
+        """Shortest paths on robot ``index``'s map from its estimated pose to world points."""
+        cfg, lmap = self.config, self.maps[index]
+        r0, c0, r1, c1 = self._crop(index)
+        cells = classify(lmap.logodds[r0:r1, c0:c1])
+        cost = planning.traversal_cost(cells, cfg.robot_radius_m, lmap.resolution_m,
+                                       cfg.unknown_cost)
+        local_xy = transform_points(inverse(self.world_from_local[index]), goals_world_xy)
+        grid = OccupancyGrid(cells, lmap.resolution_m, self._crop_origin(lmap, r0, c0))
+        goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
+        start_rc = grid.world_to_cell(self.robots[index].est_pose[:2])
+        start_rc = np.clip(start_rc, 0, np.array(cells.shape) - 1)
+        goals_rc = np.clip(goals_rc, 0, np.array(cells.shape) - 1)
+        lengths, reached, _, parent = planning.path_lengths_m(
+            cost, (int(start_rc[0]), int(start_rc[1])), goals_rc, lmap.resolution_m,
+            self.goal_radius_cells)
+        return Plan((r0, c0), parent, lengths, reached)
+
+    @staticmethod
+    def _crop_origin(lmap: LogOddsMap, r0: int, c0: int) -> tuple[float, float]:
+        return (lmap.origin_xy_m[0] + c0 * lmap.resolution_m,
+                lmap.origin_xy_m[1] + r0 * lmap.resolution_m)
+
+    def assign(self, index: int, plan: Plan, k: int, goal_world_xy: np.ndarray) -> bool:
+        """Send robot ``index`` along ``plan`` to candidate ``k``; False when unreachable."""
+        if not np.isfinite(plan.lengths_m[k]):
+            return False
+        lmap = self.maps[index]
+        path_rc = planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]))
+        origin = self._crop_origin(lmap, *plan.offset_rc)
+        waypoints = planning.path_to_waypoints_m(path_rc, lmap.resolution_m, origin)
+        robot = self.robots[index]
+        robot.set_goal(waypoints[-1], goal_world_xy, waypoints, self.time_s)
+        self.start_after_s[index] = self.server_busy_until_s
+        return True
+
+    def _path_blocked(self, robot: Robot) -> bool:
+        """Whether the rest of the path now passes through (inflated) obstacles of its map."""
+        lmap = self.maps[robot.index]
+        grid = OccupancyGrid(np.zeros((1, 1), np.int8), lmap.resolution_m, lmap.origin_xy_m)
+        path_rc = grid.world_to_cell(robot.waypoints)
+        pad = int(np.ceil(self.config.robot_radius_m / lmap.resolution_m)) + 1
+        rows, cols = lmap.logodds.shape
+        r0, c0 = np.maximum(path_rc.min(axis=0) - pad, 0)
+        r1, c1 = np.minimum(path_rc.max(axis=0) + pad + 1, (rows, cols))
+        window = lmap.logodds[r0:r1, c0:c1]
+        cells = np.where(window > OCC_THRESHOLD, np.int8(100), FREE).astype(np.int8)
+        cost = planning.traversal_cost(cells, self.config.robot_radius_m, lmap.resolution_m)
+        local_rc = path_rc - (r0, c0)
+        # The first waypoints sit under the robot, which may brush a wall while turning.
+        return planning.path_is_blocked(cost, local_rc[2:])
+
+    def _replan(self, robot: Robot) -> None:
+        plan = self.plan(robot.index, robot.goal_world_xy_m[None, :])
+        goal = robot.goal_world_xy_m
+        started, best, progress = robot.goal_started_s, robot.best_goal_distance_m, \
+            robot.last_progress_s
+        if not self.assign(robot.index, plan, 0, goal):
+            self._finish_goal(robot, GoalOutcome.ABORTED, reason="unreachable")
+            return
+        # A replan keeps the goal's clocks: it is the same goal.
+        robot.goal_started_s, robot.best_goal_distance_m, robot.last_progress_s = \
+            started, best, progress
+        self.start_after_s[robot.index] = self.time_s
+
+    # ------------------------------------------------------------------ decision state
+    def merged_logodds(self) -> np.ndarray:
+        return merge_logodds(self.maps, self.world_from_local, self.world.shape,
+                             self.world.resolution_m, self.world.origin_xy_m)
+
+    def merged_grid(self) -> OccupancyGrid:
+        return OccupancyGrid(classify(self.merged_logodds()), self.world.resolution_m,
+                             self.world.origin_xy_m)
+
+    def candidates(self) -> Candidates:
+        """Every robot's frontiers in the world frame, merged, de-duplicated and capped.
+
+        Order: larger frontiers (enclosing radius) first, then by x, then y, so the table is the
+        same whatever order the robots are processed in; a point within
+        ``candidate_merge_radius_m`` of one already kept is dropped.
+        """
+        xy, radius, source = [], [], []
+        for i, lmap in enumerate(self.maps):
+            r0, c0, r1, c1 = self._crop(i, margin_cells=2)
+            cells = classify(lmap.logodds[r0:r1, c0:c1])
+            rc, rad = detect_frontiers(cells, self.config.frontier_min_radius_px)
+            if len(rc) == 0:
+                continue
+            grid = OccupancyGrid(cells, lmap.resolution_m, self._crop_origin(lmap, r0, c0))
+            xy.append(transform_points(self.world_from_local[i], grid.cell_to_world(rc)))
+            radius.append(rad)
+            source.append(np.full(len(rc), i))
+        if not xy:
+            return Candidates(np.empty((0, 2)), np.empty(0), np.empty(0, dtype=int))
+        xy_all, rad_all, src_all = np.concatenate(xy), np.concatenate(radius), \
+            np.concatenate(source)
+        order = np.lexsort((np.round(xy_all[:, 1], 6), np.round(xy_all[:, 0], 6), -rad_all))
+        keep: list[int] = []
+        min_d2 = self.config.candidate_merge_radius_m ** 2
+        for k in order:
+            if len(keep) >= self.config.max_candidates:
+                break
+            if keep and (((xy_all[keep] - xy_all[k]) ** 2).sum(axis=1) < min_d2).any():
+                continue
+            keep.append(int(k))
+        return Candidates(xy_all[keep], rad_all[keep], src_all[keep])
+
+    def estimated_world_pose(self, index: int) -> np.ndarray:
+        """Robot ``index``'s estimated pose in the world frame (through its known frame)."""
+        return compose(self.world_from_local[index], self.robots[index].est_pose)
+
+    def coverage(self, merged: OccupancyGrid) -> float:
+        """Share of the reachable free area that the merged map knows to be free."""
+        seen = np.count_nonzero((merged.cells == FREE) & self.reachable)
+        return seen * self.world.cell_area_m2 / max(self.reachable_area_m2, 1e-12)
+
+    @staticmethod
+    def explored_m2(merged: OccupancyGrid) -> float:
+        """Free area of the merged map [m²], the team's own measure of what it explored."""
+        return merged.free_area_m2()
+
+    @staticmethod
+    def unknown_fraction(merged: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:
+        """Share of UNKNOWN cells (outside the map counts as unknown) in a disc around points."""
+        r = int(np.ceil(radius_m / merged.resolution_m))
+        dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+        disc = (dx**2 + dy**2) * merged.resolution_m**2 <= radius_m**2
+        offs = np.stack([dy[disc], dx[disc]], axis=1)
+        rc = merged.world_to_cell(xy_m).reshape(-1, 1, 2) + offs[None]
+        inside = merged.contains(rc)
+        vals = np.full(rc.shape[:2], UNKNOWN, dtype=np.int8)
+        vals[inside] = merged.cells[rc[..., 0][inside], rc[..., 1][inside]]
+        return (vals == UNKNOWN).mean(axis=1)

@@ -1,0 +1,108 @@
+"""The occupancy grid type and the one world <-> cell conversion used everywhere.
+
+Conventions (as ROS ``nav_msgs/OccupancyGrid``):
+
+- ``cells[row, col]``: row = y, column = x; row 0 is the *lowest* y, so the origin is the
+  lower-left corner of cell (0, 0). (An image file has row 0 at the top: the loader flips it.)
+- Cell values: ``FREE`` (0), ``OCCUPIED`` (100), ``UNKNOWN`` (-1), as int8.
+- ``origin_xy_m``: world coordinates [m] of the lower-left corner of cell (0, 0); the grid is
+  axis-aligned with its frame (no rotation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+FREE = np.int8(0)
+OCCUPIED = np.int8(100)
+UNKNOWN = np.int8(-1)
+
+
+@dataclass(frozen=True)
+class OccupancyGrid:
+    """A 2-D grid of FREE / OCCUPIED / UNKNOWN cells with its resolution and origin.
+
+    Attributes:
+        cells: int8 array (H, W), values FREE, OCCUPIED or UNKNOWN.
+        resolution_m: side of one square cell [m].
+        origin_xy_m: world (x, y) [m] of the lower-left corner of cell (0, 0).
+    """
+
+    cells: np.ndarray
+    resolution_m: float
+    origin_xy_m: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if self.cells.ndim != 2 or self.cells.dtype != np.int8:
+            raise ValueError(
+                f"OccupancyGrid.cells must be a 2-D int8 array, got {self.cells.dtype} "
+                f"with shape {self.cells.shape}"
+            )
+        if not self.resolution_m > 0:
+            raise ValueError(f"OccupancyGrid.resolution_m must be > 0, got {self.resolution_m}")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) = (cells along y, cells along x)."""
+        return self.cells.shape  # type: ignore[return-value]
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """(width along x, height along y) [m]."""
+        return self.cells.shape[1] * self.resolution_m, self.cells.shape[0] * self.resolution_m
+
+    @property
+    def cell_area_m2(self) -> float:
+        return self.resolution_m**2
+
+    def free_mask(self) -> np.ndarray:
+        return self.cells == FREE
+
+    def occupied_mask(self) -> np.ndarray:
+        return self.cells == OCCUPIED
+
+    def unknown_mask(self) -> np.ndarray:
+        return self.cells == UNKNOWN
+
+    def free_area_m2(self) -> float:
+        return float(np.count_nonzero(self.cells == FREE)) * self.cell_area_m2
+
+    def world_to_cell(self, xy_m: np.ndarray) -> np.ndarray:
+        """World points (..., 2) [m] -> integer cells (..., 2) as (row, col); may lie outside."""
+        return world_to_cell(xy_m, self.resolution_m, self.origin_xy_m)
+
+    def cell_to_world(self, rc: np.ndarray) -> np.ndarray:
+        """Cells (..., 2) as (row, col) -> world (x, y) [m] of the cell centres."""
+        return cell_to_world(rc, self.resolution_m, self.origin_xy_m)
+
+    def contains(self, rc: np.ndarray) -> np.ndarray:
+        """Whether cells (..., 2) as (row, col) lie inside the grid."""
+        rc = np.asarray(rc)
+        return (
+            (rc[..., 0] >= 0)
+            & (rc[..., 0] < self.cells.shape[0])
+            & (rc[..., 1] >= 0)
+            & (rc[..., 1] < self.cells.shape[1])
+        )
+
+
+def world_to_cell(
+    xy_m: np.ndarray, resolution_m: float, origin_xy_m: tuple[float, float]
+) -> np.ndarray:
+    """World points (..., 2) [m] -> cells (..., 2) as int64 (row, col), by flooring."""
+    xy = np.asarray(xy_m, dtype=np.float64)
+    col = np.floor((xy[..., 0] - origin_xy_m[0]) / resolution_m)
+    row = np.floor((xy[..., 1] - origin_xy_m[1]) / resolution_m)
+    return np.stack([row, col], axis=-1).astype(np.int64)
+
+
+def cell_to_world(
+    rc: np.ndarray, resolution_m: float, origin_xy_m: tuple[float, float]
+) -> np.ndarray:
+    """Cells (..., 2) as (row, col) -> world (x, y) [m] of the cell centres."""
+    rc = np.asarray(rc, dtype=np.float64)
+    x = origin_xy_m[0] + (rc[..., 1] + 0.5) * resolution_m
+    y = origin_xy_m[1] + (rc[..., 0] + 0.5) * resolution_m
+    return np.stack([x, y], axis=-1)

@@ -1,0 +1,3 @@
+from evaluate.demo import main
+
+main()

@@ -1,0 +1,85 @@
+"""Occupancy integration, classification and merging with known frames."""
+
+import numpy as np
+
+from acslam_env.geometry import compose, inverse, relative, transform_points
+from acslam_env.sensors import cast_rays
+from acslam_env.slam import LogOddsMap, classify, merge_logodds
+from acslam_env.slam.occupancy import L_FREE, L_OCC
+from acslam_env.world import FREE, OCCUPIED, UNKNOWN
+
+
+def test_one_beam_marks_cells_free_and_the_hit_occupied():
+    lmap = LogOddsMap((10, 20), 0.1, (0.0, 0.0))
+    # From the centre of cell (5, 2) east; the wall face is at x = 1.5 (cell column 15).
+    lmap.integrate(np.array([0.25, 0.55, 0.0]), np.array([0.0]), np.array([1.25]),
+                   np.array([True]))
+    row = lmap.logodds[5]
+    np.testing.assert_allclose(row[2:15], L_FREE)
+    assert row[15] == np.float32(L_OCC)
+    assert (row[16:] == 0).all() and (row[:2] == 0).all()
+    assert (np.delete(lmap.logodds, 5, axis=0) == 0).all()
+    cells = classify(lmap.logodds)
+    assert cells[5, 10] == FREE and cells[5, 15] == OCCUPIED and cells[0, 0] == UNKNOWN
+    assert tuple(lmap.seen_box) == (5, 2, 6, 16)
+
+
+def test_a_miss_marks_free_to_max_range_only():
+    lmap = LogOddsMap((10, 40), 0.1, (0.0, 0.0))
+    lmap.integrate(np.array([0.05, 0.55, 0.0]), np.array([0.0]), np.array([2.0]),
+                   np.array([False]))
+    assert (lmap.logodds[5, :20] < 0).all() and (lmap.logodds[5, 21:] == 0).all()
+    assert (lmap.logodds <= 0).all()
+
+
+def test_scan_of_a_room_reproduces_its_walls():
+    occ = np.zeros((40, 60), dtype=bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    angles = np.linspace(-np.pi, np.pi, 720, endpoint=False)
+    pose = np.array([1.5, 1.0, 0.3])
+    ranges, hits = cast_rays(occ, 0.05, (0.0, 0.0), pose[None], angles, 8.0)
+    lmap = LogOddsMap(occ.shape, 0.05, (0.0, 0.0))
+    lmap.integrate(pose, angles, ranges[0], hits[0])
+    cells = classify(lmap.logodds)
+    seen = cells != UNKNOWN
+    # Every seen cell agrees with the truth, and most of the room interior is seen.
+    assert ((cells == OCCUPIED) == occ)[seen].mean() > 0.99
+    assert (cells[1:-1, 1:-1] == FREE).mean() > 0.95
+
+
+def test_se2_round_trip():
+    a = np.array([1.0, -2.0, 0.7])
+    b = np.array([0.3, 0.4, -2.9])
+    np.testing.assert_allclose(compose(a, relative(a, b)), b, atol=1e-12)
+    np.testing.assert_allclose(compose(a, inverse(a)), 0.0, atol=1e-12)
+    # A point 1 m ahead of a robot at (1, -2) facing 90 degrees is at (1, -1).
+    np.testing.assert_allclose(transform_points(np.array([1.0, -2.0, np.pi / 2]),
+                                                np.array([[1.0, 0.0]])), [[1.0, -1.0]],
+                               atol=1e-12)
+
+
+def test_merge_with_known_start_pose_lands_in_the_world_frame():
+    # A robot whose frame is rotated 90 degrees and shifted: a cell it marks occupied 1 m
+    # ahead of its start must land 1 m along the world's +y from the start.
+    start = np.array([2.0, 1.0, np.pi / 2])
+    lmap = LogOddsMap((80, 80), 0.05, (-2.0, -2.0))
+    lmap.integrate(np.zeros(3), np.array([0.0]), np.array([1.0]), np.array([True]))
+    merged = merge_logodds([lmap], [start], (80, 100), 0.05, (0.0, 0.0))
+    occupied = np.argwhere(classify(merged) == OCCUPIED)
+    assert len(occupied) == 1
+    row, col = occupied[0]
+    # The hit cell's centre is (1.025, 0.025) in the robot's frame, so (1.975, 2.025) in the
+    # world: column 39, row 40. The free cells run from the start (row 20) up to it.
+    assert (row, col) == (40, 39)
+    free = np.argwhere(classify(merged) == FREE)
+    assert set(free[:, 1]) == {39} and free[:, 0].min() == 20 and free[:, 0].max() == 39
+
+
+def test_merge_adds_the_evidence_of_two_robots():
+    a = LogOddsMap((10, 10), 0.1, (0.0, 0.0))
+    b = LogOddsMap((10, 10), 0.1, (0.0, 0.0))
+    a.logodds[3, 3] = 0.4
+    b.logodds[3, 3] = 0.4
+    merged = merge_logodds([a, b], [np.zeros(3), np.zeros(3)], (10, 10), 0.1, (0.0, 0.0))
+    assert merged[3, 3] == np.float32(0.8)
+    assert classify(a.logodds)[3, 3] == UNKNOWN and classify(merged)[3, 3] == OCCUPIED

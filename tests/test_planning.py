@@ -1,0 +1,368 @@
+"""Tests of acslam_env.planning: hand-computed distances, inflation, early exit, scipy check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra as scipy_dijkstra
+
+from acslam_env.planning import (
+    dijkstra,
+    extract_path,
+    path_is_blocked,
+    path_lengths_m,
+    path_to_waypoints_m,
+    traversal_cost,
+)
+from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN, cell_to_world
+
+SQRT2 = np.sqrt(2.0)
+RES = 0.05  # [m]
+
+
+def _step_lengths(path: np.ndarray) -> np.ndarray:
+    return np.hypot(*np.diff(path, axis=0).T.astype(float))
+
+
+def _random_cost(rng: np.random.Generator, shape: tuple[int, int], p_block: float) -> np.ndarray:
+    cost = rng.uniform(1.0, 3.0, size=shape).astype(np.float32)
+    cost[rng.random(shape) < p_block] = np.inf
+    return cost
+
+
+# --- free grid -----------------------------------------------------------------------------
+
+
+def test_free_grid_distances():
+    cost = np.ones((10, 10), np.float32)
+    dist, parent = dijkstra(cost, (0, 0))
+    assert dist.dtype == np.float32 and parent.dtype == np.int32
+    assert dist[0, 9] == pytest.approx(9.0)
+    assert dist[9, 9] == pytest.approx(9 * SQRT2, rel=1e-6)
+    assert dist[9, 0] == pytest.approx(9.0)
+    # Octile distance everywhere on a free grid.
+    r, c = np.mgrid[0:10, 0:10]
+    octile = np.maximum(r, c) + (SQRT2 - 1) * np.minimum(r, c)
+    np.testing.assert_allclose(dist, octile, rtol=1e-6)
+    assert parent[0, 0] == -1
+    assert parent[0, 1] == 0  # flat index of (0, 0)
+
+
+def test_non_square_grid_axes():
+    # 4 rows x 12 cols: a row/column mix-up shows as a wrong distance or an index error.
+    cost = np.ones((4, 12), np.float32)
+    dist, parent = dijkstra(cost, (3, 0))
+    assert dist[3, 11] == pytest.approx(11.0)
+    assert dist[0, 11] == pytest.approx(8 + 3 * SQRT2, rel=1e-6)
+    path = extract_path(parent, (0, 11))
+    assert tuple(path[0]) == (3, 0) and tuple(path[-1]) == (0, 11)
+
+
+# --- detour, unknown strip, inflation ------------------------------------------------------
+
+
+def test_wall_with_one_gap_detour():
+    # 7 x 9 grid, wall in column 4 on rows 1..6, the gap at row 0.
+    cells = np.full((7, 9), FREE, np.int8)
+    cells[1:, 4] = OCCUPIED
+    cost = traversal_cost(cells, robot_radius_m=0.0, resolution_m=RES)
+    dist, parent = dijkstra(cost, (6, 0))
+    # (6,0) -> (0,4): 6 rows, 4 cols = 4 diagonals + 2 straight; the same again to (6,8).
+    expected = 2 * (4 * SQRT2 + 2)
+    assert dist[6, 8] == pytest.approx(expected, rel=1e-6)
+    path = extract_path(parent, (6, 8))
+    assert (0, 4) in {tuple(p) for p in path}
+    assert _step_lengths(path).sum() == pytest.approx(expected, rel=1e-6)
+
+
+def test_unknown_strip_doubles_its_part():
+    # Rows 4 and 5 unknown across the whole width: crossing them cannot be avoided.
+    cells = np.full((10, 7), FREE, np.int8)
+    cells[4:6, :] = UNKNOWN
+    cost = traversal_cost(cells, robot_radius_m=0.0, resolution_m=RES, unknown_cost=2.0)
+    assert cost[4, 0] == 2.0 and cost[3, 0] == 1.0
+    res = path_lengths_m(cost, (0, 3), np.array([[9, 3]]), RES, goal_radius_cells=0)
+    # Steps 0-1, 1-2, 2-3: 1; 3-4: 1.5; 4-5: 2; 5-6: 1.5; 6-7, 7-8, 8-9: 1 -> 11 (9 if all free):
+    # the two cells of the strip cost 2 x 2 instead of 2.
+    assert res.cost_cells[0] == pytest.approx(11.0)
+    assert res.length_m[0] == pytest.approx(9 * RES)  # geometric length, not the cost
+
+
+def test_inflation_single_wall_radius_two_cells():
+    cells = np.full((9, 21), FREE, np.int8)
+    cells[:, 10] = OCCUPIED
+    cost = traversal_cost(cells, robot_radius_m=2 * RES, resolution_m=RES)
+    assert cost.dtype == np.float32 and cost.shape == cells.shape
+    blocked_cols = np.flatnonzero(np.isinf(cost).all(axis=0))
+    np.testing.assert_array_equal(blocked_cols, [8, 9, 10, 11, 12])
+    assert np.isfinite(cost[:, [7, 13]]).all()
+    assert (cost[:, :8] == 1.0).all() and (cost[:, 13:] == 1.0).all()
+
+
+@pytest.mark.parametrize("radius_cells", [0.0, 1.0, 2.0, 2.5, 3.2])
+def test_inflation_is_the_euclidean_disc(radius_cells):
+    cells = np.full((15, 17), FREE, np.int8)
+    cells[7, 8] = OCCUPIED
+    cost = traversal_cost(cells, robot_radius_m=radius_cells * RES, resolution_m=RES)
+    r, c = np.mgrid[0:15, 0:17]
+    expected = (r - 7) ** 2 + (c - 8) ** 2 <= radius_cells**2
+    np.testing.assert_array_equal(np.isinf(cost), expected)
+
+
+def test_inflation_covers_unknown_and_unknown_cost():
+    cells = np.full((5, 5), UNKNOWN, np.int8)
+    cells[2, 2] = OCCUPIED
+    cost = traversal_cost(cells, robot_radius_m=RES, resolution_m=RES, unknown_cost=3.0)
+    assert np.isinf(cost[2, 1]) and np.isinf(cost[1, 2])
+    assert cost[1, 1] == 3.0  # sqrt 2 cells away: outside a 1-cell radius
+    impassable_unknown = traversal_cost(cells, 0.0, RES, unknown_cost=np.inf)
+    assert np.isinf(impassable_unknown).all()
+
+
+def test_traversal_cost_rejects_bad_settings():
+    cells = np.zeros((3, 3), np.int8)
+    with pytest.raises(ValueError):
+        traversal_cost(cells, -0.1, RES)
+    with pytest.raises(ValueError):
+        traversal_cost(cells, 0.1, 0.0)
+    with pytest.raises(ValueError):
+        traversal_cost(cells, 0.1, RES, unknown_cost=0.0)
+
+
+# --- unreachable, corners, start -----------------------------------------------------------
+
+
+def test_unreachable_is_inf_and_empty_path():
+    cells = np.full((8, 10), FREE, np.int8)
+    cells[2:7, 5] = OCCUPIED
+    cells[2:7, 8] = OCCUPIED
+    cells[2, 5:9] = OCCUPIED
+    cells[6, 5:9] = OCCUPIED  # a closed box around (3..5, 6..7)
+    cost = traversal_cost(cells, 0.0, RES)
+    dist, parent = dijkstra(cost, (0, 0))
+    assert np.isinf(dist[4, 6])
+    assert parent[4, 6] == -1
+    assert extract_path(parent, (4, 6)).shape == (0, 2)
+    res = path_lengths_m(cost, (0, 0), np.array([[4, 6], [0, 9]]), RES, goal_radius_cells=1)
+    assert np.isinf(res.length_m[0]) and tuple(res.reached_rc[0]) == (-1, -1)
+    assert np.isinf(res.cost_cells[0])
+    assert res.length_m[1] == pytest.approx(8 * RES)  # (0, 8) is within 1 cell of the goal
+    assert extract_path(res.parent, res.reached_rc[0]).shape == (0, 2)
+
+
+def test_no_corner_cutting():
+    cost = np.ones((2, 2), np.float32)
+    cost[0, 1] = cost[1, 0] = np.inf
+    dist, _ = dijkstra(cost, (0, 0))
+    assert np.isinf(dist[1, 1])
+    # One impassable orthogonal cell is not a corner between two: the diagonal is allowed.
+    cost[0, 1] = 1.0
+    dist, _ = dijkstra(cost, (0, 0))
+    assert dist[1, 1] == pytest.approx(SQRT2)
+
+
+def test_corner_cutting_closes_diagonal_gaps():
+    # . . . # #        The start S sits in a pocket whose only ways out are three diagonal
+    # . S # . .        gaps between two impassable cells: (1,1)->(2,2), (0,2)->(1,3) and
+    # . # . . .        (2,0)->(3,1). Without the corner rule the rest of the grid is reachable.
+    # # . . . .
+    # # . . . .
+    cost = np.ones((5, 5), np.float32)
+    cost[1, 2] = cost[2, 1] = np.inf
+    cost[0, 3] = cost[3, 0] = np.inf
+    cost[0, 4] = cost[4, 0] = np.inf
+    dist, _ = dijkstra(cost, (1, 1))
+    pocket = {(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (2, 0)}
+    assert {tuple(rc) for rc in np.argwhere(np.isfinite(dist))} == pocket
+    cost[2, 1] = 1.0  # open one side of the (1,1)-(2,2) gap: the grid beyond becomes reachable
+    dist, _ = dijkstra(cost, (1, 1))
+    assert dist[2, 2] == pytest.approx(SQRT2)
+    assert dist[4, 4] == pytest.approx(3 * SQRT2)
+
+
+def test_impassable_start_is_left_anyway():
+    cost = np.ones((3, 4), np.float32)
+    cost[1, 1] = np.inf  # the robot brushes an inflated wall
+    dist, parent = dijkstra(cost, (1, 1))
+    assert dist[1, 1] == 0.0
+    assert dist[1, 2] == pytest.approx(1.0)  # start counted as a free cell
+    assert dist[0, 0] == pytest.approx(SQRT2)
+    assert dist[1, 3] == pytest.approx(2.0)
+    np.testing.assert_array_equal(extract_path(parent, (1, 3)), [[1, 1], [1, 2], [1, 3]])
+
+
+def test_goal_at_start():
+    cost = np.ones((5, 6), np.float32)
+    res = path_lengths_m(cost, (2, 3), np.array([[2, 3]]), RES, 0)
+    assert res.length_m[0] == 0.0 and res.cost_cells[0] == 0.0
+    # The search stopped at once: only start_rc tells the start from an unreached cell.
+    np.testing.assert_array_equal(extract_path(res.parent, (2, 3), start_rc=(2, 3)), [[2, 3]])
+    assert extract_path(res.parent, (2, 4), start_rc=(2, 3)).shape == (0, 2)
+    # After a full search the start is recognised without start_rc (cells were reached from it).
+    _, parent = dijkstra(cost, (2, 3))
+    np.testing.assert_array_equal(extract_path(parent, (2, 3)), [[2, 3]])
+
+
+def test_bad_inputs_raise():
+    cost = np.ones((4, 5), np.float32)
+    with pytest.raises(ValueError):
+        dijkstra(cost, (4, 0))
+    with pytest.raises(ValueError):
+        dijkstra(cost, (0, 0), np.array([[0, 5]]))
+    bad = cost.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError):
+        dijkstra(bad, (1, 1))
+    bad[0, 0] = -1.0
+    with pytest.raises(ValueError):
+        dijkstra(bad, (1, 1))
+    with pytest.raises(ValueError):
+        path_lengths_m(cost, (0, 0), np.array([[1, 1]]), RES, -1)
+
+
+# --- early exit, path extraction -----------------------------------------------------------
+
+
+def test_early_exit_matches_full_run():
+    rng = np.random.default_rng(1)
+    cost = _random_cost(rng, (60, 45), p_block=0.15)
+    start = (30, 20)
+    cost[start] = 1.0
+    full, _ = dijkstra(cost, start)
+    reachable = np.argwhere(np.isfinite(full))
+    near = reachable[np.abs(reachable - start).max(axis=1) <= 8]
+    targets = near[rng.choice(len(near), size=5, replace=False)]
+    early, parent = dijkstra(cost, start, targets)
+    np.testing.assert_array_equal(
+        early[targets[:, 0], targets[:, 1]], full[targets[:, 0], targets[:, 1]]
+    )
+    settled = np.isfinite(early)
+    np.testing.assert_array_equal(early[settled], full[settled])
+    assert settled.sum() < np.isfinite(full).sum()  # it did stop early
+    # Unsettled cells read as unreached; settled cells' paths stay inside the settled set.
+    assert (parent[~settled] == -1).all()
+    for t in targets:
+        assert settled[tuple(extract_path(parent, t).T)].all()
+
+
+def test_path_lengths_share_one_search_and_early_exit():
+    rng = np.random.default_rng(2)
+    cost = _random_cost(rng, (50, 70), p_block=0.1)
+    start = (25, 35)
+    cost[start] = 1.0
+    full, _ = dijkstra(cost, start)
+    goals = np.array([[20, 30], [28.4, 39.6], [25, 35], [-4, 10]])
+    res = path_lengths_m(cost, start, goals, RES, goal_radius_cells=3)
+    offs = np.argwhere(np.ones((7, 7), bool)) - 3
+    offs = offs[(offs**2).sum(axis=1) <= 9]
+    for k, g in enumerate(np.rint(goals).astype(int)):
+        window = g + offs
+        inside = ((window >= 0) & (window < cost.shape)).all(axis=1)
+        window = window[inside]
+        best = full[window[:, 0], window[:, 1]].min() if len(window) else np.inf
+        assert res.cost_cells[k] == pytest.approx(best, rel=1e-6)
+    assert tuple(res.reached_rc[2]) == start and res.length_m[2] == 0.0
+    assert tuple(res.reached_rc[3]) == (-1, -1) and np.isinf(res.length_m[3])  # disc off grid
+
+
+def test_extracted_path_is_connected_and_matches_lengths():
+    rng = np.random.default_rng(3)
+    cost = _random_cost(rng, (35, 48), p_block=0.2)
+    start = (17, 24)
+    cost[start] = np.inf  # also covers the impassable-start rule
+    free = np.argwhere(np.isfinite(cost))
+    goals = free[rng.choice(len(free), size=25, replace=False)]
+    res = path_lengths_m(cost, start, goals, RES, goal_radius_cells=2)
+    checked = 0
+    for k in range(len(goals)):
+        path = extract_path(res.parent, res.reached_rc[k], start_rc=start)
+        if not np.isfinite(res.length_m[k]):
+            assert path.shape == (0, 2)
+            continue
+        checked += 1
+        assert tuple(path[0]) == start and tuple(path[-1]) == tuple(res.reached_rc[k])
+        steps = np.diff(path, axis=0)
+        assert (np.abs(steps).max(axis=1) == 1).all()  # 8-neighbour steps
+        assert _step_lengths(path).sum() * RES == pytest.approx(res.length_m[k], rel=1e-9)
+        c = cost[path[:, 0], path[:, 1]].astype(float)
+        c[0] = 1.0  # the impassable start counts as free
+        step_cost = _step_lengths(path) * 0.5 * (c[1:] + c[:-1])
+        assert step_cost.sum() == pytest.approx(res.cost_cells[k], rel=1e-5)
+    assert checked >= 10
+
+
+# --- scipy reference -----------------------------------------------------------------------
+
+
+def _scipy_reference(cost: np.ndarray, start: tuple[int, int]) -> np.ndarray:
+    H, W = cost.shape
+    c = cost.astype(np.float64).copy()
+    if not np.isfinite(c[start]):
+        c[start] = 1.0  # the start is passable, as a free cell
+    passable = np.isfinite(c)
+    rows, cols, weights = [], [], []
+    for r in range(H):
+        for q in range(W):
+            if not passable[r, q]:
+                continue
+            for dr in (-1, 0, 1):
+                for dq in (-1, 0, 1):
+                    rr, qq = r + dr, q + dq
+                    if (dr, dq) == (0, 0) or not (0 <= rr < H and 0 <= qq < W):
+                        continue
+                    if not passable[rr, qq]:
+                        continue
+                    if dr and dq and not passable[rr, q] and not passable[r, qq]:
+                        continue  # no corner cutting
+                    step = SQRT2 if dr and dq else 1.0
+                    rows.append(r * W + q)
+                    cols.append(rr * W + qq)
+                    weights.append(step * 0.5 * (c[r, q] + c[rr, qq]))
+    graph = csr_matrix((weights, (rows, cols)), shape=(H * W, H * W))
+    return scipy_dijkstra(graph, directed=True, indices=start[0] * W + start[1]).reshape(H, W)
+
+
+@pytest.mark.parametrize("start_blocked", [False, True])
+def test_matches_scipy_on_random_grid(start_blocked):
+    rng = np.random.default_rng(0)
+    cost = _random_cost(rng, (40, 40), p_block=0.25)
+    start = (20, 20)
+    cost[start] = np.inf if start_blocked else 1.5
+    ours, _ = dijkstra(cost, start)
+    ref = _scipy_reference(cost, start)
+    np.testing.assert_array_equal(np.isinf(ours), np.isinf(ref))
+    finite = np.isfinite(ref)
+    assert finite.sum() > 500
+    np.testing.assert_allclose(ours[finite], ref[finite], rtol=1e-4, atol=1e-4)
+
+
+# --- waypoints, blocking -------------------------------------------------------------------
+
+
+def test_waypoints_subsample_and_keep_last():
+    path = np.stack([np.zeros(10, int), np.arange(10)], axis=1)  # (0,0) .. (0,9)
+    origin = (1.0, -2.0)
+    wps = path_to_waypoints_m(path, RES, origin, spacing_m=0.1)
+    # Path length at cell c is 0.05 c: marks 0.1, 0.2, 0.3, 0.4 -> cells 2, 4, 6, 8; then 9.
+    expected = cell_to_world(path[[2, 4, 6, 8, 9]], RES, origin)
+    np.testing.assert_allclose(wps, expected)
+    assert path_to_waypoints_m(path[:0], RES, origin).shape == (0, 2)
+    np.testing.assert_allclose(
+        path_to_waypoints_m(path[:1], RES, origin), cell_to_world(path[:1], RES, origin)
+    )
+    # A spacing longer than the path leaves the last cell only.
+    np.testing.assert_allclose(
+        path_to_waypoints_m(path, RES, origin, spacing_m=5.0), cell_to_world(path[-1:], RES, origin)
+    )
+
+
+def test_path_is_blocked():
+    cost = np.ones((6, 6), np.float32)
+    _, parent = dijkstra(cost, (0, 0))
+    path = extract_path(parent, (5, 5))
+    assert not path_is_blocked(cost, path)
+    assert not path_is_blocked(cost, path[:0])
+    cost[3, 3] = np.inf
+    assert path_is_blocked(cost, path)
+    assert not path_is_blocked(cost, path[4:])  # the part still ahead is clear
