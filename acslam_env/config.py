@@ -70,6 +70,9 @@ class EnvConfig:
         5.0, "frontier contours smaller than this enclosing radius are dropped", "px", lo=0.0)
     candidate_merge_radius_m: float = _setting(
         0.5, "candidates closer than this are merged into one", "m", lo=0.0, hi=10.0)
+    blacklist_radius_m: float = _setting(
+        0.5, "candidates this close to a goal that already ended are left out; 0: never", "m",
+        lo=0.0, hi=10.0)
     info_radius_m: float = _setting(
         1.0, "radius of the unknown-fraction feature around a candidate", "m", lo=0.05, hi=10.0)
     done_coverage: float = _setting(

@@ -56,8 +56,14 @@ def traversal_cost(
     robot_radius_m: float,
     resolution_m: float,
     unknown_cost: float = 2.0,
+    clearance_m: float = 0.0,
+    clearance_cost: float = 0.0,
 ) -> np.ndarray:
     """Per-cell traversal cost of a map, with obstacles inflated by the robot's radius.
+
+    Like the inflation layer of a ROS costmap, cells within ``clearance_m`` beyond the inflated
+    radius cost extra, falling linearly from ``1 + clearance_cost`` at the radius to 1, so paths
+    keep off the walls where there is room and a small tracking error does not scrape them.
 
     Args:
         cells: int8 (H, W) map, values FREE / OCCUPIED / UNKNOWN. Any other value is treated as an
@@ -66,6 +72,8 @@ def traversal_cost(
             the centre of an obstacle cell is impassable (exact Euclidean distance transform).
         resolution_m: side of one cell [m], > 0.
         unknown_cost: cost of an unknown cell [-], > 0; ``np.inf`` makes unknown space impassable.
+        clearance_m: width of the soft band beyond the radius [m], >= 0.
+        clearance_cost: extra cost at the inner edge of that band [-], >= 0.
 
     Returns:
         float32 (H, W): ``np.inf`` for obstacles and their inflation, 1.0 for free cells,
@@ -89,6 +97,11 @@ def traversal_cost(
         not_obstacle = (~obstacle).astype(np.uint8)
         dist_cells = cv2.distanceTransform(not_obstacle, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         radius_cells = robot_radius_m / resolution_m
+        if clearance_m > 0 and clearance_cost > 0:
+            band = clearance_m / resolution_m
+            cost += np.float32(clearance_cost) * np.clip(
+                1.0 - (dist_cells - radius_cells) / band, 0.0, 1.0
+            ).astype(np.float32)
         cost[dist_cells <= radius_cells + _RADIUS_EPS_CELLS] = np.inf
     return cost
 

@@ -40,6 +40,9 @@ from acslam_env.world import (
 )
 
 REPLAN_CHECK_PERIOD_S = 1.0  # how often a moving robot checks its path against its new map
+PLAN_MARGIN_M = 0.05  # hard inflation beyond the robot's radius, for tracking error
+PLAN_CLEARANCE_M = 0.3  # soft band beyond that where paths cost more (keeps off walls)
+PLAN_CLEARANCE_COST = 4.0
 LOCAL_MAP_MARGIN_M = 3.0  # room around the building in each robot's map, for drift
 
 
@@ -58,6 +61,7 @@ class Plan:
     """One idle robot's shortest paths from its pose, on the crop of its map it has seen."""
 
     offset_rc: tuple[int, int]  # crop's (row, col) in the robot's full map
+    start_rc: tuple[int, int]  # the robot's cell in the crop
     parent: np.ndarray
     lengths_m: np.ndarray  # (K,) to each candidate, inf when unreachable
     reached_rc: np.ndarray  # (K, 2) cell (crop) where each candidate's path ends
@@ -117,9 +121,10 @@ class Simulation:
         self.maps = [self._new_local_map(pose) for pose in starts]
         self.start_after_s = np.zeros(len(self.robots))
         self.time_s = 0.0
-        self.next_cycle_s = 0.0
+        self.next_cycle_s = cfg.server_period_s  # the decision at reset is cycle 0
         self.server_busy_until_s = 0.0
         self.events: list[Event] = []
+        self.finished_goals_xy_m: list[np.ndarray] = []
         self._next_replan_check_s = REPLAN_CHECK_PERIOD_S
         self._sense()
 
@@ -172,6 +177,7 @@ class Simulation:
     def _finish_goal(self, robot: Robot, outcome: GoalOutcome, **detail) -> None:
         self.events.append(Event(self.time_s, robot.index, outcome.value,
                                  {"goal_xy_m": robot.goal_world_xy_m.tolist(), **detail}))
+        self.finished_goals_xy_m.append(robot.goal_world_xy_m)
         robot.clear_goal()
 
     def decision_due(self) -> bool:
@@ -207,18 +213,17 @@ class Simulation:
         cfg, lmap = self.config, self.maps[index]
         r0, c0, r1, c1 = self._crop(index)
         cells = classify(lmap.logodds[r0:r1, c0:c1])
-        cost = planning.traversal_cost(cells, cfg.robot_radius_m, lmap.resolution_m,
-                                       cfg.unknown_cost)
+        cost = planning.traversal_cost(cells, cfg.robot_radius_m + PLAN_MARGIN_M,
+                                       lmap.resolution_m, cfg.unknown_cost, PLAN_CLEARANCE_M,
+                                       PLAN_CLEARANCE_COST)
         local_xy = transform_points(inverse(self.world_from_local[index]), goals_world_xy)
         grid = OccupancyGrid(cells, lmap.resolution_m, self._crop_origin(lmap, r0, c0))
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
         start_rc = grid.world_to_cell(self.robots[index].est_pose[:2])
-        start_rc = np.clip(start_rc, 0, np.array(cells.shape) - 1)
-        goals_rc = np.clip(goals_rc, 0, np.array(cells.shape) - 1)
+        start = tuple(int(v) for v in np.clip(start_rc, 0, np.array(cells.shape) - 1))
         lengths, reached, _, parent = planning.path_lengths_m(
-            cost, (int(start_rc[0]), int(start_rc[1])), goals_rc, lmap.resolution_m,
-            self.goal_radius_cells)
-        return Plan((r0, c0), parent, lengths, reached)
+            cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
+        return Plan((r0, c0), start, parent, lengths, reached)
 
     @staticmethod
     def _crop_origin(lmap: LogOddsMap, r0: int, c0: int) -> tuple[float, float]:
@@ -230,7 +235,8 @@ class Simulation:
         if not np.isfinite(plan.lengths_m[k]):
             return False
         lmap = self.maps[index]
-        path_rc = planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]))
+        path_rc = planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]),
+                                        plan.start_rc)
         origin = self._crop_origin(lmap, *plan.offset_rc)
         waypoints = planning.path_to_waypoints_m(path_rc, lmap.resolution_m, origin)
         robot = self.robots[index]
@@ -281,7 +287,10 @@ class Simulation:
 
         Order: larger frontiers (enclosing radius) first, then by x, then y, so the table is the
         same whatever order the robots are processed in; a point within
-        ``candidate_merge_radius_m`` of one already kept is dropped.
+        ``candidate_merge_radius_m`` of one already kept is dropped. Points within
+        ``blacklist_radius_m`` of a goal that already ended (reached, aborted or timed out) are
+        left out, as explore_lite blacklists them: a frontier still there after a robot went to
+        it cannot be seen from where robots can go.
         """
         xy, radius, source = [], [], []
         for i, lmap in enumerate(self.maps):
@@ -299,6 +308,10 @@ class Simulation:
         xy_all, rad_all, src_all = np.concatenate(xy), np.concatenate(radius), \
             np.concatenate(source)
         order = np.lexsort((np.round(xy_all[:, 1], 6), np.round(xy_all[:, 0], 6), -rad_all))
+        if self.finished_goals_xy_m and self.config.blacklist_radius_m > 0:
+            done = np.asarray(self.finished_goals_xy_m)
+            d2 = ((xy_all[order, None, :] - done[None]) ** 2).sum(axis=-1).min(axis=1)
+            order = order[d2 >= self.config.blacklist_radius_m**2]
         keep: list[int] = []
         min_d2 = self.config.candidate_merge_radius_m ** 2
         for k in order:

@@ -1,0 +1,263 @@
+"""The env against PettingZoo's conformance tests, its decision-point semantics, and bad input."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
+
+import acslam_env
+from acslam_env.world import FREE
+
+SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
+SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
+
+
+def nearest_candidate(obs: dict) -> int:
+    allowed = obs["action_mask"][:-1].astype(bool)
+    lengths = np.where(allowed, obs["candidates"][:, 3], np.inf)
+    return int(np.argmin(lengths)) if allowed.any() else len(allowed)
+
+
+def run_nearest(**settings) -> tuple[dict, int]:
+    env = acslam_env.parallel_env(**settings)
+    obs, infos = env.reset(seed=settings.pop("seed", 0) if "seed" in settings else 0)
+    steps = 0
+    while env.agents:
+        obs, _, _, _, infos = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+        steps += 1
+    return next(iter(infos.values())), steps
+
+
+@pytest.mark.parametrize("coordination", ["async", "sync"])
+def test_parallel_api(coordination):
+    parallel_api_test(acslam_env.parallel_env(coordination=coordination, **SHORT),
+                      num_cycles=200)
+
+
+def test_parallel_api_with_map_crop_and_odometry():
+    env = acslam_env.parallel_env(slam="odometry", obs_map_crop_px=32, **SHORT)
+    parallel_api_test(env, num_cycles=100)
+
+
+def test_parallel_seed():
+    parallel_seed_test(lambda: acslam_env.parallel_env(**SHORT), num_cycles=30)
+
+
+def test_aec_api():
+    api_test(acslam_env.env(**SHORT), num_cycles=30)
+
+
+def test_render(monkeypatch):
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    render_test(lambda render_mode=None: acslam_env.env(render_mode=render_mode, **SHORT))
+
+
+@pytest.mark.parametrize("robots", [1, 2, 3])
+def test_nearest_candidate_explores_the_small_preset(robots):
+    info, _ = run_nearest(map="small", num_robots=robots, max_time_s=600.0)
+    assert info["coverage"] >= 0.90
+    assert info["time_s"] < 600.0
+
+
+def test_same_seed_same_episode_different_seed_different_starts():
+    a = acslam_env.parallel_env(**SHORT)
+    b = acslam_env.parallel_env(**SHORT)
+    a.reset(seed=5)
+    b.reset(seed=5)
+    for _ in range(5):
+        if not a.agents:
+            break
+        oa, ra, *_ = a.step({ag: nearest_candidate(o) for ag, o in a._observations().items()})
+        ob, rb, *_ = b.step({ag: nearest_candidate(o) for ag, o in b._observations().items()})
+        assert ra == rb
+        for agent in oa:
+            for key in oa[agent]:
+                np.testing.assert_array_equal(oa[agent][key], ob[agent][key])
+    a.reset(seed=6)
+    b.reset(seed=5)
+    starts_a = [r.start_pose for r in a.sim.robots]
+    starts_b = [r.start_pose for r in b.sim.robots]
+    assert not np.allclose(starts_a, starts_b)
+
+
+def test_reset_without_seed_continues_the_generator():
+    env = acslam_env.parallel_env(**SHORT)
+    env.reset(seed=1)
+    first = env.sim.robots[0].start_pose.copy()
+    env.reset()
+    assert not np.allclose(env.sim.robots[0].start_pose, first)
+    env.reset(seed=1)
+    np.testing.assert_array_equal(env.sim.robots[0].start_pose, first)
+
+
+def test_spaces_cached_and_observations_inside():
+    env = acslam_env.parallel_env(obs_map_crop_px=24, **SHORT)
+    obs, infos = env.reset(seed=0)
+    for agent in env.agents:
+        assert env.observation_space(agent) is env.observation_space(agent)
+        assert env.action_space(agent) is env.action_space(agent)
+        assert env.observation_space(agent).contains(obs[agent])
+        assert env.action_space(agent).n == env.config.max_candidates + 1
+        assert obs[agent]["action_mask"][-1] == 1  # WAIT is always allowed
+        assert 0.0 < infos[agent]["coverage"] < 1.0
+    assert env.metadata["name"] == "acslam_v0"
+
+
+def test_async_serves_one_request_per_cycle_in_priority_order():
+    env = acslam_env.parallel_env(map="small", num_robots=3, coordination="async",
+                                  max_time_s=60.0)
+    obs, _ = env.reset(seed=0)
+    actions = {a: nearest_candidate(o) for a, o in obs.items()}
+    assert all(a < env.wait_action for a in actions.values())
+    _, _, _, _, infos = env.step(actions)
+    kinds = {a: [e["kind"] for e in infos[a]["events"]] for a in infos}
+    assert "goal_assigned" in kinds["robot_0"]
+    assert kinds["robot_1"][:1] == ["deferred"] and kinds["robot_2"][:1] == ["deferred"]
+    # One server cycle later (1 s): robot_0 is busy, so it may only WAIT.
+    assert infos["robot_0"]["time_s"] == pytest.approx(1.0)
+    assert env._observations()["robot_0"]["action_mask"][:-1].sum() == 0
+
+
+def test_sync_waits_for_every_robot():
+    env = acslam_env.parallel_env(map="small", num_robots=2, coordination="sync",
+                                  max_time_s=300.0)
+    obs, _ = env.reset(seed=0)
+    while env.agents:
+        obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+        if env.agents:
+            assert all(r.idle for r in env.sim.robots)
+
+
+def test_wait_keeps_the_robot_idle_and_time_advances_one_cycle():
+    env = acslam_env.parallel_env(**SHORT)
+    env.reset(seed=0)
+    before = [r.true_pose.copy() for r in env.sim.robots]
+    _, rewards, *_ , infos = env.step({a: env.wait_action for a in env.agents})
+    assert infos["robot_0"]["time_s"] == pytest.approx(env.config.server_period_s)
+    assert all(r.idle for r in env.sim.robots)
+    np.testing.assert_allclose([r.true_pose for r in env.sim.robots], before)
+
+
+def test_true_and_estimated_pose_differ_with_odometry_only():
+    env = acslam_env.parallel_env(slam="odometry", **SHORT)
+    obs, _ = env.reset(seed=0)
+    for _ in range(10):
+        if not env.agents:
+            break
+        obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+    robot = env.sim.robots[0]
+    drift = np.hypot(*(env.sim.estimated_world_pose(0)[:2] - robot.true_pose[:2]))
+    assert 0.0 < drift < 2.0
+    perfect = acslam_env.parallel_env(slam="perfect", **SHORT)
+    perfect.reset(seed=0)
+    perfect.step({a: 0 for a in perfect.agents})
+    np.testing.assert_allclose(perfect.sim.estimated_world_pose(0), perfect.sim.robots[0].true_pose,
+                               atol=1e-9)
+
+
+def test_reward_is_the_new_explored_area():
+    env = acslam_env.parallel_env(**SHORT)
+    obs, infos = env.reset(seed=0)
+    before = infos["robot_0"]["explored_m2"]
+    obs, rewards, _, _, infos = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+    assert rewards["robot_0"] == pytest.approx(infos["robot_0"]["explored_m2"] - before)
+    assert rewards["robot_0"] == rewards["robot_1"]
+
+
+def test_true_poses_stay_in_free_space():
+    env = acslam_env.parallel_env(map="small", num_robots=3, max_time_s=200.0)
+    obs, _ = env.reset(seed=2)
+    world = env.world
+    while env.agents:
+        obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+        for robot in env.sim.robots:
+            r, c = world.world_to_cell(robot.true_pose[:2])
+            assert world.cells[r, c] == FREE
+
+
+def test_explicit_start_poses():
+    env = acslam_env.parallel_env(map="small", num_robots=1, start_poses=((2.0, 2.0, 0.5),))
+    env.reset(seed=0)
+    np.testing.assert_allclose(env.sim.robots[0].true_pose, [2.0, 2.0, 0.5])
+
+
+@pytest.mark.skipif(not SHARED_MAPS.exists(), reason="shared/maps is not beside the checkout")
+def test_real_map_file_episode():
+    env = acslam_env.parallel_env(map=str(SHARED_MAPS / "aws_bookstore.yaml"), num_robots=2,
+                                  max_time_s=60.0)
+    obs, infos = env.reset(seed=0)
+    assert infos["robot_0"]["coverage"] > 0.0
+    obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+
+
+# ----------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize(
+    ("settings", "words"),
+    [
+        ({"num_robot": 2}, ["num_robot", "num_robots"]),
+        ({"num_robots": 0}, ["num_robots", "[1, 32]"]),
+        ({"coordination": "parallel"}, ["coordination", "async", "sync"]),
+        ({"dt_s": -1.0}, ["dt_s", "allowed range"]),
+        ({"lidar_range_m": float("nan")}, ["lidar_range_m"]),
+        ({"max_candidates": 3.5}, ["max_candidates", "integer"]),
+        ({"map": "castle"}, ["castle", "office", "hospital", "small"]),
+        ({"start_poses": ((1.0, 1.0, 0.0),), "num_robots": 2}, ["start_poses", "num_robots"]),
+        ({"render_mode": "ansi"}, ["render_mode", "rgb_array", "human"]),
+    ],
+)
+def test_bad_settings_name_the_setting_and_what_is_allowed(settings, words):
+    with pytest.raises(ValueError) as err:
+        acslam_env.parallel_env(**settings)
+    assert isinstance(err.value, acslam_env.ACSlamError)
+    for word in words:
+        assert word in str(err.value)
+
+
+def test_missing_map_file_names_the_file(tmp_path):
+    path = tmp_path / "nowhere.yaml"
+    with pytest.raises(OSError, match="nowhere.yaml"):
+        acslam_env.parallel_env(map=str(path))
+
+
+def test_start_pose_in_a_wall_is_rejected():
+    with pytest.raises(ValueError, match="robot"):
+        acslam_env.parallel_env(map="small", num_robots=1,
+                                start_poses=((0.0, 0.0, 0.0),)).reset(seed=0)
+
+
+@pytest.mark.parametrize(
+    ("actions", "words"),
+    [
+        ({"robot_0": 99}, ["99", "robot_0", "[0, 32]"]),
+        ({"robot_0": -1}, ["robot_0", "[0, 32]"]),
+        ({"robot_0": 1.5}, ["robot_0", "integer"]),
+        ({"robot_7": 0}, ["robot_7", "robot_0, robot_1"]),
+    ],
+)
+def test_bad_actions_name_the_agent_and_the_valid_range(actions, words):
+    env = acslam_env.parallel_env(**SHORT)
+    env.reset(seed=0)
+    with pytest.raises(ValueError) as err:
+        env.step(actions)
+    for word in words:
+        assert word in str(err.value)
+
+
+def test_masked_action_is_a_recorded_wait():
+    env = acslam_env.parallel_env(**SHORT)
+    obs, _ = env.reset(seed=0)
+    masked = np.flatnonzero(obs["robot_0"]["action_mask"] == 0)
+    assert len(masked)
+    _, _, _, _, infos = env.step({"robot_0": int(masked[0]), "robot_1": env.wait_action})
+    assert [e["kind"] for e in infos["robot_0"]["events"]][:1] == ["invalid_action"]
+    assert env.sim.robots[0].idle
+
+
+def test_step_after_the_end_asks_for_reset():
+    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=2.0)
+    env.reset(seed=0)
+    while env.agents:
+        env.step({a: env.wait_action for a in env.agents})
+    with pytest.raises(ValueError, match="reset"):
+        env.step({})
