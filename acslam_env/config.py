@@ -63,11 +63,15 @@ class EnvConfig:
     goal_timeout_s: float = _setting(120.0, "a goal not reached by then is given up", "s",
                                      lo=1.0)
     stuck_timeout_s: float = _setting(
-        15.0, "a goal is aborted after this long without 0.1 m of progress", "s", lo=1.0)
+        15.0, "a goal is aborted after this long without moving 0.1 m", "s", lo=1.0)
     unknown_cost: float = _setting(2.0, "path cost of an unknown cell relative to a free one",
                                    lo=1.0, hi=1000.0)
     frontier_min_radius_px: float = _setting(
         5.0, "frontier contours smaller than this enclosing radius are dropped", "px", lo=0.0)
+    frontier_canny_high: float = _setting(
+        100.0, "Canny high threshold of the frontier detector. Placed's code has 255, which "
+        "keeps a free/unknown boundary only where it touches a wall (their system found the "
+        "rest with RRT detectors); 100 keeps every one", lo=1.0, hi=1000.0)
     candidate_merge_radius_m: float = _setting(
         0.5, "candidates closer than this are merged into one", "m", lo=0.0, hi=10.0)
     blacklist_radius_m: float = _setting(
@@ -147,7 +151,7 @@ def _check(name: str, value: Any, default: Any, meta: dict) -> None:
     values = value if isinstance(default, tuple) else (value,)
     if isinstance(default, tuple) and len(values) != len(default):
         raise ConfigError(f"setting {name!r} needs {len(default)} values, got {value!r}")
-    wants_int = isinstance(default, int) and not isinstance(default, bool) or name == "map_seed"
+    wants_int = (isinstance(default, int) and not isinstance(default, bool)) or name == "map_seed"
     for v in values:
         if wants_int and not (isinstance(v, int) and not isinstance(v, bool)):
             raise ConfigError(f"setting {name!r} must be an integer, got {v!r}")

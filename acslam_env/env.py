@@ -15,12 +15,16 @@ wait (``deferred`` events).
 
 Observation space (``Dict``), K = ``max_candidates``:
 
-| key | shape, dtype | content |
-|---|---|---|
-| ``candidates`` | (K, 7) float32 | per candidate: valid (0/1); dx, dy [m] in the robot's heading frame; path length on its own map [m] (-1: robot not idle, or unreachable); unknown fraction of the merged map within ``info_radius_m``; distance to the nearest other robot [m] and to the nearest other robot's goal [m] (-1: none) |
-| ``self`` | (8,) float32 | idle (0/1); x, y [m] and cos, sin of yaw, estimated, world frame; goal dx, dy [m] in the heading frame (0 when idle); elapsed share of ``max_time_s`` |
-| ``action_mask`` | (K + 1,) int8 | 1 where the action is allowed: reachable candidates of an idle robot, and WAIT (always) |
-| ``map`` (when ``obs_map_crop_px`` > 0) | (1, P, P) uint8 | egocentric crop of the merged map, heading up: free 255, unknown 128, occupied 0 |
+- ``candidates`` (K, 7) float32, per candidate: valid (0/1); dx, dy [m] in the robot's
+  heading frame; path length on its own map [m] (-1: robot not idle, or unreachable); unknown
+  fraction of the merged map within ``info_radius_m``; distance to the nearest other robot [m];
+  distance to the nearest other robot's goal [m] (-1: none).
+- ``self`` (8,) float32: idle (0/1); x, y [m] and cos, sin of the yaw, estimated, world frame;
+  goal dx, dy [m] in the heading frame (0 when idle); elapsed share of ``max_time_s``.
+- ``action_mask`` (K + 1,) int8: 1 where the action is allowed: the reachable candidates of an
+  idle robot, and WAIT (always).
+- ``map`` (1, P, P) uint8, only when ``obs_map_crop_px`` = P > 0: an egocentric crop of the
+  merged map, heading up: free 255, unknown 128, occupied 0.
 
 Reward: the team's newly explored area of the merged map [m²] since the last step, minus
 ``reward_travel_weight`` times the metres travelled; every agent gets the same reward.
@@ -38,7 +42,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
@@ -85,7 +89,7 @@ def load_world(map_name: str, map_seed: int | None = None) -> OccupancyGrid:
 class ACSlamEnv(ParallelEnv):
     """The AC-SLAM env. Build it with ``acslam_env.parallel_env(**settings)``."""
 
-    metadata = {
+    metadata: ClassVar[dict[str, Any]] = {
         "name": "acslam_v0",
         "render_modes": ["rgb_array", "human"],
         "render_fps": 4,

@@ -14,7 +14,7 @@ def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray | float:
 
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a ⊕ b: the pose b (given in a's frame) expressed in a's parent frame. Broadcasts over (..., 3)."""
+    """a ⊕ b: pose b, given in a's frame, expressed in a's parent frame; broadcasts (..., 3)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])

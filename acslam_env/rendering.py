@@ -47,7 +47,7 @@ def draw_frame(sim: Simulation, merged: OccupancyGrid, candidates_xy_m: np.ndarr
         cells = (np.asarray(xy).reshape(-1, 2) - merged.origin_xy_m) / merged.resolution_m
         return np.round(cells * scale).astype(np.int32)
 
-    radius_px = max(2, int(round(sim.config.robot_radius_m / merged.resolution_m * scale)))
+    radius_px = max(2, round(sim.config.robot_radius_m / merged.resolution_m * scale))
     for robot in sim.robots:
         colour = ROBOT_COLOURS[robot.index % len(ROBOT_COLOURS)]
         if len(robot.trajectory) > 1:

@@ -21,6 +21,8 @@ import numpy as np
 
 from acslam_env.geometry import relative, wrap_angle
 
+PROGRESS_M = 0.1  # movement that counts as progress towards a goal [m]
+
 
 class GoalOutcome(enum.Enum):
     REACHED = "goal_reached"
@@ -50,13 +52,15 @@ class RobotSpec:
 
 
 def follow_path(
-    pose: np.ndarray, waypoints: np.ndarray, spec: RobotSpec
+    pose: np.ndarray, waypoints: np.ndarray, spec: RobotSpec, lookahead_m: float
 ) -> tuple[float, float, int]:
     """Pure-pursuit command towards the path.
 
     Args:
         pose: (3,) estimated pose in the path's frame.
         waypoints: (M, 2) remaining path [m], M >= 1.
+        lookahead_m: distance of the point steered at [m]; a longer one is smoother but cuts
+            corners by about lookahead / (2 sqrt 2) on a right-angle turn.
 
     Returns:
         (v [m/s], w [rad/s], index of the first waypoint still ahead).
@@ -64,9 +68,10 @@ def follow_path(
     d = np.hypot(waypoints[:, 0] - pose[0], waypoints[:, 1] - pose[1])
     # Drop waypoints already passed: everything before the closest one.
     first = int(np.argmin(d))
-    ahead = np.nonzero(d[first:] >= spec.lookahead_m)[0]
+    ahead = np.nonzero(d[first:] >= lookahead_m)[0]
     target = waypoints[first + ahead[0]] if ahead.size else waypoints[-1]
-    heading_error = float(wrap_angle(np.arctan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]))
+    bearing = np.arctan2(target[1] - pose[1], target[0] - pose[0])
+    heading_error = float(wrap_angle(bearing - pose[2]))
     w = float(np.clip(2.0 * heading_error, -spec.max_turn_rate_radps, spec.max_turn_rate_radps))
     # Turn in place when facing away; slow down in proportion to the heading error otherwise.
     v = 0.0 if abs(heading_error) > np.pi / 3 else spec.max_speed_mps * np.cos(heading_error)
@@ -126,9 +131,10 @@ class Robot:
         self.goal_xy_m: np.ndarray | None = None
         self.goal_world_xy_m: np.ndarray | None = None
         self.goal_started_s = 0.0
-        self.best_goal_distance_m = np.inf
+        self.progress_xy_m = self.est_pose[:2].copy()  # where it last made progress
         self.last_progress_s = 0.0
         self.distance_m = 0.0
+        self.blocked = False  # a wall stopped the last translation
         self.trajectory: list[np.ndarray] = [self.true_pose[:2].copy()]
 
     @property
@@ -136,21 +142,19 @@ class Robot:
         return self.goal_xy_m is None
 
     def set_goal(
-        self, goal_xy_m: np.ndarray, goal_world_xy_m: np.ndarray, waypoints: np.ndarray, now_s: float
+        self,
+        goal_xy_m: np.ndarray,
+        goal_world_xy_m: np.ndarray,
+        waypoints: np.ndarray,
+        now_s: float,
     ) -> None:
+        """Start a goal: ``goal_xy_m`` and ``waypoints`` in the robot's frame."""
         self.goal_xy_m = np.asarray(goal_xy_m, dtype=np.float64)
         self.goal_world_xy_m = np.asarray(goal_world_xy_m, dtype=np.float64)
         self.waypoints = waypoints
         self.goal_started_s = now_s
         self.last_progress_s = now_s
-        self.best_goal_distance_m = np.inf
-
-    def remaining_path_m(self) -> float:
-        """Length of the rest of the path from the estimated pose [m]."""
-        if len(self.waypoints) == 0:
-            return float(np.hypot(*(self.goal_xy_m - self.est_pose[:2])))
-        to_first = np.hypot(*(self.waypoints[0] - self.est_pose[:2]))
-        return float(to_first + np.hypot(*np.diff(self.waypoints, axis=0).T).sum())
+        self.progress_xy_m = self.est_pose[:2].copy()
 
     def clear_goal(self) -> None:
         self.goal_xy_m = None
@@ -161,7 +165,10 @@ class Robot:
         """(v, w) towards the current path; (0, 0) when idle."""
         if self.idle or len(self.waypoints) == 0:
             return 0.0, 0.0
-        v, w, first = follow_path(self.est_pose, self.waypoints, self.spec)
+        # After a wall stopped it, the robot steers at the next waypoint only, which pivots it
+        # back onto the (collision-free) path instead of pushing on along the cut corner.
+        lookahead = 0.0 if self.blocked else self.spec.lookahead_m
+        v, w, first = follow_path(self.est_pose, self.waypoints, self.spec, lookahead)
         self.waypoints = self.waypoints[first:]
         return v, w
 
@@ -170,7 +177,8 @@ class Robot:
     ) -> np.ndarray:
         """Move the true pose; a wall stops the translation. Returns the true relative motion."""
         new_pose = unicycle_step(self.true_pose, v_mps, w_radps, dt_s)
-        if not is_free(new_pose[0], new_pose[1]):
+        self.blocked = v_mps > 0 and not is_free(new_pose[0], new_pose[1])
+        if self.blocked:
             new_pose = np.array([self.true_pose[0], self.true_pose[1], new_pose[2]])
         motion = relative(self.true_pose, new_pose)
         self.distance_m += float(np.hypot(motion[0], motion[1]))
@@ -186,10 +194,10 @@ class Robot:
             return None
         if float(np.hypot(*(self.goal_xy_m - self.est_pose[:2]))) <= self.spec.goal_tolerance_m:
             return GoalOutcome.REACHED
-        # Progress is measured along the path: around a wall the straight-line distance grows.
-        remaining = self.remaining_path_m()
-        if remaining < self.best_goal_distance_m - 0.1:
-            self.best_goal_distance_m = remaining
+        # Progress is movement, as move_base checks it: distance to the goal may grow while
+        # the robot goes round a wall or the path is replanned through newly seen space.
+        if np.hypot(*(self.est_pose[:2] - self.progress_xy_m)) >= PROGRESS_M:
+            self.progress_xy_m = self.est_pose[:2].copy()
             self.last_progress_s = now_s
         if now_s - self.goal_started_s >= goal_timeout_s:
             return GoalOutcome.TIMED_OUT

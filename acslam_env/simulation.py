@@ -262,15 +262,12 @@ class Simulation:
 
     def _replan(self, robot: Robot) -> None:
         plan = self.plan(robot.index, robot.goal_world_xy_m[None, :])
-        goal = robot.goal_world_xy_m
-        started, best, progress = robot.goal_started_s, robot.best_goal_distance_m, \
-            robot.last_progress_s
-        if not self.assign(robot.index, plan, 0, goal):
+        started, progress_s = robot.goal_started_s, robot.last_progress_s
+        if not self.assign(robot.index, plan, 0, robot.goal_world_xy_m):
             self._finish_goal(robot, GoalOutcome.ABORTED, reason="unreachable")
             return
         # A replan keeps the goal's clocks: it is the same goal.
-        robot.goal_started_s, robot.best_goal_distance_m, robot.last_progress_s = \
-            started, best, progress
+        robot.goal_started_s, robot.last_progress_s = started, progress_s
         self.start_after_s[robot.index] = self.time_s
 
     # ------------------------------------------------------------------ decision state
@@ -296,7 +293,8 @@ class Simulation:
         for i, lmap in enumerate(self.maps):
             r0, c0, r1, c1 = self._crop(i, margin_cells=2)
             cells = classify(lmap.logodds[r0:r1, c0:c1])
-            rc, rad = detect_frontiers(cells, self.config.frontier_min_radius_px)
+            rc, rad = detect_frontiers(cells, self.config.frontier_min_radius_px,
+                                       canny_thresholds=(0.0, self.config.frontier_canny_high))
             if len(rc) == 0:
                 continue
             grid = OccupancyGrid(cells, lmap.resolution_m, self._crop_origin(lmap, r0, c0))

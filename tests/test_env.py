@@ -133,7 +133,7 @@ def test_wait_keeps_the_robot_idle_and_time_advances_one_cycle():
     env = acslam_env.parallel_env(**SHORT)
     env.reset(seed=0)
     before = [r.true_pose.copy() for r in env.sim.robots]
-    _, rewards, *_ , infos = env.step({a: env.wait_action for a in env.agents})
+    *_, infos = env.step({a: env.wait_action for a in env.agents})
     assert infos["robot_0"]["time_s"] == pytest.approx(env.config.server_period_s)
     assert all(r.idle for r in env.sim.robots)
     np.testing.assert_allclose([r.true_pose for r in env.sim.robots], before)
@@ -216,7 +216,7 @@ def test_bad_settings_name_the_setting_and_what_is_allowed(settings, words):
 
 def test_missing_map_file_names_the_file(tmp_path):
     path = tmp_path / "nowhere.yaml"
-    with pytest.raises(OSError, match="nowhere.yaml"):
+    with pytest.raises(OSError, match=r"nowhere\.yaml"):
         acslam_env.parallel_env(map=str(path))
 
 
@@ -261,3 +261,61 @@ def test_step_after_the_end_asks_for_reset():
         env.step({a: env.wait_action for a in env.agents})
     with pytest.raises(ValueError, match="reset"):
         env.step({})
+
+
+EPISODE_DIGEST = """
+import hashlib, sys
+import numpy as np
+import acslam_env
+env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=40.0, slam="odometry")
+obs, _ = env.reset(seed=11)
+digest = hashlib.sha256()
+while env.agents:
+    actions = {}
+    for a, o in obs.items():
+        allowed = np.flatnonzero(o["action_mask"])
+        actions[a] = int(allowed[0])
+    obs, rewards, *_ = env.step(actions)
+    digest.update(np.array([r.true_pose for r in env.sim.robots]).tobytes())
+    digest.update(np.array(list(rewards.values())).tobytes())
+print(digest.hexdigest())
+"""
+
+
+def test_same_seed_same_episode_in_separate_processes():
+    import subprocess
+    import sys
+
+    runs = [subprocess.run([sys.executable, "-c", EPISODE_DIGEST], capture_output=True,
+                           text=True, check=True).stdout for _ in range(2)]
+    assert runs[0] == runs[1] and len(runs[0].strip()) == 64
+
+
+def test_import_stays_light():
+    import subprocess
+    import sys
+
+    code = ("import sys, acslam_env; heavy = [m for m in ('torch', 'stable_baselines3', "
+            "'matplotlib', 'ray') if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_server_path_lengths_charge_simulated_time():
+    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=60.0,
+                                  server_time_per_point_s=0.5)
+    obs, _ = env.reset(seed=0)
+    points = env.unwrapped.server.merged_points()
+    n = len(points)
+    assert n >= 2
+    lengths = env.unwrapped.server.path_lengths_m("robot_0", points)
+    np.testing.assert_allclose(lengths, obs["robot_0"]["candidates"][:n, 3], rtol=1e-6)
+    assert env.unwrapped.server.points_evaluated == n
+    start = env.sim.robots[0].true_pose.copy()
+    env.step({"robot_0": nearest_candidate(obs["robot_0"])})
+    # n points x 0.5 s: the robot starts moving only after that much server time, and the
+    # next decision is not due before the server is free.
+    assert env.sim.start_after_s[0] == pytest.approx(0.5 * n)
+    assert env.sim.time_s >= 0.5 * n
+    assert not np.allclose(env.sim.robots[0].true_pose, start)

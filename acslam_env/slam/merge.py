@@ -64,6 +64,6 @@ def merge_logodds(
 ) -> np.ndarray:
     """Sum of every robot's log-odds in the world frame, float32 (H, W)."""
     merged = np.zeros(world_shape, dtype=np.float32)
-    for local, pose in zip(maps, world_from_local):
+    for local, pose in zip(maps, world_from_local, strict=True):
         merged += warp_to_world(local, pose, world_shape, world_resolution_m, world_origin_xy_m)
     return merged
