@@ -36,8 +36,8 @@ class EnvConfig:
         "async", "async: decide when any robot is idle; sync: when all are",
         choices=("async", "sync"))
     slam: str = _setting(
-        "perfect", "localization: perfect (true pose) or odometry (dead reckoning)",
-        choices=("perfect", "odometry"))
+        "pose_graph", "localization: pose_graph (with loop closures), odometry (dead "
+        "reckoning) or perfect (the true pose)", choices=("pose_graph", "odometry", "perfect"))
     max_time_s: float = _setting(1200.0, "episode length (truncation)", "s", lo=1.0)
     dt_s: float = _setting(0.25, "simulation tick", "s", lo=0.01, hi=1.0)
     max_candidates: int = _setting(32, "size of the candidate table", lo=1, hi=1024)
@@ -56,8 +56,25 @@ class EnvConfig:
     max_turn_rate_radps: float = _setting(1.5, "robot turn-rate limit", "rad/s", lo=0.01,
                                           hi=20.0)
     odometry_alphas: tuple[float, float, float, float] = _setting(
-        (0.02, 0.002, 0.02, 0.002),
+        (0.005, 0.0005, 0.005, 0.0005),
         "α1..α4 of the odometry noise model (Probabilistic Robotics, 5.4)", lo=0.0, hi=1.0)
+    keyframe_distance_m: float = _setting(
+        0.5, "a keyframe is added after this much travel", "m", lo=0.01, hi=10.0)
+    keyframe_rotation_rad: float = _setting(
+        0.5, "... or after this much rotation", "rad", lo=0.01, hi=2 * math.pi)
+    loop_closure_radius_m: float = _setting(
+        2.0, "loop closures are sought among keyframes this close (estimated)", "m", lo=0.0,
+        hi=50.0)
+    loop_closure_min_node_gap: int = _setting(
+        20, "... and more than this many keyframes back", lo=1, hi=100000)
+    loop_closure_probability: float = _setting(
+        1.0, "probability that the scan matcher finds a valid closure", lo=0.0, hi=1.0)
+    loop_closure_separation: int = _setting(
+        5, "keyframes between two loop closures of one robot", lo=1, hi=100000)
+    scan_match_std_xy_m: float = _setting(
+        0.02, "noise (std) of a loop closure's measured translation", "m", lo=1e-6, hi=1.0)
+    scan_match_std_yaw_rad: float = _setting(
+        0.005, "noise (std) of a loop closure's measured rotation", "rad", lo=1e-7, hi=1.0)
     goal_tolerance_m: float = _setting(0.3, "a goal is reached within this distance", "m",
                                        lo=0.01, hi=5.0)
     goal_timeout_s: float = _setting(120.0, "a goal not reached by then is given up", "s",

@@ -51,6 +51,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
+from acslam_env import metrics
 from acslam_env.config import EnvConfig
 from acslam_env.errors import ActionError, ConfigError
 from acslam_env.rendering import draw_frame, map_image
@@ -252,7 +253,7 @@ class ACSlamEnv(ParallelEnv):
             plans=plans,
             unknown_fraction=sim.unknown_fraction(merged, candidates.xy_m,
                                                   self.config.info_radius_m),
-            explored_m2=sim.explored_m2(merged),
+            explored_m2=metrics.explored_area_m2(merged.cells, merged.resolution_m),
             coverage=sim.coverage(merged),
         )
 
@@ -321,6 +322,7 @@ class ACSlamEnv(ParallelEnv):
 
     def _infos(self, events: list[Event]) -> dict[str, dict]:
         dec = self.decision
+        ate, team_ate = self.sim.ate_m()
         infos = {}
         for agent in self.agents:
             index = self._index[agent]
@@ -328,6 +330,9 @@ class ACSlamEnv(ParallelEnv):
                 "coverage": dec.coverage,
                 "explored_m2": dec.explored_m2,
                 "time_s": self.sim.time_s,
+                "ate_m": ate[index],
+                "team_ate_m": team_ate,
+                "loop_closures": self.sim.slam[index].graph.num_loop_closures,
                 "events": [
                     {"time_s": e.time_s, "kind": e.kind, **e.detail}
                     for e in events if e.robot == index

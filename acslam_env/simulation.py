@@ -20,13 +20,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from acslam_env import planning
+from acslam_env import metrics, planning
 from acslam_env.config import EnvConfig
 from acslam_env.frontiers import detect_frontiers
 from acslam_env.geometry import compose, inverse, transform_points
 from acslam_env.robot import GoalOutcome, Robot, RobotSpec, noisy_odometry
-from acslam_env.sensors import Lidar, LidarSpec
-from acslam_env.slam.localization import LOCALIZATION
+from acslam_env.sensors import Lidar, LidarSpec, cast_rays
+from acslam_env.slam.graph_slam import GraphSLAM, SlamSpec
 from acslam_env.slam.merge import merge_logodds
 from acslam_env.slam.occupancy import OCC_THRESHOLD, LogOddsMap, classify
 from acslam_env.world import (
@@ -95,10 +95,23 @@ class Simulation:
             LidarSpec(config.lidar_beams, config.lidar_fov_rad, config.lidar_range_m,
                       config.lidar_noise_std_m),
         )
+        self.lidar_occupied = world.occupied_mask()
         # Where the robot's centre may be without its disc touching a wall (ground truth).
         self.center_free = center_free_mask(world, config.robot_radius_m)
         self.goal_radius_cells = int(
             np.ceil((config.robot_radius_m + config.goal_tolerance_m) / world.resolution_m)
+        )
+        self.slam_spec = SlamSpec(
+            mode=config.slam,
+            keyframe_distance_m=config.keyframe_distance_m,
+            keyframe_rotation_rad=config.keyframe_rotation_rad,
+            loop_closure_radius_m=config.loop_closure_radius_m,
+            loop_closure_min_node_gap=config.loop_closure_min_node_gap,
+            loop_closure_probability=config.loop_closure_probability,
+            loop_closure_separation=config.loop_closure_separation,
+            scan_match_std_xy_m=config.scan_match_std_xy_m,
+            scan_match_std_yaw_rad=config.scan_match_std_yaw_rad,
+            odometry_alphas=tuple(config.odometry_alphas),
         )
         self.robots: list[Robot] = []
 
@@ -113,9 +126,8 @@ class Simulation:
             starts = sample_start_poses(self.world, cfg.num_robots, rng, cfg.robot_radius_m,
                                         spread_m=cfg.start_spread_m)
         self.reachable = reachable_free_mask(self.world, starts[:, :2], cfg.robot_radius_m)
-        self.reachable_area_m2 = float(self.reachable.sum()) * self.world.cell_area_m2
         self.robots = [Robot(i, pose, self.robot_spec) for i, pose in enumerate(starts)]
-        self.localization = [LOCALIZATION[cfg.slam](pose) for pose in starts]
+        self.slam = [GraphSLAM(self.slam_spec, pose) for pose in starts]
         # Known initial poses: each robot's frame in the world is its start pose.
         self.world_from_local = [pose.copy() for pose in starts]
         self.maps = [self._new_local_map(pose) for pose in starts]
@@ -151,6 +163,38 @@ class Simulation:
         ranges, hits = self.lidar.scan(true_poses, self.rng)
         for i, robot in enumerate(self.robots):
             self.maps[i].integrate(robot.est_pose, self.lidar.angles_rad, ranges[i], hits[i])
+            slam = self.slam[i]
+            overlap = self._footprint_checker(i)
+            if slam.add_scan(ranges[i], hits[i], self.rng, overlap):
+                self._rebuild_map(i)
+                robot.est_pose = slam.pose
+
+    def _footprint_checker(self, index: int):
+        """Whether two true poses of robot ``index`` (its frame) see a common area: the
+        simulated scan matcher converges when they are within half the lidar range of each
+        other with a clear line of sight between them."""
+        start = self.world_from_local[index]
+        max_m = 0.5 * self.config.lidar_range_m
+
+        def overlap(a: np.ndarray, b: np.ndarray) -> bool:
+            pa, pb = compose(start, a), compose(start, b)
+            gap = float(np.hypot(pb[0] - pa[0], pb[1] - pa[1]))
+            if gap > max_m:
+                return False
+            bearing = np.arctan2(pb[1] - pa[1], pb[0] - pa[0])
+            ray = np.array([[pa[0], pa[1], bearing]])
+            ranges, hits = cast_rays(self.lidar_occupied, self.world.resolution_m,
+                                     self.world.origin_xy_m, ray, np.zeros(1), max(gap, 1e-6))
+            return not hits[0, 0]
+
+        return overlap
+
+    def _rebuild_map(self, index: int) -> None:
+        """Re-integrate every keyframe scan at its corrected pose (after an optimisation)."""
+        slam, lmap = self.slam[index], self.maps[index]
+        lmap.clear()
+        for pose, (ranges, hits) in zip(slam.graph.poses, slam.keyframe_scans, strict=True):
+            lmap.integrate(pose, self.lidar.angles_rad, ranges, hits)
 
     def tick(self) -> None:
         cfg = self.config
@@ -161,7 +205,7 @@ class Simulation:
                 v, w = 0.0, 0.0  # the server is still computing this robot's goal
             motion = robot.move(v, w, self.dt_s, self._is_free)
             odometry = noisy_odometry(motion, self.robot_spec.odometry_alphas, self.rng)
-            robot.est_pose = self.localization[i].update(odometry, robot.true_pose)
+            robot.est_pose = self.slam[i].update(odometry, robot.true_pose)
         self.time_s += self.dt_s
         self._sense()
         if self.time_s >= self._next_replan_check_s:
@@ -325,14 +369,13 @@ class Simulation:
         return compose(self.world_from_local[index], self.robots[index].est_pose)
 
     def coverage(self, merged: OccupancyGrid) -> float:
-        """Share of the reachable free area that the merged map knows to be free."""
-        seen = np.count_nonzero((merged.cells == FREE) & self.reachable)
-        return seen * self.world.cell_area_m2 / max(self.reachable_area_m2, 1e-12)
+        return metrics.coverage(merged.cells, self.reachable)
 
-    @staticmethod
-    def explored_m2(merged: OccupancyGrid) -> float:
-        """Free area of the merged map [m²], the team's own measure of what it explored."""
-        return merged.free_area_m2()
+    def ate_m(self) -> tuple[list[float], float]:
+        """Each robot's keyframe ATE [m], and the team's (RMS over all keyframes)."""
+        errors = [slam.trajectory_error_m() for slam in self.slam]
+        return ([metrics.absolute_trajectory_error_m(e) for e in errors],
+                metrics.absolute_trajectory_error_m(np.concatenate(errors)))
 
     @staticmethod
     def unknown_fraction(merged: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:

@@ -2,10 +2,11 @@
 
 - :func:`detect_frontiers`: the OpenCV detector of Placed & Castellanos (IROS 2021), after
   rrt_exploration's ``getfrontier.py`` (Umari & Mukhopadhyay 2017).
-
-An RRT-based detector (Umari & Mukhopadhyay 2017) is planned beside it, in its own module.
+- :class:`RRTFrontierDetector`: rrt_exploration's global and local RRT frontier detectors
+  (Umari & Mukhopadhyay, IROS 2017).
 """
 
 from acslam_env.frontiers.opencv_detector import detect_frontiers
+from acslam_env.frontiers.rrt_detector import RRTFrontierDetector
 
-__all__ = ["detect_frontiers"]
+__all__ = ["RRTFrontierDetector", "detect_frontiers"]

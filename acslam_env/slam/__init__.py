@@ -1,14 +1,11 @@
-"""Localization and mapping: occupancy grids, localization back-ends, map merging."""
+"""Localization and mapping: occupancy grids, the pose graph and its SLAM front end,
+D-optimality, and map merging."""
 
-from acslam_env.slam.localization import LOCALIZATION, OdometryLocalization, PerfectLocalization
 from acslam_env.slam.merge import merge_logodds, warp_to_world
 from acslam_env.slam.occupancy import LogOddsMap, classify
 
 __all__ = [
-    "LOCALIZATION",
     "LogOddsMap",
-    "OdometryLocalization",
-    "PerfectLocalization",
     "classify",
     "merge_logodds",
     "warp_to_world",

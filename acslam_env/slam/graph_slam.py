@@ -1,0 +1,190 @@
+"""Each robot's SLAM front end: keyframes, odometry edges with their covariance, loop closures
+from a simulated scan matcher, and the pose graph behind them.
+
+Three modes share it, so that every robot always has a pose graph (the D-optimality reward of
+Placed & Castellanos is computed on it) and a keyframe trajectory (for the ATE):
+
+- ``pose_graph``: dead reckoning between keyframes; loop closures as Placed's system finds them
+  (an older keyframe more than ``loop_closure_min_node_gap`` nodes back, within
+  ``loop_closure_radius_m`` of the new one, whose sensor footprint overlaps it); the measured
+  relative pose is the true one plus Gaussian noise (the scan matcher); the graph is optimised
+  when a closure is added, and the robot's map is rebuilt from its keyframe scans.
+- ``odometry``: the same graph without loop closures: pure dead reckoning, drift unbounded.
+- ``perfect``: the estimate is the true pose; closures are still added (the graph's structure
+  is what the reward measures), but never move the poses.
+
+Odometry edge covariance: each tick's odometry covariance follows from the noise model of
+``acslam_env.robot`` (variances of δrot1, δtrans, δrot2 mapped to x, y, yaw by the Jacobian of
+u = (δtrans cos δrot1, δtrans sin δrot1, δrot1 + δrot2)), and is propagated along the
+composition of the ticks since the last keyframe: Σ ← J_a Σ J_aᵀ + J_u Σ_u J_uᵀ.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from acslam_env.geometry import compose, relative, wrap_angle
+from acslam_env.slam.pose_graph import PoseGraph
+
+# Floor on an edge's covariance, so a robot standing still does not add an infinitely certain
+# edge: (1 mm)² in x and y, (0.5 mrad)² in yaw.
+COVARIANCE_FLOOR = np.diag([1e-6, 1e-6, 2.5e-7])
+
+
+@dataclass(frozen=True)
+class SlamSpec:
+    """Parameters of the SLAM front end (see EnvConfig for their meaning and defaults)."""
+
+    mode: str = "pose_graph"
+    keyframe_distance_m: float = 0.5
+    keyframe_rotation_rad: float = 0.5
+    loop_closure_radius_m: float = 2.0
+    loop_closure_min_node_gap: int = 20
+    loop_closure_probability: float = 1.0
+    loop_closure_separation: int = 5
+    scan_match_std_xy_m: float = 0.02
+    scan_match_std_yaw_rad: float = 0.005
+    odometry_alphas: tuple[float, float, float, float] = (0.005, 0.0005, 0.005, 0.0005)
+
+
+def odometry_covariance(
+    odometry: np.ndarray, alphas: tuple[float, float, float, float]
+) -> np.ndarray:
+    """3x3 covariance of one odometry reading (x, y, yaw) under the odometry noise model."""
+    dx, dy, dth = odometry
+    trans = float(np.hypot(dx, dy))
+    rot1 = float(np.arctan2(dy, dx)) if trans > 1e-6 else 0.0
+    rot2 = float(wrap_angle(dth - rot1))
+    a1, a2, a3, a4 = alphas
+    var = np.diag([a1 * rot1**2 + a2 * trans**2, a3 * trans**2 + a4 * (rot1**2 + rot2**2),
+                   a1 * rot2**2 + a2 * trans**2])
+    c, s = np.cos(rot1), np.sin(rot1)
+    # d(x, y, yaw) / d(rot1, trans, rot2)
+    jac = np.array([[-trans * s, c, 0.0], [trans * c, s, 0.0], [1.0, 0.0, 1.0]])
+    return jac @ var @ jac.T
+
+
+class GraphSLAM:
+    """One robot's SLAM in its own frame (its start pose is the origin).
+
+    Attributes:
+        graph: the pose graph of keyframes (node 0 = the start).
+        pose: the current estimated pose (3,) in the robot's frame.
+        keyframe_true_poses: (N, 3) true poses of the keyframes in the robot's frame.
+        keyframe_scans: per keyframe, (ranges_m, hits) as taken there.
+        optimizations: how many times the graph was optimised.
+    """
+
+    def __init__(self, spec: SlamSpec, start_pose_world: np.ndarray) -> None:
+        self.spec = spec
+        self._start = np.asarray(start_pose_world, dtype=np.float64)
+        self.graph = PoseGraph()
+        self.graph.add_node(np.zeros(3))
+        self.pose = np.zeros(3)
+        self._true_pose = np.zeros(3)
+        self._since = np.zeros(3)  # odometry since the last keyframe
+        self._since_cov = np.zeros((3, 3))
+        self._true_kf: list[np.ndarray] = [np.zeros(3)]
+        self.keyframe_scans: list[tuple[np.ndarray, np.ndarray]] = []
+        self._last_closure_node = -np.inf
+        self.optimizations = 0
+
+    @property
+    def keyframe_true_poses(self) -> np.ndarray:
+        return np.asarray(self._true_kf)
+
+    def update(self, odometry: np.ndarray, true_pose_world: np.ndarray) -> np.ndarray:
+        """Fold one tick's odometry in; returns the new estimated pose."""
+        self._true_pose = relative(self._start, true_pose_world)
+        c, s = np.cos(self._since[2]), np.sin(self._since[2])
+        j_a = np.array([[1.0, 0.0, -s * odometry[0] - c * odometry[1]],
+                        [0.0, 1.0, c * odometry[0] - s * odometry[1]], [0.0, 0.0, 1.0]])
+        j_u = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self._since_cov = (j_a @ self._since_cov @ j_a.T
+                           + j_u @ odometry_covariance(odometry, self.spec.odometry_alphas) @ j_u.T)
+        self._since = compose(self._since, odometry)
+        if self.spec.mode == "perfect":
+            self.pose = self._true_pose
+        else:
+            self.pose = compose(self.graph.poses[-1], self._since)
+        return self.pose
+
+    def add_scan(
+        self,
+        ranges_m: np.ndarray,
+        hits: np.ndarray,
+        rng: np.random.Generator,
+        footprints_overlap: Callable[[np.ndarray, np.ndarray], bool],
+    ) -> bool:
+        """Offer the scan just taken; keeps it when the robot moved enough for a keyframe.
+
+        Args:
+            footprints_overlap: whether two true poses (robot frame) see a common area (the
+                simulated scan matcher converges only then).
+
+        Returns:
+            True when the graph was optimised, so the map must be rebuilt from keyframes.
+        """
+        spec = self.spec
+        first = not self.keyframe_scans
+        moved = (np.hypot(self._since[0], self._since[1]) >= spec.keyframe_distance_m
+                 or abs(self._since[2]) >= spec.keyframe_rotation_rad)
+        if not (first or moved):
+            return False
+        scan = (np.asarray(ranges_m, dtype=np.float32).copy(), np.asarray(hits).copy())
+        if first:  # node 0, the start, gets the first scan
+            self.keyframe_scans.append(scan)
+            return False
+        prev = self.graph.num_nodes - 1
+        node = self.graph.add_node(self.pose)
+        self.graph.add_edge(prev, node, self._since.copy(),
+                            np.linalg.inv(self._since_cov + COVARIANCE_FLOOR), "odometry")
+        self._true_kf.append(self._true_pose.copy())
+        self.keyframe_scans.append(scan)
+        self._since = np.zeros(3)
+        self._since_cov = np.zeros((3, 3))
+        if spec.mode == "odometry":
+            return False
+        return self._close_loop(node, rng, footprints_overlap)
+
+    def _close_loop(self, node: int, rng: np.random.Generator,
+                    footprints_overlap: Callable[[np.ndarray, np.ndarray], bool]) -> bool:
+        spec = self.spec
+        if node - self._last_closure_node < spec.loop_closure_separation:
+            return False
+        older = node - spec.loop_closure_min_node_gap
+        if older <= 0:
+            return False
+        poses = self.graph.poses
+        d = np.hypot(*(poses[:older, :2] - poses[node, :2]).T)
+        true_kf = self._true_kf
+        for k in np.argsort(d, kind="stable"):
+            if d[k] > spec.loop_closure_radius_m:
+                return False
+            if not footprints_overlap(true_kf[k], true_kf[node]):
+                continue
+            if rng.random() >= spec.loop_closure_probability:
+                return False
+            break
+        else:
+            return False
+        sigma = np.array([spec.scan_match_std_xy_m, spec.scan_match_std_xy_m,
+                          spec.scan_match_std_yaw_rad])
+        z = relative(true_kf[k], true_kf[node]) + rng.normal(0.0, sigma)
+        z[2] = wrap_angle(z[2])
+        self.graph.add_edge(int(k), node, z, np.diag(1.0 / sigma**2), "loop")
+        self._last_closure_node = node
+        if spec.mode == "perfect":
+            return False
+        self.graph.optimize()
+        self.optimizations += 1
+        self.pose = self.graph.poses[-1].copy()  # no odometry since this keyframe yet
+        return True
+
+    def trajectory_error_m(self) -> np.ndarray:
+        """(N,) position error [m] of every keyframe, estimate against truth."""
+        est = self.graph.poses[: len(self._true_kf)]
+        return np.hypot(*(est[:, :2] - self.keyframe_true_poses[:, :2]).T)
