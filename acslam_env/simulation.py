@@ -25,7 +25,7 @@ from acslam_env.config import EnvConfig
 from acslam_env.frontiers import detect_frontiers
 from acslam_env.geometry import compose, inverse, transform_points
 from acslam_env.robot import GoalOutcome, Robot, RobotSpec, noisy_odometry
-from acslam_env.sensors import Lidar, LidarSpec, cast_rays
+from acslam_env.sensors import Lidar, LidarSpec
 from acslam_env.slam.graph_slam import GraphSLAM, SlamSpec
 from acslam_env.slam.merge import merge_logodds
 from acslam_env.slam.occupancy import OCC_THRESHOLD, LogOddsMap, classify
@@ -95,7 +95,6 @@ class Simulation:
             LidarSpec(config.lidar_beams, config.lidar_fov_rad, config.lidar_range_m,
                       config.lidar_noise_std_m),
         )
-        self.lidar_occupied = world.occupied_mask()
         # Where the robot's centre may be without its disc touching a wall (ground truth).
         self.center_free = center_free_mask(world, config.robot_radius_m)
         self.goal_radius_cells = int(
@@ -178,14 +177,9 @@ class Simulation:
 
         def overlap(a: np.ndarray, b: np.ndarray) -> bool:
             pa, pb = compose(start, a), compose(start, b)
-            gap = float(np.hypot(pb[0] - pa[0], pb[1] - pa[1]))
-            if gap > max_m:
+            if np.hypot(pb[0] - pa[0], pb[1] - pa[1]) > max_m:
                 return False
-            bearing = np.arctan2(pb[1] - pa[1], pb[0] - pa[0])
-            ray = np.array([[pa[0], pa[1], bearing]])
-            ranges, hits = cast_rays(self.lidar_occupied, self.world.resolution_m,
-                                     self.world.origin_xy_m, ray, np.zeros(1), max(gap, 1e-6))
-            return not hits[0, 0]
+            return self.lidar.line_of_sight(pa[:2], pb[:2])
 
         return overlap
 

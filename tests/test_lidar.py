@@ -84,3 +84,12 @@ def test_batched_over_robots_equals_one_by_one():
 def test_full_turn_has_no_duplicate_beam():
     angles = LidarSpec(beams=4).beam_angles_rad()
     np.testing.assert_allclose(angles, [-np.pi, -np.pi / 2, 0.0, np.pi / 2])
+
+
+def test_line_of_sight():
+    occ = np.zeros((20, 40), dtype=bool)
+    occ[:, 20] = True  # a wall at x in [1.0, 1.05)
+    lidar = Lidar(OccupancyGrid(np.where(occ, OCCUPIED, FREE).astype(np.int8), 0.05),
+                  LidarSpec())
+    assert lidar.line_of_sight(np.array([0.2, 0.5]), np.array([0.9, 0.8]))
+    assert not lidar.line_of_sight(np.array([0.2, 0.5]), np.array([1.5, 0.5]))

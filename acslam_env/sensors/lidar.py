@@ -161,6 +161,16 @@ class Lidar:
         return ranges, hits
 
 
+    def line_of_sight(self, a_xy_m: np.ndarray, b_xy_m: np.ndarray) -> bool:
+        """Whether the straight segment from a to b [m] crosses no wall."""
+        d = np.asarray(b_xy_m, dtype=np.float64) - np.asarray(a_xy_m, dtype=np.float64)
+        gap = float(np.hypot(d[0], d[1]))
+        ray = np.array([[a_xy_m[0], a_xy_m[1], np.arctan2(d[1], d[0])]])
+        _, hit = cast_rays(self._occupied, self._resolution_m, self._origin_xy_m, ray,
+                           np.zeros(1), max(gap, 1e-9))
+        return not hit[0, 0]
+
+
 def reference_first_hit_cells(
     occupied: np.ndarray,
     resolution_m: float,
