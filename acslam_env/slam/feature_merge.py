@@ -21,11 +21,14 @@ J. Hörner, "Map-merging for multi-robot system", Bachelor's thesis, Charles Uni
    of the merge.
 
 Here two grids are matched (the pairwise step; map_merge's bundle adjustment only matters for
-three or more maps). Two additions, because a robot's map frame is metric and rigid: the
-similarity's scale, in metres, must be ~1 (a map pair at the wrong scale is a false match), and
-the returned SE(2) pose is a least-squares rigid fit (2-D Kabsch) on the RANSAC inliers rather
-than the similarity with its scale dropped, which would move the translation by the scale error
-times the distance to the image origin.
+three or more maps). Additions, because a robot's map frame is metric and rigid: the
+similarity's scale, in metres, must be ~1 (a map pair at the wrong scale is a false match); the
+returned SE(2) pose is a least-squares rigid fit (2-D Kabsch) on the RANSAC inliers rather than
+the similarity with its scale dropped, which would move the translation by the scale error times
+the distance to the image origin; and ORB keypoints found on coarser pyramid levels get back the
+half-pixel offset OpenCV's ORB leaves in them (see ``_keypoint_uv``). Matching is exact
+(brute force) where OpenCV's stitching uses FLANN's LSH index for binary descriptors: the same
+matches or better, deterministic, and fast enough for a few thousand keypoints.
 
 Frames. The image is the grid array itself (row 0 = lowest y), not flipped as an image file
 would be: pixel (u, v) = (col, row) with pixel centres at integers maps to world
@@ -124,6 +127,22 @@ def _pixel_to_metres(grid: OccupancyGrid, uv: np.ndarray) -> np.ndarray:
     return np.asarray(grid.origin_xy_m, np.float64) + (uv + 0.5) * grid.resolution_m
 
 
+def _keypoint_uv(keypoints, finder: cv2.Feature2D, detector: str) -> np.ndarray:
+    """Keypoint positions (N, 2) as (col, row) [px] of the full-resolution image.
+
+    ORB finds a keypoint on pyramid level ``octave`` (scaled down by s = scaleFactor^octave) and
+    reports it at ``pt * s``, but ``cv::resize`` puts that level's pixel x at ``(x + 0.5) s - 0.5``
+    of the full image: half a level pixel of bias towards the image origin, which does not
+    cancel between two maps rotated against each other (on the test maps it is most of the
+    translation error). It is added back here.
+    """
+    uv = np.array([kp.pt for kp in keypoints], np.float64).reshape(-1, 2)
+    if detector == "orb":
+        octave = np.array([kp.octave for kp in keypoints], np.float64)
+        uv += (0.5 * (finder.getScaleFactor() ** octave - 1.0))[:, None]
+    return uv
+
+
 def _ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, norm: int) -> list[tuple[int, int]]:
     """OpenCV's CpuMatcher (stitching): ratio-tested 2-NN matches a->b, plus b->a not yet in.
 
@@ -219,8 +238,8 @@ def estimate_relative_pose(
     if len(pairs) < _MIN_MATCHES:
         return None
     idx = np.asarray(pairs, np.int64)
-    uv_oth = np.array([kp_oth[i].pt for i in idx[:, 0]], np.float64)
-    uv_ref = np.array([kp_ref[j].pt for j in idx[:, 1]], np.float64)
+    uv_oth = _keypoint_uv(kp_oth, finder, detector)[idx[:, 0]]
+    uv_ref = _keypoint_uv(kp_ref, finder, detector)[idx[:, 1]]
 
     cv2.setRNGSeed(int(rng_seed))
     M, inlier_mask = cv2.estimateAffinePartial2D(
