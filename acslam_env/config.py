@@ -15,11 +15,12 @@ from acslam_env.errors import ConfigError
 
 
 def _setting(default: Any, doc: str, unit: str = "", lo: float | None = None,
-             hi: float | None = None, choices: tuple | None = None, optional: bool = False):
+             hi: float | None = None, choices: tuple | None = None, optional: bool = False,
+             choices_each: tuple | None = None):
     return field(
         default=default,
         metadata={"doc": doc, "unit": unit, "lo": lo, "hi": hi, "choices": choices,
-                  "optional": optional},
+                  "optional": optional, "choices_each": choices_each},
     )
 
 
@@ -56,7 +57,7 @@ class EnvConfig:
     max_turn_rate_radps: float = _setting(1.5, "robot turn-rate limit", "rad/s", lo=0.01,
                                           hi=20.0)
     odometry_alphas: tuple[float, float, float, float] = _setting(
-        (0.005, 0.0005, 0.005, 0.0005),
+        (0.001, 0.0001, 0.002, 0.0001),
         "α1..α4 of the odometry noise model (Probabilistic Robotics, 5.4)", lo=0.0, hi=1.0)
     keyframe_distance_m: float = _setting(
         0.5, "a keyframe is added after this much travel", "m", lo=0.01, hi=10.0)
@@ -85,6 +86,17 @@ class EnvConfig:
                                    lo=1.0, hi=1000.0)
     frontier_min_radius_px: float = _setting(
         5.0, "frontier contours smaller than this enclosing radius are dropped", "px", lo=0.0)
+    frontier_detectors: tuple[str, ...] = _setting(
+        ("opencv",),
+        "frontier detectors whose points make each robot's frontier list; Placed's system "
+        "runs all three: ('opencv', 'rrt_global', 'rrt_local')",
+        choices_each=("opencv", "rrt_global", "rrt_local"))
+    rrt_global_eta_m: float = _setting(15.0, "steer step of the global RRT detector", "m",
+                                       lo=0.05, hi=100.0)
+    rrt_local_eta_m: float = _setting(1.0, "steer step of the local RRT detector", "m",
+                                      lo=0.05, hi=100.0)
+    rrt_rate_hz: float = _setting(
+        100.0, "RRT iterations per simulated second, per detector", "1/s", lo=0.0, hi=1e5)
     frontier_canny_high: float = _setting(
         100.0, "Canny high threshold of the frontier detector. Placed's code has 255, which "
         "keeps a free/unknown boundary only where it touches a wall (their system found the "
@@ -151,6 +163,13 @@ def _check(name: str, value: Any, default: Any, meta: dict) -> None:
             return
         raise ConfigError(f"setting {name!r} may not be None")
     choices, lo, hi = meta["choices"], meta["lo"], meta["hi"]
+    if meta["choices_each"] is not None:
+        allowed = meta["choices_each"]
+        if (not isinstance(value, (tuple, list)) or not value
+                or not all(v in allowed for v in value)):
+            raise ConfigError(f"setting {name!r} is {value!r}; give one or more of: "
+                              f"{', '.join(allowed)}")
+        return
     if choices is not None:
         if value not in choices:
             raise ConfigError(f"setting {name!r} is {value!r}; allowed: {', '.join(choices)}")

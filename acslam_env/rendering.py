@@ -2,7 +2,8 @@
 
 Colours: free white, unknown grey, occupied black; each robot has its colour: a filled disc at
 its true pose with a heading tick, a ring at its estimated pose, its trajectory, its planned
-path (thin) and its goal (a cross); candidates are small orange dots.
+path (thin) and its goal (a cross), its pose graph (keyframes joined by odometry edges in its
+colour, loop-closure edges in red); candidates are small orange dots.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ ROBOT_COLOURS = [  # RGB, colour-blind friendly (Okabe & Ito)
     (230, 159, 0), (240, 228, 66), (0, 0, 0),
 ]
 CANDIDATE_COLOUR = (255, 140, 0)
+LOOP_EDGE_COLOUR = (220, 0, 0)
 MIN_FRAME_SIDE_PX = 480
 
 
@@ -34,18 +36,53 @@ def map_image(cells: np.ndarray) -> np.ndarray:
     return image
 
 
-def draw_frame(sim: Simulation, merged: OccupancyGrid, candidates_xy_m: np.ndarray) -> np.ndarray:
-    """An (H, W, 3) uint8 RGB frame, north up."""
-    grey = map_image(merged.cells)
+def _canvas(grid: OccupancyGrid):
+    """An RGB image of a grid, upscaled, and the world -> pixel map for drawing on it."""
+    grey = map_image(grid.cells)
     grey[grey == 128] = 200
     scale = max(1, int(np.ceil(MIN_FRAME_SIDE_PX / min(grey.shape))))
     frame = cv2.resize(cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB), None, fx=scale, fy=scale,
                        interpolation=cv2.INTER_NEAREST)
 
     def px(xy: np.ndarray) -> np.ndarray:
-        """World points (N, 2) -> pixel (x, y) of this frame before the final flip."""
-        cells = (np.asarray(xy).reshape(-1, 2) - merged.origin_xy_m) / merged.resolution_m
+        """Points (N, 2) of the grid's frame -> pixel (x, y), before the final flip."""
+        cells = (np.asarray(xy).reshape(-1, 2) - grid.origin_xy_m) / grid.resolution_m
         return np.round(cells * scale).astype(np.int32)
+
+    return frame, px, scale
+
+
+def _draw_graph(frame: np.ndarray, px, sim: Simulation, index: int, to_frame: np.ndarray,
+                colour) -> None:
+    graph = sim.slam[index].graph
+    nodes = px(transform_points(to_frame, graph.poses[:, :2]))
+    loops = graph.edge_is_loop
+    for i, j in zip(graph.edge_i[loops], graph.edge_j[loops], strict=True):
+        cv2.line(frame, tuple(map(int, nodes[i])), tuple(map(int, nodes[j])), LOOP_EDGE_COLOUR, 1)
+    cv2.polylines(frame, [nodes], False, colour, 1)
+    for p in nodes:
+        cv2.circle(frame, (int(p[0]), int(p[1])), 1, colour, -1)
+
+
+def draw_robot_map(sim: Simulation, index: int, margin_cells: int = 20) -> np.ndarray:
+    """Robot ``index``'s own map in its own frame, cropped to what it has seen, with its pose
+    graph and estimated pose."""
+    lmap = sim.maps[index]
+    r0, c0, r1, c1 = sim.crop_box(index, margin_cells)
+    frame, px, scale = _canvas(OccupancyGrid(lmap.to_grid().cells[r0:r1, c0:c1],
+                                             lmap.resolution_m,
+                                             sim.crop_origin(lmap, r0, c0)))
+    colour = ROBOT_COLOURS[index % len(ROBOT_COLOURS)]
+    _draw_graph(frame, px, sim, index, np.zeros(3), colour)
+    est = sim.robots[index].est_pose
+    radius_px = max(2, round(sim.config.robot_radius_m / lmap.resolution_m * scale))
+    cv2.circle(frame, tuple(int(v) for v in px(est[:2])[0]), radius_px, colour, -1)
+    return np.ascontiguousarray(frame[::-1])
+
+
+def draw_frame(sim: Simulation, merged: OccupancyGrid, candidates_xy_m: np.ndarray) -> np.ndarray:
+    """An (H, W, 3) uint8 RGB frame of the merged map, north up."""
+    frame, px, scale = _canvas(merged)
 
     radius_px = max(2, round(sim.config.robot_radius_m / merged.resolution_m * scale))
     for robot in sim.robots:
@@ -53,6 +90,7 @@ def draw_frame(sim: Simulation, merged: OccupancyGrid, candidates_xy_m: np.ndarr
         if len(robot.trajectory) > 1:
             cv2.polylines(frame, [px(np.array(robot.trajectory))], False, colour, 1)
         frame_pose = sim.world_from_local[robot.index]
+        _draw_graph(frame, px, sim, robot.index, frame_pose, colour)
         if len(robot.waypoints):
             path = transform_points(frame_pose, robot.waypoints)
             cv2.polylines(frame, [px(path)], False, colour, 1, lineType=cv2.LINE_AA)

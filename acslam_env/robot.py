@@ -48,7 +48,7 @@ class RobotSpec:
     max_turn_rate_radps: float = 1.5
     lookahead_m: float = 0.5
     goal_tolerance_m: float = 0.3
-    odometry_alphas: tuple[float, float, float, float] = (0.005, 0.0005, 0.005, 0.0005)
+    odometry_alphas: tuple[float, float, float, float] = (0.001, 0.0001, 0.002, 0.0001)
 
 
 def follow_path(

@@ -22,7 +22,7 @@ import numpy as np
 
 from acslam_env import metrics, planning
 from acslam_env.config import EnvConfig
-from acslam_env.frontiers import detect_frontiers
+from acslam_env.frontiers import RRTFrontierDetector, detect_frontiers, still_frontier
 from acslam_env.geometry import compose, inverse, transform_points
 from acslam_env.robot import GoalOutcome, Robot, RobotSpec, noisy_odometry
 from acslam_env.sensors import Lidar, LidarSpec
@@ -130,6 +130,13 @@ class Simulation:
         # Known initial poses: each robot's frame in the world is its start pose.
         self.world_from_local = [pose.copy() for pose in starts]
         self.maps = [self._new_local_map(pose) for pose in starts]
+        # Each robot's RRT detectors, and the points they found that are still frontiers.
+        detectors = [d for d in cfg.frontier_detectors if d.startswith("rrt")]
+        self.rrt = [[RRTFrontierDetector(cfg.rrt_local_eta_m if d == "rrt_local"
+                                         else cfg.rrt_global_eta_m, d == "rrt_local", rng)
+                     for d in detectors] for _ in starts]
+        self.rrt_points = [np.empty((0, 2)) for _ in starts]
+        self._rrt_time_s = 0.0
         self.start_after_s = np.zeros(len(self.robots))
         self.time_s = 0.0
         self.next_cycle_s = cfg.server_period_s  # the decision at reset is cycle 0
@@ -238,7 +245,7 @@ class Simulation:
         self.server_busy_until_s = max(self.server_busy_until_s, self.time_s) + cost
 
     # ---------------------------------------------------------------------- planning
-    def _crop(self, index: int, margin_cells: int = 20) -> tuple[int, int, int, int]:
+    def crop_box(self, index: int, margin_cells: int = 20) -> tuple[int, int, int, int]:
         """Box (r0, c0, r1, c1) of robot ``index``'s map worth planning on: what it has seen."""
         lmap = self.maps[index]
         r0, c0, r1, c1 = lmap.seen_box
@@ -249,13 +256,13 @@ class Simulation:
     def plan(self, index: int, goals_world_xy: np.ndarray) -> Plan:
         """Shortest paths on robot ``index``'s map from its estimated pose to world points."""
         cfg, lmap = self.config, self.maps[index]
-        r0, c0, r1, c1 = self._crop(index)
+        r0, c0, r1, c1 = self.crop_box(index)
         cells = classify(lmap.logodds[r0:r1, c0:c1])
         cost = planning.traversal_cost(cells, cfg.robot_radius_m + PLAN_MARGIN_M,
                                        lmap.resolution_m, cfg.unknown_cost, PLAN_CLEARANCE_M,
                                        PLAN_CLEARANCE_COST)
         local_xy = transform_points(inverse(self.world_from_local[index]), goals_world_xy)
-        grid = OccupancyGrid(cells, lmap.resolution_m, self._crop_origin(lmap, r0, c0))
+        grid = OccupancyGrid(cells, lmap.resolution_m, self.crop_origin(lmap, r0, c0))
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
         start_rc = grid.world_to_cell(self.robots[index].est_pose[:2])
         start = tuple(int(v) for v in np.clip(start_rc, 0, np.array(cells.shape) - 1))
@@ -264,7 +271,7 @@ class Simulation:
         return Plan((r0, c0), start, parent, lengths, reached)
 
     @staticmethod
-    def _crop_origin(lmap: LogOddsMap, r0: int, c0: int) -> tuple[float, float]:
+    def crop_origin(lmap: LogOddsMap, r0: int, c0: int) -> tuple[float, float]:
         return (lmap.origin_xy_m[0] + c0 * lmap.resolution_m,
                 lmap.origin_xy_m[1] + r0 * lmap.resolution_m)
 
@@ -275,7 +282,7 @@ class Simulation:
         lmap = self.maps[index]
         path_rc = planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]),
                                         plan.start_rc)
-        origin = self._crop_origin(lmap, *plan.offset_rc)
+        origin = self.crop_origin(lmap, *plan.offset_rc)
         waypoints = planning.path_to_waypoints_m(path_rc, lmap.resolution_m, origin)
         robot = self.robots[index]
         robot.set_goal(waypoints[-1], goal_world_xy, waypoints, self.time_s)
@@ -327,22 +334,40 @@ class Simulation:
         left out, as explore_lite blacklists them: a frontier still there after a robot went to
         it cannot be seen from where robots can go.
         """
+        cfg = self.config
         xy, radius, source = [], [], []
+        rrt_iterations = round(cfg.rrt_rate_hz * (self.time_s - self._rrt_time_s))
+        self._rrt_time_s = self.time_s
         for i, lmap in enumerate(self.maps):
-            r0, c0, r1, c1 = self._crop(i, margin_cells=2)
+            r0, c0, r1, c1 = self.crop_box(i, margin_cells=2)
             cells = classify(lmap.logodds[r0:r1, c0:c1])
-            rc, rad = detect_frontiers(cells, self.config.frontier_min_radius_px,
-                                       canny_thresholds=(0.0, self.config.frontier_canny_high))
-            if len(rc) == 0:
-                continue
-            grid = OccupancyGrid(cells, lmap.resolution_m, self._crop_origin(lmap, r0, c0))
-            xy.append(transform_points(self.world_from_local[i], grid.cell_to_world(rc)))
-            radius.append(rad)
-            source.append(np.full(len(rc), i))
-        if not xy:
-            return Candidates(np.empty((0, 2)), np.empty(0), np.empty(0, dtype=int))
+            grid = OccupancyGrid(cells, lmap.resolution_m, self.crop_origin(lmap, r0, c0))
+            points, radius = [np.empty((0, 2))], [*radius, np.empty(0)]
+            if "opencv" in cfg.frontier_detectors:
+                rc, rad = detect_frontiers(cells, cfg.frontier_min_radius_px,
+                                           canny_thresholds=(0.0, cfg.frontier_canny_high))
+                points.append(grid.cell_to_world(rc).reshape(-1, 2))
+                radius.append(rad)
+            if self.rrt[i]:
+                found = [d.step(grid, self.robots[i].est_pose[:2], rrt_iterations)
+                         for d in self.rrt[i]]
+                stored = np.concatenate([self.rrt_points[i], *found])
+                stored = stored[still_frontier(grid, stored)]
+                # The trees report one region again and again: keep one point per cell of
+                # the merge radius (rrt_exploration clusters them with mean shift).
+                cell = np.floor(stored / max(cfg.candidate_merge_radius_m, 1e-3))
+                _, first = np.unique(cell, axis=0, return_index=True)
+                self.rrt_points[i] = stored[np.sort(first)]
+                points.append(self.rrt_points[i])
+                # RRT points have no contour: they rank after the detector's, by position.
+                radius.append(np.zeros(len(self.rrt_points[i])))
+            local_xy = np.concatenate(points)
+            xy.append(transform_points(self.world_from_local[i], local_xy))
+            source.append(np.full(len(local_xy), i))
         xy_all, rad_all, src_all = np.concatenate(xy), np.concatenate(radius), \
             np.concatenate(source)
+        if len(xy_all) == 0:
+            return Candidates(np.empty((0, 2)), np.empty(0), np.empty(0, dtype=int))
         order = np.lexsort((np.round(xy_all[:, 1], 6), np.round(xy_all[:, 0], 6), -rad_all))
         if self.finished_goals_xy_m and self.config.blacklist_radius_m > 0:
             done = np.asarray(self.finished_goals_xy_m)

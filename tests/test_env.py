@@ -7,6 +7,7 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import acslam_env
+from acslam_env.frontiers import still_frontier
 from acslam_env.world import FREE
 
 SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
@@ -319,3 +320,20 @@ def test_server_path_lengths_charge_simulated_time():
     assert env.sim.start_after_s[0] == pytest.approx(0.5 * n)
     assert env.sim.time_s >= 0.5 * n
     assert not np.allclose(env.sim.robots[0].true_pose, start)
+
+
+def test_rrt_detectors_join_the_candidate_table():
+    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=30.0,
+                                  frontier_detectors=("opencv", "rrt_global", "rrt_local"))
+    obs, _ = env.reset(seed=0)
+    env.step({a: nearest_candidate(o) for a, o in obs.items()})
+    assert any(len(p) for p in env.sim.rrt_points)
+    grid = env.sim.maps[0].to_grid()
+    assert still_frontier(grid, env.sim.rrt_points[0]).all()
+    only_rrt = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=30.0,
+                                       frontier_detectors=("rrt_global",))
+    obs, _ = only_rrt.reset(seed=0)
+    obs, *_ = only_rrt.step({"robot_0": only_rrt.wait_action})
+    assert obs["robot_0"]["candidates"][:, 0].sum() > 0
+    with pytest.raises(ValueError, match="rrt_local"):
+        acslam_env.parallel_env(frontier_detectors=("sobel",))

@@ -115,8 +115,19 @@ def _obstacle_free(cells, resolution_m, origin_x, origin_y, x0, y0, x1, y1, out_
 
 @njit(cache=True)
 def _grow(
-    vertices, parents, count, samples, cells, resolution_m, origin_x, origin_y, eta, local,
-    robot_x, robot_y, frontiers,
+    vertices,
+    parents,
+    count,
+    samples,
+    cells,
+    resolution_m,
+    origin_x,
+    origin_y,
+    eta,
+    local,
+    robot_x,
+    robot_y,
+    frontiers,
 ):
     """Run one RRT iteration per sample; returns (vertex count, number of frontier points).
 
@@ -248,9 +259,7 @@ class RRTFrontierDetector:
         if self._count < 2:
             return np.zeros((0, 2, 2), np.float64)
         child = np.arange(1, self._count)
-        return np.stack(
-            [self._vertices[self._parents[child]], self._vertices[child]], axis=1
-        )
+        return np.stack([self._vertices[self._parents[child]], self._vertices[child]], axis=1)
 
     def reset(self, root_xy_m: np.ndarray) -> None:
         """Clear the tree and root it at ``root_xy_m`` (x, y) [m] (the robot's start)."""

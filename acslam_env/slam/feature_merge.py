@@ -39,6 +39,7 @@ image would flip the angle's sign).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -77,9 +78,9 @@ def _sift(max_features: int) -> cv2.Feature2D:
 
 
 # name -> (factory, descriptor norm). AKAZE is in OpenCV 4's main modules but not in every
-# OpenCV 5 wheel (it moved out of features2d), so it is listed only where the build has it; SIFT
-# (patent-free since OpenCV 4.4) stands in as the float-descriptor alternative, as SURF does in
-# map_merge.
+# OpenCV 5 build (the opencv-python-headless 5.1 wheel has no cv2.AKAZE_create), so it is listed
+# only where the build has it; SIFT (in the main modules since OpenCV 4.4) is offered as the
+# float-descriptor alternative, the role SURF has in map_merge.
 _DETECTOR_TABLE = {
     "orb": (_orb, cv2.NORM_HAMMING),
     "akaze": (_akaze, cv2.NORM_HAMMING),
@@ -127,7 +128,9 @@ def _pixel_to_metres(grid: OccupancyGrid, uv: np.ndarray) -> np.ndarray:
     return np.asarray(grid.origin_xy_m, np.float64) + (uv + 0.5) * grid.resolution_m
 
 
-def _keypoint_uv(keypoints, finder: cv2.Feature2D, detector: str) -> np.ndarray:
+def _keypoint_uv(
+    keypoints: Sequence[cv2.KeyPoint], finder: cv2.Feature2D, detector: str
+) -> np.ndarray:
     """Keypoint positions (N, 2) as (col, row) [px] of the full-resolution image.
 
     ORB finds a keypoint on pyramid level ``octave`` (scaled down by s = scaleFactor^octave) and
@@ -197,9 +200,9 @@ def estimate_relative_pose(
         confidence_threshold: pairs with a confidence below this are rejected (map_merge's
             ``estimation_confidence``, 1.0 by default); >= 0.
         rng_seed: seed of OpenCV's generator, set before RANSAC so the result is reproducible
-            whichever generator the OpenCV build draws from. (OpenCV 4/5's RANSAC seeds its own
-            generator with a constant, so the result does not depend on it there.) This resets
-            OpenCV's thread-local generator (``cv::theRNG``).
+            whichever generator the OpenCV build draws from. (With OpenCV 5.1 the result does
+            not depend on it: its RANSAC draws from a generator of its own with a fixed seed.)
+            This resets OpenCV's thread-local generator (``cv::theRNG``).
         max_features: most keypoints per image (ORB's and SIFT's ``nfeatures``; OpenCV's
             default of 500 is thin for a building-sized map); >= 1.
         max_scale_error: the similarity's scale, in metres, must be within ``1 ± max_scale_error``;

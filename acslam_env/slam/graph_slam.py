@@ -47,7 +47,7 @@ class SlamSpec:
     loop_closure_separation: int = 10
     scan_match_std_xy_m: float = 0.02
     scan_match_std_yaw_rad: float = 0.005
-    odometry_alphas: tuple[float, float, float, float] = (0.005, 0.0005, 0.005, 0.0005)
+    odometry_alphas: tuple[float, float, float, float] = (0.001, 0.0001, 0.002, 0.0001)
 
 
 def odometry_covariance(
@@ -76,6 +76,7 @@ class GraphSLAM:
         keyframe_true_poses: (N, 3) true poses of the keyframes in the robot's frame.
         keyframe_scans: per keyframe, (ranges_m, hits) as taken there.
         optimizations: how many times the graph was optimised.
+        last_correction_m: the largest keyframe displacement of the last optimisation [m].
     """
 
     def __init__(self, spec: SlamSpec, start_pose_world: np.ndarray) -> None:
@@ -91,6 +92,7 @@ class GraphSLAM:
         self.keyframe_scans: list[tuple[np.ndarray, np.ndarray]] = []
         self._last_closure_node = -np.inf
         self.optimizations = 0
+        self.last_correction_m = 0.0  # largest keyframe shift of the last optimisation
 
     @property
     def keyframe_true_poses(self) -> np.ndarray:
@@ -179,8 +181,10 @@ class GraphSLAM:
         self._last_closure_node = node
         if spec.mode == "perfect":
             return False
+        before = self.graph.poses[:, :2].copy()
         self.graph.optimize()
         self.optimizations += 1
+        self.last_correction_m = float(np.hypot(*(self.graph.poses[:, :2] - before).T).max())
         self.pose = self.graph.poses[-1].copy()  # no odometry since this keyframe yet
         return True
 

@@ -1,0 +1,59 @@
+"""A robot's own map just before and just after the loop closure that corrected it most:
+``python -m evaluate.loop_closure_frames [--map hospital] [--time 600] --out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+import acslam_env
+from acslam_env.rendering import draw_robot_map
+from evaluate.demo import nearest_candidate
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m evaluate.loop_closure_frames",
+                                     description=__doc__)
+    parser.add_argument("--map", default="hospital")
+    parser.add_argument("--robots", type=int, default=3)
+    parser.add_argument("--time", type=float, default=600.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("out"))
+    args = parser.parse_args(argv)
+
+    env = acslam_env.parallel_env(map=args.map, num_robots=args.robots, max_time_s=args.time,
+                                  slam="pose_graph")
+    sim = env.unwrapped.sim
+    best = {"shift_m": 0.0}
+    rebuild = sim._rebuild_map
+
+    def capture(index: int) -> None:
+        # The map still holds the drifted scans; the graph is already optimised.
+        before = draw_robot_map(sim, index)
+        shift = sim.slam[index].last_correction_m
+        rebuild(index)
+        if shift > best["shift_m"]:
+            best.update(shift_m=shift, robot=index, time_s=sim.time_s, before=before,
+                        after=draw_robot_map(sim, index))
+
+    sim._rebuild_map = capture
+    obs, _ = env.reset(seed=args.seed)
+    while env.agents:
+        obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+    if "before" not in best:
+        print("no loop closure in this episode")
+        return
+    gap = np.full((best["before"].shape[0], 8, 3), 255, np.uint8)
+    side_by_side = np.hstack([best["before"], gap, best["after"]])
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"loop_closure_{Path(args.map).stem}_robot{best['robot']}.png"
+    cv2.imwrite(str(path), cv2.cvtColor(side_by_side, cv2.COLOR_RGB2BGR))
+    print(f"robot_{best['robot']} at t = {best['time_s']:.0f} s: the closure moved keyframes by "
+          f"up to {best['shift_m']:.2f} m; before | after: {path}")
+
+
+if __name__ == "__main__":
+    main()
