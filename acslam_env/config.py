@@ -39,6 +39,15 @@ class EnvConfig:
     slam: str = _setting(
         "pose_graph", "localization: pose_graph (with loop closures), odometry (dead "
         "reckoning) or perfect (the true pose)", choices=("pose_graph", "odometry", "perfect"))
+    map_merge: str = _setting(
+        "known", "frames of the merged map: known (from the start poses) or estimated (feature "
+        "matching of the maps, as multirobot_map_merge without initial poses)",
+        choices=("known", "estimated"))
+    merge_confidence: float = _setting(
+        1.0, "estimated merging leaves out a map whose match confidence is below this", lo=0.0,
+        hi=100.0)
+    merge_period_s: float = _setting(10.0, "how often estimated frames are re-estimated", "s",
+                                     lo=0.1)
     max_time_s: float = _setting(1200.0, "episode length (truncation)", "s", lo=1.0)
     dt_s: float = _setting(0.25, "simulation tick", "s", lo=0.01, hi=1.0)
     max_candidates: int = _setting(32, "size of the candidate table", lo=1, hi=1024)

@@ -31,7 +31,10 @@ Reward: the team's newly explored area of the merged map [m²] since the last st
 Terminated when ``done_coverage`` of the reachable free area is explored, or when every robot is
 idle and no candidate is reachable; truncated at ``max_time_s``.
 ``infos[agent]``: ``coverage`` (share of reachable free area), ``explored_m2``, ``time_s``,
-``events`` (this robot's events of the step), ``candidates_xy_m`` (K', 2) world positions.
+``events`` (this robot's events of the step), ``candidates_xy_m`` (K', 2) world positions,
+``ate_m`` (this robot's keyframe ATE) and ``team_ate_m``, ``loop_closures``, and
+``map_merged`` (whether its map is in the merged map; with ``map_merge="estimated"`` only once
+feature matching placed it).
 
 Arguments: every field of ``acslam_env.config.EnvConfig`` (see the README's settings table).
 
@@ -333,6 +336,7 @@ class ACSlamEnv(ParallelEnv):
                 "ate_m": ate[index],
                 "team_ate_m": team_ate,
                 "loop_closures": self.sim.slam[index].graph.num_loop_closures,
+                "map_merged": self.sim.merge_from_local[index] is not None,
                 "events": [
                     {"time_s": e.time_s, "kind": e.kind, **e.detail}
                     for e in events if e.robot == index

@@ -26,6 +26,7 @@ from acslam_env.frontiers import RRTFrontierDetector, detect_frontiers, still_fr
 from acslam_env.geometry import compose, inverse, transform_points
 from acslam_env.robot import GoalOutcome, Robot, RobotSpec, noisy_odometry
 from acslam_env.sensors import Lidar, LidarSpec
+from acslam_env.slam.feature_merge import estimate_relative_pose
 from acslam_env.slam.graph_slam import GraphSLAM, SlamSpec
 from acslam_env.slam.merge import merge_logodds
 from acslam_env.slam.occupancy import OCC_THRESHOLD, LogOddsMap, classify
@@ -129,6 +130,12 @@ class Simulation:
         self.slam = [GraphSLAM(self.slam_spec, pose) for pose in starts]
         # Known initial poses: each robot's frame in the world is its start pose.
         self.world_from_local = [pose.copy() for pose in starts]
+        # The frames the merged map uses: the known ones, or estimated by feature matching
+        # against robot_0's map (whose frame anchors the world), None until one is found.
+        estimated = cfg.map_merge == "estimated"
+        self.merge_from_local: list[np.ndarray | None] = [
+            pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(starts)]
+        self._next_merge_estimate_s = 0.0
         self.maps = [self._new_local_map(pose) for pose in starts]
         # Each robot's RRT detectors, and the points they found that are still frontiers.
         detectors = [d for d in cfg.frontier_detectors if d.startswith("rrt")]
@@ -317,8 +324,29 @@ class Simulation:
 
     # ------------------------------------------------------------------ decision state
     def merged_logodds(self) -> np.ndarray:
-        return merge_logodds(self.maps, self.world_from_local, self.world.shape,
+        if self.config.map_merge == "estimated" and self.time_s >= self._next_merge_estimate_s:
+            self._next_merge_estimate_s = self.time_s + self.config.merge_period_s
+            self._estimate_frames()
+        placed = [i for i, pose in enumerate(self.merge_from_local) if pose is not None]
+        return merge_logodds([self.maps[i] for i in placed],
+                             [self.merge_from_local[i] for i in placed], self.world.shape,
                              self.world.resolution_m, self.world.origin_xy_m)
+
+    def _seen_grid(self, index: int) -> OccupancyGrid:
+        lmap = self.maps[index]
+        r0, c0, r1, c1 = self.crop_box(index, margin_cells=2)
+        return OccupancyGrid(classify(lmap.logodds[r0:r1, c0:c1]), lmap.resolution_m,
+                             self.crop_origin(lmap, r0, c0))
+
+    def _estimate_frames(self) -> None:
+        """Place every other robot's map on robot_0's by feature matching; a map whose match
+        is not confident enough keeps its last frame (or stays out of the merge)."""
+        reference = self._seen_grid(0)
+        for i in range(1, len(self.maps)):
+            found = estimate_relative_pose(reference, self._seen_grid(i),
+                                           confidence_threshold=self.config.merge_confidence)
+            if found is not None:
+                self.merge_from_local[i] = compose(self.merge_from_local[0], found.pose)
 
     def merged_grid(self) -> OccupancyGrid:
         return OccupancyGrid(classify(self.merged_logodds()), self.world.resolution_m,

@@ -337,3 +337,16 @@ def test_rrt_detectors_join_the_candidate_table():
     assert obs["robot_0"]["candidates"][:, 0].sum() > 0
     with pytest.raises(ValueError, match="rrt_local"):
         acslam_env.parallel_env(frontier_detectors=("sobel",))
+
+
+def test_estimated_map_merge_finds_the_frames_of_the_start_poses():
+    env = acslam_env.parallel_env(map="hospital", num_robots=2, max_time_s=60.0,
+                                  map_merge="estimated", slam="perfect", merge_period_s=5.0)
+    obs, infos = env.reset(seed=0)
+    while env.agents and not infos["robot_1"]["map_merged"]:
+        obs, _, _, _, infos = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+    assert infos["robot_1"]["map_merged"], "robot_1's map was never placed"
+    estimated = env.sim.merge_from_local[1]
+    true = env.sim.world_from_local[1]
+    assert np.hypot(*(estimated[:2] - true[:2])) < 0.1
+    assert abs(np.degrees(np.angle(np.exp(1j * (estimated[2] - true[2]))))) < 1.0
