@@ -57,6 +57,7 @@ from pettingzoo.utils import parallel_to_aec, wrappers
 from acslam_env import metrics
 from acslam_env.config import EnvConfig
 from acslam_env.errors import ActionError, ConfigError
+from acslam_env.frontiers import unknown_fraction
 from acslam_env.rendering import draw_frame, map_image
 from acslam_env.server import Server
 from acslam_env.simulation import Candidates, Event, Plan, Simulation
@@ -254,8 +255,7 @@ class ACSlamEnv(ParallelEnv):
             merged=merged,
             candidates=candidates,
             plans=plans,
-            unknown_fraction=sim.unknown_fraction(merged, candidates.xy_m,
-                                                  self.config.info_radius_m),
+            unknown_fraction=unknown_fraction(merged, candidates.xy_m, self.config.info_radius_m),
             explored_m2=metrics.explored_area_m2(merged.cells, merged.resolution_m),
             coverage=sim.coverage(merged),
         )

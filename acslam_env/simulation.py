@@ -32,12 +32,13 @@ from acslam_env.slam.merge import merge_logodds
 from acslam_env.slam.occupancy import OCC_THRESHOLD, LogOddsMap, classify
 from acslam_env.world import (
     FREE,
-    UNKNOWN,
+    OCCUPIED,
     OccupancyGrid,
     center_free_mask,
     reachable_free_mask,
     sample_start_poses,
     validate_start_poses,
+    world_to_cell,
 )
 
 REPLAN_CHECK_PERIOD_S = 1.0  # how often a moving robot checks its path against its new map
@@ -137,6 +138,7 @@ class Simulation:
             pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(starts)]
         self._next_merge_estimate_s = 0.0
         self.maps = [self._new_local_map(pose) for pose in starts]
+        self._overlap = [self._footprint_checker(i) for i in range(len(starts))]
         # Each robot's RRT detectors, and the points they found that are still frontiers.
         detectors = [d for d in cfg.frontier_detectors if d.startswith("rrt")]
         self.rrt = [[RRTFrontierDetector(cfg.rrt_local_eta_m if d == "rrt_local"
@@ -177,8 +179,7 @@ class Simulation:
         for i, robot in enumerate(self.robots):
             self.maps[i].integrate(robot.est_pose, self.lidar.angles_rad, ranges[i], hits[i])
             slam = self.slam[i]
-            overlap = self._footprint_checker(i)
-            if slam.add_scan(ranges[i], hits[i], self.rng, overlap):
+            if slam.add_scan(ranges[i], hits[i], self.rng, self._overlap[i]):
                 self._rebuild_map(i)
                 robot.est_pose = slam.pose
 
@@ -299,14 +300,13 @@ class Simulation:
     def _path_blocked(self, robot: Robot) -> bool:
         """Whether the rest of the path now passes through (inflated) obstacles of its map."""
         lmap = self.maps[robot.index]
-        grid = OccupancyGrid(np.zeros((1, 1), np.int8), lmap.resolution_m, lmap.origin_xy_m)
-        path_rc = grid.world_to_cell(robot.waypoints)
+        path_rc = world_to_cell(robot.waypoints, lmap.resolution_m, lmap.origin_xy_m)
         pad = int(np.ceil(self.config.robot_radius_m / lmap.resolution_m)) + 1
         rows, cols = lmap.logodds.shape
         r0, c0 = np.maximum(path_rc.min(axis=0) - pad, 0)
         r1, c1 = np.minimum(path_rc.max(axis=0) + pad + 1, (rows, cols))
         window = lmap.logodds[r0:r1, c0:c1]
-        cells = np.where(window > OCC_THRESHOLD, np.int8(100), FREE).astype(np.int8)
+        cells = np.where(window > OCC_THRESHOLD, OCCUPIED, FREE).astype(np.int8)
         cost = planning.traversal_cost(cells, self.config.robot_radius_m, lmap.resolution_m)
         local_rc = path_rc - (r0, c0)
         # The first waypoints sit under the robot, which may brush a wall while turning.
@@ -363,34 +363,13 @@ class Simulation:
         it cannot be seen from where robots can go.
         """
         cfg = self.config
-        xy, radius, source = [], [], []
         rrt_iterations = round(cfg.rrt_rate_hz * (self.time_s - self._rrt_time_s))
         self._rrt_time_s = self.time_s
-        for i, lmap in enumerate(self.maps):
-            r0, c0, r1, c1 = self.crop_box(i, margin_cells=2)
-            cells = classify(lmap.logodds[r0:r1, c0:c1])
-            grid = OccupancyGrid(cells, lmap.resolution_m, self.crop_origin(lmap, r0, c0))
-            points, radius = [np.empty((0, 2))], [*radius, np.empty(0)]
-            if "opencv" in cfg.frontier_detectors:
-                rc, rad = detect_frontiers(cells, cfg.frontier_min_radius_px,
-                                           canny_thresholds=(0.0, cfg.frontier_canny_high))
-                points.append(grid.cell_to_world(rc).reshape(-1, 2))
-                radius.append(rad)
-            if self.rrt[i]:
-                found = [d.step(grid, self.robots[i].est_pose[:2], rrt_iterations)
-                         for d in self.rrt[i]]
-                stored = np.concatenate([self.rrt_points[i], *found])
-                stored = stored[still_frontier(grid, stored)]
-                # The trees report one region again and again: keep one point per cell of
-                # the merge radius (rrt_exploration clusters them with mean shift).
-                cell = np.floor(stored / max(cfg.candidate_merge_radius_m, 1e-3))
-                _, first = np.unique(cell, axis=0, return_index=True)
-                self.rrt_points[i] = stored[np.sort(first)]
-                points.append(self.rrt_points[i])
-                # RRT points have no contour: they rank after the detector's, by position.
-                radius.append(np.zeros(len(self.rrt_points[i])))
-            local_xy = np.concatenate(points)
+        xy, radius, source = [], [], []
+        for i in range(len(self.maps)):
+            local_xy, rad = self._robot_frontiers(i, rrt_iterations)
             xy.append(transform_points(self.world_from_local[i], local_xy))
+            radius.append(rad)
             source.append(np.full(len(local_xy), i))
         xy_all, rad_all, src_all = np.concatenate(xy), np.concatenate(radius), \
             np.concatenate(source)
@@ -411,6 +390,32 @@ class Simulation:
             keep.append(int(k))
         return Candidates(xy_all[keep], rad_all[keep], src_all[keep])
 
+    def _robot_frontiers(self, index: int, rrt_iterations: int) -> tuple[np.ndarray, np.ndarray]:
+        """Robot ``index``'s frontier list in its own frame (K, 2) and each point's enclosing
+        radius (K,) [px]; RRT points have no contour and get 0, so they rank after the
+        OpenCV detector's."""
+        cfg = self.config
+        grid = self._seen_grid(index)
+        points, radius = [np.empty((0, 2))], [np.empty(0)]
+        if "opencv" in cfg.frontier_detectors:
+            rc, rad = detect_frontiers(grid.cells, cfg.frontier_min_radius_px,
+                                       canny_thresholds=(0.0, cfg.frontier_canny_high))
+            points.append(grid.cell_to_world(rc).reshape(-1, 2))
+            radius.append(rad)
+        if self.rrt[index]:
+            found = [d.step(grid, self.robots[index].est_pose[:2], rrt_iterations)
+                     for d in self.rrt[index]]
+            stored = np.concatenate([self.rrt_points[index], *found])
+            stored = stored[still_frontier(grid, stored)]
+            # The trees report one region again and again: keep one point per cell of the
+            # merge radius (rrt_exploration clusters them with mean shift).
+            cell = np.floor(stored / max(cfg.candidate_merge_radius_m, 1e-3))
+            _, first = np.unique(cell, axis=0, return_index=True)
+            self.rrt_points[index] = stored[np.sort(first)]
+            points.append(self.rrt_points[index])
+            radius.append(np.zeros(len(self.rrt_points[index])))
+        return np.concatenate(points), np.concatenate(radius)
+
     def estimated_world_pose(self, index: int) -> np.ndarray:
         """Robot ``index``'s estimated pose in the world frame (through its known frame)."""
         return compose(self.world_from_local[index], self.robots[index].est_pose)
@@ -423,16 +428,3 @@ class Simulation:
         errors = [slam.trajectory_error_m() for slam in self.slam]
         return ([metrics.absolute_trajectory_error_m(e) for e in errors],
                 metrics.absolute_trajectory_error_m(np.concatenate(errors)))
-
-    @staticmethod
-    def unknown_fraction(merged: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:
-        """Share of UNKNOWN cells (outside the map counts as unknown) in a disc around points."""
-        r = int(np.ceil(radius_m / merged.resolution_m))
-        dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
-        disc = (dx**2 + dy**2) * merged.resolution_m**2 <= radius_m**2
-        offs = np.stack([dy[disc], dx[disc]], axis=1)
-        rc = merged.world_to_cell(xy_m).reshape(-1, 1, 2) + offs[None]
-        inside = merged.contains(rc)
-        vals = np.full(rc.shape[:2], UNKNOWN, dtype=np.int8)
-        vals[inside] = merged.cells[rc[..., 0][inside], rc[..., 1][inside]]
-        return (vals == UNKNOWN).mean(axis=1)

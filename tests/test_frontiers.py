@@ -144,3 +144,19 @@ def test_bad_inputs_raise():
         detect_frontiers(np.zeros(10, np.int8))
     with pytest.raises(ValueError):
         detect_frontiers(np.zeros((5, 5), np.int8), min_radius_px=-1.0)
+
+
+def test_unknown_fraction_of_a_disc_by_hand():
+    from acslam_env.frontiers import unknown_fraction
+    from acslam_env.world import FREE, UNKNOWN, OccupancyGrid
+
+    cells = np.full((5, 7), FREE, dtype=np.int8)
+    cells[2, 3] = UNKNOWN  # the centre
+    cells[1, 3] = UNKNOWN  # the cell below it
+    cells[0, 0] = UNKNOWN  # far away: outside the disc
+    grid = OccupancyGrid(cells, 1.0)
+    # Radius 1 cell: the centre and its 4 neighbours; 2 of the 5 are unknown.
+    np.testing.assert_allclose(unknown_fraction(grid, np.array([[3.5, 2.5]]), 1.0), [0.4])
+    # At the corner (0, 0), 2 of the 5 disc cells fall outside the grid and count as unknown,
+    # with the unknown corner itself: 3 of 5.
+    np.testing.assert_allclose(unknown_fraction(grid, np.array([[0.5, 0.5]]), 1.0), [0.6])

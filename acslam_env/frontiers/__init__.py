@@ -5,11 +5,12 @@
 - :class:`RRTFrontierDetector`: rrt_exploration's global and local RRT frontier detectors
   (Umari & Mukhopadhyay, IROS 2017).
 
-- :func:`still_frontier`: whether stored points are still frontiers of the current map.
+- :func:`still_frontier`: whether stored points are still frontiers of the current map;
+  :func:`unknown_fraction`: the unknown share of a disc around points (PER_UNK within RAD).
 """
 
-from acslam_env.frontiers.filter import still_frontier
+from acslam_env.frontiers.filter import still_frontier, unknown_fraction
 from acslam_env.frontiers.opencv_detector import detect_frontiers
 from acslam_env.frontiers.rrt_detector import RRTFrontierDetector
 
-__all__ = ["RRTFrontierDetector", "detect_frontiers", "still_frontier"]
+__all__ = ["RRTFrontierDetector", "detect_frontiers", "still_frontier", "unknown_fraction"]
