@@ -15,10 +15,11 @@ wait (``deferred`` events).
 
 Observation space (``Dict``), K = ``max_candidates``:
 
-- ``candidates`` (K, 7) float32, per candidate: valid (0/1); dx, dy [m] in the robot's
+- ``candidates`` (K, 8) float32, per candidate: valid (0/1); dx, dy [m] in the robot's
   heading frame; path length on its own map [m] (-1: robot not idle, or unreachable); unknown
   fraction of the merged map within ``info_radius_m``; distance to the nearest other robot [m];
-  distance to the nearest other robot's goal [m] (-1: none).
+  distance to the nearest other robot's goal [m] (-1: none); own (1 when the robot's own map
+  has this frontier, 0 when only other robots' maps have it).
 - ``self`` (8,) float32: idle (0/1); x, y [m] and cos, sin of the yaw, estimated, world frame;
   goal dx, dy [m] in the heading frame (0 when idle); elapsed share of ``max_time_s``.
 - ``action_mask`` (K + 1,) int8: 1 where the action is allowed: the reachable candidates of an
@@ -63,7 +64,7 @@ from acslam_env.server import Server
 from acslam_env.simulation import Candidates, Event, Plan, Simulation
 from acslam_env.world import OccupancyGrid, load_map, make_preset, presets
 
-CANDIDATE_FEATURES = 7
+CANDIDATE_FEATURES = 8
 SELF_FEATURES = 8
 
 
@@ -295,6 +296,7 @@ class ACSlamEnv(ParallelEnv):
             table[:n, 5] = _nearest(xy, [sim.estimated_world_pose(j)[:2] for j in others])
             table[:n, 6] = _nearest(xy, [sim.robots[j].goal_world_xy_m for j in others
                                          if not sim.robots[j].idle])
+            table[:n, 7] = dec.candidates.seen_by[:, index]
         goal_dx = goal_dy = 0.0
         if not robot.idle:
             g = robot.goal_world_xy_m - pose[:2]

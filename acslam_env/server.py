@@ -41,6 +41,11 @@ class Server:
         """(K, 2) the merged, de-duplicated frontier list in the world frame [m]."""
         return self._env.decision.candidates.xy_m.copy()
 
+    def own_candidates(self, agent: str) -> np.ndarray:
+        """Indices into the candidate table of the points in the robot's own frontier list."""
+        seen_by = self._env.decision.candidates.seen_by
+        return np.flatnonzero(seen_by[:, self._env.agent_index(agent)])
+
     def estimated_pose(self, agent: str) -> np.ndarray:
         """(3,) the robot's pose as its SLAM estimates it, in the world frame."""
         return self._env.sim.estimated_world_pose(self._env.agent_index(agent))

@@ -74,8 +74,8 @@ class Candidates:
     """The shared candidate table, in the world frame, in its deterministic order."""
 
     xy_m: np.ndarray  # (K, 2)
-    radius_px: np.ndarray  # (K,) enclosing radius of the frontier contour
-    source: np.ndarray  # (K,) index of the robot whose map produced it
+    radius_px: np.ndarray  # (K,) enclosing radius of the frontier contour (0: an RRT point)
+    seen_by: np.ndarray  # (K, R) bool: robot r's own frontier list has a point merged into it
 
 
 class Simulation:
@@ -357,7 +357,8 @@ class Simulation:
 
         Order: larger frontiers (enclosing radius) first, then by x, then y, so the table is the
         same whatever order the robots are processed in; a point within
-        ``candidate_merge_radius_m`` of one already kept is dropped. Points within
+        ``candidate_merge_radius_m`` of one already kept is merged into it (its robot joins
+        the kept point's ``seen_by``). Points within
         ``blacklist_radius_m`` of a goal that already ended (reached, aborted or timed out) are
         left out, as explore_lite blacklists them: a frontier still there after a robot went to
         it cannot be seen from where robots can go.
@@ -373,22 +374,27 @@ class Simulation:
             source.append(np.full(len(local_xy), i))
         xy_all, rad_all, src_all = np.concatenate(xy), np.concatenate(radius), \
             np.concatenate(source)
+        robots = len(self.maps)
         if len(xy_all) == 0:
-            return Candidates(np.empty((0, 2)), np.empty(0), np.empty(0, dtype=int))
+            return Candidates(np.empty((0, 2)), np.empty(0), np.zeros((0, robots), dtype=bool))
         order = np.lexsort((np.round(xy_all[:, 1], 6), np.round(xy_all[:, 0], 6), -rad_all))
         if self.finished_goals_xy_m and self.config.blacklist_radius_m > 0:
             done = np.asarray(self.finished_goals_xy_m)
             d2 = ((xy_all[order, None, :] - done[None]) ** 2).sum(axis=-1).min(axis=1)
             order = order[d2 >= self.config.blacklist_radius_m**2]
         keep: list[int] = []
+        seen_by: list[np.ndarray] = []
         min_d2 = self.config.candidate_merge_radius_m ** 2
         for k in order:
-            if len(keep) >= self.config.max_candidates:
-                break
-            if keep and (((xy_all[keep] - xy_all[k]) ** 2).sum(axis=1) < min_d2).any():
+            near = (((xy_all[keep] - xy_all[k]) ** 2).sum(axis=1) < min_d2) if keep else []
+            if np.any(near):
+                seen_by[int(np.argmax(near))][src_all[k]] = True
                 continue
-            keep.append(int(k))
-        return Candidates(xy_all[keep], rad_all[keep], src_all[keep])
+            if len(keep) < self.config.max_candidates:
+                keep.append(int(k))
+                seen_by.append(np.arange(robots) == src_all[k])
+        return Candidates(xy_all[keep], rad_all[keep],
+                          np.array(seen_by, dtype=bool).reshape(len(keep), robots))
 
     def _robot_frontiers(self, index: int, rrt_iterations: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot ``index``'s frontier list in its own frame (K, 2) and each point's enclosing

@@ -350,3 +350,19 @@ def test_estimated_map_merge_finds_the_frames_of_the_start_poses():
     true = env.sim.world_from_local[1]
     assert np.hypot(*(estimated[:2] - true[:2])) < 0.1
     assert abs(np.degrees(np.angle(np.exp(1j * (estimated[2] - true[2]))))) < 1.0
+
+
+def test_candidates_record_which_robots_maps_have_them():
+    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=120.0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(6):
+        if not env.agents:
+            break
+        obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+    seen_by = env.decision.candidates.seen_by
+    assert seen_by.shape == (len(env.decision.candidates.xy_m), 2)
+    assert seen_by.any(axis=1).all()  # every candidate comes from some robot's map
+    for i, agent in enumerate(env.agents):
+        own = env.unwrapped.server.own_candidates(agent)
+        np.testing.assert_array_equal(own, np.flatnonzero(seen_by[:, i]))
+        np.testing.assert_array_equal(obs[agent]["candidates"][own, 7], 1.0)
