@@ -78,6 +78,7 @@ class Decision:
     unknown_fraction: np.ndarray
     explored_m2: float
     coverage: float
+    time_s: float  # simulated time it was taken at
 
 
 def load_world(map_name: str, map_seed: int | None = None) -> OccupancyGrid:
@@ -259,6 +260,7 @@ class ACSlamEnv(ParallelEnv):
             unknown_fraction=unknown_fraction(merged, candidates.xy_m, self.config.info_radius_m),
             explored_m2=metrics.explored_area_m2(merged.cells, merged.resolution_m),
             coverage=sim.coverage(merged),
+            time_s=sim.time_s,
         )
 
     def _team_distance_m(self) -> float:
