@@ -46,8 +46,12 @@ def main(argv: list[str] | None = None) -> None:
     if "before" not in best:
         print("no loop closure in this episode")
         return
-    gap = np.full((best["before"].shape[0], 8, 3), 255, np.uint8)
-    side_by_side = np.hstack([best["before"], gap, best["after"]])
+    # The rebuilt map's seen box may differ from the drifted one: pad both to one height.
+    height = max(best["before"].shape[0], best["after"].shape[0])
+    panels = [np.pad(p, ((0, height - p.shape[0]), (0, 0), (0, 0)), constant_values=255)
+              for p in (best["before"], best["after"])]
+    gap = np.full((height, 8, 3), 255, np.uint8)
+    side_by_side = np.hstack([panels[0], gap, panels[1]])
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"loop_closure_{Path(args.map).stem}_robot{best['robot']}.png"
     cv2.imwrite(str(path), cv2.cvtColor(side_by_side, cv2.COLOR_RGB2BGR))
