@@ -508,7 +508,16 @@ def path_lengths_m(
         (window[..., 0] >= 0) & (window[..., 0] < H) & (window[..., 1] >= 0) & (window[..., 1] < W)
     )
     flat_cells = window[..., 0][inside] * W + window[..., 1][inside]
-    dist, parent, reached = _run(cost, start_rc, flat_cells, ids[inside], K, True)
+    goal_ids = ids[inside]
+    # A goal whose disc lies in another connected region would defeat the early exit (the search
+    # would exhaust the whole reachable space first): drop those cells. 8-connected regions are
+    # a superset of what the search can reach, so no reachable cell is dropped.
+    passable = np.isfinite(cost).astype(np.uint8)
+    passable[start_rc] = 1  # the search starts from its start cell even when it is impassable
+    _, labels = cv2.connectedComponents(passable, connectivity=8)
+    same_region = labels.ravel()[flat_cells] == labels[start_rc]
+    dist, parent, reached = _run(cost, start_rc, flat_cells[same_region],
+                                 goal_ids[same_region], K, True)
 
     ok = reached >= 0
     reached_rc = np.full((K, 2), -1, np.int64)

@@ -1,0 +1,108 @@
+"""Scripted coordinators of acslam-env: the paper's method and its baselines, one protocol.
+
+    import acslam_env, policies
+    env = acslam_env.parallel_env(map="small", num_robots=2)
+    obs, infos = env.reset(seed=0)
+    coordinator = policies.make("acslam")        # policies.available() lists the names
+    coordinator.reset(env)
+    while env.agents:
+        obs, rewards, terms, truncs, infos = env.step(coordinator.act(obs, infos))
+
+=============  ===========================================================================
+name           method
+=============  ===========================================================================
+``acslam``     Ahmed et al., MFI 2024: merged list, PER_UNK / RAD frontier management,
+               D-optimality reward matrices, spread R - K/d², priorities, GOAL_SKIP_WAIT
+``mags``       Placed & Castellanos, IROS 2021, on each robot's own frontiers (MAGS)
+``frontier``   Yamauchi 1997: nearest own frontier by path length
+``utility``    Burgard et al., T-RO 2005: utility reduction near assigned targets
+``hungarian``  optimal assignment (Kuhn 1955) on path length minus information gain
+``random``     a uniformly random reachable candidate
+=============  ===========================================================================
+
+``make(name, **params)`` builds one; every parameter is a constructor argument with the paper's
+value as its default. An unknown name or parameter is a ``ConfigError`` (a ``ValueError``) that
+lists the valid ones. ``register(name, cls)`` adds a coordinator (a trained-model adapter, say).
+"""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+from typing import Any
+
+from acslam_env.errors import ConfigError
+from policies import management
+from policies.acslam import ACSlamCoordinator
+from policies.base import Coordinator, CoordinatorProtocol, NotResetError
+from policies.baselines import HungarianCoordinator, RandomCoordinator, UtilityCoordinator
+from policies.frontier import FrontierCoordinator
+from policies.mags import MAGSCoordinator
+
+__all__ = [
+    "ACSlamCoordinator",
+    "Coordinator",
+    "CoordinatorProtocol",
+    "FrontierCoordinator",
+    "HungarianCoordinator",
+    "MAGSCoordinator",
+    "NotResetError",
+    "RandomCoordinator",
+    "UtilityCoordinator",
+    "available",
+    "make",
+    "management",
+    "register",
+]
+
+_REGISTRY: dict[str, type] = {}
+
+
+def register(name: str, cls: type) -> None:
+    """Make ``cls`` (a ``Coordinator`` subclass, or any class with ``reset(env)`` and
+    ``act(observations, infos)``) available to ``make`` under ``name``."""
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"a coordinator name must be a non-empty string, got {name!r}")
+    if not (callable(getattr(cls, "reset", None)) and callable(getattr(cls, "act", None))):
+        raise ConfigError(f"{cls!r} has no reset(env) and act(observations, infos) methods")
+    _REGISTRY[name] = cls
+
+
+def available() -> tuple[str, ...]:
+    """The names ``make`` accepts, sorted."""
+    return tuple(sorted(_REGISTRY))
+
+
+def make(name: str, **params: Any) -> Coordinator:
+    """A new coordinator ``name`` with ``params`` for its constructor.
+
+    Raises:
+        ConfigError: unknown name (the message lists ``available()``), unknown parameter (it
+            lists the coordinator's parameters), or a parameter out of its range.
+    """
+    if name not in _REGISTRY:
+        close = difflib.get_close_matches(str(name), _REGISTRY, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"unknown coordinator {name!r}{hint} Available: "
+                          f"{', '.join(available())}")
+    cls = _REGISTRY[name]
+    valid = _parameters(cls)
+    unknown = [p for p in params if p not in valid]
+    if unknown:
+        listed = ", ".join(valid) if valid else "none"
+        raise ConfigError(f"unknown parameter(s) {', '.join(map(repr, unknown))} of coordinator "
+                          f"{name!r}; its parameters: {listed}")
+    return cls(**params)
+
+
+def _parameters(cls: type) -> tuple[str, ...]:
+    """The constructor's parameter names (``*args`` / ``**kwargs`` left out)."""
+    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return tuple(name for name, p in inspect.signature(cls.__init__).parameters.items()
+                 if name != "self" and p.kind in kinds)
+
+
+for _cls in (ACSlamCoordinator, FrontierCoordinator, HungarianCoordinator, MAGSCoordinator,
+             RandomCoordinator, UtilityCoordinator):
+    register(_cls.name, _cls)
+del _cls

@@ -1,0 +1,203 @@
+"""``acslam``: efficient frontier management and spread for collaborative active SLAM.
+
+M. F. Ahmed, M. Maragliano, V. Frémont, C. T. Recchiuto, A. Sgorbissa, "Efficient Frontier
+Management for Collaborative Active SLAM", MFI 2024, over the reward of J. A. Placed,
+J. A. Castellanos, "Fast Autonomous Robotic Exploration Using the Underlying Graph Structure",
+IROS 2021.
+
+For each request the central server
+
+1. takes the merged list: every candidate of the shared table the requesting robot can reach
+   (its action mask);
+2. frontier management (III-A, ``management.manage_frontiers``): keeps the points whose circle
+   of radius RAD on the merged map is at least PER_UNK % unknown; RAD += 0.25 m while more than
+   MAX_PTS remain, PER_UNK -= 10 while fewer than MIN_PTS remain;
+3. computes the robot's reward matrix R = [reward, x, y] on the kept points
+   (``server.reward_matrix``, which counts the points and charges server time);
+4. spread policy (III-B, ``management.spread_update``): R_new = R_old - K / d² for every goal
+   assigned so far in the episode (all robots), K = max reward / number of targets assigned, d
+   the distance to that goal; a point equal to an assigned goal gets -inf;
+5. sends the robot to the best finite reward.
+
+Synchronous mode (III-C): every robot is idle; they are served in priority order robot_0,
+robot_1, ..., each goal entering the spread of the next robot's matrix. Asynchronous mode: the
+server answers ``server_capacity`` requests per cycle (1 by default), lowest index first, except
+that a robot that has waited ``goal_skip_wait`` cycles goes first
+(``management.serving_order``); the other robots WAIT and their counters grow.
+
+Choices where the paper is silent:
+
+- Zero points left after filtering (with MIN_PTS = 0 the "fewer than MIN_PTS" rule never fires):
+  ``on_empty="relax"`` (default) lowers PER_UNK by 10 again, as the MIN_PTS rule does, until
+  points pass (at PER_UNK = 0 all do, i.e. the unfiltered list). The paper's Table I reports
+  PER_UNK at 50 % and <= 40 % in up to 64 % of the decisions with MIN_PTS = 0, which only an
+  empty list lowering PER_UNK explains. ``"unfiltered"`` takes the whole list at once,
+  ``"wait"`` leaves the robot idle until the next cycle.
+- PER_UNK and RAD start from their configured values at every request (the paper: "the a-priori
+  fixed given percentage"); the adaptation does not carry over between requests.
+- The rounds are bounded (``max_rounds``); when they run out the last list stands.
+- A served robot that gets no goal (nothing reachable, no finite reward) does not use a server
+  slot: the next robot in the serving order is tried; its wait counter keeps growing.
+- Points of the merged list that are goals assigned before leave it before management (the
+  spread would give them -inf anyway); otherwise, in sync mode, a kept list holding only the
+  previous robot's goal would leave the next robot without a goal for a whole round.
+- The goals of the spread are those this coordinator assigned in the episode, including goals
+  that were reached since (the paper: "all the goals set so far").
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from policies.base import (
+    Coordinator,
+    Infos,
+    Observations,
+    allowed_candidates,
+    check_choice,
+)
+from policies.base import check_number as _check
+from policies.mags import best_finite
+from policies.management import (
+    SAME_GOAL_DISTANCE_M,
+    manage_frontiers,
+    next_waits,
+    serving_order,
+    spread_update,
+)
+
+__all__ = ["ACSlamCoordinator"]
+
+
+class ACSlamCoordinator(Coordinator):
+    """The paper's coordinator: frontier management, reward matrices, spread, priorities.
+
+    Args:
+        per_unk: PER_UNK, initial percentage of unknown cells a point's circle needs [%] (60).
+        rad_m: RAD, initial radius of that circle [m] (1.0).
+        min_pts: MIN_PTS, below this many points PER_UNK is lowered (0).
+        max_pts: MAX_PTS, above this many points RAD is raised (10).
+        rad_step_m: RAD increment [m] (0.25).
+        per_unk_step: PER_UNK decrement [percentage points] (10).
+        max_rounds: bound on the filtering rounds per request (20; not in the paper).
+        goal_skip_wait: GOAL_SKIP_WAIT, cycles a robot may wait before it is served first (5).
+        on_empty: what an empty filtered list does: "relax", "unfiltered" or "wait" (see the
+            module docstring).
+        reward_variant: the ``variant`` passed to ``server.reward_matrix`` ("placed").
+
+    Attributes:
+        decisions: one dict per request the server processed: ``time_s``, ``agent``,
+            ``points_before`` (the merged list), ``already_assigned`` (points of it that are
+            goals assigned before, left out), ``points_after``, ``per_unk`` and ``rad_m`` (the
+            values used), ``rounds``, ``tried`` ([(PER_UNK, RAD), ...]), ``action`` (None:
+            WAIT) and ``goal_xy_m``; for the paper's Tables I and II and Fig. 5.
+        waits: robot index -> server cycles it has waited (async mode).
+    """
+
+    name = "acslam"
+    ON_EMPTY: ClassVar[tuple[str, ...]] = ("relax", "unfiltered", "wait")
+
+    def __init__(
+        self,
+        per_unk: float = 60.0,
+        rad_m: float = 1.0,
+        min_pts: int = 0,
+        max_pts: int = 10,
+        rad_step_m: float = 0.25,
+        per_unk_step: float = 10.0,
+        max_rounds: int = 20,
+        goal_skip_wait: int = 5,
+        on_empty: str = "relax",
+        reward_variant: str = "placed",
+    ) -> None:
+        super().__init__()
+        _check(self.name, "per_unk", per_unk, 0.0, 100.0)
+        _check(self.name, "rad_m", rad_m, 1e-3)
+        _check(self.name, "min_pts", min_pts, 0, integer=True)
+        _check(self.name, "max_pts", max_pts, min_pts, integer=True)
+        _check(self.name, "rad_step_m", rad_step_m, 0.0)
+        _check(self.name, "per_unk_step", per_unk_step, 1e-6, 100.0)
+        _check(self.name, "max_rounds", max_rounds, 1, integer=True)
+        _check(self.name, "goal_skip_wait", goal_skip_wait, 1, integer=True)
+        check_choice(self.name, "on_empty", on_empty, self.ON_EMPTY)
+        self.per_unk = float(per_unk)
+        self.rad_m = float(rad_m)
+        self.min_pts = int(min_pts)
+        self.max_pts = int(max_pts)
+        self.rad_step_m = float(rad_step_m)
+        self.per_unk_step = float(per_unk_step)
+        self.max_rounds = int(max_rounds)
+        self.goal_skip_wait = int(goal_skip_wait)
+        self.on_empty = on_empty
+        self.reward_variant = reward_variant
+        self.decisions: list[dict[str, Any]] = []
+        self.waits: dict[int, int] = {}
+
+    def _on_reset(self) -> None:
+        self.decisions = []
+        self.waits = {}
+
+    def _choose(self, idle: list[str], observations: Observations,
+                infos: Infos) -> dict[str, int]:
+        env = self.env
+        if self.sync:
+            order = idle
+        else:
+            ranked = serving_order([env.agent_index(a) for a in idle], self.waits,
+                                   self.goal_skip_wait)
+            order = [env.possible_agents[i] for i in ranked]
+        goals: dict[str, int] = {}
+        for agent in order:
+            if len(goals) >= self.capacity:
+                break
+            k = self._serve(agent, observations[agent], infos.get(agent, {}))
+            if k is not None:
+                self._assign(goals, agent, k)
+        if not self.sync:
+            self.waits = next_waits([env.agent_index(a) for a in idle],
+                                    [env.agent_index(a) for a in goals], self.waits)
+        return goals
+
+    def _serve(self, agent: str, obs: Any, info: Any) -> int | None:
+        """One request: the merged list, management, reward matrix, spread, best point."""
+        server = self.env.server
+        allowed = allowed_candidates(obs)
+        record: dict[str, Any] = {
+            "time_s": info.get("time_s"), "agent": agent, "points_before": len(allowed),
+            "points_after": 0, "per_unk": self.per_unk, "rad_m": self.rad_m, "rounds": 0,
+            "tried": [], "action": None, "goal_xy_m": None,
+        }
+        self.decisions.append(record)
+        # Goals already assigned can never be chosen again (their reward is -inf): they leave
+        # the list before management, so they take no place among the MAX_PTS points.
+        if self.assigned_goals_xy_m and len(allowed):
+            goals = np.asarray(self.assigned_goals_xy_m)
+            d2 = ((self.candidates_xy_m()[allowed, None, :] - goals[None]) ** 2).sum(axis=-1)
+            allowed = allowed[(d2 >= SAME_GOAL_DISTANCE_M**2).all(axis=1)]
+        record["already_assigned"] = record["points_before"] - len(allowed)
+        if len(allowed) == 0:
+            return None
+        xy = self.candidates_xy_m()[allowed]
+        selection = manage_frontiers(
+            server.merged_map(), xy, self.per_unk, self.rad_m, self.min_pts, self.max_pts,
+            self.rad_step_m, self.per_unk_step, self.max_rounds,
+            relax_when_empty=self.on_empty == "relax")
+        kept = allowed[selection.keep]
+        if len(kept) == 0 and self.on_empty == "unfiltered":
+            kept = allowed
+        record.update(points_after=len(kept), per_unk=selection.per_unk,
+                      rad_m=selection.rad_m, rounds=selection.rounds,
+                      tried=list(selection.tried))
+        if len(kept) == 0:
+            return None
+        R = server.reward_matrix(agent, self.candidates_xy_m()[kept],
+                                 variant=self.reward_variant)
+        R = spread_update(R, self.assigned_goals_xy_m)
+        best = best_finite(R[:, 0])
+        if best is None:
+            return None
+        k = int(kept[best])
+        record.update(action=k, goal_xy_m=self.candidates_xy_m()[k].tolist())
+        return k
