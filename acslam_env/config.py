@@ -80,7 +80,7 @@ class EnvConfig:
     loop_closure_probability: float = _setting(
         1.0, "probability that the scan matcher finds a valid closure", lo=0.0, hi=1.0)
     loop_closure_separation: int = _setting(
-        10, "keyframes between two loop closures of one robot", lo=1, hi=100000)
+        3, "keyframes between two loop closures of one robot", lo=1, hi=100000)
     scan_match_std_xy_m: float = _setting(
         0.02, "noise (std) of a loop closure's measured translation", "m", lo=1e-6, hi=1.0)
     scan_match_std_yaw_rad: float = _setting(

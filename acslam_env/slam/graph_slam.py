@@ -44,7 +44,7 @@ class SlamSpec:
     loop_closure_radius_m: float = 2.0
     loop_closure_min_node_gap: int = 20
     loop_closure_probability: float = 1.0
-    loop_closure_separation: int = 10
+    loop_closure_separation: int = 3
     scan_match_std_xy_m: float = 0.02
     scan_match_std_yaw_rad: float = 0.005
     odometry_alphas: tuple[float, float, float, float] = (0.001, 0.0001, 0.002, 0.0001)
