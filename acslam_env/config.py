@@ -12,6 +12,7 @@ from dataclasses import MISSING, dataclass, field, fields
 from typing import Any
 
 from acslam_env.errors import ConfigError
+from acslam_env.robot import DEFAULT_ODOMETRY_ALPHAS
 
 
 def _setting(default: Any, doc: str, unit: str = "", lo: float | None = None,
@@ -66,7 +67,7 @@ class EnvConfig:
     max_turn_rate_radps: float = _setting(1.5, "robot turn-rate limit", "rad/s", lo=0.01,
                                           hi=20.0)
     odometry_alphas: tuple[float, float, float, float] = _setting(
-        (0.001, 0.0001, 0.002, 0.0001),
+        DEFAULT_ODOMETRY_ALPHAS,
         "α1..α4 of the odometry noise model (Probabilistic Robotics, 5.4)", lo=0.0, hi=1.0)
     keyframe_distance_m: float = _setting(
         0.5, "a keyframe is added after this much travel", "m", lo=0.01, hi=10.0)

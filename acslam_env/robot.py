@@ -22,6 +22,9 @@ import numpy as np
 from acslam_env.geometry import relative, wrap_angle
 
 PROGRESS_M = 0.1  # movement that counts as progress towards a goal [m]
+# α1..α4: wheel odometry with IMU-aided heading (rotation 3% of itself, 0.01 rad per √m of
+# travel; translation 4.5% of itself).
+DEFAULT_ODOMETRY_ALPHAS = (0.001, 0.0001, 0.002, 0.0001)
 
 
 class GoalOutcome(enum.Enum):
@@ -48,7 +51,7 @@ class RobotSpec:
     max_turn_rate_radps: float = 1.5
     lookahead_m: float = 0.5
     goal_tolerance_m: float = 0.3
-    odometry_alphas: tuple[float, float, float, float] = (0.001, 0.0001, 0.002, 0.0001)
+    odometry_alphas: tuple[float, float, float, float] = DEFAULT_ODOMETRY_ALPHAS
 
 
 def follow_path(

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from acslam_env.geometry import compose, relative, wrap_angle
+from acslam_env.robot import DEFAULT_ODOMETRY_ALPHAS
 from acslam_env.slam.pose_graph import PoseGraph
 
 # Floor on an edge's covariance, so a robot standing still does not add an infinitely certain
@@ -47,7 +48,7 @@ class SlamSpec:
     loop_closure_separation: int = 3
     scan_match_std_xy_m: float = 0.02
     scan_match_std_yaw_rad: float = 0.005
-    odometry_alphas: tuple[float, float, float, float] = (0.001, 0.0001, 0.002, 0.0001)
+    odometry_alphas: tuple[float, float, float, float] = DEFAULT_ODOMETRY_ALPHAS
 
 
 def odometry_covariance(
