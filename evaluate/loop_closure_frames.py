@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> None:
     gap = np.full((height, 8, 3), 255, np.uint8)
     side_by_side = np.hstack([panels[0], gap, panels[1]])
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"loop_closure_{Path(args.map).stem}_robot{best['robot']}.png"
+    path = args.out / f"loop_closure_{Path(args.map).stem}.png"
     cv2.imwrite(str(path), cv2.cvtColor(side_by_side, cv2.COLOR_RGB2BGR))
     print(f"robot_{best['robot']} at t = {best['time_s']:.0f} s: the closure moved keyframes by "
           f"up to {best['shift_m']:.2f} m; before | after: {path}")
