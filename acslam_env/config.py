@@ -11,6 +11,8 @@ import math
 from dataclasses import MISSING, dataclass, field, fields
 from typing import Any
 
+import numpy as np
+
 from acslam_env.errors import ConfigError
 from acslam_env.robot import DEFAULT_ODOMETRY_ALPHAS
 
@@ -142,11 +144,12 @@ class EnvConfig:
         for name in settings:
             if name not in known:
                 close = difflib.get_close_matches(name, known, n=3)
-                hint = f"; did you mean {', '.join(close)}?" if close else ""
+                hint = f" (did you mean {', '.join(close)}?)" if close else ""
                 raise ConfigError(
-                    f"unknown setting {name!r}{hint} Valid settings: {', '.join(sorted(known))}"
+                    f"unknown setting {name!r}{hint}. Valid settings: {', '.join(sorted(known))}"
                 )
-        config = cls(**settings)
+        defaults = {f.name: f.default for f in fields(cls)}
+        config = cls(**{name: _plain(value, defaults[name]) for name, value in settings.items()})
         config.validate()
         return config
 
@@ -181,7 +184,8 @@ def _check(name: str, value: Any, default: Any, meta: dict) -> None:
                               f"{', '.join(allowed)}")
         return
     if choices is not None:
-        if value not in choices:
+        # Every choice is a string: anything else (an array, a list) is wrong, not compared.
+        if not isinstance(value, str) or value not in choices:
             raise ConfigError(f"setting {name!r} is {value!r}; allowed: {', '.join(choices)}")
         return
     if name == "map":
@@ -189,25 +193,63 @@ def _check(name: str, value: Any, default: Any, meta: dict) -> None:
             raise ConfigError(f"setting 'map' must be a preset name or a yaml path, got {value!r}")
         return
     if name == "start_poses":
+        if not isinstance(value, (tuple, list)):
+            raise ConfigError(f"setting 'start_poses' must be a sequence of (x, y, yaw) poses "
+                              f"[m, m, rad], got {value!r}")
         for i, pose in enumerate(value):
-            if len(pose) != 3 or not all(_is_number(v) and math.isfinite(v) for v in pose):
+            if (not isinstance(pose, (tuple, list)) or len(pose) != 3
+                    or not all(_is_finite_number(v) for v in pose)):
                 raise ConfigError(f"start_poses[{i}] must be (x, y, yaw) of finite numbers, "
-                                  f"got {pose!r}")
+                                  f"got {_short(pose)}")
         return
     values = value if isinstance(default, tuple) else (value,)
-    if isinstance(default, tuple) and len(values) != len(default):
+    if isinstance(default, tuple) and (not isinstance(values, (tuple, list))
+                                       or len(values) != len(default)):
         raise ConfigError(f"setting {name!r} needs {len(default)} values, got {value!r}")
     wants_int = (isinstance(default, int) and not isinstance(default, bool)) or name == "map_seed"
     for v in values:
         if wants_int and not (isinstance(v, int) and not isinstance(v, bool)):
             raise ConfigError(f"setting {name!r} must be an integer, got {v!r}")
-        if not _is_number(v) or not math.isfinite(v):
-            raise ConfigError(f"setting {name!r} must be a finite number, got {v!r}")
+        # An integer setting takes any int; a real one a number that is finite as a float
+        # (an int beyond the float range would overflow in the simulation's arithmetic).
+        if not wants_int and not _is_finite_number(v):
+            raise ConfigError(f"setting {name!r} must be a finite number, got {_short(v)}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             raise ConfigError(
-                f"setting {name!r} is {v!r}; allowed range: [{lo}, {'inf' if hi is None else hi}]"
+                f"setting {name!r} is {_short(v)}; allowed range: "
+                f"[{lo}, {'inf' if hi is None else hi}]"
             )
 
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_finite_number(v: Any) -> bool:
+    """A number (not a bool) that is finite as a float."""
+    if not _is_number(v):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
+def _short(v: Any, limit: int = 60) -> str:
+    """``repr(v)``, shortened in the middle beyond ``limit`` characters (a 400-digit int)."""
+    text = repr(v)
+    return text if len(text) <= limit else f"{text[:limit // 2]}...{text[-limit // 4:]}"
+
+
+def _plain(value: Any, default: Any) -> Any:
+    """A setting's value with NumPy scalars and arrays made plain Python numbers and tuples,
+    so a value from a NumPy sweep (``np.int64(3)``, ``np.arange(...)``) is checked and stored
+    like the Python one; anything else is returned as given, to be checked."""
+    if isinstance(value, (np.bool_, np.integer, np.floating)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)) and (isinstance(default, tuple) or default is None):
+        # Sequences are stored as tuples (start_poses as a tuple of tuples), so a config hashes.
+        return tuple(_plain(v, ()) for v in value)
+    return value

@@ -34,6 +34,7 @@ from acslam_env.world.grid import FREE, UNKNOWN, cell_to_world
 __all__ = [
     "PathLengths",
     "dijkstra",
+    "escape_start",
     "extract_path",
     "path_is_blocked",
     "path_lengths_m",
@@ -106,6 +107,47 @@ def traversal_cost(
     return cost
 
 
+def escape_start(
+    cost: np.ndarray,
+    cells: np.ndarray,
+    start_rc: tuple[int, int],
+    radius_cells: float,
+    escape_cost: float,
+) -> np.ndarray:
+    """``cost`` with a way out for a robot that stands where its map says it cannot.
+
+    After a SLAM correction or a scan of a wall close by, the robot's own cell may lie in the
+    inflation of an obstacle; then every path from it is blocked and it would stay idle for
+    good. Like move_base's clear-costmap recovery, the inflated cells within ``radius_cells`` of
+    the start that are not obstacles themselves become passable at ``escape_cost`` each, so paths
+    leave the inflation by the shortest way. Nothing changes when the start cell is passable.
+
+    Args:
+        cost: (H, W) from :func:`traversal_cost`.
+        cells: the int8 (H, W) map it was made from (FREE / OCCUPIED / UNKNOWN).
+        start_rc: the robot's (row, col).
+        radius_cells: the inflation radius [cells] (plus a cell, so the disc reaches past it).
+        escape_cost: cost of each freed cell, >= 1.
+
+    Returns:
+        A new float32 (H, W) cost array, or ``cost`` itself when the start is passable.
+    """
+    r, c = (int(v) for v in start_rc)
+    if np.isfinite(cost[r, c]):
+        return cost
+    g = int(np.ceil(radius_cells))
+    r0, r1 = max(r - g, 0), min(r + g + 1, cost.shape[0])
+    c0, c1 = max(c - g, 0), min(c + g + 1, cost.shape[1])
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    window = cells[r0:r1, c0:c1]
+    free = ((rr - r) ** 2 + (cc - c) ** 2 <= radius_cells**2) & ((window == FREE)
+                                                                  | (window == UNKNOWN))
+    out = cost.copy()
+    patch = out[r0:r1, c0:c1]
+    patch[free & ~np.isfinite(patch)] = np.float32(escape_cost)
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # Dijkstra kernel (numba): indexed binary heap with decrease-key
 # ---------------------------------------------------------------------------------------------
@@ -150,8 +192,17 @@ def _heap_sift_down(keys, nodes, pos, i, size):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _octile_excess(r, c, goal_r, goal_c, slack, weight):  # pragma: no cover - compiled
+    """weight · max(0, octile distance from (r, c) to (goal_r, goal_c) - slack)."""
+    a = abs(r - goal_r)
+    b = abs(c - goal_c)
+    d = max(a, b) + 0.41421356237309515 * min(a, b) - slack
+    return weight * d if d > 0.0 else 0.0
+
+
+@njit(cache=True)
 def _dijkstra_kernel(
-    cost, start, goal_cells, goal_ids, n_goals, early_exit
+    cost, start, goal_cells, goal_ids, n_goals, early_exit, goal_r, goal_c, slack, weight
 ):  # pragma: no cover - compiled
     """8-connected Dijkstra on ``cost`` (H, W) float32 from flat cell ``start``.
 
@@ -159,6 +210,13 @@ def _dijkstra_kernel(
     (M,) the group each belongs to (0..n_goals-1). A group is *reached* when its first cell is
     settled: that cell has the lowest cost of the group. With ``early_exit`` the search stops when
     every group that has a cell is reached.
+
+    With ``slack >= 0`` the search is A* (Hart, Nilsson & Raphael 1968) towards one goal group
+    around (``goal_r``, ``goal_c``): heap keys are f = g + h with h = max(0, octile distance to
+    that cell - ``slack``), times ``weight``, the lowest cell cost (at most 1), so that every step
+    costs at least h's drop. No goal cell lies further than ``slack`` in octile distance from the
+    centre, so h is consistent and zero on goal cells: the first goal cell settled is still the
+    cheapest. ``slack < 0``: plain Dijkstra.
 
     Tentative costs live only in the heap (float64); a cell's cost is written to the float32
     output when it is settled, so cells not settled at an early exit read as unreached without a
@@ -199,14 +257,21 @@ def _dijkstra_kernel(
     dr = np.array([-1, 1, 0, 0, -1, -1, 1, 1])
     dc = np.array([0, 0, -1, 1, -1, 1, -1, 1])
 
+    astar = slack >= 0.0
     heap_keys[0] = 0.0
+    if astar:
+        heap_keys[0] = _octile_excess(start // W, start % W, goal_r, goal_c, slack, weight)
     heap_nodes[0] = start
     pos[start] = 0
     size = 1
 
     while size > 0:
         u = np.int64(heap_nodes[0])
+        r = u // W
+        c = u - r * W
         du = heap_keys[0]
+        if astar:
+            du -= _octile_excess(r, c, goal_r, goal_c, slack, weight)
         size -= 1
         pos[u] = SETTLED
         dist[u] = du
@@ -228,8 +293,6 @@ def _dijkstra_kernel(
                 break
 
         cu = start_cost if u == start else np.float64(flat[u])
-        r = u // W
-        c = u - r * W
         for n in range(8):
             rr = r + dr[n]
             cc = c + dc[n]
@@ -252,6 +315,8 @@ def _dijkstra_kernel(
             else:
                 step = 1.0
             nd = du + step * 0.5 * (cu + cv)
+            if astar:
+                nd += _octile_excess(rr, cc, goal_r, goal_c, slack, weight)
             if pv == UNSEEN:
                 parent[v] = u
                 heap_keys[size] = nd
@@ -313,7 +378,10 @@ def _run(
     goal_ids: np.ndarray,
     n_goals: int,
     early_exit: bool,
+    toward_rc: tuple[float, float] = (0.0, 0.0),
+    slack_cells: float = -1.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernel; A* towards ``toward_rc`` when ``slack_cells >= 0`` (see the kernel)."""
     start = _check_start(cost, start_rc)
     order = np.argsort(goal_cells, kind="stable")
     dist, parent, reached = _dijkstra_kernel(
@@ -323,6 +391,10 @@ def _run(
         np.ascontiguousarray(goal_ids[order], dtype=np.int64),
         np.int64(n_goals),
         early_exit,
+        float(toward_rc[0]),
+        float(toward_rc[1]),
+        float(slack_cells),
+        float(min(1.0, cost.min())) if slack_cells >= 0 else 0.0,
     )
     return dist.reshape(cost.shape), parent.reshape(cost.shape), reached
 
@@ -516,8 +588,12 @@ def path_lengths_m(
     passable[start_rc] = 1  # the search starts from its start cell even when it is impassable
     _, labels = cv2.connectedComponents(passable, connectivity=8)
     same_region = labels.ravel()[flat_cells] == labels[start_rc]
+    # One goal: A* towards it (same result, fewer cells settled). A disc cell lies at most
+    # 1.0824 (the largest octile / Euclidean ratio) times the radius from the centre in octile.
+    slack = 1.0824 * goal_radius_cells + 1e-6 if K == 1 else -1.0
+    toward = (float(goals_i[0, 0]), float(goals_i[0, 1])) if K == 1 else (0.0, 0.0)
     dist, parent, reached = _run(cost, start_rc, flat_cells[same_region],
-                                 goal_ids[same_region], K, True)
+                                 goal_ids[same_region], K, True, toward, slack)
 
     ok = reached >= 0
     reached_rc = np.full((K, 2), -1, np.int64)

@@ -164,7 +164,7 @@ class Server:
         # (``to_grid()``): every cell outside the seen box has log-odds 0, UNKNOWN, and
         # ``unknown_fraction`` counts cells off the grid as UNKNOWN too.
         r0, c0, r1, c1 = sim.crop_box(index)
-        grid = OccupancyGrid(classify(lmap.logodds[r0:r1, c0:c1]), lmap.resolution_m,
+        grid = OccupancyGrid(classify(lmap.evidence[r0:r1, c0:c1]), lmap.resolution_m,
                              sim.crop_origin(lmap, r0, c0))
         nodes = np.concatenate([nodes_xy for _, _, nodes_xy in paths])
         u_all = unknown_fraction(grid, nodes, info_radius_m)

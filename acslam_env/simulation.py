@@ -5,10 +5,13 @@ and drives it. One tick (``dt_s``):
 
 1. each robot steers along its path from its estimated pose; its true pose moves in the
    ground truth, where a wall stops it; odometry measures the true motion with noise;
-2. the lidar is cast against the ground truth for every robot at once;
-3. localization updates each robot's estimated pose in its own frame;
-4. each robot's log-odds map integrates its scan at the estimated pose;
-5. goals are checked: reached, aborted (no progress, path blocked and unreachable), timed out.
+2. localization updates each robot's estimated pose in its own frame;
+3. each robot that moved enough since its last keyframe (``keyframe_distance_m`` /
+   ``keyframe_rotation_rad``, as slam_toolbox's minimum travel) takes a scan: the lidar is cast
+   against the ground truth for those robots at once, the scan becomes a keyframe of the robot's
+   pose graph and is integrated into its log-odds map at the keyframe's pose; when a loop
+   closure corrects the graph, the keyframe scans that moved are moved in the map;
+4. goals are checked: reached, aborted (no progress, path blocked and unreachable), timed out.
 
 At a decision point the maps are merged in the world frame and the candidate table is built from
 every robot's frontiers (``decision_state``).
@@ -29,7 +32,7 @@ from acslam_env.sensors import Lidar, LidarSpec
 from acslam_env.slam.feature_merge import estimate_relative_pose
 from acslam_env.slam.graph_slam import GraphSLAM, SlamSpec
 from acslam_env.slam.merge import merge_logodds
-from acslam_env.slam.occupancy import OCC_THRESHOLD, LogOddsMap, classify
+from acslam_env.slam.occupancy import OCC_ABOVE, LogOddsMap, classify
 from acslam_env.world import (
     FREE,
     OCCUPIED,
@@ -46,6 +49,9 @@ PLAN_MARGIN_M = 0.05  # hard inflation beyond the robot's radius, for tracking e
 PLAN_CLEARANCE_M = 0.3  # soft band beyond that where paths cost more (keeps off walls)
 PLAN_CLEARANCE_COST = 4.0
 LOCAL_MAP_MARGIN_M = 3.0  # room around the building in each robot's map, for drift
+# A corrected keyframe scan is moved in the map when some beam end would move by more than this
+# share of a cell; smaller moves would change almost no cell.
+MAP_CORRECTION_TOLERANCE_CELLS = 0.5
 
 
 @dataclass
@@ -138,6 +144,8 @@ class Simulation:
             pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(starts)]
         self._next_merge_estimate_s = 0.0
         self.maps = [self._new_local_map(pose) for pose in starts]
+        # Per robot, the pose (its frame) each keyframe scan was integrated at.
+        self._scan_poses: list[list[np.ndarray]] = [[] for _ in starts]
         self._overlap = [self._footprint_checker(i) for i in range(len(starts))]
         # Each robot's RRT detectors, and the points they found that are still frontiers.
         detectors = [d for d in cfg.frontier_detectors if d.startswith("rrt")]
@@ -145,6 +153,8 @@ class Simulation:
                                          else cfg.rrt_global_eta_m, d == "rrt_local", rng)
                      for d in detectors] for _ in starts]
         self.rrt_points = [np.empty((0, 2)) for _ in starts]
+        # Each robot's last frontier list, with the map version it was detected on.
+        self._frontiers = [(-1, np.empty((0, 2)), np.empty(0)) for _ in starts]
         self._rrt_time_s = 0.0
         self.start_after_s = np.zeros(len(self.robots))
         self.time_s = 0.0
@@ -174,13 +184,22 @@ class Simulation:
         return 0 <= r < rows and 0 <= c < cols and bool(self.center_free[r, c])
 
     def _sense(self) -> None:
-        true_poses = np.array([robot.true_pose for robot in self.robots])
-        ranges, hits = self.lidar.scan(true_poses, self.rng)
-        for i, robot in enumerate(self.robots):
-            self.maps[i].integrate(robot.est_pose, self.lidar.angles_rad, ranges[i], hits[i])
-            slam = self.slam[i]
-            if slam.add_scan(ranges[i], hits[i], self.rng, self._overlap[i]):
-                self._rebuild_map(i)
+        """Scan with the robots due for a keyframe; map the scans, and correct the maps."""
+        due = [i for i, slam in enumerate(self.slam) if slam.keyframe_due]
+        if not due:
+            return
+        ranges, hits = self.lidar.scan(np.array([self.robots[i].true_pose for i in due]),
+                                       self.rng)
+        for j, i in enumerate(due):
+            robot, slam = self.robots[i], self.slam[i]
+            pose = robot.est_pose.copy()  # the keyframe's pose before any correction
+            optimised = slam.add_scan(ranges[j], hits[j], self.rng, self._overlap[i])
+            # The stored scan (float32 ranges), so that moving it later takes out exactly the
+            # cells put in now.
+            self.maps[i].integrate(pose, self.lidar.angles_rad, *slam.keyframe_scans[-1])
+            self._scan_poses[i].append(pose)
+            if optimised:
+                self._correct_map(i)
                 robot.est_pose = slam.pose
 
     def _footprint_checker(self, index: int):
@@ -198,12 +217,15 @@ class Simulation:
 
         return overlap
 
-    def _rebuild_map(self, index: int) -> None:
-        """Re-integrate every keyframe scan at its corrected pose (after an optimisation)."""
+    def _correct_map(self, index: int) -> None:
+        """Move the keyframe scans of robot ``index`` to their optimised poses (those that moved
+        by more than ``MAP_CORRECTION_TOLERANCE_CELLS`` at the lidar's range)."""
         slam, lmap = self.slam[index], self.maps[index]
-        lmap.clear()
-        for pose, (ranges, hits) in zip(slam.graph.poses, slam.keyframe_scans, strict=True):
-            lmap.integrate(pose, self.lidar.angles_rad, ranges, hits)
+        placed = lmap.move_scans(self.lidar.angles_rad, slam.keyframe_scans,
+                                 np.array(self._scan_poses[index]), slam.graph.poses,
+                                 MAP_CORRECTION_TOLERANCE_CELLS * lmap.resolution_m,
+                                 self.config.lidar_range_m)
+        self._scan_poses[index] = list(placed)
 
     def tick(self) -> None:
         cfg = self.config
@@ -232,6 +254,7 @@ class Simulation:
                                  {"goal_xy_m": robot.goal_world_xy_m.tolist(), **detail}))
         self.finished_goals_xy_m.append(robot.goal_world_xy_m)
         robot.clear_goal()
+        self.slam[robot.index].request_keyframe()
 
     def decision_due(self) -> bool:
         idle = [robot.idle for robot in self.robots]
@@ -257,7 +280,7 @@ class Simulation:
         """Box (r0, c0, r1, c1) of robot ``index``'s map worth planning on: what it has seen."""
         lmap = self.maps[index]
         r0, c0, r1, c1 = lmap.seen_box
-        rows, cols = lmap.logodds.shape
+        rows, cols = lmap.evidence.shape
         return (max(r0 - margin_cells, 0), max(c0 - margin_cells, 0),
                 min(r1 + margin_cells, rows), min(c1 + margin_cells, cols))
 
@@ -265,7 +288,7 @@ class Simulation:
         """Shortest paths on robot ``index``'s map from its estimated pose to world points."""
         cfg, lmap = self.config, self.maps[index]
         r0, c0, r1, c1 = self.crop_box(index)
-        cells = classify(lmap.logodds[r0:r1, c0:c1])
+        cells = classify(lmap.evidence[r0:r1, c0:c1])
         cost = planning.traversal_cost(cells, cfg.robot_radius_m + PLAN_MARGIN_M,
                                        lmap.resolution_m, cfg.unknown_cost, PLAN_CLEARANCE_M,
                                        PLAN_CLEARANCE_COST)
@@ -274,6 +297,9 @@ class Simulation:
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
         start_rc = grid.world_to_cell(self.robots[index].est_pose[:2])
         start = tuple(int(v) for v in np.clip(start_rc, 0, np.array(cells.shape) - 1))
+        inflation_cells = (cfg.robot_radius_m + PLAN_MARGIN_M) / lmap.resolution_m
+        cost = planning.escape_start(cost, cells, start, inflation_cells + 1.0,
+                                     1.0 + PLAN_CLEARANCE_COST)
         lengths, reached, _, parent = planning.path_lengths_m(
             cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
         return Plan((r0, c0), start, parent, lengths, reached)
@@ -302,11 +328,11 @@ class Simulation:
         lmap = self.maps[robot.index]
         path_rc = world_to_cell(robot.waypoints, lmap.resolution_m, lmap.origin_xy_m)
         pad = int(np.ceil(self.config.robot_radius_m / lmap.resolution_m)) + 1
-        rows, cols = lmap.logodds.shape
+        rows, cols = lmap.evidence.shape
         r0, c0 = np.maximum(path_rc.min(axis=0) - pad, 0)
         r1, c1 = np.minimum(path_rc.max(axis=0) + pad + 1, (rows, cols))
-        window = lmap.logodds[r0:r1, c0:c1]
-        cells = np.where(window > OCC_THRESHOLD, OCCUPIED, FREE).astype(np.int8)
+        window = lmap.evidence[r0:r1, c0:c1]
+        cells = np.where(window > OCC_ABOVE, OCCUPIED, FREE).astype(np.int8)
         cost = planning.traversal_cost(cells, self.config.robot_radius_m, lmap.resolution_m)
         local_rc = path_rc - (r0, c0)
         # The first waypoints sit under the robot, which may brush a wall while turning.
@@ -335,7 +361,7 @@ class Simulation:
     def _seen_grid(self, index: int) -> OccupancyGrid:
         lmap = self.maps[index]
         r0, c0, r1, c1 = self.crop_box(index, margin_cells=2)
-        return OccupancyGrid(classify(lmap.logodds[r0:r1, c0:c1]), lmap.resolution_m,
+        return OccupancyGrid(classify(lmap.evidence[r0:r1, c0:c1]), lmap.resolution_m,
                              self.crop_origin(lmap, r0, c0))
 
     def _estimate_frames(self) -> None:
@@ -401,6 +427,9 @@ class Simulation:
         radius (K,) [px]; RRT points have no contour and get 0, so they rank after the
         OpenCV detector's."""
         cfg = self.config
+        version = self.maps[index].version
+        if not self.rrt[index] and self._frontiers[index][0] == version:
+            return self._frontiers[index][1:]  # the map has not changed since
         grid = self._seen_grid(index)
         points, radius = [np.empty((0, 2))], [np.empty(0)]
         if "opencv" in cfg.frontier_detectors:
@@ -420,7 +449,8 @@ class Simulation:
             self.rrt_points[index] = stored[np.sort(first)]
             points.append(self.rrt_points[index])
             radius.append(np.zeros(len(self.rrt_points[index])))
-        return np.concatenate(points), np.concatenate(radius)
+        self._frontiers[index] = (version, np.concatenate(points), np.concatenate(radius))
+        return self._frontiers[index][1:]
 
     def estimated_world_pose(self, index: int) -> np.ndarray:
         """Robot ``index``'s estimated pose in the world frame (through its known frame)."""

@@ -1,3 +1,5 @@
-from evaluate.demo import main
+import sys
 
-main()
+from evaluate.cli import main
+
+sys.exit(main())

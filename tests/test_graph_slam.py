@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import acslam_env
-from acslam_env.geometry import compose
+from acslam_env.geometry import compose, wrap_angle
+from acslam_env.simulation import MAP_CORRECTION_TOLERANCE_CELLS
 from acslam_env.slam import LogOddsMap
 from acslam_env.slam.graph_slam import GraphSLAM, SlamSpec, odometry_covariance
 
@@ -96,22 +97,30 @@ def test_perfect_mode_estimate_is_the_truth_in_the_robot_frame():
     assert slam.trajectory_error_m().max() < 1e-9
 
 
-def test_env_rebuilds_the_map_from_keyframes_after_an_optimisation():
+def test_env_map_is_its_keyframe_scans_at_their_corrected_poses():
     env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=400.0,
                                   slam="pose_graph")
     obs, _ = env.reset(seed=0)
     checks = []
-    original = env.sim._rebuild_map
+    original = env.sim._correct_map
+    tolerance_m = MAP_CORRECTION_TOLERANCE_CELLS * env.sim.world.resolution_m
 
-    def rebuild_and_check(i):
+    def correct_and_check(i):
         original(i)
         slam, lmap = env.sim.slam[i], env.sim.maps[i]
-        expected = LogOddsMap(lmap.logodds.shape, lmap.resolution_m, lmap.origin_xy_m)
-        for pose, (ranges, hits) in zip(slam.graph.poses, slam.keyframe_scans, strict=True):
+        placed = np.array(env.sim._scan_poses[i])
+        # Each scan sits within the tolerance of its optimised keyframe ...
+        delta = placed - slam.graph.poses
+        shift_m = (np.hypot(delta[:, 0], delta[:, 1])
+                   + env.config.lidar_range_m * np.abs(wrap_angle(delta[:, 2])))
+        # ... and the map is exactly the sum of the scans where they sit.
+        expected = LogOddsMap(lmap.evidence.shape, lmap.resolution_m, lmap.origin_xy_m)
+        for pose, (ranges, hits) in zip(placed, slam.keyframe_scans, strict=True):
             expected.integrate(pose, env.sim.lidar.angles_rad, ranges, hits)
-        checks.append(np.array_equal(lmap.logodds, expected.logodds))
+        checks.append(np.array_equal(lmap.evidence, expected.evidence)
+                      and bool((shift_m <= tolerance_m + 1e-9).all()))
 
-    env.sim._rebuild_map = rebuild_and_check
+    env.sim._correct_map = correct_and_check
     while env.agents and not checks:
         allowed = np.flatnonzero(obs["robot_0"]["action_mask"][:-1])
         obs, *_ = env.step({"robot_0": int(allowed[0]) if len(allowed) else env.wait_action})

@@ -5,7 +5,7 @@ import numpy as np
 from acslam_env.geometry import compose, inverse, relative, transform_points
 from acslam_env.sensors import cast_rays
 from acslam_env.slam import LogOddsMap, classify, merge_logodds
-from acslam_env.slam.occupancy import L_FREE, L_OCC
+from acslam_env.slam.occupancy import HIT, OCC_ABOVE, PASS
 from acslam_env.world import FREE, OCCUPIED, UNKNOWN
 
 
@@ -14,12 +14,12 @@ def test_one_beam_marks_cells_free_and_the_hit_occupied():
     # From the centre of cell (5, 2) east; the wall face is at x = 1.5 (cell column 15).
     lmap.integrate(np.array([0.25, 0.55, 0.0]), np.array([0.0]), np.array([1.25]),
                    np.array([True]))
-    row = lmap.logodds[5]
-    np.testing.assert_allclose(row[2:15], L_FREE)
-    assert row[15] == np.float32(L_OCC)
+    row = lmap.evidence[5]
+    assert (row[2:15] == PASS).all() and row[15] == HIT
     assert (row[16:] == 0).all() and (row[:2] == 0).all()
-    assert (np.delete(lmap.logodds, 5, axis=0) == 0).all()
-    cells = classify(lmap.logodds)
+    assert (np.delete(lmap.evidence, 5, axis=0) == 0).all()
+    np.testing.assert_allclose(lmap.logodds[5, 2], -0.4, rtol=1e-6)  # log(0.4 / 0.6) ≈ -0.405
+    cells = classify(lmap.evidence)
     assert cells[5, 10] == FREE and cells[5, 15] == OCCUPIED and cells[0, 0] == UNKNOWN
     assert tuple(lmap.seen_box) == (5, 2, 6, 16)
 
@@ -28,8 +28,8 @@ def test_a_miss_marks_free_to_max_range_only():
     lmap = LogOddsMap((10, 40), 0.1, (0.0, 0.0))
     lmap.integrate(np.array([0.05, 0.55, 0.0]), np.array([0.0]), np.array([2.0]),
                    np.array([False]))
-    assert (lmap.logodds[5, :20] < 0).all() and (lmap.logodds[5, 21:] == 0).all()
-    assert (lmap.logodds <= 0).all()
+    assert (lmap.evidence[5, :20] < 0).all() and (lmap.evidence[5, 21:] == 0).all()
+    assert (lmap.evidence <= 0).all()
 
 
 def test_scan_of_a_room_reproduces_its_walls():
@@ -40,7 +40,7 @@ def test_scan_of_a_room_reproduces_its_walls():
     ranges, hits = cast_rays(occ, 0.05, (0.0, 0.0), pose[None], angles, 8.0)
     lmap = LogOddsMap(occ.shape, 0.05, (0.0, 0.0))
     lmap.integrate(pose, angles, ranges[0], hits[0])
-    cells = classify(lmap.logodds)
+    cells = classify(lmap.evidence)
     seen = cells != UNKNOWN
     # Every seen cell agrees with the truth, and most of the room interior is seen.
     assert ((cells == OCCUPIED) == occ)[seen].mean() > 0.99
@@ -78,8 +78,41 @@ def test_merge_with_known_start_pose_lands_in_the_world_frame():
 def test_merge_adds_the_evidence_of_two_robots():
     a = LogOddsMap((10, 10), 0.1, (0.0, 0.0))
     b = LogOddsMap((10, 10), 0.1, (0.0, 0.0))
-    a.logodds[3, 3] = 0.4
-    b.logodds[3, 3] = 0.4
+    a.evidence[3, 3] = b.evidence[3, 3] = OCC_ABOVE // 2 + 1  # each below the threshold
     merged = merge_logodds([a, b], [np.zeros(3), np.zeros(3)], (10, 10), 0.1, (0.0, 0.0))
-    assert merged[3, 3] == np.float32(0.8)
-    assert classify(a.logodds)[3, 3] == UNKNOWN and classify(merged)[3, 3] == OCCUPIED
+    assert merged[3, 3] == 2 * (OCC_ABOVE // 2 + 1)
+    assert classify(a.evidence)[3, 3] == UNKNOWN and classify(merged)[3, 3] == OCCUPIED
+
+
+def test_a_scan_taken_out_leaves_the_map_as_before():
+    occ = np.zeros((40, 60), dtype=bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
+    poses = np.array([[1.5, 1.0, 0.3], [1.0, 1.2, -0.4]])
+    ranges, hits = cast_rays(occ, 0.05, (0.0, 0.0), poses, angles, 8.0)
+    lmap = LogOddsMap(occ.shape, 0.05, (0.0, 0.0))
+    lmap.integrate(poses[0], angles, ranges[0], hits[0])
+    before = lmap.evidence.copy()
+    lmap.integrate(poses[1], angles, ranges[1], hits[1])
+    lmap.integrate(poses[1], angles, ranges[1], hits[1], sign=-1)
+    assert np.array_equal(lmap.evidence, before)
+
+
+def test_move_scans_moves_only_the_scans_beyond_the_tolerance():
+    occ = np.zeros((40, 60), dtype=bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
+    poses = np.array([[1.5, 1.0, 0.3], [1.0, 1.2, -0.4]])
+    ranges, hits = cast_rays(occ, 0.05, (0.0, 0.0), poses, angles, 8.0)
+    scans = list(zip(ranges.astype(np.float32), hits, strict=True))
+    lmap = LogOddsMap(occ.shape, 0.05, (0.0, 0.0))
+    for pose, scan in zip(poses, scans, strict=True):
+        lmap.integrate(pose, angles, *scan)
+    # Scan 0 moves by 0.001 m + 8 m x 0.0005 rad = 0.005 m (< 0.01 m, stays); scan 1 by 0.2 m.
+    new = poses + np.array([[0.001, 0.0, 0.0005], [0.2, 0.0, 0.0]])
+    placed = lmap.move_scans(angles, scans, poses, new, tolerance_m=0.01, range_m=8.0)
+    np.testing.assert_array_equal(placed, [poses[0], new[1]])
+    expected = LogOddsMap(occ.shape, 0.05, (0.0, 0.0))
+    for pose, scan in zip(placed, scans, strict=True):
+        expected.integrate(pose, angles, *scan)
+    assert np.array_equal(lmap.evidence, expected.evidence)

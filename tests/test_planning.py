@@ -9,6 +9,7 @@ from scipy.sparse.csgraph import dijkstra as scipy_dijkstra
 
 from acslam_env.planning import (
     dijkstra,
+    escape_start,
     extract_path,
     path_is_blocked,
     path_lengths_m,
@@ -335,6 +336,46 @@ def test_matches_scipy_on_random_grid(start_blocked):
     finite = np.isfinite(ref)
     assert finite.sum() > 500
     np.testing.assert_allclose(ours[finite], ref[finite], rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("unknown_cost", [2.0, 0.5])
+def test_one_goal_search_is_optimal(unknown_cost):
+    # One goal takes the A* path of path_lengths_m; its cost to the goal's cheapest disc cell must
+    # equal the minimum over that disc of the exhaustive reference (scipy), for goals all over.
+    rng = np.random.default_rng(3)
+    cost = _random_cost(rng, (40, 50), p_block=0.25)
+    cost[rng.random(cost.shape) < 0.3] = unknown_cost  # cheaper than free: h must scale down
+    start = (20, 25)
+    cost[start] = 1.0
+    ref = _scipy_reference(cost, start)
+    rr, cc = np.mgrid[:40, :50]
+    checked = 0
+    for goal in rng.integers(0, (40, 50), size=(25, 2)):
+        disc = (rr - goal[0]) ** 2 + (cc - goal[1]) ** 2 <= 2**2
+        best = ref[disc].min()
+        got = path_lengths_m(cost, start, goal[None], 0.05, 2).cost_cells[0]
+        if np.isfinite(best):
+            checked += 1
+            assert got == pytest.approx(best, rel=1e-5)
+        else:
+            assert np.isinf(got)
+    assert checked > 10
+
+
+def test_escape_start_lets_a_robot_in_the_inflation_leave():
+    # A wall along column 10; the robot at column 8 stands in its 3-cell inflation.
+    cells = np.full((20, 20), FREE, np.int8)
+    cells[:, 10] = OCCUPIED
+    cost = traversal_cost(cells, robot_radius_m=0.15, resolution_m=0.05)
+    start = (10, 8)
+    dist, _ = dijkstra(cost, start)
+    assert np.isfinite(dist).sum() == 1  # boxed in by its own inflation
+    freed = escape_start(cost, cells, start, radius_cells=4.0, escape_cost=5.0)
+    dist, _ = dijkstra(freed, start)
+    # Out through columns 7..6 (freed at cost 5) into the free space left of column 7.
+    assert np.isfinite(dist[10, 0]) and np.isinf(dist[10, 10])
+    assert np.isinf(freed[:, 10]).all()  # the wall itself stays impassable
+    assert escape_start(freed, cells, (10, 2), 4.0, 5.0) is freed  # a passable start: unchanged
 
 
 # --- waypoints, blocking -------------------------------------------------------------------

@@ -25,6 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from acslam_env.geometry import compose, relative, wrap_angle
 from acslam_env.robot import DEFAULT_ODOMETRY_ALPHAS
@@ -33,6 +34,9 @@ from acslam_env.slam.pose_graph import PoseGraph
 # Floor on an edge's covariance, so a robot standing still does not add an infinitely certain
 # edge: (1 mm)² in x and y, (0.5 mrad)² in yaw.
 COVARIANCE_FLOOR = np.diag([1e-6, 1e-6, 2.5e-7])
+# Stop optimising when a step lowers χ² by less than this share, or moves no pose by more than
+# this [m or rad]: 0.1 mm is far below a map cell, and it saves half the iterations of 1e-6.
+OPTIMIZE_TOLERANCE = 1e-4
 
 
 @dataclass(frozen=True)
@@ -51,21 +55,44 @@ class SlamSpec:
     odometry_alphas: tuple[float, float, float, float] = DEFAULT_ODOMETRY_ALPHAS
 
 
-def odometry_covariance(
-    odometry: np.ndarray, alphas: tuple[float, float, float, float]
-) -> np.ndarray:
-    """3x3 covariance of one odometry reading (x, y, yaw) under the odometry noise model."""
-    dx, dy, dth = odometry
-    trans = float(np.hypot(dx, dy))
-    rot1 = float(np.arctan2(dy, dx)) if trans > 1e-6 else 0.0
-    rot2 = float(wrap_angle(dth - rot1))
-    a1, a2, a3, a4 = alphas
-    var = np.diag([a1 * rot1**2 + a2 * trans**2, a3 * trans**2 + a4 * (rot1**2 + rot2**2),
-                   a1 * rot2**2 + a2 * trans**2])
+@njit(cache=True)
+def _odometry_covariance(odometry, alphas):  # pragma: no cover - compiled
+    dx, dy, dth = odometry[0], odometry[1], odometry[2]
+    trans = np.hypot(dx, dy)
+    rot1 = np.arctan2(dy, dx) if trans > 1e-6 else 0.0
+    rot2 = (dth - rot1 + np.pi) % (2.0 * np.pi) - np.pi
+    a1, a2, a3, a4 = alphas[0], alphas[1], alphas[2], alphas[3]
+    var = np.zeros((3, 3))
+    var[0, 0] = a1 * rot1**2 + a2 * trans**2
+    var[1, 1] = a3 * trans**2 + a4 * (rot1**2 + rot2**2)
+    var[2, 2] = a1 * rot2**2 + a2 * trans**2
     c, s = np.cos(rot1), np.sin(rot1)
     # d(x, y, yaw) / d(rot1, trans, rot2)
     jac = np.array([[-trans * s, c, 0.0], [trans * c, s, 0.0], [1.0, 0.0, 1.0]])
     return jac @ var @ jac.T
+
+
+@njit(cache=True)
+def _accumulate(since, since_cov, odometry, alphas):  # pragma: no cover - compiled
+    """since ⊕ odometry and its covariance J_a Σ J_aᵀ + J_u C J_uᵀ (first-order propagation)."""
+    c, s = np.cos(since[2]), np.sin(since[2])
+    j_a = np.array([[1.0, 0.0, -s * odometry[0] - c * odometry[1]],
+                    [0.0, 1.0, c * odometry[0] - s * odometry[1]], [0.0, 0.0, 1.0]])
+    j_u = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    cov = j_a @ since_cov @ j_a.T + j_u @ _odometry_covariance(odometry, alphas) @ j_u.T
+    out = np.empty(3)
+    out[0] = since[0] + c * odometry[0] - s * odometry[1]
+    out[1] = since[1] + s * odometry[0] + c * odometry[1]
+    out[2] = (since[2] + odometry[2] + np.pi) % (2.0 * np.pi) - np.pi
+    return out, cov
+
+
+def odometry_covariance(
+    odometry: np.ndarray, alphas: tuple[float, float, float, float]
+) -> np.ndarray:
+    """3x3 covariance of one odometry reading (x, y, yaw) under the odometry noise model."""
+    return _odometry_covariance(np.asarray(odometry, dtype=np.float64),
+                                np.asarray(alphas, dtype=np.float64))
 
 
 class GraphSLAM:
@@ -83,6 +110,7 @@ class GraphSLAM:
     def __init__(self, spec: SlamSpec, start_pose_world: np.ndarray) -> None:
         self.spec = spec
         self._start = np.asarray(start_pose_world, dtype=np.float64)
+        self._alphas = np.asarray(spec.odometry_alphas, dtype=np.float64)
         self.graph = PoseGraph()
         self.graph.add_node(np.zeros(3))
         self.pose = np.zeros(3)
@@ -92,6 +120,7 @@ class GraphSLAM:
         self._true_kf: list[np.ndarray] = [np.zeros(3)]
         self.keyframe_scans: list[tuple[np.ndarray, np.ndarray]] = []
         self._last_closure_node = -np.inf
+        self._keyframe_requested = False
         self.optimizations = 0
         self.last_correction_m = 0.0  # largest keyframe shift of the last optimisation
 
@@ -102,18 +131,27 @@ class GraphSLAM:
     def update(self, odometry: np.ndarray, true_pose_world: np.ndarray) -> np.ndarray:
         """Fold one tick's odometry in; returns the new estimated pose."""
         self._true_pose = relative(self._start, true_pose_world)
-        c, s = np.cos(self._since[2]), np.sin(self._since[2])
-        j_a = np.array([[1.0, 0.0, -s * odometry[0] - c * odometry[1]],
-                        [0.0, 1.0, c * odometry[0] - s * odometry[1]], [0.0, 0.0, 1.0]])
-        j_u = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        self._since_cov = (j_a @ self._since_cov @ j_a.T
-                           + j_u @ odometry_covariance(odometry, self.spec.odometry_alphas) @ j_u.T)
-        self._since = compose(self._since, odometry)
+        self._since, self._since_cov = _accumulate(
+            self._since, self._since_cov, np.asarray(odometry, dtype=np.float64), self._alphas)
         if self.spec.mode == "perfect":
             self.pose = self._true_pose
         else:
             self.pose = compose(self.graph.poses[-1], self._since)
         return self.pose
+
+    @property
+    def keyframe_due(self) -> bool:
+        """Whether the next scan is a keyframe: the robot moved enough since the last one, or
+        has none yet, or one was requested."""
+        spec = self.spec
+        return (not self.keyframe_scans or self._keyframe_requested
+                or np.hypot(self._since[0], self._since[1]) >= spec.keyframe_distance_m
+                or abs(self._since[2]) >= spec.keyframe_rotation_rad)
+
+    def request_keyframe(self) -> None:
+        """Make the next scan a keyframe whatever the motion (a robot that stops at its goal
+        maps what it sees there, or the frontier it came for would stay in its map)."""
+        self._keyframe_requested = True
 
     def add_scan(
         self,
@@ -129,14 +167,12 @@ class GraphSLAM:
                 simulated scan matcher converges only then).
 
         Returns:
-            True when the graph was optimised, so the map must be rebuilt from keyframes.
+            True when the graph was optimised, so the keyframe scans must move in the map.
         """
-        spec = self.spec
-        first = not self.keyframe_scans
-        moved = (np.hypot(self._since[0], self._since[1]) >= spec.keyframe_distance_m
-                 or abs(self._since[2]) >= spec.keyframe_rotation_rad)
-        if not (first or moved):
+        if not self.keyframe_due:
             return False
+        self._keyframe_requested = False
+        first = not self.keyframe_scans
         scan = (np.asarray(ranges_m, dtype=np.float32).copy(), np.asarray(hits).copy())
         if first:  # node 0, the start, gets the first scan
             self.keyframe_scans.append(scan)
@@ -149,7 +185,7 @@ class GraphSLAM:
         self.keyframe_scans.append(scan)
         self._since = np.zeros(3)
         self._since_cov = np.zeros((3, 3))
-        if spec.mode == "odometry":
+        if self.spec.mode == "odometry":
             return False
         return self._close_loop(node, rng, footprints_overlap)
 
@@ -183,7 +219,7 @@ class GraphSLAM:
         if spec.mode == "perfect":
             return False
         before = self.graph.poses[:, :2].copy()
-        self.graph.optimize()
+        self.graph.optimize(tolerance=OPTIMIZE_TOLERANCE)
         self.optimizations += 1
         self.last_correction_m = float(np.hypot(*(self.graph.poses[:, :2] - before).T).max())
         self.pose = self.graph.poses[-1].copy()  # no odometry since this keyframe yet

@@ -34,7 +34,8 @@ def warp_to_world(
     world_resolution_m: float,
     world_origin_xy_m: tuple[float, float],
 ) -> np.ndarray:
-    """One robot's log-odds resampled (nearest cell) onto the world grid; 0 where it saw nothing.
+    """One robot's evidence (log-odds units, ``occupancy.LOGODDS_UNIT``) resampled (nearest
+    cell) onto the world grid as float32 (exact integers); 0 where it saw nothing.
 
     Args:
         world_from_local: (3,) pose of the robot's map frame in the world frame.
@@ -46,7 +47,7 @@ def warp_to_world(
         np.linalg.inv(local_px_to_m) @ np.linalg.inv(_pose_matrix(world_from_local)) @ world_px_to_m
     )
     return cv2.warpAffine(
-        local.logodds,
+        local.evidence.astype(np.float32),
         local_px_from_world_px[:2],
         (world_shape[1], world_shape[0]),
         flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
@@ -62,7 +63,8 @@ def merge_logodds(
     world_resolution_m: float,
     world_origin_xy_m: tuple[float, float],
 ) -> np.ndarray:
-    """Sum of every robot's log-odds in the world frame, float32 (H, W)."""
+    """Sum of every robot's evidence (log-odds units) in the world frame, float32 (H, W);
+    ``occupancy.classify`` reads it."""
     merged = np.zeros(world_shape, dtype=np.float32)
     for local, pose in zip(maps, world_from_local, strict=True):
         merged += warp_to_world(local, pose, world_shape, world_resolution_m, world_origin_xy_m)

@@ -4,6 +4,11 @@ Robotics*, ch. 9, inverse sensor model).
 Each beam lowers the log-odds of the cells it crosses (free) and raises the cell it ends in
 (occupied) when it hit something. Beams are traversed exactly (Amanatides & Woo), so one scan
 touches only the cells under it: the cost of an update does not grow with the map.
+
+Log-odds are kept as integers in units of ``LOGODDS_UNIT`` (``evidence``) and are not clamped,
+so the map is exactly the sum of its scans: a scan can be taken out again (``sign=-1``) and
+put back at a corrected pose, which is how a pose-graph correction moves only the keyframes
+that moved (``LogOddsMap.move_scans``) instead of rebuilding the map.
 """
 
 from __future__ import annotations
@@ -11,18 +16,23 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from acslam_env.geometry import wrap_angle
 from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
-L_OCC = 0.85  # log(0.7 / 0.3): a hit
-L_FREE = -0.4  # log(0.4 / 0.6): a pass-through
-L_CLAMP = 5.0  # |log-odds| cap, so a changed cell can be re-learnt
-OCC_THRESHOLD = 0.5  # log-odds above: OCCUPIED (p > 0.62)
-FREE_THRESHOLD = -0.2  # log-odds below: FREE (p < 0.45); one pass-through suffices
+LOGODDS_UNIT = 0.05  # log-odds of one unit of ``evidence``
+HIT = 17  # 0.85 ≈ log(0.7 / 0.3): a hit [units]
+PASS = -8  # -0.4 ≈ log(0.4 / 0.6): a pass-through [units]
+OCC_ABOVE = 10  # evidence above: OCCUPIED (log-odds > 0.5, p > 0.62)
+FREE_BELOW = -4  # evidence below: FREE (log-odds < -0.2, p < 0.45); one pass-through suffices
+L_OCC, L_FREE = HIT * LOGODDS_UNIT, PASS * LOGODDS_UNIT
+OCC_THRESHOLD, FREE_THRESHOLD = OCC_ABOVE * LOGODDS_UNIT, FREE_BELOW * LOGODDS_UNIT
 
 
 @njit(cache=True)
-def _integrate(logodds, resolution_m, origin_x, origin_y, pose, angles, ranges, hits, bbox):
-    rows, cols = logodds.shape
+def _integrate(evidence, resolution_m, origin_x, origin_y, pose, angles, ranges, hits, bbox,
+               sign):
+    rows, cols = evidence.shape
+    hit, miss = sign * HIT, sign * PASS
     px = (pose[0] - origin_x) / resolution_m
     py = (pose[1] - origin_y) / resolution_m
     big = 1e30
@@ -54,10 +64,7 @@ def _integrate(logodds, resolution_m, origin_x, origin_y, pose, angles, ranges, 
             inside = 0 <= cx < cols and 0 <= cy < rows
             last = t_next >= t_end
             if inside:
-                if last and hits[b]:
-                    logodds[cy, cx] = min(logodds[cy, cx] + L_OCC, L_CLAMP)
-                else:
-                    logodds[cy, cx] = max(logodds[cy, cx] + L_FREE, -L_CLAMP)
+                evidence[cy, cx] += hit if last and hits[b] else miss
                 bbox[0] = min(bbox[0], cy)
                 bbox[1] = min(bbox[1], cx)
                 bbox[2] = max(bbox[2], cy + 1)
@@ -72,11 +79,11 @@ def _integrate(logodds, resolution_m, origin_x, origin_y, pose, angles, ranges, 
                 cy += step_y
 
 
-def classify(logodds: np.ndarray) -> np.ndarray:
-    """Log-odds (H, W) -> int8 cells FREE / OCCUPIED / UNKNOWN."""
-    cells = np.full(logodds.shape, UNKNOWN, dtype=np.int8)
-    cells[logodds < FREE_THRESHOLD] = FREE
-    cells[logodds > OCC_THRESHOLD] = OCCUPIED
+def classify(evidence: np.ndarray) -> np.ndarray:
+    """Evidence (H, W) [``LOGODDS_UNIT``] -> int8 cells FREE / OCCUPIED / UNKNOWN."""
+    cells = np.full(evidence.shape, UNKNOWN, dtype=np.int8)
+    cells[evidence < FREE_BELOW] = FREE
+    cells[evidence > OCC_ABOVE] = OCCUPIED
     return cells
 
 
@@ -84,31 +91,38 @@ class LogOddsMap:
     """One robot's occupancy map in its own frame, as log-odds, with the box of cells it has seen.
 
     Attributes:
-        logodds: float32 (H, W), 0 = unknown.
+        evidence: int32 (H, W), log-odds in units of ``LOGODDS_UNIT``, 0 = unknown.
         resolution_m: cell size [m].
         origin_xy_m: lower-left corner of cell (0, 0) in the robot's frame [m].
         seen_box: (row0, col0, row1, col1), half-open box around every cell a scan touched;
             row1 <= row0 while nothing has been seen.
+        version: how many scans went in or out: what is derived from the map (its
+            frontiers, say) is still valid while this has not changed.
     """
 
     def __init__(
         self, shape: tuple[int, int], resolution_m: float, origin_xy_m: tuple[float, float]
     ) -> None:
-        self.logodds = np.zeros(shape, dtype=np.float32)
+        self.evidence = np.zeros(shape, dtype=np.int32)
         self.resolution_m = float(resolution_m)
         self.origin_xy_m = (float(origin_xy_m[0]), float(origin_xy_m[1]))
         self.seen_box = np.array([shape[0], shape[1], 0, 0], dtype=np.int64)
+        self.version = 0
 
-    def clear(self) -> None:
-        self.logodds[:] = 0.0
-        self.seen_box[:] = (self.logodds.shape[0], self.logodds.shape[1], 0, 0)
+    @property
+    def logodds(self) -> np.ndarray:
+        """float32 (H, W) log-odds (a new array)."""
+        return self.evidence.astype(np.float32) * np.float32(LOGODDS_UNIT)
 
     def integrate(
-        self, pose: np.ndarray, angles_rad: np.ndarray, ranges_m: np.ndarray, hits: np.ndarray
+        self, pose: np.ndarray, angles_rad: np.ndarray, ranges_m: np.ndarray, hits: np.ndarray,
+        sign: int = 1,
     ) -> None:
-        """Fuse one scan taken at ``pose`` (x, y, yaw) in this map's frame."""
+        """Fuse one scan taken at ``pose`` (x, y, yaw) in this map's frame; ``sign=-1`` takes
+        out a scan fused before at that pose, exactly."""
+        self.version += 1
         _integrate(
-            self.logodds,
+            self.evidence,
             self.resolution_m,
             self.origin_xy_m[0],
             self.origin_xy_m[1],
@@ -117,7 +131,36 @@ class LogOddsMap:
             np.asarray(ranges_m, dtype=np.float64),
             np.asarray(hits, dtype=np.bool_),
             self.seen_box,
+            np.int32(sign),
         )
 
+    def move_scans(
+        self,
+        angles_rad: np.ndarray,
+        scans: list[tuple[np.ndarray, np.ndarray]],
+        old_poses: np.ndarray,
+        new_poses: np.ndarray,
+        tolerance_m: float,
+        range_m: float,
+    ) -> np.ndarray:
+        """Move the scans fused at ``old_poses`` to ``new_poses`` (both (N, 3)), taking out and
+        putting back only those whose beams would move by more than ``tolerance_m``: a beam
+        end moves by at most |Δxy| + ``range_m`` · |Δyaw|.
+
+        Returns:
+            (N, 3) the poses the scans now sit at (``new_poses`` where moved, else the old).
+        """
+        old = np.asarray(old_poses, dtype=np.float64)
+        new = np.asarray(new_poses, dtype=np.float64)
+        shift_m = (np.hypot(*(new[:, :2] - old[:, :2]).T)
+                   + range_m * np.abs(wrap_angle(new[:, 2] - old[:, 2])))
+        placed = old.copy()
+        for k in np.flatnonzero(shift_m > tolerance_m):
+            ranges, hits = scans[k]
+            self.integrate(old[k], angles_rad, ranges, hits, sign=-1)
+            self.integrate(new[k], angles_rad, ranges, hits)
+            placed[k] = new[k]
+        return placed
+
     def to_grid(self) -> OccupancyGrid:
-        return OccupancyGrid(classify(self.logodds), self.resolution_m, self.origin_xy_m)
+        return OccupancyGrid(classify(self.evidence), self.resolution_m, self.origin_xy_m)

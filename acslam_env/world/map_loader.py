@@ -32,7 +32,7 @@ import numpy as np
 import yaml
 
 from acslam_env.errors import MapFileError, MapFileNotFoundError
-from acslam_env.world.grid import FREE, OCCUPIED, OccupancyGrid
+from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 MODES = ("trinary", "scale", "raw")
 _REQUIRED_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
@@ -67,6 +67,48 @@ def load_map(path: str | os.PathLike) -> OccupancyGrid:
     )
 
 
+def save_map(grid: OccupancyGrid, path: str | os.PathLike) -> Path:
+    """Write a grid as a map_server yaml and a PGM beside it (``<stem>.pgm``).
+
+    FREE is written as 254, OCCUPIED as 0 and UNKNOWN as 205 (the values map_saver writes),
+    with ``negate: 0``, ``occupied_thresh: 0.65`` and ``free_thresh: 0.196``, so ``load_map``
+    gives back the same cells (UNKNOWN read as OCCUPIED, as in every ground truth), the same
+    resolution and the same origin.
+
+    Args:
+        grid: the map.
+        path: the yaml file to write; its folder must exist.
+
+    Returns:
+        The yaml's path.
+
+    Raises:
+        MapFileError: a file cannot be written (the message names it).
+    """
+    yaml_path = Path(path)
+    image_path = yaml_path.with_suffix(".pgm")
+    # Any value other than FREE and UNKNOWN is a wall.
+    pixels = np.zeros(grid.cells.shape, dtype=np.uint8)
+    pixels[grid.cells == FREE] = 254
+    pixels[grid.cells == UNKNOWN] = 205
+    meta = {
+        "image": image_path.name,
+        "resolution": float(grid.resolution_m),
+        "origin": [float(grid.origin_xy_m[0]), float(grid.origin_xy_m[1]), 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+    }
+    # An image has row 0 at the top; the grid has row 0 at the lowest y.
+    header = f"P5\n{pixels.shape[1]} {pixels.shape[0]}\n255\n".encode()
+    try:
+        image_path.write_bytes(header + np.flipud(pixels).tobytes())
+        yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+    except OSError as exc:
+        raise MapFileError(f"cannot write the map {yaml_path}: {exc}") from exc
+    return yaml_path
+
+
 def _read_yaml(yaml_path: Path) -> dict[str, Any]:
     if not yaml_path.exists():
         raise MapFileNotFoundError(f"map yaml file not found: {yaml_path}")
@@ -77,6 +119,12 @@ def _read_yaml(yaml_path: Path) -> dict[str, Any]:
             raw = yaml.safe_load(f)
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise MapFileError(f"map yaml file {yaml_path} is not valid YAML: {exc}") from exc
+    except RecursionError as exc:
+        # PyYAML composes nested collections recursively: "[[[[..." thousands deep.
+        raise MapFileError(
+            f"map yaml file {yaml_path} is not a map_server yaml: its values are nested too "
+            f"deeply to parse; a map_server yaml is a flat mapping of {', '.join(_REQUIRED_KEYS)}"
+        ) from exc
     except OSError as exc:
         raise MapFileError(f"map yaml file {yaml_path} cannot be read: {exc}") from exc
     if not isinstance(raw, dict):
@@ -152,17 +200,29 @@ def _validated(raw: dict[str, Any], yaml_path: Path) -> dict[str, Any]:
 
 def _number(value: Any, key: str, yaml_path: Path) -> float:
     # bool is an int in Python; `resolution: true` is a typo, not a number.
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
         raise MapFileError(
             f"map yaml file {yaml_path}: '{key}' must be a finite number, got {value!r}"
         )
     return float(value)
 
 
+def _finite(value: int | float) -> bool:
+    """Whether a number is finite as a float (an int beyond the float range is not)."""
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
 def _image_path(yaml_path: Path, meta: dict[str, Any]) -> Path:
     image_path = Path(meta["image"])
     if not image_path.is_absolute():
         image_path = yaml_path.parent / image_path
+    if image_path.exists() and not image_path.is_file():
+        raise MapFileError(
+            f"map image path {image_path} (named by 'image' in {yaml_path}) is not a file"
+        )
     if not image_path.is_file():
         raise MapFileNotFoundError(
             f"map image file not found: {image_path} (named by 'image' in {yaml_path})"
@@ -171,7 +231,15 @@ def _image_path(yaml_path: Path, meta: dict[str, Any]) -> Path:
 
 
 def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:
-    image = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
+    try:
+        image = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        # OpenCV raises (rather than returning None) for a header beyond its size limit.
+        raise MapFileError(
+            f"map image file {image_path} (named by {yaml_path}) cannot be decoded: "
+            f"{str(exc).strip().splitlines()[-1]}; allowed: a PGM or PNG image of at most "
+            f"2^30 pixels, 8- or 16-bit, grey or colour"
+        ) from exc
     if image is None or image.size == 0:
         raise MapFileError(
             f"map image file {image_path} (named by {yaml_path}) cannot be decoded: it is "

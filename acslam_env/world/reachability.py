@@ -19,6 +19,8 @@ from acslam_env.world.grid import FREE, OCCUPIED, OccupancyGrid
 
 # Anchors tried by sample_start_poses before it gives up [count].
 _MAX_ANCHOR_TRIES = 200
+# The anchor's distance to the walls [m] that sample_start_poses looks for by default.
+_PREFERRED_CLEARANCE_M = 0.5
 # Extra gap between two robots' discs when they are placed [m].
 _START_GAP_M = 0.1
 
@@ -141,7 +143,7 @@ def sample_start_poses(
     rng: np.random.Generator,
     robot_radius_m: float,
     spread_m: float = 1.0,
-    clearance_m: float = 0.5,
+    clearance_m: float | None = None,
 ) -> np.ndarray:
     """Start poses for a team that starts close together, as in the paper's experiments.
 
@@ -157,7 +159,9 @@ def sample_start_poses(
         rng: the generator every draw comes from (the result depends only on its state).
         robot_radius_m: disc radius [m].
         spread_m: the largest distance of a robot from the anchor [m].
-        clearance_m: the anchor's smallest distance to a wall [m].
+        clearance_m: the anchor's smallest distance to a wall [m]. None (the default): 0.5 m
+            where the region has such cells, else none beyond the robot's radius (a map of
+            narrow corridors still gets a start).
 
     Returns:
         float64 (num_robots, 3): (x [m], y [m], yaw [rad]).
@@ -171,18 +175,25 @@ def sample_start_poses(
         raise ConfigError(f"num_robots must be >= 1, got {num_robots}")
     r = _check_radius(robot_radius_m)
     spread = _check_radius(spread_m, "spread_m")
-    clearance = _check_radius(clearance_m, "clearance_m")
+    clearance = _check_radius(
+        _PREFERRED_CLEARANCE_M if clearance_m is None else clearance_m, "clearance_m")
 
     centre_free = center_free_mask(grid, r)
     count, labels = _components(centre_free)
     if count < 2:
         raise ConfigError(
-            f"no cell of the map (shape {grid.shape}) has room for a robot of radius {r} m"
+            f"no cell of the map (shape {grid.shape}) has room for a robot of radius {r} m: "
+            f"its free space holds no disc of that radius (lower robot_radius_m, or use a map "
+            f"with wider free space)"
         )
     sizes = np.bincount(labels.ravel(), minlength=count)
     sizes[0] = 0
     largest = labels == int(np.argmax(sizes))
     anchors = np.flatnonzero(largest & center_free_mask(grid, max(r, clearance)))
+    if anchors.size == 0 and clearance_m is None:
+        # A region narrower than the preferred clearance everywhere (a corridor, a narrow
+        # room): the robot's own radius is what it needs.
+        anchors = np.flatnonzero(largest)
     if anchors.size == 0:
         raise ConfigError(
             f"no cell of the largest free region has {clearance} m clearance to the walls for "
@@ -207,8 +218,8 @@ def sample_start_poses(
             return np.column_stack([grid.cell_to_world(placed), yaw])
     raise ConfigError(
         f"could not place {num_robots} robots of radius {r} m within {spread} m of one another "
-        f"({_MAX_ANCHOR_TRIES} anchors tried, {sep_m:.2f} m apart); raise spread_m or lower "
-        f"num_robots"
+        f"({_MAX_ANCHOR_TRIES} anchors tried, {sep_m:.2f} m apart); raise spread_m (the env's "
+        f"start_spread_m) or lower num_robots, or give start_poses"
     )
 
 

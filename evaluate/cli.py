@@ -1,0 +1,149 @@
+"""``python -m evaluate``: run coordinators on maps, measure them as the paper does, and write
+a report.
+
+    python -m evaluate [PRESET] [--maps ...] [--robots 2 3] [--coordination sync async]
+                       [--methods frontier mags acslam ...] [--seeds N] [--time S]
+                       [--workers N] [--backend local|ray] [--ray-address ADDR] [--out DIR]
+    python -m evaluate report DIR           rebuild DIR/report.md from DIR/episodes.jsonl
+    python -m evaluate bench [...]          the speed benchmark (evaluate.bench)
+    python -m evaluate demo [...]           one short demo episode (evaluate.demo)
+
+PRESET is ``quick`` (the default, a few minutes) or ``paper`` (the paper's protocol); see
+``evaluate.presets``. Options given override the preset's values. The same command run again
+resumes: episodes already in ``OUT/episodes.jsonl`` are skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from acslam_env.errors import ACSlamError
+from evaluate.presets import PRESETS, get_preset
+from evaluate.sweep import (
+    BACKENDS,
+    COORDINATIONS,
+    SWEEP_FILE,
+    OutputError,
+    build_jobs,
+    load_maps,
+    run_sweep,
+    sweep_meta,
+    truth_file,
+    write_json,
+    write_map_png,
+)
+
+SUBCOMMANDS = ("report", "bench", "demo")
+EXIT_USAGE, EXIT_OUTPUT, EXIT_INTERRUPTED = 2, 1, 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m evaluate", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("preset", nargs="?", default="quick", choices=tuple(PRESETS),
+                        help="sweep preset (default: quick)")
+    parser.add_argument("--maps", nargs="+", help="preset names or map_server yaml paths")
+    parser.add_argument("--robots", nargs="+", type=int, help="robot counts")
+    parser.add_argument("--coordination", nargs="+", choices=COORDINATIONS)
+    parser.add_argument("--methods", nargs="+",
+                        help="coordinators: NAME or NAME:PATH (policies.make(NAME, path=PATH))")
+    parser.add_argument("--seeds", type=int, help="number of seeds (0 .. N-1)")
+    parser.add_argument("--time", type=float, dest="time_s", help="simulated seconds per episode")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                        help="worker processes (0: run in this process); with --backend ray "
+                             "the most episodes in flight (default: %(default)s)")
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local worker processes, or a Ray cluster (pip install ray)")
+    parser.add_argument("--ray-address", help="Ray cluster address (default: start Ray locally)")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="run again the episodes recorded as failed")
+    parser.add_argument("--out", type=Path, help="output folder (default: out/evaluate/PRESET)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in SUBCOMMANDS:
+        return _subcommand(argv[0], argv[1:])
+    args = _parser().parse_args(argv)
+    try:
+        return _sweep(args, argv)
+    except OutputError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_OUTPUT
+    except ACSlamError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("\ninterrupted: the finished episodes are kept; run the same command again to "
+              "resume.", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _subcommand(name: str, rest: list[str]) -> int:
+    if name == "bench":
+        try:
+            from evaluate.bench import main as bench_main
+        except ModuleNotFoundError as err:
+            if err.name != "evaluate.bench":
+                raise
+            print("error: the benchmark (evaluate/bench.py) is not in this checkout",
+                  file=sys.stderr)
+            return EXIT_USAGE
+        return bench_main(rest) or 0
+    if name == "demo":
+        from evaluate.demo import main as demo_main
+
+        demo_main(rest)
+        return 0
+    parser = argparse.ArgumentParser(prog="python -m evaluate report",
+                                     description="Rebuild DIR/report.md and its figures from "
+                                                 "DIR/episodes.jsonl.")
+    parser.add_argument("dir", type=Path)
+    args = parser.parse_args(rest)
+    from evaluate.report import build_report
+
+    try:
+        path = build_report(args.dir)
+    except (FileNotFoundError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_OUTPUT
+    print(f"report: {path}")
+    return 0
+
+
+def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
+    from evaluate.report import build_report
+
+    preset = get_preset(args.preset)
+    maps = args.maps or list(preset.maps)
+    worlds, map_errors = load_maps(maps)
+    for problem in map_errors:
+        print(f"map {problem['map']!r} left out: {problem['error']}", file=sys.stderr)
+    if not worlds:
+        raise ACSlamError("no map loaded; nothing to run (see the reasons above)")
+    jobs = build_jobs([m for m in maps if m in worlds], args.robots or preset.robots,
+                      args.coordination or preset.coordination, args.methods or preset.methods,
+                      args.seeds or preset.seeds, args.time_s or preset.time_s, preset.env)
+    out = args.out or Path("out") / "evaluate" / preset.name
+    for job in {j.map: j for j in jobs}.values():
+        write_map_png(out / truth_file(job.map_label), worlds[job.map].cells)
+    write_json(out / SWEEP_FILE, sweep_meta(preset.name, argv, map_errors, jobs))
+    print(f"{len(jobs)} episodes ({preset.name}) into {out}, {args.workers} worker(s)",
+          file=sys.stderr)
+    summary = run_sweep(jobs, out, workers=args.workers, backend=args.backend,
+                        ray_address=args.ray_address, retry_failed=args.retry_failed,
+                        progress=not args.no_progress,
+                        log=lambda text: print(text, file=sys.stderr))
+    print(f"{summary.ran} episodes run ({summary.failed} failed), {summary.skipped} already "
+          "done", file=sys.stderr)
+    path = build_report(out)
+    print(f"report: {path}")
+    return 0

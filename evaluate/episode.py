@@ -1,0 +1,290 @@
+"""One episode of a sweep: a ``Job`` in, one JSON-serialisable record out.
+
+The record (one line of ``episodes.jsonl``):
+
+- ``key``: the job's identity (``Job.key``), what resume matches on; ``job``: its fields.
+- ``status``: ``"ok"`` or ``"failed"``; ``error``: the exception (``"Type: message"``) and
+  ``traceback`` for a failed one, else None.
+- ``settings``: every env setting used and the coordinator's parameters.
+- ``metrics``: final values (see ``FINAL_METRICS`` below for names and units).
+- ``series``: ``time_s``, ``coverage``, ``explored_m2`` sampled every ``SAMPLE_PERIOD_S``
+  simulated seconds from 0, and at the end.
+- ``management``: per request of a coordinator that records them (``acslam``):
+  ``points_before``, ``points_after``, ``per_unk``, ``rad_m``; else None.
+- ``robots``: per robot ``distance_m`` (true path), ``ate_m``, ``loop_closures``.
+- ``timing``: everything that differs between two runs of one job (wall time, host, process,
+  attempts); drop it and two runs of one seed give the same record.
+
+Floats that are NaN or infinite are written as null.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import json
+import math
+import os
+import platform
+import time
+import traceback
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import acslam_env
+import policies
+from acslam_env import metrics
+from acslam_env.errors import ConfigError
+from acslam_env.slam.merge import merge_logodds, warp_to_world
+from acslam_env.slam.occupancy import classify
+from acslam_env.world import UNKNOWN
+
+SAMPLE_PERIOD_S = 10.0  # simulated seconds between coverage samples
+COVERAGE_LEVELS = (0.5, 0.9)  # for T50 and T90
+
+FINAL_METRICS = {  # name: meaning [unit]
+    "coverage": "share of the reachable free area the merged map marks free",
+    "explored_m2": "free area of the merged map [m²]",
+    "t50_s": "time to 50 % coverage [s] (null: not reached)",
+    "t90_s": "time to 90 % coverage [s] (null: not reached)",
+    "distance_m": "distance the team travelled (true paths) [m]",
+    "overlap_m2": "area known to more than one robot [m²]",
+    "overlap_share": "share of the known area known to more than one robot",
+    "ssim": "SSIM of the merged map against the truth (7x7, data range 1)",
+    "rmse": "RMSE of occupancy against the truth",
+    "alignment_error_m": "mean distance from seen true walls to the nearest mapped wall [m]",
+    "acceptance_index": "Birk & Carpin acceptance index",
+    "ssim_paper_compat": "the paper script's SSIM",
+    "rmse_paper_compat": "the paper script's 'RMSE'",
+    "alignment_error_paper_compat": "the paper script's AE",
+    "team_ate_m": "RMS keyframe position error of all robots [m]",
+    "loop_closures": "loop closures of all robots",
+    "points_evaluated": "frontier points the server evaluated",
+    "reward_calls": "reward-matrix computations",
+    "points_reduction": "share of merged points removed by frontier management",
+    "decisions": "env steps (decision points)",
+    "time_s": "simulated time at the end [s]",
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One episode to run.
+
+    Attributes:
+        map: preset name or map_server yaml path, as given.
+        map_label: the short name used in keys, tables and file names (preset name or the
+            yaml's stem).
+        robots, coordination, seed: the env's ``num_robots``, ``coordination`` and reset seed.
+        method: coordinator spec, ``name`` or ``name:ARG`` (``policies.make(name, path=ARG)``).
+        time_s: ``max_time_s`` [s].
+        env: further env settings.
+        save_map: return the final merged map (the first seed of each setting, for the figures).
+    """
+
+    map: str
+    map_label: str
+    robots: int
+    coordination: str
+    method: str
+    seed: int
+    time_s: float
+    env: dict[str, Any] = field(default_factory=dict)
+    save_map: bool = False
+
+    @property
+    def key(self) -> str:
+        """Identity of the episode: every field that changes its outcome, as canonical JSON."""
+        fields = {"map": self.map_label, "robots": self.robots,
+                  "coordination": self.coordination, "method": self.method, "seed": self.seed,
+                  "time_s": self.time_s, "env": jsonable(self.env)}
+        return json.dumps(fields, sort_keys=True, separators=(",", ":"))
+
+    @property
+    def setting(self) -> tuple[str, int, str]:
+        """(map_label, robots, coordination): the cell of a table that methods are compared in."""
+        return (self.map_label, self.robots, self.coordination)
+
+    def as_dict(self) -> dict[str, Any]:
+        return jsonable(dataclasses.asdict(self))
+
+
+def parse_method(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"name"`` -> (name, {}); ``"name:ARG"`` -> (name, {"path": ARG})."""
+    name, sep, arg = spec.partition(":")
+    if not name or (sep and not arg):
+        raise ConfigError(f"method {spec!r}: expected NAME or NAME:PATH, e.g. acslam or "
+                          "rl:models/ppo.zip")
+    return name, ({"path": arg} if sep else {})
+
+
+def make_coordinator(spec: str, seed: int) -> Any:
+    """The coordinator of a method spec; one that takes a ``seed`` gets the episode's seed,
+    so a seeded method (``random``) varies over the sweep's seeds as the env does."""
+    name, params = parse_method(spec)
+    coordinator = policies.make(name, **params)
+    if "seed" in inspect.signature(type(coordinator).__init__).parameters:
+        coordinator = policies.make(name, seed=seed, **params)
+    return coordinator
+
+
+class _CoverageProbe:
+    """Samples the merged map's coverage every ``period_s`` simulated seconds.
+
+    The env's ``step`` runs many ticks between decision points, so the probe wraps the
+    simulation's ``tick`` on this one instance. It only reads state: the merge below is
+    ``Simulation.merged_logodds`` without its feature-matching update, which would change the
+    episode. (A tick-listener hook in ``Simulation`` would make the wrapping unnecessary.)
+    """
+
+    def __init__(self, sim: Any, period_s: float) -> None:
+        self.sim, self.period_s = sim, period_s
+        self.time_s: list[float] = []
+        self.coverage: list[float] = []
+        self.explored_m2: list[float] = []
+        self._next_s = 0.0
+        self._tick = sim.tick
+        sim.tick = self._tick_and_sample
+
+    def _tick_and_sample(self) -> None:
+        self._tick()
+        if self.sim.time_s + 1e-9 >= self._next_s:
+            self.sample()
+
+    def sample(self) -> None:
+        sim = self.sim
+        placed = [i for i, pose in enumerate(sim.merge_from_local) if pose is not None]
+        cells = classify(merge_logodds([sim.maps[i] for i in placed],
+                                       [sim.merge_from_local[i] for i in placed],
+                                       sim.world.shape, sim.world.resolution_m,
+                                       sim.world.origin_xy_m))
+        self.time_s.append(float(sim.time_s))
+        self.coverage.append(metrics.coverage(cells, sim.reachable))
+        self.explored_m2.append(metrics.explored_area_m2(cells, sim.world.resolution_m))
+        self._next_s = (math.floor(sim.time_s / self.period_s + 1e-9) + 1) * self.period_s
+
+
+def _known_in_world(sim: Any) -> np.ndarray:
+    """bool (R, H, W): cells each robot's map knows, placed in the world by its start pose."""
+    world = sim.world
+    return np.stack([
+        classify(warp_to_world(lmap, sim.world_from_local[i], world.shape, world.resolution_m,
+                               world.origin_xy_m)) != UNKNOWN
+        for i, lmap in enumerate(sim.maps)])
+
+
+def run_episode(job: Job) -> tuple[dict[str, Any], np.ndarray | None]:
+    """Run ``job``; returns its record and, when ``job.save_map``, the final merged cells.
+
+    Never raises for a failing episode (an ``Exception``): the record says ``failed`` with the
+    error, so one bad episode does not stop a sweep.
+    """
+    started = time.perf_counter()
+    timing = {"started_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+              "host": platform.node(), "pid": os.getpid()}
+    record: dict[str, Any] = {"key": job.key, "job": job.as_dict(), "status": "ok",
+                              "error": None}
+    merged_cells = None
+    try:
+        body, merged_cells = _simulate(job)
+        record.update(body)
+    except Exception as err:  # a failed episode is data for the report, not a crash
+        record.update(status="failed", error=f"{type(err).__name__}: {err}",
+                      traceback=traceback.format_exc(limit=8))
+    timing["wall_s"] = time.perf_counter() - started
+    record["timing"] = timing
+    return jsonable(record), (merged_cells if job.save_map else None)
+
+
+def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
+    env = acslam_env.parallel_env(map=job.map, num_robots=job.robots,
+                                  coordination=job.coordination, max_time_s=job.time_s,
+                                  **job.env)
+    coordinator = make_coordinator(job.method, job.seed)
+    sim = env.unwrapped.sim
+    obs, infos = env.reset(seed=job.seed)
+    probe = _CoverageProbe(sim, SAMPLE_PERIOD_S)
+    probe.sample()
+    coordinator.reset(env)
+    decisions = 0
+    while env.agents:
+        obs, _, _, _, infos = env.step(coordinator.act(obs, infos))
+        decisions += 1
+    if probe.time_s[-1] < sim.time_s - 1e-9:
+        probe.sample()
+    merged = env.unwrapped.decision.merged
+    world = sim.world
+    known = _known_in_world(sim)
+    agents = env.unwrapped.possible_agents
+    ate = [infos[a]["ate_m"] for a in agents]
+    closures = [infos[a]["loop_closures"] for a in agents]
+    distances = [robot.distance_m for robot in sim.robots]
+    t = np.asarray(probe.time_s)
+    c = np.asarray(probe.coverage)
+    management = None
+    if hasattr(coordinator, "decisions"):
+        management = {name: [d[name] for d in coordinator.decisions]
+                      for name in ("points_before", "points_after", "per_unk", "rad_m")}
+    server = env.unwrapped.server
+    final = {
+        "coverage": metrics.coverage(merged.cells, sim.reachable),
+        "explored_m2": metrics.explored_area_m2(merged.cells, merged.resolution_m),
+        "t50_s": metrics.time_to_coverage_s(t, c, COVERAGE_LEVELS[0]),
+        "t90_s": metrics.time_to_coverage_s(t, c, COVERAGE_LEVELS[1]),
+        "distance_m": float(sum(distances)),
+        "overlap_m2": metrics.overlap_area_m2(known, world.resolution_m),
+        "overlap_share": metrics.overlap_share(known),
+        **metrics.map_quality_scores(merged.cells, world.cells, sim.reachable, world.resolution_m),
+        "team_ate_m": infos[agents[0]]["team_ate_m"],
+        "loop_closures": int(sum(closures)),
+        "points_evaluated": server.points_evaluated,
+        "reward_calls": server.reward_calls,
+        "points_reduction": (metrics.points_reduction(management["points_before"],
+                                                      management["points_after"])
+                             if management else None),
+        "decisions": decisions,
+        "time_s": float(sim.time_s),
+    }
+    body = {
+        "settings": {"env": dataclasses.asdict(env.unwrapped.config),
+                     "method": _parameters(coordinator)},
+        "metrics": final,
+        "series": {"time_s": probe.time_s, "coverage": probe.coverage,
+                   "explored_m2": probe.explored_m2},
+        "management": management,
+        "robots": {"distance_m": distances, "ate_m": ate, "loop_closures": closures},
+    }
+    return body, merged.cells
+
+
+def _parameters(coordinator: Any) -> dict[str, Any]:
+    """The coordinator's constructor parameters as it stores them (same-named attributes)."""
+    names = inspect.signature(type(coordinator).__init__).parameters
+    return {n: getattr(coordinator, n) for n in names if n != "self" and hasattr(coordinator, n)}
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with NumPy values, tuples and paths made plain JSON; NaN and ±inf -> None."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (np.bool_, np.integer, np.floating)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def failed_record(job: Job, error: str, **timing: Any) -> dict[str, Any]:
+    """The record of an episode that produced none itself (its worker died, say)."""
+    return jsonable({"key": job.key, "job": job.as_dict(), "status": "failed", "error": error,
+                     "timing": timing})

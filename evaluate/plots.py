@@ -1,0 +1,156 @@
+"""The report's figures (matplotlib, Agg backend), each from records of ``episodes.jsonl``.
+
+- ``coverage_over_time``: coverage against simulated time per method and coordination, mean
+  with a ±1 std band over seeds, one panel per map and robot count (the paper's Figs. 3, 4).
+- ``final_coverage``: final coverage per method and setting, mean ± std (Fig. 3).
+- ``frontier_points``: box plots of frontier points per request before and after management
+  (Fig. 5).
+- ``merged_maps``: the final merged map of the first seed of each method beside the ground
+  truth, one figure per map (Figs. 2, 7).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SERIES_STEP_S = 10.0  # the common time grid the seeds' series are averaged on
+LINESTYLES = {"async": "-", "sync": "--"}
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError as err:
+        raise ImportError("the report's figures need matplotlib: "
+                          "pip install -e '.[eval]'") from err
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _colours(methods: Sequence[str]) -> dict[str, Any]:
+    palette = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#56B4E9", "#E69F00", "#F0E442",
+               "#000000"]
+    return {m: palette[i % len(palette)] for i, m in enumerate(methods)}
+
+
+def resample(records: Sequence[dict[str, Any]], grid_s: np.ndarray) -> np.ndarray:
+    """(N, T) coverage of each record on ``grid_s``: linear between samples, the final value
+    held after an episode that ended early."""
+    return np.array([np.interp(grid_s, r["series"]["time_s"], r["series"]["coverage"])
+                     for r in records])
+
+
+def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
+                       path: Path) -> None:
+    """``groups``: (map, robots, coordination, method) -> records."""
+    plt = _pyplot()
+    panels = sorted({(k[0], k[1]) for k in groups})
+    cols = min(len(panels), 3)
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False)
+    colours = _colours(methods)
+    for ax, (map_label, robots) in zip(axes.flat, panels, strict=False):
+        for (m, r, coordination, method), records in sorted(groups.items()):
+            if (m, r) != (map_label, robots):
+                continue
+            end_s = max(rec["series"]["time_s"][-1] for rec in records)
+            grid = np.arange(0.0, end_s + SERIES_STEP_S / 2, SERIES_STEP_S)
+            cov = 100 * resample(records, grid)
+            mean, std = cov.mean(axis=0), cov.std(axis=0)
+            ax.plot(grid, mean, LINESTYLES.get(coordination, ":"), color=colours[method],
+                    label=f"{method} ({coordination})")
+            ax.fill_between(grid, mean - std, mean + std, color=colours[method], alpha=0.15,
+                            linewidth=0)
+        ax.set_title(f"{map_label}, {robots} robots")
+        ax.set_xlabel("simulated time [s]")
+        ax.set_ylabel("coverage [%]")
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def final_coverage(groups: dict[tuple, list[dict]], methods: Sequence[str], path: Path) -> None:
+    plt = _pyplot()
+    settings = sorted({k[:3] for k in groups})
+    colours = _colours(methods)
+    width = 0.8 / max(len(methods), 1)
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.4 * len(settings) * max(len(methods), 1) / 2),
+                                    4.0))
+    for j, method in enumerate(methods):
+        means, stds, xs = [], [], []
+        for i, setting in enumerate(settings):
+            records = groups.get((*setting, method))
+            if not records:
+                continue
+            cov = 100 * np.array([r["metrics"]["coverage"] for r in records])
+            means.append(cov.mean())
+            stds.append(cov.std())
+            xs.append(i + (j - (len(methods) - 1) / 2) * width)
+        ax.bar(xs, means, width, yerr=stds, capsize=3, color=colours[method], label=method)
+    ax.set_xticks(range(len(settings)))
+    ax.set_xticklabels([f"{m}\n{r}R {c[0].upper()}" for m, r, c in settings], fontsize=8)
+    ax.set_ylabel("final coverage [%]")
+    ax.set_ylim(0, 100)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def frontier_points(groups: dict[tuple, list[dict]], path: Path) -> bool:
+    """Box plots per setting and managing method; False (no file) when no method managed."""
+    plt = _pyplot()
+    boxes, labels = [], []
+    for key, records in sorted(groups.items()):
+        managed = [r["management"] for r in records if r.get("management")]
+        if not managed:
+            continue
+        for part in ("points_before", "points_after"):
+            boxes.append([p for m in managed for p in m[part]] or [0])
+            labels.append(f"{key[0]} {key[1]}R {key[2][0].upper()}\n{key[3]} "
+                          f"{part.split('_')[1]}")
+    if not boxes:
+        return False
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(boxes)), 4.0))
+    ax.boxplot(boxes, showfliers=True)
+    ax.set_xticks(range(1, len(labels) + 1))
+    ax.set_xticklabels(labels, fontsize=7)
+    ax.set_ylabel("frontier points per request")
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def merged_maps(out_dir: Path, map_label: str, truth_png: str | None,
+                panels: Sequence[tuple[str, str]], path: Path) -> None:
+    """``panels``: (title, PNG path relative to ``out_dir``) of the merged maps, in order."""
+    plt = _pyplot()
+    images = ([("ground truth", truth_png)] if truth_png else []) + list(panels)
+    cols = min(len(images), 4)
+    rows = -(-len(images) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows), squeeze=False)
+    for ax, (title, file) in zip(axes.flat, images, strict=False):
+        image = plt.imread(out_dir / file)
+        ax.imshow(image, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        ax.set_title(title, fontsize=8)
+        ax.set_axis_off()
+    for ax in axes.flat[len(images):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{map_label}: final merged maps (first seed)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

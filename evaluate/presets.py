@@ -1,0 +1,69 @@
+"""The sweeps ``python -m evaluate`` knows by name, in one place.
+
+- ``quick`` (the default): the built-in ``hospital`` floor plan, 3 robots, sync and async, the
+  paper's three methods, 3 seeds of 300 simulated seconds: about 2-3 minutes with 2 workers on a
+  2-core machine, and at 300 s the methods are still apart (later they all near the same
+  coverage on this small map).
+- ``paper``: the protocol of Ahmed et al. (MFI 2024, Sec. IV): Willow Garage and the AWS
+  hospital (the ``office`` and ``hospital`` presets when no ``--maps`` are given), 2 and 3
+  robots, sync and async, ``frontier``, ``mags`` and ``acslam`` with the paper's PER_UNK = 60 %,
+  RAD = 1 m, MIN_PTS = 0, MAX_PTS = 10 (the coordinator's defaults), 15 seeds of 1200 s, and
+  frontiers found as in Placed's system: the OpenCV detector with its Canny high threshold at
+  255 plus the global and local RRT detectors.
+
+Every field can be overridden from the command line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from acslam_env.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class SweepPreset:
+    """A named grid of episodes: maps x robots x coordination x methods x seeds.
+
+    Attributes:
+        maps: preset names or map_server yaml paths.
+        robots: robot counts.
+        coordination: "sync" and/or "async".
+        methods: coordinator specs, ``name`` or ``name:PATH`` (``policies.make(name, path=PATH)``).
+        seeds: number of seeds, 0 .. seeds-1.
+        time_s: simulated length of an episode [s].
+        env: further env settings (``acslam_env.parallel_env`` keywords) for every episode.
+    """
+
+    name: str
+    maps: tuple[str, ...]
+    robots: tuple[int, ...]
+    coordination: tuple[str, ...]
+    methods: tuple[str, ...]
+    seeds: int
+    time_s: float
+    env: dict[str, Any] = field(default_factory=dict)
+
+
+PAPER_METHODS = ("frontier", "mags", "acslam")
+
+PRESETS: dict[str, SweepPreset] = {
+    "quick": SweepPreset("quick", maps=("hospital",), robots=(3,),
+                         coordination=("sync", "async"), methods=PAPER_METHODS, seeds=3,
+                         time_s=300.0),
+    "paper": SweepPreset("paper", maps=("office", "hospital"), robots=(2, 3),
+                         coordination=("sync", "async"), methods=PAPER_METHODS, seeds=15,
+                         time_s=1200.0,
+                         env={"frontier_detectors": ("opencv", "rrt_global", "rrt_local"),
+                              "frontier_canny_high": 255.0}),
+}
+
+
+def get_preset(name: str) -> SweepPreset:
+    """The preset ``name``; a ``ConfigError`` naming the valid ones otherwise."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ConfigError(f"unknown sweep preset {name!r}; valid presets: "
+                          f"{', '.join(PRESETS)}") from None

@@ -1,0 +1,389 @@
+"""The report of a sweep, rebuilt from ``OUT/episodes.jsonl`` (and the PNGs under ``OUT/maps``):
+``OUT/report.md`` with the figures of ``evaluate.plots`` beside it.
+
+Statistics over seeds: mean ± sample std (ddof = 1) and the 95 % confidence interval of the
+mean, mean ± t_{0.975, n-1} · s / √n (Student's t, ``scipy.stats.t``); for each pair of methods
+in a setting (map, robots, coordination) a two-sided Mann-Whitney U test of final coverage
+(``scipy.stats.mannwhitneyu``). A claim "A covers more than B" holds in a setting when A's mean
+final coverage is higher; the report says in how many settings, and in how many of them the
+difference is significant (p < 0.05).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from acslam_env import metrics
+from evaluate import plots
+from evaluate.episode import FINAL_METRICS
+from evaluate.sweep import SWEEP_FILE, EpisodeLog, slug, truth_file
+
+ALPHA = 0.05
+PAPER_REDUCTION = (0.65, 0.85)  # the paper's reported cut of frontier points
+PAPER_ORDER = ("acslam", "mags", "frontier")
+
+Key = tuple[str, int, str, str]  # (map, robots, coordination, method)
+
+
+# ------------------------------------------------------------------------------ stats
+def summary(values: Sequence[float]) -> dict[str, float]:
+    """n, mean, std (ddof 1) and the 95 % t confidence interval of the mean; NaNs dropped."""
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=np.float64)
+    n = v.size
+    if n == 0:
+        return {"n": 0, "mean": math.nan, "std": math.nan, "ci_low": math.nan,
+                "ci_high": math.nan}
+    mean = float(v.mean())
+    if n == 1:
+        return {"n": 1, "mean": mean, "std": math.nan, "ci_low": math.nan, "ci_high": math.nan}
+    std = float(v.std(ddof=1))
+    half = float(stats.t.ppf(0.975, n - 1)) * std / math.sqrt(n)
+    return {"n": n, "mean": mean, "std": std, "ci_low": mean - half, "ci_high": mean + half}
+
+
+def mann_whitney(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
+    """(U of a, two-sided p); NaNs when either side has no value."""
+    if len(a) == 0 or len(b) == 0:
+        return math.nan, math.nan
+    result = stats.mannwhitneyu(a, b, alternative="two-sided")
+    return float(result.statistic), float(result.pvalue)
+
+
+def _fmt(s: dict[str, float], scale: float = 1.0, digits: int = 2, ci: bool = True) -> str:
+    if s["n"] == 0:
+        return "–"
+    text = f"{scale * s['mean']:.{digits}f}"
+    if s["n"] > 1:
+        text += f" ± {scale * s['std']:.{digits}f}"
+        if ci:
+            text += f" [{scale * s['ci_low']:.{digits}f}, {scale * s['ci_high']:.{digits}f}]"
+    return text
+
+
+# ----------------------------------------------------------------------------- loading
+def load(out_dir: Path) -> tuple[list[dict], list[dict], list[str], dict[str, Any]]:
+    """(ok records, failed records, warnings, sweep.json or {}) of an output folder."""
+    contents = EpisodeLog(out_dir).read()
+    records = list(contents.records.values())
+    ok = [r for r in records if r.get("status") == "ok"]
+    failed = [r for r in records if r.get("status") != "ok"]
+    meta: dict[str, Any] = {}
+    sweep_path = Path(out_dir) / SWEEP_FILE
+    if sweep_path.exists():
+        try:
+            meta = json.loads(sweep_path.read_text())
+        except ValueError:
+            contents.warnings.append(f"{sweep_path} is not JSON; ignored")
+    return ok, failed, contents.warnings, meta
+
+
+def _key(record: dict) -> Key:
+    job = record["job"]
+    return (job["map_label"], job["robots"], job["coordination"], job["method"])
+
+
+def group(records: Sequence[dict]) -> dict[Key, list[dict]]:
+    groups: dict[Key, list[dict]] = defaultdict(list)
+    for record in sorted(records, key=lambda r: (_key(r), r["job"]["seed"])):
+        groups[_key(record)].append(record)
+    return dict(groups)
+
+
+def method_order(methods: Sequence[str]) -> list[str]:
+    """The paper's methods first, in its order, then the others sorted."""
+    present = set(methods)
+    return [m for m in PAPER_ORDER if m in present] + sorted(present - set(PAPER_ORDER))
+
+
+def _values(records: Sequence[dict], name: str) -> list[float]:
+    return [r["metrics"].get(name) for r in records]
+
+
+def _mean(groups: dict[Key, list[dict]], key: Key, name: str) -> float:
+    return summary(_values(groups.get(key, []), name))["mean"]
+
+
+# ------------------------------------------------------------------------------ tables
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return [*lines, ""]
+
+
+def _setting_cells(key: Key) -> list[str]:
+    return [key[0], str(key[1]), key[2], key[3]]
+
+
+def _cells(records: Sequence[dict], columns: Sequence[tuple]) -> list[str]:
+    """One formatted summary per (metric, scale, digits, with CI) column."""
+    return [_fmt(summary(_values(records, name)), scale, digits, ci)
+            for name, scale, digits, ci in columns]
+
+
+COVERAGE_COLUMNS = (("coverage", 100, 1, True), ("t50_s", 1, 0, False), ("t90_s", 1, 0, False),
+                    ("distance_m", 1, 0, False), ("overlap_share", 100, 1, False),
+                    ("team_ate_m", 1, 3, False), ("loop_closures", 1, 1, False),
+                    ("points_evaluated", 1, 0, False))
+QUALITY_COLUMNS = (("ssim", 1, 3, True), ("rmse", 1, 3, True), ("alignment_error_m", 1, 3, True),
+                   ("acceptance_index", 1, 3, False), ("ssim_paper_compat", 1, 2, False),
+                   ("rmse_paper_compat", 0.1, 2, False),  # / 10, as the script prints it
+                   ("alignment_error_paper_compat", 1, 0, False))
+
+
+def coverage_table(groups: dict[Key, list[dict]]) -> list[str]:
+    header = ["map", "robots", "coord.", "method", "n", "coverage [%]", "T50 [s]", "T90 [s]",
+              "distance [m]", "overlap [%]", "team ATE [m]", "loop closures",
+              "points evaluated", "T90 reached"]
+    rows = []
+    for key, records in groups.items():
+        reached = sum(v is not None for v in _values(records, "t90_s"))
+        rows.append([*_setting_cells(key), str(len(records)),
+                     *_cells(records, COVERAGE_COLUMNS), f"{reached}/{len(records)}"])
+    return _table(header, rows)
+
+
+def map_quality_table(groups: dict[Key, list[dict]]) -> list[str]:
+    header = ["map", "robots", "coord.", "method", "SSIM", "RMSE", "AE [m]",
+              "acceptance index", "SSIM (paper_compat)", "RMSE (paper_compat) / 10",
+              "AE (paper_compat)"]
+    rows = [[*_setting_cells(key), *_cells(records, QUALITY_COLUMNS)]
+            for key, records in groups.items()]
+    return _table(header, rows)
+
+
+def _pooled(managed: Sequence[dict], name: str) -> list[float]:
+    return [v for m in managed for v in m[name]]
+
+
+def management_tables(groups: dict[Key, list[dict]]) -> list[str]:
+    """Points before / after and their cut, PER_UNK usage (Table I), RAD usage (Table II)."""
+    points, per_unk, rad = [], [], []
+    for key, records in groups.items():
+        managed = [r["management"] for r in records if r.get("management")]
+        if not managed:
+            continue
+        before, after = _pooled(managed, "points_before"), _pooled(managed, "points_after")
+        cut = f"{100 * metrics.points_reduction(before, after):.0f} %" if sum(before) else "–"
+        points.append([*_setting_cells(key), str(len(before)),
+                       _fmt(summary(before), digits=1, ci=False),
+                       _fmt(summary(after), digits=1, ci=False), cut])
+        shares = metrics.per_unk_usage(_pooled(managed, "per_unk")).values()
+        per_unk.append([*_setting_cells(key), *(f"{100 * s:.1f} %" for s in shares)])
+        shares = metrics.rad_usage(_pooled(managed, "rad_m")).values()
+        rad.append([*_setting_cells(key), *(f"{100 * s:.1f} %" for s in shares)])
+    if not points:
+        return ["No method in this sweep records frontier management (run `acslam`).", ""]
+    head = ["map", "robots", "coord.", "method"]
+    return ["Frontier points per request (Fig. 5):", "",
+            *_table([*head, "requests", "before", "after", "cut"], points),
+            "PER_UNK usage, share of requests by the PER_UNK they ended at (Table I):", "",
+            *_table([*head, "60 %", "50 %", "≤ 40 %"], per_unk),
+            "RAD usage, share of requests by the RAD they ended at (Table II):", "",
+            *_table([*head, "1.00 m", "1.25 m", "≥ 1.50 m"], rad)]
+
+
+def mann_whitney_table(groups: dict[Key, list[dict]]) -> list[str]:
+    rows = []
+    settings = sorted({k[:3] for k in groups})
+    for setting in settings:
+        methods = method_order([k[3] for k in groups if k[:3] == setting])
+        for a, b in itertools.combinations(methods, 2):
+            ca = _values(groups[(*setting, a)], "coverage")
+            cb = _values(groups[(*setting, b)], "coverage")
+            u, p = mann_whitney(ca, cb)
+            diff = 100 * (np.mean(ca) - np.mean(cb))
+            rows.append([setting[0], str(setting[1]), setting[2], f"{a} vs {b}",
+                         f"{diff:+.1f}", f"{u:.1f}", f"{p:.3g}",
+                         "yes" if p < ALPHA else "no"])
+    if not rows:
+        return ["Only one method per setting: no pair to test.", ""]
+    return _table(["map", "robots", "coord.", "pair", "Δ mean coverage [pp]", "U", "p",
+                   f"p < {ALPHA}"], rows)
+
+
+# ------------------------------------------------------------------------------ claims
+def _verdict(wins: int, total: int) -> str:
+    if total == 0:
+        return "not tested"
+    if wins == total:
+        return "holds"
+    return "does not hold" if wins == 0 else f"holds in {wins} of {total}"
+
+
+def _covers_more(groups: dict[Key, list[dict]], pairs: Sequence[tuple[Key, Key]]
+                 ) -> tuple[int, int, int, list[str]]:
+    """Over (A, B) pairs of groups: (A higher, pairs, of them significant, details)."""
+    wins = significant = 0
+    details = []
+    for a, b in pairs:
+        ca, cb = _values(groups[a], "coverage"), _values(groups[b], "coverage")
+        more = np.mean(ca) > np.mean(cb)
+        _, p = mann_whitney(ca, cb)
+        wins += more
+        significant += more and p < ALPHA
+        details.append(f"{100 * np.mean(ca):.1f} vs {100 * np.mean(cb):.1f} % (p = {p:.2g})")
+    return wins, len(pairs), significant, details
+
+
+def claims(groups: dict[Key, list[dict]]) -> list[str]:
+    """The paper's claims, each with its verdict on this sweep's numbers."""
+    settings = sorted({k[:3] for k in groups})
+    lines = []
+
+    def claim(text: str, pairs: list[tuple[Key, Key]], where: Callable[[Key], str]) -> None:
+        wins, total, sig, details = _covers_more(groups, pairs)
+        detail = "; ".join(f"{where(a)}: {d}" for (a, _), d in zip(pairs, details, strict=True))
+        verdict = _verdict(wins, total)
+        suffix = f" ({sig} of {wins} significant, p < {ALPHA})" if wins else ""
+        lines.append(f"- **{text}**: {verdict}{' here' if total else ''}{suffix}."
+                     + (f" {detail}." if detail else " (the sweep lacks the methods)"))
+
+    def at(key: Key) -> str:
+        return f"{key[0]} {key[1]}R {key[2]}"
+
+    for other in ("mags", "frontier"):
+        claim(f"acslam covers more than {other}",
+              [((*s, "acslam"), (*s, other)) for s in settings
+               if (*s, "acslam") in groups and (*s, other) in groups], at)
+    claim("async covers more than sync",
+          [((m, r, "async", meth), (m, r, "sync", meth))
+           for (m, r, c, meth) in groups if c == "async" and (m, r, "sync", meth) in groups],
+          lambda k: f"{k[0]} {k[1]}R {k[3]}")
+
+    cuts, in_range = [], 0
+    for key, records in groups.items():
+        managed = [r["management"] for r in records if r.get("management")]
+        before = _pooled(managed, "points_before")
+        if not sum(before):
+            continue
+        cut = metrics.points_reduction(before, _pooled(managed, "points_after"))
+        in_range += PAPER_REDUCTION[0] <= cut <= PAPER_REDUCTION[1]
+        cuts.append(f"{at(key)} {key[3]}: {100 * cut:.0f} %")
+    lo, hi = (round(100 * v) for v in PAPER_REDUCTION)
+    lines.append(f"- **management cuts points by {lo}-{hi} %**: "
+                 f"{_verdict(in_range, len(cuts))}{' here' if cuts else ''}"
+                 + (f". {'; '.join(cuts)}." if cuts else " (no acslam episodes)."))
+
+    pairs = [((*s, "frontier"), (*s, "mags")) for s in settings
+             if (*s, "frontier") in groups and (*s, "mags") in groups]
+    wins, total, sig, _ = _covers_more(groups, pairs)
+    worse = sum(_mean(groups, f, "ssim") < _mean(groups, m, "ssim")
+                and _mean(groups, f, "rmse") > _mean(groups, m, "rmse")
+                and _mean(groups, f, "alignment_error_m") > _mean(groups, m, "alignment_error_m")
+                for f, m in pairs)
+    details = "; ".join(
+        f"{at(f)}: coverage {100 * _mean(groups, f, 'coverage'):.1f} vs "
+        f"{100 * _mean(groups, m, 'coverage'):.1f} %, SSIM {_mean(groups, f, 'ssim'):.3f} vs "
+        f"{_mean(groups, m, 'ssim'):.3f}, RMSE {_mean(groups, f, 'rmse'):.3f} vs "
+        f"{_mean(groups, m, 'rmse'):.3f}, AE {_mean(groups, f, 'alignment_error_m'):.3f} vs "
+        f"{_mean(groups, m, 'alignment_error_m'):.3f} m" for f, m in pairs)
+    lines.append(f"- **frontier covers more than mags**: {_verdict(wins, total)}"
+                 f"{' here' if total else ''}"
+                 + (f" ({sig} of {wins} significant)" if wins else "")
+                 + f"; **with worse map quality** (lower SSIM, higher RMSE and AE): "
+                 f"{_verdict(worse, total)}{' here' if total else ''}."
+                 + (f" {details}." if details else ""))
+    return [*lines, ""]
+
+
+# ------------------------------------------------------------------------------ report
+def build_report(out_dir: Path) -> Path:
+    """Write ``out_dir/report.md`` and its figures from the folder's records; returns the path.
+
+    Raises:
+        FileNotFoundError: the folder has no ``episodes.jsonl``.
+    """
+    out_dir = Path(out_dir)
+    log_path = EpisodeLog(out_dir).path
+    if not log_path.exists():
+        raise FileNotFoundError(f"no {log_path.name} in {out_dir}: run a sweep into it first "
+                                "(python -m evaluate --out DIR)")
+    ok, failed, warnings, meta = load(out_dir)
+    groups = group(ok)
+    methods = method_order([k[3] for k in groups])
+    lines = ["# Evaluation report", ""]
+    if meta:
+        command = " ".join(["python -m evaluate", *meta.get("argv", [])])
+        lines += [f"Sweep `{meta.get('preset', '?')}` (`{command}`)."]
+    lines += [f"{len(ok)} episodes finished, {len(failed)} failed; rebuilt from "
+              f"`{log_path.name}` by `python -m evaluate report {out_dir}`.", ""]
+    for problem in meta.get("map_errors", []):
+        lines.append(f"- map `{problem['map']}` did not load and was left out: "
+                     f"{problem['error']}")
+    for warning in warnings:
+        lines.append(f"- warning: {warning}")
+    if meta.get("map_errors") or warnings:
+        lines.append("")
+
+    if groups:
+        lines += ["## Claims of the paper, on these numbers", "", *claims(groups)]
+        plots.coverage_over_time(groups, methods, out_dir / "coverage_over_time.png")
+        plots.final_coverage(groups, methods, out_dir / "final_coverage.png")
+        lines += ["## Coverage", "",
+                  "Coverage over time (mean ± std over seeds; solid async, dashed sync), as the "
+                  "paper's Figs. 3 and 4:", "", "![coverage over time](coverage_over_time.png)",
+                  "", "Final coverage (Fig. 3):", "", "![final coverage](final_coverage.png)",
+                  "", "Mean ± std [95 % CI] over seeds; T50 / T90 the time to 50 / 90 % "
+                  "coverage, over the seeds that reached it; overlap the share of the known "
+                  "area that more than one robot mapped.", ""]
+        lines += coverage_table(groups)
+        lines += ["Mann-Whitney U tests of final coverage, each pair of methods per setting:",
+                  "", *mann_whitney_table(groups)]
+        lines += ["## Frontier management", "", *management_tables(groups)]
+        if plots.frontier_points(groups, out_dir / "frontier_points.png"):
+            lines += ["![frontier points](frontier_points.png)", ""]
+        lines += ["## Map quality (Table III)", "",
+                  "Against the ground truth in the world frame, over the reachable free area "
+                  "and the walls bounding it (`acslam_env.metrics.map_quality`): SSIM with a "
+                  "7 x 7 uniform window and data range 1 on occupancy values (free 0, unknown "
+                  "0.5, wall 1); RMSE of those values; AE the mean distance from the true walls "
+                  "the map knows to the nearest mapped wall. The `paper_compat` columns repeat "
+                  "the paper's published script (binarised at grey level 100, so unknown "
+                  "counts as free; no registration; uint8 differences that wrap; 'RMSE' the "
+                  "absolute mean difference, shown / 10 as the script prints it) to compare "
+                  "with its Table III, not to rely on.", ""]
+        lines += map_quality_table(groups)
+        lines += _map_figures(out_dir, groups, methods)
+    if failed:
+        lines += ["## Failed episodes", ""]
+        lines += _table(["map", "robots", "coord.", "method", "seed", "error"],
+                        [[str(r["job"]["map_label"]), str(r["job"]["robots"]),
+                          r["job"]["coordination"], r["job"]["method"], str(r["job"]["seed"]),
+                          str(r.get("error", "")).replace("|", "/").replace("\n", " ")]
+                         for r in failed])
+    lines += ["## Measures", "", *[f"- `{k}`: {v}" for k, v in FINAL_METRICS.items()], ""]
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _map_figures(out_dir: Path, groups: dict[Key, list[dict]], methods: list[str]) -> list[str]:
+    lines = ["## Final merged maps (Figs. 2 and 7)", ""]
+    for map_label in sorted({k[0] for k in groups}):
+        panels = []
+        for key, records in groups.items():
+            if key[0] != map_label:
+                continue
+            saved = [r for r in records if r.get("map_file") and (out_dir / r["map_file"]).exists()]
+            if saved:
+                panels.append((key, f"{key[3]}, {key[1]}R {key[2]} (seed "
+                                    f"{saved[0]['job']['seed']})", saved[0]["map_file"]))
+        panels.sort(key=lambda p: (p[0][1], p[0][2], methods.index(p[0][3])))
+        truth = truth_file(map_label)
+        if not panels:
+            continue
+        figure = f"maps_{slug(map_label)}.png"
+        plots.merged_maps(out_dir, map_label,
+                          truth if (out_dir / truth).exists() else None,
+                          [(title, file) for _, title, file in panels], out_dir / figure)
+        lines += [f"![merged maps, {map_label}]({figure})", ""]
+    return lines

@@ -1,0 +1,214 @@
+"""The evaluation harness: records, resume, failures, the report and the command line, on tiny
+sweeps (the ``small`` preset, 20 simulated seconds)."""
+
+import json
+import multiprocessing
+import os
+import sys
+import types
+
+import pytest
+
+import policies
+from acslam_env import make_preset
+from acslam_env.errors import ConfigError
+from evaluate import cli
+from evaluate.episode import Job, parse_method, run_episode
+from evaluate.report import mann_whitney, summary
+from evaluate.sweep import EpisodeLog, OutputError, build_jobs, run_sweep
+
+TIME_S = 20.0
+
+
+def tiny_jobs(seeds: int = 2, methods=("frontier",), **env) -> list[Job]:
+    return build_jobs(["small"], [2], ["async"], list(methods), seeds, TIME_S, env)
+
+
+def records(out) -> list[dict]:
+    return [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+
+
+def without_timing(record: dict) -> dict:
+    return {k: v for k, v in record.items() if k != "timing"}
+
+
+def test_a_record_holds_the_settings_metrics_and_series():
+    record, cells = run_episode(Job("small", "small", 2, "async", "acslam", 0, TIME_S,
+                                    save_map=True))
+    assert record["status"] == "ok" and record["error"] is None
+    assert record["job"]["method"] == "acslam" and record["settings"]["env"]["num_robots"] == 2
+    m = record["metrics"]
+    assert 0 < m["coverage"] <= 1 and m["distance_m"] > 0
+    assert m["ssim"] <= 1 and m["rmse"] >= 0 and 0 <= m["acceptance_index"] <= 1
+    assert record["series"]["time_s"] == [0.0, 10.0, 20.0]
+    assert record["series"]["coverage"][-1] == pytest.approx(m["coverage"])
+    management = record["management"]
+    assert len(management["points_before"]) == len(management["per_unk"]) > 0
+    assert len(record["robots"]["distance_m"]) == 2
+    assert cells is not None and cells.shape == make_preset("small").shape
+    json.dumps(record, allow_nan=False)  # plain JSON
+
+
+def test_sweep_resumes_after_an_interruption_and_a_torn_write(tmp_path):
+    jobs = tiny_jobs(seeds=2)
+    first = run_sweep(jobs, tmp_path, workers=0, progress=False)
+    assert (first.ran, first.skipped, first.failed) == (2, 0, 0)
+    whole = records(tmp_path)
+    # Interrupted while writing the second line: half of it is on disk.
+    path = tmp_path / "episodes.jsonl"
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text(lines[0] + lines[1][: len(lines[1]) // 2])
+    seen = []
+    again = run_sweep(jobs, tmp_path, workers=0, progress=False, log=seen.append)
+    assert (again.ran, again.skipped) == (1, 1)
+    assert any("partially written last line" in w for w in seen)
+    rerun = records(tmp_path)
+    assert len(rerun) == 2
+    # Seeded: the episode run again is the same apart from its wall-clock fields.
+    assert without_timing(rerun[1]) == without_timing(whole[1])
+    assert run_sweep(jobs, tmp_path, workers=0, progress=False).ran == 0
+
+
+def test_a_failing_episode_is_recorded_and_the_sweep_goes_on(tmp_path):
+    jobs = tiny_jobs(seeds=1) + tiny_jobs(seeds=1, lidar_range_m=-1.0)
+    done = run_sweep(jobs, tmp_path, workers=0, progress=False, log=lambda _: None)
+    assert (done.ran, done.failed) == (2, 1)
+    ok, failed = records(tmp_path)
+    assert ok["status"] == "ok"
+    assert failed["status"] == "failed" and "lidar_range_m" in failed["error"]
+    assert "Traceback" in failed["traceback"]
+    # Kept on a rerun, run again when asked.
+    assert run_sweep(jobs, tmp_path, workers=0, progress=False).ran == 0
+    assert run_sweep(jobs, tmp_path, workers=0, progress=False, retry_failed=True,
+                     log=lambda _: None).ran == 1
+
+
+def test_same_seed_in_a_worker_process_gives_the_same_record(tmp_path):
+    jobs = tiny_jobs(seeds=1, methods=("mags",))
+    run_sweep(jobs, tmp_path / "here", workers=0, progress=False)
+    run_sweep(jobs, tmp_path / "worker", workers=1, progress=False)
+    here, worker = records(tmp_path / "here")[0], records(tmp_path / "worker")[0]
+    assert here["timing"]["pid"] != worker["timing"]["pid"]
+    assert without_timing(here) == without_timing(worker)
+
+
+class _KillsItsWorker(policies.FrontierCoordinator):
+    """A coordinator whose process dies at once (as if killed)."""
+
+    name = "test_kills_worker"
+
+    def reset(self, env):
+        os._exit(1)
+
+
+@pytest.mark.skipif(multiprocessing.get_start_method() != "fork",
+                    reason="the test coordinator reaches the workers by fork")
+def test_a_dying_worker_is_retried_then_recorded(tmp_path):
+    policies.register(_KillsItsWorker.name, _KillsItsWorker)
+    jobs = tiny_jobs(seeds=1) + tiny_jobs(seeds=1, methods=(_KillsItsWorker.name,))
+    done = run_sweep(jobs, tmp_path, workers=2, progress=False, log=lambda _: None)
+    assert (done.ran, done.failed) == (2, 1)
+    by_method = {r["job"]["method"]: r for r in records(tmp_path)}
+    assert by_method["frontier"]["status"] == "ok"
+    dead = by_method[_KillsItsWorker.name]
+    assert dead["status"] == "failed" and "worker process" in dead["error"]
+    assert dead["timing"]["attempts"] == 3
+
+
+def test_an_unwritable_output_folder_is_a_clear_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(OutputError, match="file"):
+        run_sweep(tiny_jobs(seeds=1), blocker / "out", workers=0, progress=False)
+
+
+def test_a_failed_write_names_the_folder_and_keeps_the_records(tmp_path, monkeypatch):
+    jobs = tiny_jobs(seeds=2)
+    calls = []
+
+    def full_disk(self, record, kept):
+        if calls:
+            raise OutputError(f"cannot write the sweep's output in {self.out_dir}: No space "
+                              "left on device")
+        calls.append(record)
+        real_append(self, record, kept)
+
+    real_append = EpisodeLog.append
+    monkeypatch.setattr(EpisodeLog, "append", full_disk)
+    with pytest.raises(OutputError, match=str(tmp_path)):
+        run_sweep(jobs, tmp_path, workers=0, progress=False)
+    assert len(records(tmp_path)) == 1
+
+
+def test_the_command_line_runs_a_sweep_and_the_report_rebuilds(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = cli.main(["--maps", "small", str(tmp_path / "missing.yaml"), "--robots", "2",
+                   "--coordination", "async", "--methods", "frontier", "acslam", "--seeds", "2",
+                   "--time", str(TIME_S), "--workers", "0", "--out", str(out), "--no-progress"])
+    assert rc == 0
+    report = (out / "report.md").read_text()
+    for part in ("## Claims", "acslam covers more than frontier", "Mann-Whitney",
+                 "PER_UNK usage", "RAD usage", "Table III", "paper_compat", "missing.yaml"):
+        assert part in report
+    for figure in ("coverage_over_time.png", "final_coverage.png", "frontier_points.png",
+                   "maps_small.png", "maps/truth_small.png"):
+        assert (out / figure).exists(), figure
+    (out / "report.md").unlink()
+    assert cli.main(["report", str(out)]) == 0
+    assert (out / "report.md").read_text() == report
+    assert "report:" in capsys.readouterr().out
+
+
+def test_bad_settings_are_clear_errors(capsys):
+    with pytest.raises(ConfigError, match="available"):
+        build_jobs(["small"], [2], ["async"], ["nope"], 1, TIME_S)
+    with pytest.raises(ConfigError, match="robots"):
+        build_jobs(["small"], [0], ["async"], ["frontier"], 1, TIME_S)
+    with pytest.raises(ConfigError, match="share the name"):
+        build_jobs(["a/x.yaml", "b/x.yaml"], [2], ["async"], ["frontier"], 1, TIME_S)
+    assert parse_method("rl:models/ppo.zip") == ("rl", {"path": "models/ppo.zip"})
+    assert parse_method("acslam") == ("acslam", {})
+    with pytest.raises(ConfigError, match="NAME:PATH"):
+        parse_method("rl:")
+    assert cli.main(["--methods", "nope", "--no-progress"]) == 2
+    assert "unknown coordinator" in capsys.readouterr().err
+
+
+def test_ray_backend_without_ray_names_the_package(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(ConfigError, match="pip install ray"):
+        run_sweep(tiny_jobs(seeds=1), tmp_path, backend="ray", progress=False)
+
+
+def test_ray_backend_runs_the_episode_function(tmp_path, monkeypatch):
+    """A stand-in for ray that runs each task at once: the backend's bookkeeping."""
+    fake = types.ModuleType("ray")
+    fake.exceptions = types.SimpleNamespace(RayError=RuntimeError)
+    fake.init = lambda **kwargs: fake.__dict__.setdefault("init_kwargs", kwargs)
+
+    class Ref:  # hashable, as Ray's object refs are
+        def __init__(self, value):
+            self.value = value
+
+    def remote(**options):
+        def wrap(fn):
+            return types.SimpleNamespace(remote=lambda *a: Ref(fn(*a)))
+        return wrap
+
+    fake.remote = remote
+    fake.wait = lambda refs, num_returns: (refs[:num_returns], refs[num_returns:])
+    fake.get = lambda ref: ref.value
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    jobs = tiny_jobs(seeds=1)
+    assert run_sweep(jobs, tmp_path, backend="ray", progress=False).ran == 1
+    assert records(tmp_path)[0]["status"] == "ok"
+    assert "py_modules" in fake.init_kwargs["runtime_env"]
+
+
+def test_statistics_against_hand_values():
+    s = summary([1.0, 2.0, 3.0, None])
+    assert s["n"] == 3 and s["mean"] == 2.0 and s["std"] == pytest.approx(1.0)
+    # t_{0.975, 2} = 4.302653: half-width 4.302653 / sqrt(3).
+    assert s["ci_high"] - 2.0 == pytest.approx(4.302653 / 3**0.5, rel=1e-5)
+    u, p = mann_whitney([1, 2, 3], [4, 5, 6])
+    assert u == 0.0 and p == pytest.approx(0.1)  # exact: 2 of the 20 orderings are as extreme

@@ -1,0 +1,150 @@
+"""Soak: many episodes in one process with the env's invariants checked at every step
+(``evaluate.soak``). CI runs a few; ``ACSLAM_SOAK_EPISODES=60`` runs more by hand, and
+``python -m evaluate.soak`` prints the figures and the memory growth."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+import acslam_env
+import policies
+from evaluate import soak
+
+SOAK_EPISODES = int(os.environ.get("ACSLAM_SOAK_EPISODES", "8"))
+SOAK_MAX_TIME_S = float(os.environ.get("ACSLAM_SOAK_MAX_TIME_S", "45"))
+# Coverage dips a little when later scans turn a mapped free cell unknown or occupied (see
+# test_coverage_never_decreases); a larger fall in one step is a bug.
+COVERAGE_DROP_TOLERANCE = soak.DEFAULT_COVERAGE_DROP_TOLERANCE
+
+
+@pytest.mark.slow
+def test_soak_mixed_worlds_teams_and_coordinators():
+    specs = soak.schedule(SOAK_EPISODES, seed=0, max_time_s=SOAK_MAX_TIME_S)
+    report = soak.soak(specs, episode_timeout_s=600.0,
+                       coverage_drop_tolerance=COVERAGE_DROP_TOLERANCE)
+    assert len(report.episodes) == SOAK_EPISODES
+    for result in report.episodes:
+        assert result.steps >= 1
+        assert result.sim_time_s <= result.spec.max_time_s + 1e-6
+        assert result.terminated or result.sim_time_s >= result.spec.max_time_s - 1e-6
+    if SOAK_EPISODES >= 8:
+        # The schedule covers every axis within its first rounds.
+        assert {e.spec.world for e in report.episodes} == {
+            k if a is None else f"{k}:{a:g}" for k, a in soak.WORLDS}
+        assert {e.spec.num_robots for e in report.episodes} == set(soak.ROBOTS)
+        assert {e.spec.coordinator for e in report.episodes} == set(soak.scripted_coordinators())
+        assert {e.spec.coordination for e in report.episodes} == {"async", "sync"}
+
+
+def test_schedule_is_deterministic_and_a_shorter_run_is_its_start():
+    long = soak.schedule(20, seed=3)
+    assert soak.schedule(20, seed=3) == long
+    assert soak.schedule(7, seed=3) == long[:7]
+    assert soak.schedule(20, seed=4) != long
+    # Each value of an axis comes once in every round of that axis's length.
+    assert sorted(s.num_robots for s in long[:8]) == list(soak.ROBOTS)
+    assert sorted(s.coordinator for s in long[:6]) == sorted(soak.scripted_coordinators())
+    assert {"acslam", "mags", "frontier", "utility", "hungarian", "random"} <= set(
+        soak.scripted_coordinators())
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "coverage (merged map FREE & reachable / reachable) is not monotonic: a loop closure's map "
+    "rebuild re-integrates only the keyframe scans, so cells seen only between keyframes go "
+    "back to unknown (office:60, 1 robot, sync, pose_graph: 0.974 -> 0.959 as 4 closures come), "
+    "and a later scan at a drifted pose or with a noisy endpoint turns a free cell unknown "
+    "(odometry, perfect: dips of 1e-5..2e-4). See the report of issue 8."))
+def test_coverage_never_decreases(tmp_path):
+    drops = []
+    # Episodes 2 (office:60, odometry, frontier) and 8 (office:60, pose_graph, hungarian) of
+    # the mixed schedule: under a second each.
+    for spec in soak.schedule(9, seed=0, max_time_s=60.0)[2::6]:
+        env = soak.make_env(spec, tmp_path)
+        checker = soak.run_episode(env, policies.make(spec.coordinator), spec.seed,
+                                   spec.label(), coverage_drop_tolerance=math.inf)
+        drops += [(spec.slam, step, drop) for step, drop in checker.coverage_drops]
+    assert drops == []
+
+
+# ------------------------------------------------------- the checker itself catches breakage
+@pytest.fixture
+def checked_env():
+    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=30.0)
+    obs, infos = env.reset(seed=0)
+    checker = soak.InvariantChecker(env, "test")
+    checker.after_reset(obs, infos)
+    actions = {a: env.wait_action for a in obs}
+    checker.before_step(obs, actions)
+    step = env.step(actions)
+    checker.after_step(*step)
+    return env, checker, step
+
+
+def test_checker_accepts_a_real_step(checked_env):
+    _, checker, _ = checked_env
+    assert checker.steps == 1 and 0.0 < checker.coverage <= 1.0
+
+
+def _copy_step(step):
+    obs, rewards, terms, truncs, infos = step
+    obs = {a: {k: v.copy() for k, v in o.items()} for a, o in obs.items()}
+    infos = {a: dict(i) for a, i in infos.items()}
+    return obs, dict(rewards), dict(terms), dict(truncs), infos
+
+
+@pytest.mark.parametrize(("breakage", "words"), [
+    ("nan_obs", "NaN or inf"),
+    ("inf_reward", "finite float"),
+    ("unequal_reward", "differs between agents"),
+    ("coverage_down", "coverage decreased"),
+    ("time_stuck", "time did not advance"),
+    ("pose_in_wall", "touches a wall"),
+    ("wait_masked", "WAIT is masked out"),
+    ("disagree_end", "disagree on the end"),
+])
+def test_checker_catches_a_broken_invariant(checked_env, breakage, words):
+    env, checker, step = checked_env
+    obs, rewards, terms, truncs, infos = _copy_step(step)
+    for info in infos.values():
+        info["time_s"] += 1.0  # a plausible next step, but for the one thing broken
+    if breakage == "nan_obs":
+        obs["robot_0"]["candidates"][0, 1] = np.nan
+    elif breakage == "inf_reward":
+        rewards = {a: math.inf for a in rewards}
+    elif breakage == "unequal_reward":
+        rewards["robot_1"] += 1.0
+    elif breakage == "coverage_down":
+        for info in infos.values():
+            info["coverage"] = checker.coverage - 0.01
+    elif breakage == "time_stuck":
+        for info in infos.values():
+            info["time_s"] = checker.time_s
+    elif breakage == "pose_in_wall":
+        env.sim.robots[0].true_pose[:2] = (0.01, 0.01)  # the building's outer wall
+    elif breakage == "wait_masked":
+        obs["robot_0"]["action_mask"][-1] = 0
+    elif breakage == "disagree_end":
+        terms["robot_0"] = True
+    with pytest.raises(soak.InvariantError, match=f"test, step 2: .*{words}"):
+        checker.after_step(obs, rewards, terms, truncs, infos)
+
+
+def test_checker_rejects_a_masked_action(checked_env):
+    env, checker, (obs, *_) = checked_env
+    masked = int(np.flatnonzero(obs["robot_0"]["action_mask"] == 0)[0])
+    with pytest.raises(soak.InvariantError, match="not allowed by its mask"):
+        checker.before_step(obs, {"robot_0": masked, "robot_1": env.wait_action})
+
+
+def test_soak_script_prints_the_figures(capsys):
+    code = soak.main(["--episodes", "3", "--map", "small", "--robots", "1",
+                      "--max-time-s", "10", "--warmup", "1", "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0
+    for words in ("episodes: 3", "steps: ", "wall time: ", "peak memory (max RSS): ",
+                  "memory growth: ", "bound 64 MB: ok"):
+        assert words in out
