@@ -157,6 +157,8 @@ class Simulation:
         self._frontiers = [(-1, np.empty((0, 2)), np.empty(0)) for _ in starts]
         self._rrt_time_s = 0.0
         self.start_after_s = np.zeros(len(self.robots))
+        self._path_checked_version = [-1] * len(self.robots)  # map version a path was checked on
+        self._plan_costs: list[tuple | None] = [None] * len(self.robots)  # (key, cells, cost)
         self.time_s = 0.0
         self.next_cycle_s = cfg.server_period_s  # the decision at reset is cycle 0
         self.server_busy_until_s = 0.0
@@ -287,11 +289,16 @@ class Simulation:
     def plan(self, index: int, goals_world_xy: np.ndarray) -> Plan:
         """Shortest paths on robot ``index``'s map from its estimated pose to world points."""
         cfg, lmap = self.config, self.maps[index]
-        r0, c0, r1, c1 = self.crop_box(index)
-        cells = classify(lmap.evidence[r0:r1, c0:c1])
-        cost = planning.traversal_cost(cells, cfg.robot_radius_m + PLAN_MARGIN_M,
-                                       lmap.resolution_m, cfg.unknown_cost, PLAN_CLEARANCE_M,
-                                       PLAN_CLEARANCE_COST)
+        r0, c0, r1, c1 = box = self.crop_box(index)
+        cached = self._plan_costs[index]
+        if cached is not None and cached[0] == (lmap.version, box):
+            cells, cost = cached[1], cached[2]  # the same map: the same costs
+        else:
+            cells = classify(lmap.evidence[r0:r1, c0:c1])
+            cost = planning.traversal_cost(cells, cfg.robot_radius_m + PLAN_MARGIN_M,
+                                           lmap.resolution_m, cfg.unknown_cost,
+                                           PLAN_CLEARANCE_M, PLAN_CLEARANCE_COST)
+            self._plan_costs[index] = ((lmap.version, box), cells, cost)
         local_xy = transform_points(inverse(self.world_from_local[index]), goals_world_xy)
         grid = OccupancyGrid(cells, lmap.resolution_m, self.crop_origin(lmap, r0, c0))
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
@@ -321,11 +328,18 @@ class Simulation:
         robot = self.robots[index]
         robot.set_goal(waypoints[-1], goal_world_xy, waypoints, self.time_s)
         self.start_after_s[index] = self.server_busy_until_s
+        self._path_checked_version[index] = -1  # a new path: check it on the next round
         return True
 
     def _path_blocked(self, robot: Robot) -> bool:
-        """Whether the rest of the path now passes through (inflated) obstacles of its map."""
+        """Whether the rest of the path now passes through (inflated) obstacles of its map.
+
+        The rest of a path that was clear on this version of the map is still clear: only a
+        new or moved scan can block it."""
         lmap = self.maps[robot.index]
+        if self._path_checked_version[robot.index] == lmap.version:
+            return False
+        self._path_checked_version[robot.index] = lmap.version
         path_rc = world_to_cell(robot.waypoints, lmap.resolution_m, lmap.origin_xy_m)
         pad = int(np.ceil(self.config.robot_radius_m / lmap.resolution_m)) + 1
         rows, cols = lmap.evidence.shape

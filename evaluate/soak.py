@@ -7,8 +7,7 @@ process's memory watched from episode to episode.
 The mixed schedule draws, for each episode, a procedural floor plan (every kind, 60 to
 2000 m², a fresh layout each time, written to a map_server yaml and loaded as a user's map
 would be, or a preset with a fresh ``map_seed``), 1 to 8 robots, sync or async coordination,
-a SLAM mode and a scripted coordinator (every one of ``policies.available()`` that needs
-no argument); each value of each axis comes
+a SLAM mode and a scripted coordinator (``policies.scripted()``); each value of each axis comes
 once in every round of that axis's length, in a seeded order, so a short run covers them all.
 ``--map NAME`` runs the same settings in every episode instead (seeds vary), which is what the
 memory figure wants.
@@ -145,26 +144,13 @@ def _rounds(values: tuple, n: int, rng: np.random.Generator) -> list:
     return out[:n]
 
 
-def scripted_coordinators() -> tuple[str, ...]:
-    """The coordinators of ``policies.available()`` that need no argument (a trained model's
-    adapter needs the model's path)."""
-    names = []
-    for name in policies.available():
-        try:
-            policies.make(name)
-        except (TypeError, acslam_env.ACSlamError):
-            continue
-        names.append(name)
-    return tuple(names)
-
-
 def schedule(episodes: int, seed: int = 0, max_time_s: float = DEFAULT_MAX_TIME_S,
              coordinators: tuple[str, ...] | None = None) -> list[EpisodeSpec]:
     """The mixed schedule of ``episodes`` episodes (see the module docstring); the schedule of
     fewer episodes is the start of this one."""
     # One generator per axis, so a shorter run is the start of a longer one.
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(5)]
-    names = tuple(coordinators or scripted_coordinators())
+    names = tuple(coordinators or policies.scripted())
     worlds = _rounds(WORLDS, episodes, rngs[0])
     robots = _rounds(ROBOTS, episodes, rngs[1])
     coordination = _rounds(COORDINATION, episodes, rngs[2])

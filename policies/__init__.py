@@ -18,6 +18,8 @@ name           method
 ``utility``    Burgard et al., T-RO 2005: utility reduction near assigned targets
 ``hungarian``  optimal assignment (Kuhn 1955) on path length minus information gain
 ``random``     a uniformly random reachable candidate
+``rl``         a model trained by ``python -m train`` (``make("rl", path=...)``; needs the
+               ``rl`` extra, imported only when a model is loaded)
 =============  ===========================================================================
 
 ``make(name, **params)`` builds one; every parameter is a constructor argument with the paper's
@@ -38,6 +40,7 @@ from policies.base import Coordinator, CoordinatorProtocol, NotResetError
 from policies.baselines import HungarianCoordinator, RandomCoordinator, UtilityCoordinator
 from policies.frontier import FrontierCoordinator
 from policies.mags import MAGSCoordinator
+from policies.rl import RLCoordinator
 
 __all__ = [
     "ACSlamCoordinator",
@@ -47,12 +50,14 @@ __all__ = [
     "HungarianCoordinator",
     "MAGSCoordinator",
     "NotResetError",
+    "RLCoordinator",
     "RandomCoordinator",
     "UtilityCoordinator",
     "available",
     "make",
     "management",
     "register",
+    "scripted",
 ]
 
 _REGISTRY: dict[str, type] = {}
@@ -71,6 +76,12 @@ def register(name: str, cls: type) -> None:
 def available() -> tuple[str, ...]:
     """The names ``make`` accepts, sorted."""
     return tuple(sorted(_REGISTRY))
+
+
+def scripted() -> tuple[str, ...]:
+    """The names ``make`` builds with no parameters (every coordinator but ``rl``, which needs
+    a model file), sorted: what a sweep over "every method" runs."""
+    return tuple(name for name in available() if not _required(_REGISTRY[name]))
 
 
 def make(name: str, **params: Any) -> Coordinator:
@@ -92,7 +103,18 @@ def make(name: str, **params: Any) -> Coordinator:
         listed = ", ".join(valid) if valid else "none"
         raise ConfigError(f"unknown parameter(s) {', '.join(map(repr, unknown))} of coordinator "
                           f"{name!r}; its parameters: {listed}")
+    missing = [p for p in _required(cls) if p not in params]
+    if missing:
+        raise ConfigError(f"coordinator {name!r} needs the parameter(s) "
+                          f"{', '.join(map(repr, missing))}, e.g. make({name!r}, "
+                          f"{missing[0]}=...)")
     return cls(**params)
+
+
+def _required(cls: type) -> tuple[str, ...]:
+    """The constructor's parameters that have no default."""
+    signature = inspect.signature(cls.__init__).parameters
+    return tuple(p for p in _parameters(cls) if signature[p].default is inspect.Parameter.empty)
 
 
 def _parameters(cls: type) -> tuple[str, ...]:
@@ -103,6 +125,6 @@ def _parameters(cls: type) -> tuple[str, ...]:
 
 
 for _cls in (ACSlamCoordinator, FrontierCoordinator, HungarianCoordinator, MAGSCoordinator,
-             RandomCoordinator, UtilityCoordinator):
+             RandomCoordinator, RLCoordinator, UtilityCoordinator):
     register(_cls.name, _cls)
 del _cls

@@ -103,7 +103,9 @@ class _KillsItsWorker(policies.FrontierCoordinator):
 
 @pytest.mark.skipif(multiprocessing.get_start_method() != "fork",
                     reason="the test coordinator reaches the workers by fork")
-def test_a_dying_worker_is_retried_then_recorded(tmp_path):
+def test_a_dying_worker_is_retried_then_recorded(tmp_path, monkeypatch):
+    # Registered for this test only: the registry is the package's, shared by every test.
+    monkeypatch.setattr(policies, "_REGISTRY", dict(policies._REGISTRY))
     policies.register(_KillsItsWorker.name, _KillsItsWorker)
     jobs = tiny_jobs(seeds=1) + tiny_jobs(seeds=1, methods=(_KillsItsWorker.name,))
     done = run_sweep(jobs, tmp_path, workers=2, progress=False, log=lambda _: None)

@@ -226,9 +226,13 @@ def test_every_robot_asking_every_cycle_is_served_within_the_bound():
 
 # ------------------------------------------------------------------------------- registry
 def test_available_and_make():
-    assert policies.available() == ("acslam", "frontier", "hungarian", "mags", "random",
+    assert policies.available() == ("acslam", "frontier", "hungarian", "mags", "random", "rl",
                                     "utility")
-    for name in policies.available():
+    assert policies.scripted() == ("acslam", "frontier", "hungarian", "mags", "random",
+                                   "utility")
+    with pytest.raises(ConfigError, match="'path'"):
+        policies.make("rl")  # a trained model needs its file
+    for name in policies.scripted():
         coordinator = policies.make(name)
         assert isinstance(coordinator, policies.Coordinator)
         assert isinstance(coordinator, policies.CoordinatorProtocol)
@@ -488,7 +492,7 @@ def run_episode(coordinator, **settings):
 
 
 @pytest.mark.parametrize("coordination", ["sync", "async"])
-@pytest.mark.parametrize("name", policies.available())
+@pytest.mark.parametrize("name", policies.scripted())
 def test_every_coordinator_runs_an_episode_with_allowed_actions(name, coordination):
     if name in ("acslam", "mags") and not hasattr(Server, "reward_matrix"):
         pytest.skip("server.reward_matrix is not there yet")

@@ -36,7 +36,7 @@ def test_soak_mixed_worlds_teams_and_coordinators():
         assert {e.spec.world for e in report.episodes} == {
             k if a is None else f"{k}:{a:g}" for k, a in soak.WORLDS}
         assert {e.spec.num_robots for e in report.episodes} == set(soak.ROBOTS)
-        assert {e.spec.coordinator for e in report.episodes} == set(soak.scripted_coordinators())
+        assert {e.spec.coordinator for e in report.episodes} == set(policies.scripted())
         assert {e.spec.coordination for e in report.episodes} == {"async", "sync"}
 
 
@@ -47,9 +47,9 @@ def test_schedule_is_deterministic_and_a_shorter_run_is_its_start():
     assert soak.schedule(20, seed=4) != long
     # Each value of an axis comes once in every round of that axis's length.
     assert sorted(s.num_robots for s in long[:8]) == list(soak.ROBOTS)
-    assert sorted(s.coordinator for s in long[:6]) == sorted(soak.scripted_coordinators())
+    assert sorted(s.coordinator for s in long[:6]) == sorted(policies.scripted())
     assert {"acslam", "mags", "frontier", "utility", "hungarian", "random"} <= set(
-        soak.scripted_coordinators())
+        policies.scripted())
 
 
 @pytest.mark.xfail(strict=True, reason=(

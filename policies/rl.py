@@ -1,0 +1,309 @@
+"""``rl``: a trained Stable-Baselines3 model as a coordinator, and the model file format.
+
+    coordinator = policies.make("rl", path="runs/ppo/model.zip")   # PPO or MaskablePPO, detected
+    coordinator.reset(env)            # checks the model's spaces against this env
+    actions = coordinator.act(obs, infos)
+
+Two kinds of model, as ``python -m train`` makes them:
+
+- decentralised (``train ppo``, SB3 ``PPO``): one policy for every robot over the env's own
+  observation, ``Discrete(K + 1)`` with WAIT. Every idle robot acts on its own observation, in
+  priority order; in async mode the first ``server_capacity`` that choose a goal get it.
+- centralised (``train central``, sb3-contrib ``MaskablePPO``): the server's policy over
+  ``acslam_env.wrappers.CentralEnv``'s observation, ``Discrete(K)``. The idle robots that have a
+  reachable candidate are served in priority order (all in sync mode, ``server_capacity`` in
+  async mode), each seeing the goals given before it in the cycle, as in training.
+
+The model file is SB3's zip with one more member, ``acslam.json``: what the model was trained
+on (``kind``, ``algorithm``, the env settings, the maps). ``save(model, path, metadata)`` writes
+it. A zip without it (any SB3 PPO / MaskablePPO zip) is still loaded: the algorithm is read from
+the saved policy class and the kind from the action space.
+
+Acts deterministically (the most probable action) unless ``deterministic=False``, when it
+samples with its own seeded generator (torch's, seeded from ``seed`` at every ``reset``).
+
+Errors: a missing file is a ``ModelFileNotFoundError`` naming the path; a file that is not a
+model of this kind is a ``ModelFileError`` saying why; a model whose spaces do not fit the env
+(another ``max_candidates``, a map crop it did not see, ...) is a ``ModelMismatchError`` at
+``reset(env)`` naming the setting, the model's value and the env's. Loading needs the ``rl``
+extra (``pip install 'acslam-env[rl]'``); importing ``policies`` does not import torch.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acslam_env.errors import ACSlamError
+from acslam_env.wrappers.central import central_observation_space, served_observation
+from policies.base import Coordinator, Infos, Observations, allowed_candidates
+
+__all__ = [
+    "FORMAT",
+    "KINDS",
+    "METADATA_NAME",
+    "ModelFileError",
+    "ModelFileNotFoundError",
+    "ModelMismatchError",
+    "RLCoordinator",
+    "load_model",
+    "read_metadata",
+    "save",
+]
+
+FORMAT = "acslam-rl/1"
+METADATA_NAME = "acslam.json"
+KINDS = {"decentralised": "PPO", "central": "MaskablePPO"}
+_EXTRA_HINT = "the rl extra is needed: pip install 'acslam-env[rl]'"
+
+
+class ModelFileNotFoundError(ACSlamError, FileNotFoundError):
+    """The model file does not exist; the message names the path."""
+
+
+class ModelFileError(ACSlamError, ValueError):
+    """The file is not a model this coordinator can run; the message says why."""
+
+
+class ModelMismatchError(ACSlamError, ValueError):
+    """The model's spaces do not fit the env; the message names what differs."""
+
+
+# ------------------------------------------------------------------------------ file format
+def save(model: Any, path: str | os.PathLike, metadata: Mapping[str, Any]) -> Path:
+    """Save ``model`` (PPO or MaskablePPO) to ``path`` (``.zip`` added when missing) with
+    ``metadata`` (JSON-serialisable: kind, settings, maps, ...) as ``acslam.json``."""
+    path = Path(path)
+    if path.suffix != ".zip":
+        path = path.with_name(path.name + ".zip")
+    model.save(path)
+    algorithm = type(model).__name__
+    kind = "central" if algorithm == "MaskablePPO" else "decentralised"
+    record = {"format": FORMAT, "algorithm": algorithm, "kind": kind, **dict(metadata)}
+    with zipfile.ZipFile(path, "a") as archive:
+        archive.writestr(METADATA_NAME, json.dumps(record, indent=2, default=str))
+    return path
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
+    """The model's ``acslam.json`` (or what can be told without it: ``algorithm``, ``kind``).
+
+    Raises:
+        ModelFileNotFoundError: no file at ``path``.
+        ModelFileError: not a zip, not an SB3 model, or an algorithm other than PPO /
+            MaskablePPO.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileNotFoundError(f"rl: no model file at {str(path)!r}")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            if "data" not in names or "policy.pth" not in names:
+                raise ModelFileError(f"rl: {str(path)!r} is a zip but not a Stable-Baselines3 "
+                                     "model (no 'data' / 'policy.pth' in it)")
+            if METADATA_NAME in names:
+                record = json.loads(archive.read(METADATA_NAME))
+                if record.get("format") != FORMAT:
+                    raise ModelFileError(f"rl: {str(path)!r} has model format "
+                                         f"{record.get('format')!r}; this version reads {FORMAT}")
+                return record
+            data = json.loads(archive.read("data"))
+    except zipfile.BadZipFile:
+        raise ModelFileError(f"rl: {str(path)!r} is not a model file (not a zip archive); "
+                             "give a .zip saved by python -m train or SB3's model.save") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ModelFileError(f"rl: {str(path)!r} has a malformed {METADATA_NAME} or data "
+                             f"member: {err}") from None
+    policy = json.dumps(data.get("policy_class", ""))
+    algorithm = "MaskablePPO" if "Maskable" in policy else "PPO"
+    return {"format": None, "algorithm": algorithm,
+            "kind": "central" if algorithm == "MaskablePPO" else "decentralised"}
+
+
+def load_model(path: str | os.PathLike, device: str = "cpu") -> tuple[Any, dict[str, Any]]:
+    """Load a model file: (the PPO / MaskablePPO model, its metadata). Raises as
+    ``read_metadata``, and ``ModelFileError`` when SB3 cannot load it."""
+    record = read_metadata(path)
+    if record["algorithm"] not in KINDS.values():
+        raise ModelFileError(f"rl: {str(path)!r} holds a {record['algorithm']} model; "
+                             f"supported: {', '.join(KINDS.values())}")
+    try:
+        from sb3_contrib import MaskablePPO
+        from stable_baselines3 import PPO
+    except ImportError as err:
+        raise ImportError(f"rl: loading {str(path)!r} needs Stable-Baselines3: {_EXTRA_HINT}") \
+            from err
+    algorithm = MaskablePPO if record["algorithm"] == "MaskablePPO" else PPO
+    try:
+        model = algorithm.load(path, device=device)
+    except Exception as err:  # SB3 raises many types for a damaged or foreign zip
+        raise ModelFileError(f"rl: {str(path)!r} could not be loaded as a "
+                             f"{record['algorithm']} model: {type(err).__name__}: {err}") from err
+    return model, record
+
+
+# ------------------------------------------------------------------------------ coordinator
+class RLCoordinator(Coordinator):
+    """A trained model (``python -m train``) as a coordinator.
+
+    Args:
+        path: the model's ``.zip``.
+        deterministic: take the most probable action (True); False: sample.
+        seed: seed of the sampling generator (re-made at each ``reset``), when not
+            deterministic.
+        device: torch device to run the model on ("cpu").
+
+    Raises:
+        ModelFileNotFoundError, ModelFileError: see the module docstring; ImportError: the rl
+            extra is not installed.
+    """
+
+    name = "rl"
+
+    def __init__(self, path: str | os.PathLike, deterministic: bool = True, seed: int = 0,
+                 device: str = "cpu") -> None:
+        super().__init__()
+        self.path = str(path)
+        self.deterministic = bool(deterministic)
+        self.seed = int(seed)
+        self.device = device
+        self.model, self.metadata = load_model(path, device=device)
+        self._generator = None
+
+    @classmethod
+    def from_model(cls, model: Any, deterministic: bool = True, seed: int = 0) -> RLCoordinator:
+        """A coordinator over an in-memory model (the training script's evaluation)."""
+        self = cls.__new__(cls)
+        Coordinator.__init__(self)
+        algorithm = type(model).__name__
+        self.path, self.deterministic, self.seed, self.device = "<in memory>", deterministic, \
+            seed, str(model.device)
+        self.model = model
+        self.metadata = {"algorithm": algorithm,
+                         "kind": "central" if algorithm == "MaskablePPO" else "decentralised"}
+        self._generator = None
+        return self
+
+    @property
+    def central(self) -> bool:
+        """Whether the model is the server's policy (MaskablePPO over ``CentralEnv``)."""
+        return self.metadata["kind"] == "central"
+
+    def _on_reset(self) -> None:
+        self._check_spaces()
+        import torch
+
+        self._generator = torch.Generator(device=self.model.device)
+        self._generator.manual_seed(self.seed)
+
+    # ----------------------------------------------------------------------- choice
+    def _choose(self, idle: list[str], observations: Observations,
+                infos: Infos) -> dict[str, int]:
+        return (self._choose_central if self.central else self._choose_decentralised)(
+            idle, observations)
+
+    def _choose_decentralised(self, idle: list[str], observations: Observations) -> dict:
+        wait = self.env.wait_action
+        batch = _stack([observations[a] for a in idle])
+        actions = self._actions(batch)
+        goals: dict[str, int] = {}
+        for agent, action in zip(idle, actions, strict=True):
+            if len(goals) >= self.capacity:
+                break
+            if action != wait and observations[agent]["action_mask"][action]:
+                self._assign(goals, agent, int(action))
+        return goals
+
+    def _choose_central(self, idle: list[str], observations: Observations) -> dict:
+        env = self.env
+        xy = self.candidates_xy_m()
+        served = [a for a in idle if len(allowed_candidates(observations[a]))][: self.capacity]
+        goals: dict[str, int] = {}
+        pending: list[np.ndarray] = []
+        for agent in served:
+            obs = served_observation(observations[agent], env.agent_index(agent),
+                                     env.config.num_robots, xy, pending)
+            action = int(self._actions(_stack([obs]))[0])
+            if obs["action_mask"][action]:
+                self._assign(goals, agent, action)
+                pending.append(np.asarray(xy[action], dtype=np.float64))
+        return goals
+
+    def _actions(self, batch: dict[str, np.ndarray]) -> np.ndarray:
+        """Actions (B,) of the model for a batch of observations, masks applied."""
+        import torch
+
+        policy = self.model.policy
+        policy.set_training_mode(False)
+        tensors, _ = policy.obs_to_tensor(batch)
+        with torch.no_grad():
+            distribution = policy.get_distribution(tensors)
+            if self.deterministic:
+                actions = distribution.distribution.probs.argmax(dim=-1)
+            else:
+                probs = distribution.distribution.probs
+                actions = torch.multinomial(probs, 1, generator=self._generator).squeeze(-1)
+        return actions.cpu().numpy()
+
+    # ----------------------------------------------------------------------- checks
+    def _check_spaces(self) -> None:
+        """Raise ModelMismatchError unless the model's spaces are this env's."""
+        env = self.env
+        cfg = env.config
+        if self.central:
+            expected = central_observation_space(cfg.max_candidates, cfg.obs_map_crop_px)
+            actions = cfg.max_candidates
+        else:
+            expected = env.observation_space(env.possible_agents[0])
+            actions = cfg.max_candidates + 1
+        model_obs, model_act = self.model.observation_space, self.model.action_space
+        problems = []
+        trained = self.metadata.get("settings", {})
+        model_k = _rows(model_obs, "candidates")
+        if model_k is not None and model_k != cfg.max_candidates:
+            problems.append(f"max_candidates: the model was trained with {model_k}, the env has "
+                            f"{cfg.max_candidates}")
+        model_map = _rows(model_obs, "map", axis=1) or 0
+        if model_map != cfg.obs_map_crop_px:
+            problems.append(f"obs_map_crop_px: the model was trained with {model_map}, the env "
+                            f"has {cfg.obs_map_crop_px}")
+        if not problems and (getattr(model_act, "n", None) != actions
+                             or not _same_dict_space(model_obs, expected)):
+            problems.append(f"spaces: the model has observation {model_obs} and action "
+                            f"{model_act}; this env needs {expected} and Discrete({actions})")
+        if problems:
+            where = f" (trained on {trained})" if trained else ""
+            raise ModelMismatchError(f"rl: model {self.path!r} ({self.metadata['kind']}, "
+                                     f"{self.metadata['algorithm']}) does not fit this env"
+                                     f"{where}: " + "; ".join(problems))
+
+    def __repr__(self) -> str:
+        return (f"RLCoordinator(path={self.path!r}, kind={self.metadata['kind']!r}, "
+                f"deterministic={self.deterministic})")
+
+
+def _stack(observations: list[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    return {key: np.stack([np.asarray(o[key]) for o in observations])
+            for key in observations[0]}
+
+
+def _rows(space: Any, key: str, axis: int = 0) -> int | None:
+    spaces_ = getattr(space, "spaces", None)
+    if not spaces_ or key not in spaces_:
+        return None
+    return int(spaces_[key].shape[axis])
+
+
+def _same_dict_space(a: Any, b: Any) -> bool:
+    """Same keys, shapes and dtypes (bounds are not compared: they carry no information)."""
+    sa, sb = getattr(a, "spaces", None), getattr(b, "spaces", None)
+    if sa is None or sb is None or set(sa) != set(sb):
+        return False
+    return all(sa[k].shape == sb[k].shape and sa[k].dtype == sb[k].dtype for k in sa)

@@ -1,0 +1,356 @@
+"""RL training path: the wrappers (several maps, the server as one agent), the candidate-scoring
+policy (set equivariance, busy robots give no policy gradient), the model file and its errors,
+and smoke runs of ``python -m train`` both ways that save, reload and evaluate the model."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+import time
+import zipfile
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import parallel_api_test
+
+import acslam_env
+import policies
+from acslam_env import ConfigError
+from acslam_env.wrappers import CentralEnv, MultiMapEnv, parse_map_spec, served_observation
+
+FAST = {"num_robots": 2, "max_time_s": 30.0, "slam": "perfect", "lidar_beams": 90}
+
+
+# ------------------------------------------------------------------------------ wrappers
+def test_wrappers_and_policies_import_without_torch():
+    code = ("import sys, acslam_env.wrappers, policies; print([m for m in ('torch', "
+            "'stable_baselines3', 'sb3_contrib', 'supersuit') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_map_specs():
+    assert parse_map_spec("small").settings() == {"map": "small", "map_seed": None}
+    assert parse_map_spec("hospital:7").settings() == {"map": "hospital", "map_seed": 7}
+    spec = parse_map_spec("procedural")
+    assert spec.random and spec.name == "small" and spec.label == "small:random"
+    a = spec.settings(np.random.default_rng(3))
+    assert a == spec.settings(np.random.default_rng(3)) and a["map_seed"] >= 10_000
+    for bad, words in (("smal", ["'smal'", "small"]), ("small:x", ["layout seed", "random"]),
+                       ("nowhere.yaml", ["no such yaml"])):
+        with pytest.raises(ConfigError) as err:
+            parse_map_spec(bad)
+        assert all(w in str(err.value) for w in words)
+    with pytest.raises(ConfigError, match="map_seed"):
+        MultiMapEnv(["small"], map_seed=3)
+    with pytest.raises(ConfigError, match="allowed: area, coverage"):
+        MultiMapEnv(["small"], reward="m2")
+
+
+def test_multi_map_env_draws_maps_reproducibly_with_a_coverage_reward():
+    env = MultiMapEnv(["procedural", "small"], reward="coverage", **FAST)
+    parallel_api_test(env, num_cycles=5)
+    labels = []
+    for seed in range(16):
+        obs, infos = env.reset(seed=seed)
+        labels.append(infos["robot_0"]["map"])
+        assert env.unwrapped.config.map == "small"
+    assert "small" in labels and len(set(labels)) >= 3  # the fixed layout and fresh ones
+    first = env.reset(seed=4)[0]["robot_0"]["candidates"]
+    np.testing.assert_array_equal(first, env.reset(seed=4)[0]["robot_0"]["candidates"])
+    # The reward is 100 x the coverage gained, and the last step reports the episode's end.
+    obs, infos = env.reset(seed=1)
+    coverage, total = infos["robot_0"]["coverage"], 0.0
+    coordinator = policies.make("frontier")
+    coordinator.reset(env)
+    while env.agents:
+        obs, rewards, _, _, infos = env.step(coordinator.act(obs, infos))
+        assert len(set(rewards.values())) == 1
+        total += rewards["robot_0"]
+    final = infos["robot_0"]["final"]
+    assert final["coverage"] == infos["robot_0"]["coverage"] > coverage
+    assert total == pytest.approx(100 * (final["coverage"] - coverage), abs=1e-6)
+
+
+@pytest.mark.parametrize("coordination", ["sync", "async"])
+def test_central_env_passes_check_env_and_always_has_an_action(coordination):
+    env = CentralEnv(MultiMapEnv(["small"], reward="coverage", coordination=coordination,
+                                 **FAST))
+    check_env(env, skip_render_check=True)
+    rng = np.random.default_rng(0)
+    obs, info = env.reset(seed=2)
+    served, steps, done = [], 0, False
+    while not done:
+        mask = env.action_masks()
+        assert mask.any() and env.observation_space.contains(obs)
+        np.testing.assert_array_equal(mask, obs["action_mask"].astype(bool))
+        served.append((env.env.unwrapped.sim.time_s, info["served"]))
+        obs, _, terminated, truncated, info = env.step(int(rng.choice(np.flatnonzero(mask))))
+        done, steps = terminated or truncated, steps + 1
+    assert steps >= 4 and env.env_steps >= 2
+    if coordination == "sync":
+        # One cycle serves the idle robots in index order.
+        for (t0, a0), (t1, a1) in itertools.pairwise(served):
+            if t0 == t1:
+                assert a0 < a1
+    with pytest.raises(acslam_env.ActionError, match="episode is over"):
+        env.step(0)
+
+
+def test_central_observation_counts_goals_given_earlier_in_the_cycle():
+    env = acslam_env.parallel_env(map="small", coordination="sync", **FAST)
+    obs, _ = env.reset(seed=0)
+    xy = env.decision.candidates.xy_m
+    mine = obs["robot_1"]
+    plain = served_observation(mine, 1, 2, xy)
+    np.testing.assert_array_equal(plain["candidates"], mine["candidates"])
+    assert plain["served"][0] == 1.0 and plain["action_mask"].shape == (32,)
+    pending = served_observation(mine, 1, 2, xy, [xy[0]])
+    assert pending["candidates"][0, 6] == 0.0  # that goal is taken
+    d = np.hypot(*(xy - xy[0]).T)
+    np.testing.assert_allclose(pending["candidates"][: len(xy), 6], d, atol=1e-5)
+
+
+# ------------------------------------------------------------------------------ policy
+@pytest.fixture(scope="module")
+def th():
+    return pytest.importorskip("torch")
+
+
+def make_policy(th, k=12, wait=True, crop=0, maskable=False):
+    from gymnasium import spaces
+
+    from policies.rl_policy import CandidatePolicy, MaskableCandidatePolicy
+
+    obs = {"candidates": spaces.Box(-np.inf, np.inf, (k, 8), np.float32),
+           "self": spaces.Box(-np.inf, np.inf, (8,), np.float32),
+           "action_mask": spaces.Box(0, 1, (k + wait,), np.int8)}
+    if crop:
+        obs["map"] = spaces.Box(0, 255, (1, crop, crop), np.uint8)
+    cls = MaskableCandidatePolicy if maskable else CandidatePolicy
+    th.manual_seed(0)
+    return cls(spaces.Dict(obs), spaces.Discrete(k + wait), lambda _: 3e-4)
+
+
+def random_obs(k, n, busy=False, wait=True, crop=0, seed=0, batch=4):
+    rng = np.random.default_rng(seed)
+    table = np.zeros((batch, k, 8), np.float32)
+    table[:, :n, 0] = 1
+    table[:, :n, 1:3] = rng.normal(0, 5, (batch, n, 2))
+    table[:, :n, 3] = np.where(rng.random((batch, n)) < 0.2, -1, rng.uniform(1, 20, (batch, n)))
+    table[:, :n, 4] = rng.random((batch, n))
+    table[:, :n, 5] = rng.uniform(0, 10, (batch, n))
+    table[:, :n, 6] = -1
+    table[:, :n, 7] = rng.random((batch, n)) < 0.5
+    own = rng.normal(0, 1, (batch, 8)).astype(np.float32)
+    own[:, 0] = 0.0 if busy else 1.0
+    mask = np.zeros((batch, k + wait), np.int8)
+    if not busy:
+        mask[:, :n] = table[:, :n, 3] >= 0
+    if wait:
+        mask[:, -1] = 1
+    obs = {"candidates": table, "self": own, "action_mask": mask}
+    if crop:
+        obs["map"] = rng.integers(0, 256, (batch, 1, crop, crop), dtype=np.uint8)
+    return obs
+
+
+def probabilities(policy, obs):
+    tensors, _ = policy.obs_to_tensor(obs)
+    with __import__("torch").no_grad():
+        return policy.get_distribution(tensors).distribution.probs.numpy()
+
+
+@pytest.mark.parametrize("crop", [0, 16])
+def test_permuting_candidates_permutes_the_probabilities(th, crop):
+    k, n = 12, 9
+    policy = make_policy(th, k, crop=crop)
+    with th.no_grad():  # sharper scores than the near-uniform initial ones
+        policy.scorer.psi[-1].weight.mul_(300.0)
+    obs = random_obs(k, n, crop=crop)
+    perm = np.random.default_rng(1).permutation(k)
+    shuffled = {**obs, "candidates": obs["candidates"][:, perm],
+                "action_mask": np.concatenate([obs["action_mask"][:, perm],
+                                               obs["action_mask"][:, k:]], axis=1)}
+    p, q = probabilities(policy, obs), probabilities(policy, shuffled)
+    np.testing.assert_allclose(q[:, :k], p[:, perm], atol=1e-6)
+    np.testing.assert_allclose(q[:, k], p[:, k], atol=1e-6)  # WAIT
+    assert p[:, :k].std() > 1e-3  # the test is not vacuous
+    assert np.all(p[obs["action_mask"] == 0] == 0)  # masked: never chosen
+    values = [policy.predict_values(policy.obs_to_tensor(o)[0]) for o in (obs, shuffled)]
+    np.testing.assert_allclose(values[0].detach().numpy(), values[1].detach().numpy(),
+                               atol=1e-5)
+
+
+def test_one_network_scores_any_number_of_candidates(th):
+    from policies.rl_policy import CandidateScorer
+
+    th.manual_seed(0)
+    scorer = CandidateScorer(has_wait=True, use_map=False)
+    for k, n in ((4, 3), (32, 20), (100, 57)):
+        obs = {key: th.as_tensor(v, dtype=th.float32)
+               for key, v in random_obs(k, n, batch=3).items()}
+        logits, values = scorer(obs)
+        assert logits.shape == (3, k + 1) and values.shape == (3, 1)
+        probs = th.softmax(logits, -1)
+        assert th.all(probs[obs["action_mask"] == 0] == 0)
+        assert th.allclose(probs.sum(-1), th.ones(3))
+
+
+def test_busy_robots_contribute_no_policy_gradient(th):
+    """A busy robot may only WAIT: log-prob and entropy are 0 exactly and have zero gradient,
+    whatever the advantage, while its value loss still trains the value head."""
+    policy = make_policy(th)
+    tensors, _ = policy.obs_to_tensor(random_obs(12, 9, busy=True, batch=8))
+    actions = th.full((8,), 12)
+    advantages = th.randn(8) * 10
+    old_log_prob = th.zeros(8)
+    values, log_prob, entropy = policy.evaluate_actions(tensors, actions)
+    assert th.all(log_prob == 0) and th.all(entropy == 0)
+    ratio = th.exp(log_prob - old_log_prob)
+    clipped = th.clamp(ratio, 0.8, 1.2)
+    policy_loss = -th.min(advantages * ratio, advantages * clipped).mean() - 0.01 * entropy.mean()
+    policy.zero_grad()
+    policy_loss.backward()
+    grads = [p.grad for p in policy.parameters() if p.grad is not None]
+    assert all(th.all(g == 0) for g in grads)
+    # Idle robots do get a policy gradient; and the value loss reaches the network either way.
+    policy.zero_grad()
+    idle, _ = policy.obs_to_tensor(random_obs(12, 9, busy=False, batch=8))
+    _, log_prob, _ = policy.evaluate_actions(idle, th.full((8,), 12))
+    (-(advantages * log_prob).mean()).backward()
+    assert any(th.any(p.grad != 0) for p in policy.parameters() if p.grad is not None)
+    policy.zero_grad()
+    values, _, _ = policy.evaluate_actions(tensors, actions)
+    ((values.squeeze(-1) - 5.0) ** 2).mean().backward()
+    assert any(th.any(p.grad != 0) for p in policy.scorer.value_head.parameters())
+
+
+def test_maskable_policy_without_wait_applies_both_masks(th):
+    policy = make_policy(th, k=10, wait=False, maskable=True)
+    obs = random_obs(10, 8, wait=False, batch=2)
+    tensors, _ = policy.obs_to_tensor(obs)
+    extra = obs["action_mask"].astype(bool).copy()
+    extra[:, np.argmax(extra[0])] = False  # the env forbids one more
+    with th.no_grad():
+        probs = policy.get_distribution(tensors, action_masks=extra).distribution.probs.numpy()
+    assert probs.shape == (2, 10) and np.all(probs[~extra] == 0)
+    np.testing.assert_allclose(probs.sum(-1), 1.0, rtol=1e-6)
+
+
+# ------------------------------------------------------------------------------ model files
+def test_bad_model_files_name_the_path_and_the_problem(tmp_path):
+    missing = tmp_path / "nope.zip"
+    with pytest.raises(policies.rl.ModelFileNotFoundError) as err:
+        policies.make("rl", path=missing)
+    assert str(missing) in str(err.value) and isinstance(err.value, FileNotFoundError)
+    text = tmp_path / "notes.zip"
+    text.write_text("hello")
+    with pytest.raises(policies.rl.ModelFileError, match="not a zip"):
+        policies.make("rl", path=text)
+    other = tmp_path / "other.zip"
+    with zipfile.ZipFile(other, "w") as z:
+        z.writestr("readme.txt", "x")
+    with pytest.raises(policies.rl.ModelFileError, match="not a Stable-Baselines3 model"):
+        policies.make("rl", path=other)
+    future = tmp_path / "future.zip"
+    with zipfile.ZipFile(future, "w") as z:
+        z.writestr("data", "{}")
+        z.writestr("policy.pth", "")
+        z.writestr("acslam.json", json.dumps({"format": "acslam-rl/9"}))
+    with pytest.raises(policies.rl.ModelFileError, match="acslam-rl/9"):
+        policies.make("rl", path=future)
+
+
+def test_cli_help_comes_from_the_settings_docstrings():
+    from train.settings import Settings, field_docs, parse, parser
+
+    docs = field_docs(Settings)
+    assert "robot decisions for ppo" in docs["timesteps"]
+    assert "--eval-maps" in parser().format_help()
+    settings, given = parse(["central", "--map", "small", "hospital:random", "--robots", "4"])
+    assert (settings.way, settings.map, settings.robots) == ("central",
+                                                            ["small", "hospital:random"], 4)
+    assert given == {"map", "robots"}
+    with pytest.raises(ConfigError, match="NAME=VALUE"):
+        parse(["ppo", "--env", "slam"])
+
+
+# ------------------------------------------------------------------------------ smoke runs
+SMOKE = ["--map", "procedural", "--robots", "2", "--max-time-s", "30", "--env",
+         "slam='perfect'", "lidar_beams=90", "--num-envs", "2", "--n-epochs", "2",
+         "--eval-maps", "small", "--eval-episodes", "1", "--eval-baselines", "frontier"]
+
+
+def smoke(way, out, timesteps, n_steps, batch, extra=()):
+    pytest.importorskip("torch")
+    pytest.importorskip("sb3_contrib")
+    pytest.importorskip("supersuit")
+    from train import main
+
+    start = time.perf_counter()
+    main([way, *SMOKE, "--timesteps", str(timesteps), "--n-steps", str(n_steps),
+          "--batch-size", str(batch), "--checkpoint-every", str(timesteps // 2),
+          "--eval-every", str(timesteps // 2), "--out", str(out), *extra])
+    return time.perf_counter() - start
+
+
+def evaluate_one_episode(path, coordination):
+    coordinator = policies.make("rl", path=path)
+    env = acslam_env.parallel_env(map="small", coordination=coordination, **FAST)
+    obs, infos = env.reset(seed=1000)
+    coordinator.reset(env)
+    goals = 0
+    while env.agents:
+        actions = coordinator.act(obs, infos)
+        for agent, a in actions.items():
+            assert obs[agent]["action_mask"][a]
+        obs, _, _, _, infos = env.step(actions)
+        goals += sum(e["kind"] == "goal_assigned" for i in infos.values() for e in i["events"])
+    assert goals >= 2 and infos["robot_0"]["coverage"] > 0.2
+    return coordinator
+
+
+def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path):
+    out = tmp_path / "ppo"
+    wall = smoke("ppo", out, 512, 64, 128)
+    print(f"ppo smoke: 512 timesteps in {wall:.1f} s")
+    for name in ("model.zip", "settings.json", "eval.csv", "baselines.csv", "episodes.csv",
+                 "learning_curve.png"):
+        assert (out / name).is_file(), name
+    assert len(list((out / "checkpoints").glob("model_*.zip"))) == 2
+    assert any((out / "tb").glob("*/events.out.tfevents.*"))
+    coordinator = evaluate_one_episode(out / "model.zip", "async")
+    assert coordinator.metadata["kind"] == "decentralised"
+    assert coordinator.metadata["settings"]["num_robots"] == 2
+    # A model trained with K = 32 on an env with K = 16: the error names the setting.
+    env = acslam_env.parallel_env(map="small", max_candidates=16, **FAST)
+    env.reset(seed=0)
+    with pytest.raises(policies.rl.ModelMismatchError) as err:
+        coordinator.reset(env)
+    assert "max_candidates" in str(err.value) and "32" in str(err.value)
+    assert "16" in str(err.value)
+    # --resume continues from the latest checkpoint to the new total.
+    from train import main
+
+    main(["ppo", "--out", str(out), "--resume", "--timesteps", "768"])
+    record = policies.rl.read_metadata(out / "model.zip")
+    assert record["timesteps"] >= 768 and record["way"] == "ppo"
+
+
+@pytest.mark.slow
+def test_smoke_train_central_maskable_ppo_save_reload_evaluate(tmp_path):
+    out = tmp_path / "central"
+    wall = smoke("central", out, 512, 128, 128, ["--coordination", "sync"])
+    print(f"central smoke: 512 timesteps in {wall:.1f} s")
+    assert (out / "model.zip").is_file() and (out / "learning_curve.png").is_file()
+    rows = (out / "eval.csv").read_text().splitlines()
+    assert len(rows) == 3  # header, the midway and the final evaluation
+    for coordination in ("sync", "async"):
+        coordinator = evaluate_one_episode(out / "model.zip", coordination)
+        assert coordinator.metadata["kind"] == "central"
+        assert coordinator.metadata["algorithm"] == "MaskablePPO"

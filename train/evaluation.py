@@ -1,0 +1,80 @@
+"""Evaluation episodes on held-out seeds: any coordinator, the measures of ``acslam_env.metrics``.
+
+An evaluation episode is (map spec, seed): the env of the run's settings on that map, reset
+with ``seed`` (seeds from ``--eval-seed`` on, which training never draws: its episodes are
+seeded by its own generators); a ``PRESET:random`` spec takes its layout from the same seed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from acslam_env import metrics
+from acslam_env.env import ACSlamEnv
+from acslam_env.wrappers import parse_map_spec
+
+__all__ = ["EpisodeResult", "evaluation_jobs", "run_episode"]
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """What one evaluation episode measured."""
+
+    method: str
+    map: str
+    """the map spec; seed: the episode's seed"""
+    seed: int
+    coverage: float
+    """final coverage, share of the reachable free area in [0, 1]"""
+    coverage_mean: float
+    """coverage averaged over simulated time [0, max_time_s] (held at its last value after an
+    early end): higher when the team explores sooner"""
+    t90_s: float
+    """simulated time [s] to 90 % coverage (``metrics.time_to_coverage_s``); NaN: not reached"""
+    time_s: float
+    """simulated time at the end [s]"""
+    env_steps: int
+    """decision points of the episode"""
+    wall_s: float
+    """wall time of the episode [s]"""
+
+    def row(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def evaluation_jobs(maps: list[str], episodes: int, first_seed: int) -> list[tuple[str, int]]:
+    """(map spec, seed) of every evaluation episode: ``episodes`` seeds per map."""
+    return [(m, first_seed + i) for m in maps for i in range(episodes)]
+
+
+def run_episode(coordinator: Any, method: str, map_spec: str, seed: int,
+                env_settings: dict[str, Any]) -> EpisodeResult:
+    """Run ``coordinator`` for one episode of ``map_spec`` with ``seed``."""
+    spec = parse_map_spec(map_spec)
+    env = ACSlamEnv(**env_settings, **spec.settings(np.random.default_rng(seed)))
+    start = time.perf_counter()
+    obs, infos = env.reset(seed=seed)
+    coordinator.reset(env)
+    info = next(iter(infos.values()))
+    times, coverage = [info["time_s"]], [info["coverage"]]
+    steps = 0
+    while env.agents:
+        obs, _, _, _, infos = env.step(coordinator.act(obs, infos))
+        info = next(iter(infos.values()))
+        times.append(info["time_s"])
+        coverage.append(info["coverage"])
+        steps += 1
+    env.close()
+    horizon = env.config.max_time_s
+    t = np.append(np.asarray(times), max(horizon, times[-1]))
+    c = np.append(np.asarray(coverage), coverage[-1])
+    # Coverage is sampled at decision points; hold each sample until the next (it only grows).
+    mean = float(np.sum(c[:-1] * np.diff(t)) / max(t[-1] - t[0], 1e-9))
+    return EpisodeResult(
+        method=method, map=map_spec, seed=seed, coverage=float(coverage[-1]),
+        coverage_mean=mean, t90_s=metrics.time_to_coverage_s(t, c, 0.9),
+        time_s=float(times[-1]), env_steps=steps, wall_s=time.perf_counter() - start)

@@ -1,0 +1,150 @@
+"""One training run, top to bottom: settings -> envs -> model -> learn -> model.zip.
+
+    python -m train ppo --map procedural --robots 3 --timesteps 100000 --out runs/ppo
+    python -m train central --map procedural hospital:random --coordination sync --out runs/c
+    python -m train ppo --out runs/ppo --resume --timesteps 200000   # continue to 200k
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from sb3_contrib import MaskablePPO
+from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
+from stable_baselines3.common.utils import LinearSchedule
+
+from policies.rl import load_model, read_metadata, save
+from policies.rl_policy import CandidatePolicy, MaskableCandidatePolicy
+from train.callbacks import (
+    Checkpoints,
+    CleanRLLogger,
+    EpisodeLog,
+    Evaluation,
+    latest_checkpoint,
+)
+from train.envs import make_vec_env
+from train.settings import Settings
+
+ALGORITHMS = {"ppo": (PPO, CandidatePolicy), "central": (MaskablePPO, MaskableCandidatePolicy)}
+
+
+def run_name(settings: Settings) -> str:
+    """CleanRL's ``{env}__{method}__{seed}__{time}``: maps, way and robots, seed, unix time."""
+    maps = re.sub(r"[^A-Za-z0-9_.+:-]", "_", "+".join(Path(m).stem if m.endswith(
+        (".yaml", ".yml")) else m for m in settings.map)).replace(":", "-")
+    return (f"acslam_v0-{maps}__{settings.way}-{settings.robots}r-{settings.coordination}"
+            f"__{settings.seed}__{int(time.time())}")
+
+
+def model_metadata(settings: Settings, name: str) -> dict[str, Any]:
+    """What ``acslam.json`` in every saved model records."""
+    return {"way": settings.way, "run_name": name, "maps": list(settings.map),
+            "reward": settings.reward, "settings": settings.env_settings(),
+            "train_settings": dataclasses.asdict(settings)}
+
+
+def hyperparameter_table(settings: Settings) -> str:
+    """The settings as a Markdown table (CleanRL's ``hyperparameters`` text)."""
+    rows = "\n".join(f"|{k}|{v}|" for k, v in dataclasses.asdict(settings).items())
+    return "|param|value|\n|-|-|\n" + rows
+
+
+def train(settings: Settings, given: set[str] | None = None) -> Path:
+    """Train as ``settings`` say; returns the path of the final ``model.zip``.
+
+    With ``settings.resume`` the run in ``settings.out`` continues from its latest checkpoint
+    with the settings saved there (only ``timesteps`` may be given anew: the new total).
+    """
+    out = Path(settings.out)
+    checkpoint, wall_offset = None, 0.0
+    if settings.resume:
+        settings, checkpoint, name = _resumed(settings, out, given or set())
+    else:
+        name = run_name(settings)
+    settings.validate()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "settings.json").write_text(json.dumps(
+        {"run_name": name, "settings": dataclasses.asdict(settings)}, indent=2))
+    torch.set_num_threads(settings.threads)
+
+    # --- envs and model
+    venv = make_vec_env(settings)
+    algorithm, policy = ALGORITHMS[settings.way]
+    if checkpoint is not None:
+        model: BaseAlgorithm = algorithm.load(checkpoint, env=venv, device="cpu")
+        # Fresh episodes, not the first run's again.
+        venv.seed(settings.seed + model.num_timesteps)
+        wall_offset = float(read_metadata(checkpoint).get("wall_s", 0.0))
+        print(f"[train] resuming {name} from {checkpoint} ({model.num_timesteps} timesteps)")
+    else:
+        lr = (LinearSchedule(settings.learning_rate, 0.0, 1.0) if settings.anneal_lr
+              else settings.learning_rate)
+        model = algorithm(
+            policy, venv, learning_rate=lr, n_steps=settings.n_steps,
+            batch_size=settings.batch_size, n_epochs=settings.n_epochs, gamma=settings.gamma,
+            gae_lambda=settings.gae_lambda, clip_range=settings.clip_coef,
+            ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
+            max_grad_norm=settings.max_grad_norm, seed=settings.seed, device="cpu",
+            policy_kwargs={"hidden": settings.hidden}, verbose=0)
+
+    # --- logging: TensorBoard (charts/, losses/, eval/) and a CSV of the same scalars
+    tb = out / "tb" / name
+    tb.mkdir(parents=True, exist_ok=True)
+    formats = [TensorBoardOutputFormat(str(tb)), CSVOutputFormat(str(out / "progress.csv"))]
+    model.set_logger(CleanRLLogger(str(tb), formats))
+    formats[0].writer.add_text("hyperparameters", hyperparameter_table(settings))
+    formats[0].writer.flush()
+
+    metadata = model_metadata(settings, name)
+    callbacks = [EpisodeLog(settings, out, wall_offset),
+                 Checkpoints(settings.checkpoint_every, out / "checkpoints", metadata,
+                             wall_offset),
+                 Evaluation(settings, out, wall_offset)]
+    start = time.perf_counter()
+    model.learn(total_timesteps=max(settings.timesteps - model.num_timesteps, 0),
+                callback=callbacks, reset_num_timesteps=checkpoint is None)
+    wall = time.perf_counter() - start + wall_offset
+    path = save(model, out / "model.zip", {**metadata, "timesteps": model.num_timesteps,
+                                           "wall_s": wall})
+    venv.close()
+    print(f"[train] {model.num_timesteps} timesteps in {wall:.0f} s; model: {path}")
+    try:
+        from train.plot import plot_run
+
+        print(f"[train] learning curve: {plot_run(out)}")
+    except ImportError as err:
+        print(f"[train] no learning curve ({err})")
+    return path
+
+
+def _resumed(settings: Settings, out: Path,
+             given: set[str]) -> tuple[Settings, Path, str]:
+    """The saved settings of the run in ``out``, its latest checkpoint and its run name."""
+    saved = out / "settings.json"
+    checkpoint = latest_checkpoint(out / "checkpoints")
+    if not saved.is_file() or checkpoint is None:
+        raise FileNotFoundError(f"--resume: {str(out)!r} has no settings.json and checkpoints/"
+                                "model_*.zip of an earlier run; train without --resume first")
+    record = json.loads(saved.read_text())
+    fields = {f.name for f in dataclasses.fields(Settings)}
+    resumed = Settings(**{k: v for k, v in record["settings"].items() if k in fields})
+    ignored = sorted(given - {"timesteps", "resume", "out", "way"})
+    if ignored:
+        print(f"[train] --resume keeps the run's saved settings; ignoring "
+              f"{', '.join('--' + k.replace('_', '-') for k in ignored)}")
+    if "timesteps" in given:
+        resumed.timesteps = settings.timesteps
+    resumed.resume = True
+    if resumed.way != settings.way:
+        raise ValueError(f"--resume: the run in {str(out)!r} trained {resumed.way!r}, not "
+                         f"{settings.way!r}")
+    load_model(checkpoint)  # a clear error now if the checkpoint is damaged
+    return resumed, checkpoint, record["run_name"]

@@ -1,0 +1,189 @@
+"""The settings of a training run, in one dataclass; each field's docstring is its ``--help``.
+
+``parse(argv)`` turns ``python -m train ppo|central [--option value ...]`` into ``Settings``;
+field ``foo_bar`` is the option ``--foo-bar``. A list field takes several values
+(``--map procedural hospital``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import itertools
+import textwrap
+from dataclasses import dataclass, field
+from typing import Any
+
+from acslam_env.errors import ConfigError
+
+WAYS = ("ppo", "central")
+
+
+@dataclass
+class Settings:
+    """Settings of ``python -m train``."""
+
+    way: str = "ppo"
+    """ppo: decentralised PPO, one shared policy for every robot over the ParallelEnv through
+    SuperSuit; central: MaskablePPO on the server's env (acslam_env.wrappers.CentralEnv), one
+    step per served robot"""
+    map: list[str] = field(default_factory=lambda: ["procedural"])
+    """maps to train on, one drawn per episode: a preset, PRESET:SEED, PRESET:random (a fresh
+    layout every episode), procedural (= small:random) or a map_server yaml"""
+    robots: int = 3
+    """number of robots (num_robots)"""
+    coordination: str = "async"
+    """async: decide when any robot is idle; sync: when all are"""
+    timesteps: int = 100_000
+    """training samples (SB3 timesteps) in all: robot decisions for ppo (robots per env step,
+    busy robots included), served-robot assignments for central"""
+    seed: int = 0
+    """seed of the run (env episodes, network initialisation)"""
+    out: str = "runs/train"
+    """output folder: settings.json, model.zip, checkpoints/, tb/ (TensorBoard), eval.csv,
+    episodes.csv, learning_curve.png"""
+    resume: bool = False
+    """continue from the latest checkpoint in --out with its saved settings (--timesteps may
+    raise the total)"""
+    max_time_s: float = 300.0
+    """episode length [s] of simulated time (max_time_s)"""
+    max_candidates: int = 32
+    """size of the candidate table K (the model's spaces depend on it)"""
+    map_crop_px: int = 0
+    """side [px] of the egocentric map crop given to the policy (obs_map_crop_px); 0: none"""
+    reward: str = "coverage"
+    """coverage: percentage points of the reachable free area (map-size free); area: the env's
+    m²"""
+    env: list[str] = field(default_factory=list)
+    """more env settings as NAME=VALUE (a Python literal), e.g. slam='perfect'
+    server_capacity=2"""
+    num_envs: int = 2
+    """envs stepped in turn in this process (each with its robots for ppo)"""
+    n_steps: int = 128
+    """steps per env (per vec slot) in each rollout"""
+    batch_size: int = 256
+    """minibatch size"""
+    n_epochs: int = 10
+    """epochs over each rollout"""
+    learning_rate: float = 3e-4
+    """Adam learning rate"""
+    anneal_lr: bool = True
+    """anneal the learning rate linearly to 0"""
+    gamma: float = 0.99
+    """discount per decision point"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    clip_coef: float = 0.2
+    """PPO clip range"""
+    ent_coef: float = 0.01
+    """entropy bonus coefficient"""
+    vf_coef: float = 0.5
+    """value loss coefficient"""
+    max_grad_norm: float = 0.5
+    """gradient norm clip"""
+    hidden: int = 64
+    """width of the candidate-scoring network's layers"""
+    checkpoint_every: int = 10_000
+    """save a checkpoint every this many timesteps"""
+    eval_every: int = 15_000
+    """evaluate on held-out seeds every this many timesteps (and at the end); 0: only at the
+    end"""
+    eval_maps: list[str] = field(default_factory=lambda: ["hospital"])
+    """maps of the evaluation episodes (same spec syntax as --map; PRESET:random takes its
+    layout from the episode's seed); the default, hospital, is a kind of building procedural
+    training never sees, and big enough that the methods differ by max_time_s"""
+    eval_episodes: int = 2
+    """evaluation episodes per map"""
+    eval_seed: int = 1000
+    """seed of the first evaluation episode (held out: training draws its own)"""
+    eval_baselines: list[str] = field(default_factory=lambda: ["random", "frontier"])
+    """scripted coordinators run once on the evaluation episodes, drawn as reference lines"""
+    threads: int = 1
+    """torch CPU threads"""
+
+    def validate(self) -> None:
+        """Raise ConfigError naming the first bad setting."""
+        if self.way not in WAYS:
+            raise ConfigError(f"way is {self.way!r}; allowed: {', '.join(WAYS)}")
+        if self.reward not in ("coverage", "area"):
+            raise ConfigError(f"reward is {self.reward!r}; allowed: coverage, area")
+        for name in ("robots", "timesteps", "num_envs", "n_steps", "batch_size", "n_epochs",
+                     "hidden", "checkpoint_every", "eval_episodes", "threads", "max_candidates"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got "
+                                  f"{getattr(self, name)}")
+        for name in ("eval_every", "map_crop_px", "seed", "eval_seed"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got "
+                                  f"{getattr(self, name)}")
+        if not self.map:
+            raise ConfigError("--map needs at least one map spec")
+        self.env_settings()
+
+    def env_settings(self) -> dict[str, Any]:
+        """The env settings of the run (every map): robots, coordination, ... and ``--env``."""
+        settings: dict[str, Any] = {
+            "num_robots": self.robots, "coordination": self.coordination,
+            "max_time_s": self.max_time_s, "max_candidates": self.max_candidates,
+            "obs_map_crop_px": self.map_crop_px,
+        }
+        for item in self.env:
+            name, sep, value = item.partition("=")
+            if not sep or not name:
+                raise ConfigError(f"--env {item!r}: give NAME=VALUE, e.g. slam='perfect'")
+            try:
+                settings[name] = ast.literal_eval(value)
+            except (ValueError, SyntaxError):
+                settings[name] = value  # a bare word: a string
+        return settings
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """Each field's docstring (the string literal after it in the class body)."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for node, after in itertools.pairwise(body):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant)
+                and isinstance(after.value.value, str)):
+            docs[node.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m train ppo|central``."""
+    p = argparse.ArgumentParser(
+        prog="python -m train",
+        description="Train an RL coordinator on acslam_env (Stable-Baselines3). "
+                    "`python -m train plot DIR` draws a run's learning curve.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    docs = field_docs(Settings)
+    for f in dataclasses.fields(Settings):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if f.name == "way":
+            p.add_argument("way", choices=WAYS, help=docs[f.name])
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(default, bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
+                           help=docs[f.name])
+        elif isinstance(default, list):
+            p.add_argument(flag, nargs="*" if f.name in ("env", "eval_baselines") else "+",
+                           default=default, help=docs[f.name])
+        else:
+            p.add_argument(flag, type=type(default), default=default, help=docs[f.name])
+    return p
+
+
+def parse(argv: list[str] | None = None) -> tuple[Settings, set[str]]:
+    """Settings from the command line, and the names of the options given explicitly."""
+    p = parser()
+    namespace = p.parse_args(argv)
+    defaults = p.parse_args([namespace.way])
+    given = {k for k, v in vars(namespace).items() if v != getattr(defaults, k)}
+    settings = Settings(**vars(namespace))
+    settings.validate()
+    return settings, given
