@@ -76,7 +76,8 @@ def load_maps(specs: Sequence[str]) -> tuple[dict[str, OccupancyGrid], list[dict
 def build_jobs(maps: Sequence[str], robots: Sequence[int], coordination: Sequence[str],
                methods: Sequence[str], seeds: int, time_s: float,
                env: dict[str, Any] | None = None) -> list[Job]:
-    """Every combination, in a stable order; the first seed of each setting saves its map.
+    """Every combination, in a stable order (seed by seed); the first seed of each setting
+    saves its map.
 
     Raises:
         ConfigError: an empty axis, a robot count below 1, a coordination other than sync or
@@ -107,10 +108,11 @@ def build_jobs(maps: Sequence[str], robots: Sequence[int], coordination: Sequenc
         raise ConfigError(f"--maps: two maps share the name {twice[0]!r}; give each map once, "
                           "with distinct file names")
     first_seed = 0
+    # Seeds outermost: a sweep stopped early holds every setting with about as many seeds.
     return [Job(m, map_label(m), int(r), c, method, seed, float(time_s), dict(env or {}),
                 save_map=seed == first_seed)
-            for m in maps for r in robots for c in coordination for method in methods
-            for seed in range(seeds)]
+            for seed in range(seeds) for m in maps for r in robots for c in coordination
+            for method in methods]
 
 
 # ----------------------------------------------------------------------------- the log
