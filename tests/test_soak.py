@@ -52,22 +52,19 @@ def test_schedule_is_deterministic_and_a_shorter_run_is_its_start():
         policies.scripted())
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "coverage (merged map FREE & reachable / reachable) is not monotonic: a loop closure's map "
-    "rebuild re-integrates only the keyframe scans, so cells seen only between keyframes go "
-    "back to unknown (office:60, 1 robot, sync, pose_graph: 0.974 -> 0.959 as 4 closures come), "
-    "and a later scan at a drifted pose or with a noisy endpoint turns a free cell unknown "
-    "(odometry, perfect: dips of 1e-5..2e-4). See the report of issue 8."))
-def test_coverage_never_decreases(tmp_path):
-    drops = []
-    # Episodes 2 (office:60, odometry, frontier) and 8 (office:60, pose_graph, hungarian) of
-    # the mixed schedule: under a second each.
+def test_coverage_falls_only_a_little_and_only_when_the_map_is_corrected(tmp_path):
+    # Coverage is read off a SLAM map, so it is not monotonic: a loop closure moves keyframe
+    # scans (cells seen from a drifted pose change), and a noisy return can re-mark a free cell.
+    # What a user can rely on: without loop closures it falls by less than 0.1 % per step, and
+    # with them by less than the soak's tolerance. Episodes 2 (office:60, odometry, frontier)
+    # and 8 (office:60, pose_graph, hungarian, where 4 closures come) of the mixed schedule.
     for spec in soak.schedule(9, seed=0, max_time_s=60.0)[2::6]:
         env = soak.make_env(spec, tmp_path)
         checker = soak.run_episode(env, policies.make(spec.coordinator), spec.seed,
                                    spec.label(), coverage_drop_tolerance=math.inf)
-        drops += [(spec.slam, step, drop) for step, drop in checker.coverage_drops]
-    assert drops == []
+        fall = max((drop for _, drop in checker.coverage_drops), default=0.0)
+        bound = soak.DEFAULT_COVERAGE_DROP_TOLERANCE if spec.slam == "pose_graph" else 1e-3
+        assert fall < bound, (spec.label(), fall)
 
 
 # ------------------------------------------------------- the checker itself catches breakage

@@ -1,0 +1,129 @@
+"""The speed benchmark (``python -m evaluate bench``): the CI smoke test runs ``--quick`` and
+checks that it completes, prints every figure and writes valid JSON with every key. Nothing here
+asserts a speed: the figures depend on the machine."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import policies
+from evaluate import bench
+
+REPO = Path(__file__).resolve().parents[1]
+
+EXPECTED = [
+    "lidar.rays_per_s", "lidar.reference_rays_per_s", "lidar.speedup_vs_reference",
+    "lidar.reference_agreement", "mapping.scans_per_s",
+    "sim.ticks_per_s", "sim.robot_ticks_per_s", "sim.episode_ticks_per_s",
+    "sim.episode_robot_ticks_per_s", "sim.episode_wall_s",
+    *(f"sim.share.{part}" for part in ("lidar", "mapping", "slam_optimisation", "map_rebuild",
+                                       "merge", "frontiers", "planning", "coordinator", "rest")),
+    *(f"decisions.{name}.{what}" for name in policies.scripted()
+      for what in ("per_s", "latency_median_ms", "latency_p95_ms")),
+    "willow.wall_s", "willow.peak_memory_mib",
+    *(f"scaling.robots.{n}" for n in (1, 2, 4, 8, 16)), "scaling.robots_ratio",
+    *(f"scaling.map.{a}" for a in (150, 1200, 2000, 8000)), "scaling.map_ratio",
+]
+# The issue's targets: (figure, op, value).
+TARGETS = [
+    ("sim.robot_ticks_per_s", ">=", 2000.0),
+    ("willow.wall_s", "<=", 10.0),
+    ("willow.peak_memory_mib", "<=", 1024.0),
+    ("scaling.robots_ratio", ">=", 0.7),
+    ("scaling.map_ratio", ">=", 0.7),
+    ("decisions.acslam.latency_median_ms", "<=", 20.0),
+]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "bench.json"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        status = bench.main(["--quick", "--json", str(out)])
+    return status, printed.getvalue(), json.loads(out.read_text(encoding="utf-8"))
+
+
+@pytest.mark.slow
+def test_quick_completes_and_writes_every_key(quick_run):
+    status, _, data = quick_run
+    assert status == 0
+    assert data["quick"] is True
+    for key in ("cpu", "cores", "python", "numpy", "numba"):
+        assert data["machine"][key], key
+    figures = data["figures"]
+    assert [k for k in EXPECTED if k not in figures] == []
+    for key, figure in figures.items():
+        assert set(figure) >= {"label", "value", "unit", "target", "met", "runs", "shortened"}
+        value = figure["value"]
+        if key.startswith("willow.") and value is None:
+            assert figure["note"], "a Willow figure without a value says why"
+            continue
+        assert isinstance(value, float) and math.isfinite(value) and value >= 0, key
+        if figure["target"] is None:
+            assert figure["met"] is None, key
+    for key, op, value in TARGETS:
+        assert figures[key]["target"] == {"op": op, "value": value}, key
+    # --quick shortens the Willow episode, so its targets are not judged.
+    assert figures["willow.wall_s"]["shortened"] and figures["willow.wall_s"]["met"] is None
+    assert isinstance(figures["sim.robot_ticks_per_s"]["met"], bool)
+
+
+@pytest.mark.slow
+def test_quick_prints_every_figure(quick_run):
+    _, text, data = quick_run
+    for key, figure in data["figures"].items():
+        assert figure["label"] in text, key
+    shares = [f["value"] for k, f in data["figures"].items()
+              if k.startswith("sim.share.") and k != "sim.share.profiled_wall_s"]
+    assert sum(shares) == pytest.approx(100.0, abs=0.5)  # the rest closes the sum
+    assert data["missing"] == [], "every part of the time shares has a method to time"
+
+
+def test_profiler_exclusive_times_and_inheritance():
+    profiler = bench.Profiler()
+    inner = profiler.wrap(lambda: None, "mapping", inherit=("map_rebuild",))
+
+    def rebuild():
+        inner()
+        inner()
+
+    outer = profiler.wrap(rebuild, "map_rebuild")
+    outer()
+    inner()
+    assert profiler.calls == {"map_rebuild": 1, "mapping": 1}  # the two inside were inherited
+    assert all(t >= 0 for t in profiler.totals.values())
+
+
+def test_profiler_patches_are_undone():
+    from acslam_env.sensors import Lidar
+
+    before = Lidar.__dict__["scan"]
+    missing: list[str] = []
+    with bench.Profiler().installed(missing):
+        assert Lidar.__dict__["scan"] is not before
+    assert Lidar.__dict__["scan"] is before
+
+
+def test_figure_verdicts():
+    target = bench.Target(">=", 2.0)
+    assert bench.Figure("k", "l", 3.0, "u", target).met is True
+    assert bench.Figure("k", "l", 1.0, "u", target).met is False
+    assert bench.Figure("k", "l", 1.0, "u", target, judged=False).met is None
+    assert bench.Figure("k", "l", None, "u", target).met is None
+    assert bench.Figure("k", "l", float("nan"), "u").to_json()["value"] is None
+
+
+def test_cli_dispatches_to_the_benchmark():
+    done = subprocess.run([sys.executable, "-m", "evaluate", "bench", "--help"], cwd=REPO,
+                          capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert "--quick" in done.stdout and "--json" in done.stdout
