@@ -28,25 +28,25 @@ def main(argv: list[str] | None = None) -> None:
                                   slam="pose_graph")
     sim = env.unwrapped.sim
     best = {"shift_m": 0.0}
-    rebuild = sim._rebuild_map
+    correct = sim._correct_map
 
     def capture(index: int) -> None:
         # The map still holds the drifted scans; the graph is already optimised.
         before = draw_robot_map(sim, index)
         shift = sim.slam[index].last_correction_m
-        rebuild(index)
+        correct(index)
         if shift > best["shift_m"]:
             best.update(shift_m=shift, robot=index, time_s=sim.time_s, before=before,
                         after=draw_robot_map(sim, index))
 
-    sim._rebuild_map = capture
+    sim._correct_map = capture
     obs, _ = env.reset(seed=args.seed)
     while env.agents:
         obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
     if "before" not in best:
         print("no loop closure in this episode")
         return
-    # The rebuilt map's seen box may differ from the drifted one: pad both to one height.
+    # The corrected map's seen box may differ from the drifted one: pad both to one height.
     height = max(best["before"].shape[0], best["after"].shape[0])
     panels = [np.pad(p, ((0, height - p.shape[0]), (0, 0), (0, 0)), constant_values=255)
               for p in (best["before"], best["after"])]

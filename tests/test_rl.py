@@ -76,6 +76,23 @@ def test_multi_map_env_draws_maps_reproducibly_with_a_coverage_reward():
     assert total == pytest.approx(100 * (final["coverage"] - coverage), abs=1e-6)
 
 
+def test_coverage_time_return_is_the_time_weighted_coverage_gain():
+    # Σ_k 100 Δc_k (T - t_k) / T, from the infos alone: earlier gains weigh more.
+    env = MultiMapEnv(["small"], reward="coverage_time", **FAST)
+    horizon_s = env.unwrapped.config.max_time_s
+    obs, infos = env.reset(seed=2)
+    coverage, total, expected = infos["robot_0"]["coverage"], 0.0, 0.0
+    coordinator = policies.make("frontier")
+    coordinator.reset(env)
+    while env.agents:
+        obs, rewards, _, _, infos = env.step(coordinator.act(obs, infos))
+        total += rewards["robot_0"]
+        now = infos["robot_0"]
+        expected += 100 * (now["coverage"] - coverage) * (horizon_s - now["time_s"]) / horizon_s
+        coverage = now["coverage"]
+    assert expected > 0 and total == pytest.approx(expected, abs=1e-9)
+
+
 @pytest.mark.parametrize("coordination", ["sync", "async"])
 def test_central_env_passes_check_env_and_always_has_an_action(coordination):
     env = CentralEnv(MultiMapEnv(["small"], reward="coverage", coordination=coordination,

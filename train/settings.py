@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from acslam_env.errors import ConfigError
+from acslam_env.wrappers.maps import REWARDS
 
 WAYS = ("ppo", "central")
 
@@ -54,8 +55,9 @@ class Settings:
     map_crop_px: int = 0
     """side [px] of the egocentric map crop given to the policy (obs_map_crop_px); 0: none"""
     reward: str = "coverage"
-    """coverage: percentage points of the reachable free area (map-size free); area: the env's
-    m²"""
+    """coverage: percentage points of the reachable free area (map-size free); coverage_time:
+    those weighted by the share of the episode left (the return is the time-averaged
+    coverage); area: the env's m²"""
     env: list[str] = field(default_factory=list)
     """more env settings as NAME=VALUE (a Python literal), e.g. slam='perfect'
     server_capacity=2"""
@@ -107,8 +109,8 @@ class Settings:
         """Raise ConfigError naming the first bad setting."""
         if self.way not in WAYS:
             raise ConfigError(f"way is {self.way!r}; allowed: {', '.join(WAYS)}")
-        if self.reward not in ("coverage", "area"):
-            raise ConfigError(f"reward is {self.reward!r}; allowed: coverage, area")
+        if self.reward not in REWARDS:
+            raise ConfigError(f"reward is {self.reward!r}; allowed: {', '.join(REWARDS)}")
         for name in ("robots", "timesteps", "num_envs", "n_steps", "batch_size", "n_epochs",
                      "hidden", "checkpoint_every", "eval_episodes", "threads", "max_candidates"):
             if getattr(self, name) < 1:

@@ -8,7 +8,8 @@ Placed & Castellanos is computed on it) and a keyframe trajectory (for the ATE):
   (an older keyframe more than ``loop_closure_min_node_gap`` nodes back, within
   ``loop_closure_radius_m`` of the new one, whose sensor footprint overlaps it); the measured
   relative pose is the true one plus Gaussian noise (the scan matcher); the graph is optimised
-  when a closure is added, and the robot's map is rebuilt from its keyframe scans.
+  when a closure is added, and the keyframe scans that moved are moved in the robot's map
+  (``Simulation._correct_map``).
 - ``odometry``: the same graph without loop closures: pure dead reckoning, drift unbounded.
 - ``perfect``: the estimate is the true pose; closures are still added (the graph's structure
   is what the reward measures), but never move the poses.

@@ -25,7 +25,14 @@ hand-picked seeds stay held out.
 Reward (``reward=``): ``"area"`` is the env's own (newly explored m², minus its travel term);
 ``"coverage"`` is 100 × the increase of ``infos[agent]["coverage"]``, i.e. percentage points of
 the reachable free area, the same scale on a 150 m² and a 2000 m² map, so one policy can train
-on both. Every agent gets the same (team) reward, as from the env.
+on both. ``"coverage_time"`` weighs that increase by the share of the episode still to come,
+100 · Δc_k · (T - t_k) / T for a step ending at t_k of an episode of T = ``max_time_s``: the
+episode's return is then the time-averaged coverage (the area under the coverage curve, in
+percentage points), which rewards exploring sooner. A decision step lasts as long as the goal
+it set, so with the plain ``"coverage"`` reward a discount per step favours far goals (fewer
+steps for the same area), and on a map that is fully explored before T every policy earns the
+same undiscounted return; the time weight removes both. Every agent gets the same (team)
+reward, as from the env.
 
 ``env.unwrapped`` is the current episode's ``ACSlamEnv`` (its ``server``, ``decision``,
 ``config``), so scripted coordinators and ``policies.make("rl", ...)`` run on this wrapper too.
@@ -51,7 +58,7 @@ from acslam_env.world import presets
 
 __all__ = ["REWARDS", "MapSpec", "MultiMapEnv", "parse_map_spec"]
 
-REWARDS = ("area", "coverage")
+REWARDS = ("area", "coverage", "coverage_time")
 # Layout seeds drawn for ``:random`` specs lie in [_RANDOM_SEED_LO, _RANDOM_SEED_HI).
 _RANDOM_SEED_LO = 10_000
 _RANDOM_SEED_HI = 2**31
@@ -121,8 +128,8 @@ class MultiMapEnv(ParallelEnv):
     Args:
         maps: map specs (one string or a sequence; see the module docstring), drawn uniformly
             per episode.
-        reward: ``"area"`` (the env's reward, m²) or ``"coverage"`` (percentage points of the
-            reachable free area).
+        reward: ``"area"`` (the env's reward, m²), ``"coverage"`` (percentage points of the
+            reachable free area) or ``"coverage_time"`` (those, weighted by the time left).
         **settings: every other setting of ``acslam_env.parallel_env`` (not ``map`` /
             ``map_seed``: they come from ``maps``). The observation and action spaces depend
             only on them, so they are the same for every map.
@@ -188,10 +195,14 @@ class MultiMapEnv(ParallelEnv):
 
     def step(self, actions: dict[str, int]):
         obs, rewards, terminations, truncations, infos = self._env.step(actions)
-        if self.reward == "coverage":
+        if self.reward in ("coverage", "coverage_time"):
             coverage = _coverage(infos)
             team = 100.0 * (coverage - self._coverage)
             self._coverage = coverage
+            if self.reward == "coverage_time":
+                horizon_s = self._env.config.max_time_s
+                time_s = float(next(iter(infos.values()))["time_s"]) if infos else horizon_s
+                team *= max(horizon_s - time_s, 0.0) / horizon_s
             rewards = {agent: float(team) for agent in rewards}
         infos = self._tag(infos)
         if any(terminations.values()) or any(truncations.values()):
