@@ -84,6 +84,8 @@ from typing import Any
 
 import numpy as np
 
+from acslam_env.sensors.lidar import reference_first_hit_cells
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 WILLOW_YAML = REPO_ROOT.parent / "shared" / "maps" / "willow_garage.yaml"
 SECTIONS = ("lidar", "mapping", "sim", "decisions", "willow", "scaling")
@@ -294,30 +296,6 @@ def _free_poses(world, count: int, rng: np.random.Generator) -> np.ndarray:
     return np.stack([x, y, rng.uniform(-np.pi, np.pi, size=count)], axis=1)
 
 
-def _dense_reference(occupied, resolution_m, origin_xy_m, pose, angles_rad, range_m):
-    """The dense brute-force caster: ``sensors.lidar.reference_first_hit_cells`` when the
-    simulator has it, else the same algorithm here (0.01-cell steps, first wall cell)."""
-    from acslam_env.sensors import lidar
-
-    ref = getattr(lidar, "reference_first_hit_cells", None)
-    if ref is not None:
-        return ref(occupied, resolution_m, origin_xy_m, pose, angles_rad, range_m)
-    t = np.arange(0.0, range_m / resolution_m, 0.01)
-    px = (pose[0] - origin_xy_m[0]) / resolution_m
-    py = (pose[1] - origin_xy_m[1]) / resolution_m
-    theta = pose[2] + np.asarray(angles_rad)[:, None]
-    cols = np.floor(px + t[None, :] * np.cos(theta)).astype(np.int64)
-    rows = np.floor(py + t[None, :] * np.sin(theta)).astype(np.int64)
-    inside = (rows >= 0) & (rows < occupied.shape[0]) & (cols >= 0) & (cols < occupied.shape[1])
-    wall = ~inside
-    wall[inside] = occupied[rows[inside], cols[inside]]
-    first = np.argmax(wall, axis=1)
-    beams = np.arange(len(first))
-    out = np.stack([rows[beams, first], cols[beams, first]], 1)
-    out[~wall[beams, first]] = -1
-    return out
-
-
 def _first_hit_cells(ranges, hits, resolution_m, origin_xy_m, pose, angles_rad) -> np.ndarray:
     """(B, 2) the cell each beam of a noise-free scan stopped in, (-1, -1) for no hit."""
     t = ranges / resolution_m + 1e-6  # just past the cell boundary the beam stopped at
@@ -370,21 +348,21 @@ def run_episode(map_spec: str, robots: int, time_s: float, coordinator: str = CH
     sim = base.sim
     agent = policies.make(coordinator)
     tick_s = [0.0]
-    advance = getattr(sim, "advance_to_decision", None)
-    if advance is not None:
-        @functools.wraps(advance)
-        def timed_advance(*args, **kwargs):
-            start = time.perf_counter()
-            try:
-                return advance(*args, **kwargs)
-            finally:
-                tick_s[0] += time.perf_counter() - start
+    advance = sim.advance_to_decision
 
-        sim.advance_to_decision = timed_advance
+    @functools.wraps(advance)
+    def timed_advance(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return advance(*args, **kwargs)
+        finally:
+            tick_s[0] += time.perf_counter() - start
+
+    sim.advance_to_decision = timed_advance
     decisions: list[float] = []
     pending = [0.0]
-    decide = getattr(base, "_decide", None)  # the env's decision part (a private method)
-    if latencies and decide is not None:
+    decide = base._decide  # the env's decision part (a private method)
+    if latencies:
         def timed_decide(*args, **kwargs):
             start = time.perf_counter()
             try:
@@ -465,8 +443,8 @@ def bench_lidar(budget: Budget, report: Report) -> None:
 
     def reference() -> None:
         for pose in ref_poses:
-            _dense_reference(occupied, world.resolution_m, world.origin_xy_m, pose, angles,
-                             LIDAR_RANGE_M)
+            reference_first_hit_cells(occupied, world.resolution_m, world.origin_xy_m, pose,
+                                      angles, LIDAR_RANGE_M)
 
     fast_s, ref_s = [], []
     for _ in range(budget.micro_runs):  # interleaved: both see the same machine state
@@ -499,8 +477,8 @@ def _lidar_agreement(world, occupied, angles, poses) -> float | None:
                             LIDAR_RANGE_M)
         mine = _first_hit_cells(ranges[0], hits[0], world.resolution_m, world.origin_xy_m, pose,
                                 angles)
-        ref = _dense_reference(occupied, world.resolution_m, world.origin_xy_m, pose, angles,
-                               LIDAR_RANGE_M)
+        ref = reference_first_hit_cells(occupied, world.resolution_m, world.origin_xy_m, pose,
+                                        angles, LIDAR_RANGE_M)
         same += int(np.all(mine == ref, axis=1).sum())
         total += len(angles)
     return 100.0 * same / total
@@ -573,9 +551,8 @@ SHARE_PARTS: tuple[tuple[str, str, tuple[tuple[str, str, tuple[str, ...]], ...]]
     ("slam_optimisation", "SLAM optimisation (PoseGraph.optimize)",
      (("acslam_env.slam.pose_graph", "PoseGraph", ("optimize",)),)),
     ("map_rebuild", "map rebuild after a correction (_correct_map)",
-     (("acslam_env.simulation", "Simulation",
-       ("_correct_map", "_rebuild_map", "rebuild_map", "correct_map")),
-      ("acslam_env.slam.occupancy", "LogOddsMap", ("move_scans", "rebuild")))),
+     (("acslam_env.simulation", "Simulation", ("_correct_map",)),
+      ("acslam_env.slam.occupancy", "LogOddsMap", ("move_scans",)))),
     ("merge", "merge (merged_grid / merged_logodds)",
      (("acslam_env.simulation", "Simulation", ("merged_grid", "merged_logodds")),)),
     ("frontiers", "frontier detection (Simulation.candidates)",
@@ -817,16 +794,12 @@ def bench_willow(budget: Budget, report: Report, yaml_path: Path = WILLOW_YAML) 
                       judged=not short, note=note))
     report.add(Figure("willow.peak_memory_mib", "peak memory (child ru_maxrss)", peak, "MiB",
                       Target("<=", TARGET_WILLOW_PEAK_MIB), runs=len(results), shortened=short,
-                      judged=not short))
+                      judged=not short, note="" if results else note))
 
 
 def bench_scaling(budget: Budget, report: Report) -> None:
     from acslam_env.world import FREE, generate_floorplan, make_preset
-
-    try:
-        from acslam_env.world import save_map
-    except ImportError:
-        from acslam_env.world.map_loader import save_map
+    from acslam_env.world.map_loader import save_map
 
     short = report.quick
     report.section(f"scaling: robot-ticks/s (ticks only), {budget.scaling_time_s:g} s "
