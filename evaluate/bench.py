@@ -461,20 +461,16 @@ def bench_lidar(budget: Budget, report: Report) -> None:
                       fast / ref, "x", runs=budget.micro_runs, shortened=report.quick))
     agree = _lidar_agreement(world, occupied, angles, ref_poses)
     report.add(Figure("lidar.reference_agreement", "beams whose first wall cell agrees with it",
-                      agree, "%", note="noise-free cast_rays against the reference"
-                      if agree is not None else "cast_rays not found"))
+                      agree, "%", note="noise-free cast_rays against the reference"))
 
 
-def _lidar_agreement(world, occupied, angles, poses) -> float | None:
-    from acslam_env.sensors import lidar
+def _lidar_agreement(world, occupied, angles, poses) -> float:
+    from acslam_env.sensors.lidar import cast_rays
 
-    cast = getattr(lidar, "cast_rays", None)
-    if cast is None:
-        return None
     same = total = 0
     for pose in poses:
-        ranges, hits = cast(occupied, world.resolution_m, world.origin_xy_m, pose[None], angles,
-                            LIDAR_RANGE_M)
+        ranges, hits = cast_rays(occupied, world.resolution_m, world.origin_xy_m, pose[None],
+                                 angles, LIDAR_RANGE_M)
         mine = _first_hit_cells(ranges[0], hits[0], world.resolution_m, world.origin_xy_m, pose,
                                 angles)
         ref = reference_first_hit_cells(occupied, world.resolution_m, world.origin_xy_m, pose,

@@ -84,12 +84,18 @@ def test_merge_adds_the_evidence_of_two_robots():
     assert classify(a.evidence)[3, 3] == UNKNOWN and classify(merged)[3, 3] == OCCUPIED
 
 
-def test_a_scan_taken_out_leaves_the_map_as_before():
+def _two_scans_of_a_room():
+    """A 2 x 3 m room, 360 beams, two poses: (occupied, angles, poses, ranges, hits)."""
     occ = np.zeros((40, 60), dtype=bool)
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
     angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
     poses = np.array([[1.5, 1.0, 0.3], [1.0, 1.2, -0.4]])
     ranges, hits = cast_rays(occ, 0.05, (0.0, 0.0), poses, angles, 8.0)
+    return occ, angles, poses, ranges, hits
+
+
+def test_a_scan_taken_out_leaves_the_map_as_before():
+    occ, angles, poses, ranges, hits = _two_scans_of_a_room()
     lmap = LogOddsMap(occ.shape, 0.05, (0.0, 0.0))
     lmap.integrate(poses[0], angles, ranges[0], hits[0])
     before = lmap.evidence.copy()
@@ -99,11 +105,7 @@ def test_a_scan_taken_out_leaves_the_map_as_before():
 
 
 def test_move_scans_moves_only_the_scans_beyond_the_tolerance():
-    occ = np.zeros((40, 60), dtype=bool)
-    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
-    angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
-    poses = np.array([[1.5, 1.0, 0.3], [1.0, 1.2, -0.4]])
-    ranges, hits = cast_rays(occ, 0.05, (0.0, 0.0), poses, angles, 8.0)
+    occ, angles, poses, ranges, hits = _two_scans_of_a_room()
     scans = list(zip(ranges.astype(np.float32), hits, strict=True))
     lmap = LogOddsMap(occ.shape, 0.05, (0.0, 0.0))
     for pose, scan in zip(poses, scans, strict=True):
