@@ -364,9 +364,14 @@ class Simulation:
 
     # ------------------------------------------------------------------ decision state
     def merged_logodds(self) -> np.ndarray:
+        """The merged evidence, after re-estimating the frames when that is due."""
         if self.config.map_merge == "estimated" and self.time_s >= self._next_merge_estimate_s:
             self._next_merge_estimate_s = self.time_s + self.config.merge_period_s
             self._estimate_frames()
+        return self.merged_logodds_as_placed()
+
+    def merged_logodds_as_placed(self) -> np.ndarray:
+        """The merged evidence with the frames as they stand (changes no state)."""
         placed = [i for i, pose in enumerate(self.merge_from_local) if pose is not None]
         return merge_logodds([self.maps[i] for i in placed],
                              [self.merge_from_local[i] for i in placed], self.world.shape,

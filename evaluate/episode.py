@@ -39,7 +39,7 @@ import acslam_env
 import policies
 from acslam_env import metrics
 from acslam_env.errors import ConfigError
-from acslam_env.slam.merge import merge_logodds, warp_to_world
+from acslam_env.slam.merge import warp_to_world
 from acslam_env.slam.occupancy import classify
 from acslam_env.world import UNKNOWN
 
@@ -136,9 +136,9 @@ class _CoverageProbe:
     """Samples the merged map's coverage every ``period_s`` simulated seconds.
 
     The env's ``step`` runs many ticks between decision points, so the probe wraps the
-    simulation's ``tick`` on this one instance. It only reads state: the merge below is
-    ``Simulation.merged_logodds`` without its feature-matching update, which would change the
-    episode. (A tick-listener hook in ``Simulation`` would make the wrapping unnecessary.)
+    simulation's ``tick`` on this one instance. It only reads state
+    (``Simulation.merged_logodds_as_placed``: no feature-matching update, which would change
+    the episode). (A tick-listener hook in ``Simulation`` would make the wrapping unnecessary.)
     """
 
     def __init__(self, sim: Any, period_s: float) -> None:
@@ -157,11 +157,7 @@ class _CoverageProbe:
 
     def sample(self) -> None:
         sim = self.sim
-        placed = [i for i, pose in enumerate(sim.merge_from_local) if pose is not None]
-        cells = classify(merge_logodds([sim.maps[i] for i in placed],
-                                       [sim.merge_from_local[i] for i in placed],
-                                       sim.world.shape, sim.world.resolution_m,
-                                       sim.world.origin_xy_m))
+        cells = classify(sim.merged_logodds_as_placed())
         self.time_s.append(float(sim.time_s))
         self.coverage.append(metrics.coverage(cells, sim.reachable))
         self.explored_m2.append(metrics.explored_area_m2(cells, sim.world.resolution_m))
