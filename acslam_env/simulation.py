@@ -19,6 +19,7 @@ every robot's frontiers (``decision_state``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,10 +86,17 @@ class Candidates:
 
 
 class Simulation:
-    """Robots exploring one ground-truth world."""
+    """Robots exploring one ground-truth world.
+
+    Attributes:
+        tick_listeners: callables run after every tick with the simulation, for measurements
+            between decision points (the evaluation samples coverage this way); they must only
+            read state. They are kept across resets.
+    """
 
     def __init__(self, config: EnvConfig, world: OccupancyGrid) -> None:
         self.config = config
+        self.tick_listeners: list[Callable[[Simulation], None]] = []
         self.world = world
         self.dt_s = config.dt_s
         self.robot_spec = RobotSpec(
@@ -250,6 +258,8 @@ class Simulation:
             outcome = robot.goal_status(self.time_s, cfg.goal_timeout_s, cfg.stuck_timeout_s)
             if outcome is not None:
                 self._finish_goal(robot, outcome)
+        for listener in self.tick_listeners:
+            listener(self)
 
     def _finish_goal(self, robot: Robot, outcome: GoalOutcome, **detail) -> None:
         self.events.append(Event(self.time_s, robot.index, outcome.value,

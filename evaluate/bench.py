@@ -407,8 +407,7 @@ def _env_class() -> type:
 def _coordinators() -> list[str]:
     import policies
 
-    names = getattr(policies, "scripted", None)
-    return list(names()) if names is not None else list(policies.scripted())
+    return list(policies.scripted())
 
 
 def warm_up(budget: Budget, report: Report) -> None:
@@ -421,15 +420,20 @@ def warm_up(budget: Budget, report: Report) -> None:
 
 
 # ------------------------------------------------------------------------------ sections
-def bench_lidar(budget: Budget, report: Report) -> None:
+def _lidar_setup():
+    """(world, lidar, rng): the ``SIM_MAP`` preset and the benchmark's lidar on it."""
     from acslam_env.sensors import Lidar, LidarSpec
     from acslam_env.world import make_preset
 
-    report.section(f"lidar: {SIM_ROBOTS} robots x {LIDAR_BEAMS} beams, {LIDAR_RANGE_M:g} m, "
-                   f"0.05 m grid ('{SIM_MAP}')")
     world = make_preset(SIM_MAP)
     lidar = Lidar(world, LidarSpec(beams=LIDAR_BEAMS, range_m=LIDAR_RANGE_M))
-    rng = np.random.default_rng(SEED)
+    return world, lidar, np.random.default_rng(SEED)
+
+
+def bench_lidar(budget: Budget, report: Report) -> None:
+    report.section(f"lidar: {SIM_ROBOTS} robots x {LIDAR_BEAMS} beams, {LIDAR_RANGE_M:g} m, "
+                   f"0.05 m grid ('{SIM_MAP}')")
+    world, lidar, rng = _lidar_setup()
     poses = _free_poses(world, SIM_ROBOTS * budget.lidar_batches, rng).reshape(-1, SIM_ROBOTS, 3)
     lidar.scan(poses[0], rng)  # compile
 
@@ -481,15 +485,11 @@ def _lidar_agreement(world, occupied, angles, poses) -> float:
 
 
 def bench_mapping(budget: Budget, report: Report) -> None:
-    from acslam_env.sensors import Lidar, LidarSpec
     from acslam_env.slam.occupancy import LogOddsMap
-    from acslam_env.world import make_preset
 
     report.section(f"scan integration: LogOddsMap.integrate, {LIDAR_BEAMS} beams, "
                    f"{LIDAR_RANGE_M:g} m, a '{SIM_MAP}'-sized map")
-    world = make_preset(SIM_MAP)
-    lidar = Lidar(world, LidarSpec(beams=LIDAR_BEAMS, range_m=LIDAR_RANGE_M))
-    rng = np.random.default_rng(SEED)
+    world, lidar, rng = _lidar_setup()
     poses = _free_poses(world, budget.mapping_scans, rng)
     ranges, hits = lidar.scan(poses, rng)
     ranges = ranges.astype(np.float32)  # as the SLAM stores its keyframe scans

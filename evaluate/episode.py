@@ -135,10 +135,9 @@ def make_coordinator(spec: str, seed: int) -> Any:
 class _CoverageProbe:
     """Samples the merged map's coverage every ``period_s`` simulated seconds.
 
-    The env's ``step`` runs many ticks between decision points, so the probe wraps the
-    simulation's ``tick`` on this one instance. It only reads state
-    (``Simulation.merged_logodds_as_placed``: no feature-matching update, which would change
-    the episode). (A tick-listener hook in ``Simulation`` would make the wrapping unnecessary.)
+    The env's ``step`` runs many ticks between decision points, so the probe is one of the
+    simulation's ``tick_listeners``. It only reads state (``Simulation.merged_logodds_as_placed``:
+    no feature-matching update, which would change the episode).
     """
 
     def __init__(self, sim: Any, period_s: float) -> None:
@@ -147,12 +146,10 @@ class _CoverageProbe:
         self.coverage: list[float] = []
         self.explored_m2: list[float] = []
         self._next_s = 0.0
-        self._tick = sim.tick
-        sim.tick = self._tick_and_sample
+        sim.tick_listeners.append(self._after_tick)
 
-    def _tick_and_sample(self) -> None:
-        self._tick()
-        if self.sim.time_s + 1e-9 >= self._next_s:
+    def _after_tick(self, sim: Any) -> None:
+        if sim.time_s + 1e-9 >= self._next_s:
             self.sample()
 
     def sample(self) -> None:

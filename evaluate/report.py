@@ -16,6 +16,7 @@ import json
 import math
 from collections import defaultdict
 from collections.abc import Callable, Sequence
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +68,36 @@ def _fmt(s: dict[str, float], scale: float = 1.0, digits: int = 2, ci: bool = Tr
         if ci:
             text += f" [{scale * s['ci_low']:.{digits}f}, {scale * s['ci_high']:.{digits}f}]"
     return text
+
+
+def busy_time_s(intervals: Sequence[tuple[float, float]]) -> float:
+    """Length [s] of the union of ``(start, end)`` intervals: the wall time during which at
+    least one episode ran. For a sweep run in several invocations (an interrupted one
+    resumed) it leaves out the gaps between them, which the first start to the last end does
+    not."""
+    total, reach = 0.0, -math.inf
+    for start, end in sorted(intervals):
+        if end > reach:
+            total += end - max(start, reach)
+            reach = end
+    return total
+
+
+def compute_line(records: Sequence[dict]) -> str:
+    """One sentence on what the records cost: worker time, wall time, processes."""
+    timings = [r["timing"] for r in records if r.get("timing", {}).get("started_at")]
+    if not timings:
+        return ""
+    walls = [t["wall_s"] for t in timings]
+    intervals = []
+    for t in timings:
+        start = datetime.fromisoformat(t["started_at"]).timestamp()
+        intervals.append((start, start + t["wall_s"]))
+    processes = {(t.get("host"), t.get("pid")) for t in timings}
+    return (f"Compute: {sum(walls) / 3600:.2f} h of worker time ({np.median(walls):.0f} s "
+            f"median, {min(walls):.0f}-{max(walls):.0f} s per episode) in "
+            f"{len(processes)} worker processes; {busy_time_s(intervals) / 3600:.2f} h of wall "
+            "time while episodes ran.")
 
 
 # ----------------------------------------------------------------------------- loading
@@ -244,6 +275,10 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
         detail = "; ".join(f"{where(a)}: {d}" for (a, _), d in zip(pairs, details, strict=True))
         verdict = _verdict(wins, total)
         suffix = f" ({sig} of {wins} significant, p < {ALPHA})" if wins else ""
+        if total:
+            delta = np.mean([np.mean(_values(groups[a], "coverage"))
+                             - np.mean(_values(groups[b], "coverage")) for a, b in pairs])
+            suffix += f"; mean difference over the settings {100 * delta:+.1f} pp"
         lines.append(f"- **{text}**: {verdict}{' here' if total else ''}{suffix}."
                      + (f" {detail}." if detail else " (the sweep lacks the methods)"))
 
@@ -259,7 +294,7 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
            for (m, r, c, meth) in groups if c == "async" and (m, r, "sync", meth) in groups],
           lambda k: f"{k[0]} {k[1]}R {k[3]}")
 
-    cuts, in_range = [], 0
+    cuts, in_range, above = [], 0, 0
     for key, records in groups.items():
         managed = [r["management"] for r in records if r.get("management")]
         before = _pooled(managed, "points_before")
@@ -267,10 +302,13 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
             continue
         cut = metrics.points_reduction(before, _pooled(managed, "points_after"))
         in_range += PAPER_REDUCTION[0] <= cut <= PAPER_REDUCTION[1]
+        above += cut > PAPER_REDUCTION[1]
         cuts.append(f"{at(key)} {key[3]}: {100 * cut:.0f} %")
     lo, hi = (round(100 * v) for v in PAPER_REDUCTION)
+    beyond = (f" (above {hi} % in {above}, below {lo} % in {len(cuts) - in_range - above})"
+              if len(cuts) > in_range else "")
     lines.append(f"- **management cuts points by {lo}-{hi} %**: "
-                 f"{_verdict(in_range, len(cuts))}{' here' if cuts else ''}"
+                 f"{_verdict(in_range, len(cuts))}{' here' if cuts else ''}{beyond}"
                  + (f". {'; '.join(cuts)}." if cuts else " (no acslam episodes)."))
 
     pairs = [((*s, "frontier"), (*s, "mags")) for s in settings
@@ -315,7 +353,8 @@ def build_report(out_dir: Path) -> Path:
         command = " ".join(["python -m evaluate", *meta.get("argv", [])])
         lines += [f"Sweep `{meta.get('preset', '?')}` (`{command}`)."]
     lines += [f"{len(ok)} episodes finished, {len(failed)} failed; rebuilt from "
-              f"`{log_path.name}` by `python -m evaluate report {out_dir}`.", ""]
+              f"`{log_path.name}` by `python -m evaluate report {out_dir}`."]
+    lines += [compute_line(ok + failed), ""]
     for problem in meta.get("map_errors", []):
         lines.append(f"- map `{problem['map']}` did not load and was left out: "
                      f"{problem['error']}")

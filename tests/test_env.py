@@ -140,6 +140,17 @@ def test_wait_keeps_the_robot_idle_and_time_advances_one_cycle():
     np.testing.assert_allclose([r.true_pose for r in env.sim.robots], before)
 
 
+def test_tick_listeners_see_every_tick_between_decisions():
+    env = acslam_env.parallel_env(**SHORT)
+    env.reset(seed=0)
+    seen: list[float] = []
+    env.sim.tick_listeners.append(lambda sim: seen.append(sim.time_s))
+    env.step({a: env.wait_action for a in env.agents})  # one server cycle of ticks
+    dt_s, period_s = env.config.dt_s, env.config.server_period_s
+    assert len(seen) == round(period_s / dt_s)
+    np.testing.assert_allclose(seen, dt_s * np.arange(1, len(seen) + 1))
+
+
 def test_true_and_estimated_pose_differ_with_odometry_only():
     env = acslam_env.parallel_env(slam="odometry", **SHORT)
     obs, _ = env.reset(seed=0)

@@ -14,7 +14,7 @@ from acslam_env import make_preset
 from acslam_env.errors import ConfigError
 from evaluate import cli
 from evaluate.episode import Job, parse_method, run_episode
-from evaluate.report import mann_whitney, summary
+from evaluate.report import busy_time_s, compute_line, mann_whitney, summary
 from evaluate.sweep import EpisodeLog, OutputError, build_jobs, run_sweep
 
 TIME_S = 20.0
@@ -214,3 +214,14 @@ def test_statistics_against_hand_values():
     assert s["ci_high"] - 2.0 == pytest.approx(4.302653 / 3**0.5, rel=1e-5)
     u, p = mann_whitney([1, 2, 3], [4, 5, 6])
     assert u == 0.0 and p == pytest.approx(0.1)  # exact: 2 of the 20 orderings are as extreme
+
+
+def test_wall_time_of_a_resumed_sweep_leaves_out_the_gap():
+    # Two workers overlapping in [0, 15], then, after a 5 s gap, a resumed run in [20, 25].
+    assert busy_time_s([(20, 25), (0, 10), (5, 15), (21, 22)]) == 20.0
+    records = [{"timing": {"started_at": f"2026-01-01T00:00:{s:02d}+00:00", "wall_s": w,
+                           "host": "h", "pid": pid}}
+               for s, w, pid in [(0, 10.0, 1), (5, 10.0, 2), (20, 5.0, 3)]]
+    line = compute_line(records)
+    assert "in 3 worker processes" in line
+    assert f"{25 / 3600:.2f} h of worker time" in line and f"{20 / 3600:.2f} h of wall" in line
