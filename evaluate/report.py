@@ -26,6 +26,7 @@ from scipy import stats
 from acslam_env import metrics
 from evaluate import plots
 from evaluate.episode import FINAL_METRICS
+from evaluate.paper_numbers import PAPER_NUMBERS
 from evaluate.sweep import SWEEP_FILE, EpisodeLog, slug, truth_file
 
 ALPHA = 0.05
@@ -333,6 +334,70 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
     return [*lines, ""]
 
 
+# ------------------------------------------------------------------- against the paper
+def _managed(groups: dict[Key, list[dict]], key: Key) -> list[dict]:
+    return [r["management"] for r in groups.get(key, []) if r.get("management")]
+
+
+def paper_comparison(groups: dict[Key, list[dict]]) -> list[str]:
+    """The paper's published figures (``evaluate.paper_numbers``) beside this sweep's, for
+    the maps the paper used; [] when the sweep has none of them."""
+    rows = []
+
+    def share_text(shares: Sequence[float]) -> str:
+        return " / ".join(f"{v:.1f}" for v in shares) + " %"
+
+    for label, paper in PAPER_NUMBERS.items():
+        name = f"{label} ({paper['name']})"
+        settings = sorted({k[:3] for k in groups if k[0] == label})
+        if not settings:
+            continue
+        gains = [100 * (_mean(groups, (*s, "acslam"), "coverage")
+                        - np.mean([_mean(groups, (*s, m), "coverage")
+                                   for m in ("mags", "frontier")]))
+                 for s in settings
+                 if all((*s, m) in groups for m in ("acslam", "mags", "frontier"))]
+        if gains:
+            rows.append([name, "acslam coverage - mean of mags and frontier, mean over "
+                         f"{len(gains)} settings [pp]", f"{paper['coverage_gain_pp']:+.1f}",
+                         f"{np.mean(gains):+.1f}"])
+        cuts = []
+        for s in settings:
+            managed = _managed(groups, (*s, "acslam"))
+            before = _pooled(managed, "points_before")
+            if sum(before):
+                cuts.append(100 * metrics.points_reduction(
+                    before, _pooled(managed, "points_after")))
+        if cuts:
+            rows.append([name, f"frontier points cut by management, range over {len(cuts)} "
+                         "settings", f"{min(paper['points_cut']):.0f}-"
+                         f"{max(paper['points_cut']):.0f} %",
+                         f"{min(cuts):.0f}-{max(cuts):.0f} %"])
+        managed = _managed(groups, (label, 3, "async", "acslam"))
+        if managed:
+            per_unk = metrics.per_unk_usage(_pooled(managed, "per_unk")).values()
+            rad = metrics.rad_usage(_pooled(managed, "rad_m")).values()
+            rows.append([name, "PER_UNK usage 60 / 50 / <= 40 %, 3R async (Table I)",
+                         share_text(paper["per_unk_usage"]),
+                         share_text([100 * v for v in per_unk])])
+            rows.append([name, "RAD usage 1.00 / 1.25 / >= 1.50 m, 3R async (Table II)",
+                         share_text(paper["rad_usage"]), share_text([100 * v for v in rad])])
+        for method, (ssim_value, rmse_value) in paper["quality"].items():
+            key = (label, 3, "async", method)
+            if key not in groups:
+                continue
+            rows.append([name, f"{method} SSIM / RMSE (paper_compat, / 10), 3R async "
+                         "(Table III)", f"{ssim_value:.2f} / {rmse_value:.2f}",
+                         f"{_mean(groups, key, 'ssim_paper_compat'):.2f} / "
+                         f"{_mean(groups, key, 'rmse_paper_compat') / 10:.2f}"])
+    if not rows:
+        return []
+    return ["## Against the paper's published figures", "",
+            "Means of this sweep beside the figures of the paper's section IV "
+            "(`evaluate/paper_numbers.py` says where each comes from).", "",
+            *_table(["map", "figure", "paper", "here"], rows)]
+
+
 # ------------------------------------------------------------------------------ report
 def build_report(out_dir: Path) -> Path:
     """Write ``out_dir/report.md`` and its figures from the folder's records; returns the path.
@@ -365,6 +430,7 @@ def build_report(out_dir: Path) -> Path:
 
     if groups:
         lines += ["## Claims of the paper, on these numbers", "", *claims(groups)]
+        lines += paper_comparison(groups)
         plots.coverage_over_time(groups, methods, out_dir / "coverage_over_time.png")
         plots.final_coverage(groups, methods, out_dir / "final_coverage.png")
         lines += ["## Coverage", "",

@@ -14,7 +14,13 @@ from acslam_env import make_preset
 from acslam_env.errors import ConfigError
 from evaluate import cli
 from evaluate.episode import Job, parse_method, run_episode
-from evaluate.report import busy_time_s, compute_line, mann_whitney, summary
+from evaluate.report import (
+    busy_time_s,
+    compute_line,
+    mann_whitney,
+    paper_comparison,
+    summary,
+)
 from evaluate.sweep import EpisodeLog, OutputError, build_jobs, run_sweep
 
 TIME_S = 20.0
@@ -225,3 +231,23 @@ def test_wall_time_of_a_resumed_sweep_leaves_out_the_gap():
     line = compute_line(records)
     assert "in 3 worker processes" in line
     assert f"{25 / 3600:.2f} h of worker time" in line and f"{20 / 3600:.2f} h of wall" in line
+
+
+def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
+    def record(coverage, management=None):
+        return {"metrics": {"coverage": coverage, "ssim_paper_compat": 0.5,
+                            "rmse_paper_compat": 40.0}, "management": management}
+
+    managed = {"points_before": [10, 10], "points_after": [2, 3],
+               "per_unk": [60.0, 40.0], "rad_m": [1.0, 1.5]}
+    groups = {("aws_hospital", 3, "async", "acslam"): [record(0.9, managed)],
+              ("aws_hospital", 3, "async", "mags"): [record(0.8)],
+              ("aws_hospital", 3, "async", "frontier"): [record(0.7)]}
+    rows = [line for line in paper_comparison(groups) if line.startswith("| aws")]
+    # 90 - (80 + 70) / 2 = +15 pp; 1 - 5 / 20 = 75 % cut; one request at 60 %, one at 40 %.
+    assert rows[0].endswith("| +7.5 | +15.0 |")
+    assert rows[1].endswith("| 72-85 % | 75-75 % |")
+    assert rows[2].endswith("| 67.3 / 4.3 / 28.2 % | 50.0 / 0.0 / 50.0 % |")
+    assert rows[3].endswith("| 76.2 / 5.1 / 8.5 % | 50.0 / 0.0 / 50.0 % |")
+    assert rows[4].endswith("| 0.74 / 4.89 | 0.50 / 4.00 |")
+    assert paper_comparison({("office", 3, "async", "acslam"): [record(0.9)]}) == []
