@@ -392,9 +392,18 @@ def paper_comparison(groups: dict[Key, list[dict]]) -> list[str]:
                          f"{_mean(groups, key, 'rmse_paper_compat') / 10:.2f}"])
     if not rows:
         return []
+    envs = [r["settings"]["env"] for records in groups.values() for r in records
+            if "settings" in r]
+    detectors = sorted({d for env in envs for d in env["frontier_detectors"]})
+    caps = sorted({env["max_candidates"] for env in envs})
+    lists = (f" This sweep's candidate lists come from the {', '.join(detectors)} detector(s) "
+             f"and hold at most {', '.join(map(str, caps))} points (`max_candidates`); the "
+             "paper's came from its OpenCV and RRT detectors, uncapped, so its lists were "
+             "longer: a longer list raises RAD more often and lowers PER_UNK less often." if envs
+             else "")
     return ["## Against the paper's published figures", "",
             "Means of this sweep beside the figures of the paper's section IV "
-            "(`evaluate/paper_numbers.py` says where each comes from).", "",
+            f"(`evaluate/paper_numbers.py` says where each comes from).{lists}", "",
             *_table(["map", "figure", "paper", "here"], rows)]
 
 
