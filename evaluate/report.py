@@ -398,7 +398,7 @@ def paper_comparison(groups: dict[Key, list[dict]]) -> list[str]:
     caps = sorted({env["max_candidates"] for env in envs})
     lists = (f" This sweep's candidate lists come from the {', '.join(detectors)} detector(s) "
              f"and hold at most {', '.join(map(str, caps))} points (`max_candidates`); the "
-             "paper's came from its OpenCV and RRT detectors with no cap stated, so they were "
+             "paper's came from its OpenCV and RRT detectors with no cap stated, so they can be "
              "longer: a longer list raises RAD more often and lowers PER_UNK less often." if envs
              else "")
     return ["## Against the paper's published figures", "",
