@@ -1,7 +1,8 @@
 """The report's figures (matplotlib, Agg backend), each from records of ``episodes.jsonl``.
 
 - ``coverage_over_time``: coverage against simulated time per method and coordination, mean
-  with a ±1 std band over seeds, one panel per map and robot count (the paper's Figs. 3, 4).
+  with a ±1 std band over seeds, a row of panels per map and a column per robot count (the
+  paper's Figs. 3, 4).
 - ``final_coverage``: final coverage per method and setting, mean ± std (Fig. 3).
 - ``frontier_points``: box plots of frontier points per request before and after management
   (Fig. 5).
@@ -50,12 +51,19 @@ def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
                        path: Path) -> None:
     """``groups``: (map, robots, coordination, method) -> records."""
     plt = _pyplot()
+    # One row per map, one column per robot count.
+    map_labels = sorted({k[0] for k in groups})
+    robot_counts = sorted({k[1] for k in groups})
     panels = sorted({(k[0], k[1]) for k in groups})
-    cols = min(len(panels), 3)
-    rows = -(-len(panels) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False)
+    fig, axes = plt.subplots(len(map_labels), len(robot_counts),
+                             figsize=(5.5 * len(robot_counts), 3.8 * len(map_labels)),
+                             squeeze=False)
     colours = _colours(methods)
-    for ax, (map_label, robots) in zip(axes.flat, panels, strict=False):
+    for ax in axes.flat:
+        ax.set_visible(False)
+    for map_label, robots in panels:
+        ax = axes[map_labels.index(map_label), robot_counts.index(robots)]
+        ax.set_visible(True)
         for (m, r, coordination, method), records in sorted(groups.items()):
             if (m, r) != (map_label, robots):
                 continue
@@ -73,8 +81,6 @@ def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
         ax.set_ylim(0, 100)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
-    for ax in axes.flat[len(panels):]:
-        ax.set_visible(False)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
