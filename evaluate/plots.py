@@ -116,26 +116,40 @@ def final_coverage(groups: dict[tuple, list[dict]], methods: Sequence[str], path
 
 
 def frontier_points(groups: dict[tuple, list[dict]], path: Path) -> bool:
-    """Box plots per setting and managing method; False (no file) when no method managed."""
+    """Box plots of the points per request before and after management, one panel per map, a
+    pair of boxes per setting and managing method (Fig. 5); False (no file) when no method
+    managed."""
     plt = _pyplot()
-    boxes, labels = [], []
+    per_map: dict[str, list[tuple[str, list[float], list[float]]]] = {}
     for key, records in sorted(groups.items()):
         managed = [r["management"] for r in records if r.get("management")]
         if not managed:
             continue
-        for part in ("points_before", "points_after"):
-            boxes.append([p for m in managed for p in m[part]] or [0])
-            labels.append(f"{key[0]} {key[1]}R {key[2][0].upper()}\n{key[3]} "
-                          f"{part.split('_')[1]}")
-    if not boxes:
+        before = [p for m in managed for p in m["points_before"]] or [0]
+        after = [p for m in managed for p in m["points_after"]] or [0]
+        per_map.setdefault(key[0], []).append(
+            (f"{key[1]}R {key[2][0].upper()}\n{key[3]}", before, after))
+    if not per_map:
         return False
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(boxes)), 4.0))
-    ax.boxplot(boxes, showfliers=True)
-    ax.set_xticks(range(1, len(labels) + 1))
-    ax.set_xticklabels(labels, fontsize=7)
-    ax.set_ylabel("frontier points per request")
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
+    width = max(len(v) for v in per_map.values())
+    fig, axes = plt.subplots(1, len(per_map), figsize=(max(4.0, 1.3 * width) * len(per_map), 4.0),
+                             squeeze=False)
+    colours = {"before": "#999999", "after": "#0072B2"}
+    for ax, (map_label, settings) in zip(axes.flat, per_map.items(), strict=True):
+        for i, (_, before, after) in enumerate(settings):
+            for part, values, dx in (("before", before, -0.2), ("after", after, 0.2)):
+                box = ax.boxplot([values], positions=[i + dx], widths=0.35, patch_artist=True,
+                                 showfliers=True, flierprops={"markersize": 3})
+                box["boxes"][0].set_facecolor(colours[part])
+        ax.set_xticks(range(len(settings)))
+        ax.set_xticklabels([label for label, _, _ in settings], fontsize=8)
+        ax.set_title(map_label)
+        ax.set_ylabel("frontier points per request")
+        ax.grid(axis="y", alpha=0.3)
+    fig.legend([plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()],
+               [f"{part} management" for part in colours], fontsize=8, loc="lower center",
+               ncol=2)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
