@@ -47,7 +47,8 @@ class EnvConfig:
         "matching of the maps, as multirobot_map_merge without initial poses)",
         choices=("known", "estimated"))
     merge_confidence: float = _setting(
-        1.0, "estimated merging leaves out a map whose match confidence is below this", lo=0.0,
+        1.0, "estimated merging leaves a map out until a match reaches this confidence (then "
+        "keeps its last confident frame)", lo=0.0,
         hi=100.0)
     merge_period_s: float = _setting(10.0, "how often estimated frames are re-estimated", "s",
                                      lo=0.1)
@@ -97,7 +98,7 @@ class EnvConfig:
     unknown_cost: float = _setting(2.0, "path cost of an unknown cell relative to a free one",
                                    lo=1.0, hi=1000.0)
     frontier_min_radius_px: float = _setting(
-        5.0, "frontier contours smaller than this enclosing radius are dropped", "px", lo=0.0)
+        5.0, "frontier contours whose enclosing radius is not above this are dropped", "px", lo=0.0)
     frontier_detectors: tuple[str, ...] = _setting(
         ("opencv",),
         "frontier detectors whose points make each robot's frontier list; Placed's system "

@@ -17,9 +17,9 @@ Observation space (``Dict``), K = ``max_candidates``:
 
 - ``candidates`` (K, 8) float32, per candidate: valid (0/1); dx, dy [m] in the robot's
   heading frame; path length on its own map [m] (-1: robot not idle, or unreachable); unknown
-  fraction of the merged map within ``info_radius_m``; distance to the nearest other robot [m];
-  distance to the nearest other robot's goal [m] (-1: none); own (1 when the robot's own map
-  has this frontier, 0 when only other robots' maps have it).
+  fraction of the merged map within ``info_radius_m``; distance to the nearest other robot [m]
+  (-1: none); distance to the nearest other robot's goal [m] (-1: none); own (1 when the
+  robot's own map has this frontier, 0 when only other robots' maps have it).
 - ``self`` (8,) float32: idle (0/1); x, y [m] and cos, sin of the yaw, estimated, world frame;
   goal dx, dy [m] in the heading frame (0 when idle); elapsed share of ``max_time_s``.
 - ``action_mask`` (K + 1,) int8: 1 where the action is allowed: the reachable candidates of an
@@ -317,7 +317,8 @@ class ACSlamEnv(ParallelEnv):
         image = map_image(merged.cells)  # row 0 = lowest y
         px_per_m = p / cfg.obs_map_crop_m
         center = merged.world_to_cell(pose[:2])
-        # Rotate so the heading points to the crop's top (row p-1 after the flip below).
+        # Rotate so the heading points to the crop's top (row p-1 before the flip below, row 0
+        # after it).
         m = cv2.getRotationMatrix2D((float(center[1]), float(center[0])),
                                     np.degrees(pose[2]) - 90.0,
                                     px_per_m * merged.resolution_m)

@@ -36,6 +36,7 @@ REWARD_VARIANTS = ("placed", "entropy")
 
 if TYPE_CHECKING:
     from acslam_env.env import ACSlamEnv
+    from acslam_env.slam.pose_graph import PoseGraph
 
 
 class Server:
@@ -76,6 +77,10 @@ class Server:
     def estimated_pose(self, agent: str) -> np.ndarray:
         """(3,) the robot's pose as its SLAM estimates it, in the world frame."""
         return self._env.sim.estimated_world_pose(self._env.agent_index(agent))
+
+    def pose_graph(self, agent: str) -> PoseGraph:
+        """The robot's pose graph, in its own frame, as its SLAM holds it (read it only)."""
+        return self._env.sim.slam[self._env.agent_index(agent)].graph
 
     def path_lengths_m(self, agent: str, xy_m: np.ndarray) -> np.ndarray:
         """(K,) path lengths [m] on the robot's own map to world points (inf: unreachable)."""

@@ -131,7 +131,8 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         raise ACSlamError("no map loaded; nothing to run (see the reasons above)")
     jobs = build_jobs([m for m in maps if m in worlds], args.robots or preset.robots,
                       args.coordination or preset.coordination, args.methods or preset.methods,
-                      args.seeds or preset.seeds, args.time_s or preset.time_s, preset.env)
+                      preset.seeds if args.seeds is None else args.seeds,
+                      preset.time_s if args.time_s is None else args.time_s, preset.env)
     out = args.out or Path("out") / "evaluate" / preset.name
     for job in {j.map: j for j in jobs}.values():
         write_map_png(out / truth_file(job.map_label), worlds[job.map].cells)

@@ -118,7 +118,7 @@ def parse_method(spec: str) -> tuple[str, dict[str, Any]]:
     name, sep, arg = spec.partition(":")
     if not name or (sep and not arg):
         raise ConfigError(f"method {spec!r}: expected NAME or NAME:PATH, e.g. acslam or "
-                          "rl:models/ppo.zip")
+                          "rl:runs/ppo/model.zip")
     return name, ({"path": arg} if sep else {})
 
 

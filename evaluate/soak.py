@@ -18,7 +18,8 @@ and what broke):
 - observations, rewards and infos hold no NaN or infinite value; the reward is the same for
   every agent;
 - every robot's true pose is inside the map with its disc in free space (the ground truth);
-- coverage lies in [0, 1] and never decreases; the simulated time increases at every step and
+- coverage lies in [0, 1] and never falls by more than ``--coverage-drop-tolerance`` in
+  one step (a loop closure moves scans); the simulated time increases at every step and
   never passes ``max_time_s`` by a tick; the episode ends (terminated or truncated, the same
   for every agent) no later than ``max_time_s``, and within ``max_time_s / dt_s`` steps;
 - a decision is due at every step that does not end the episode (``async``: some robot is

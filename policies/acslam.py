@@ -51,6 +51,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from acslam_env.server import REWARD_VARIANTS
 from policies.base import (
     Coordinator,
     Infos,
@@ -122,6 +123,7 @@ class ACSlamCoordinator(Coordinator):
         _check(self.name, "max_rounds", max_rounds, 1, integer=True)
         _check(self.name, "goal_skip_wait", goal_skip_wait, 1, integer=True)
         check_choice(self.name, "on_empty", on_empty, self.ON_EMPTY)
+        check_choice(self.name, "reward_variant", reward_variant, REWARD_VARIANTS)
         self.per_unk = float(per_unk)
         self.rad_m = float(rad_m)
         self.min_pts = int(min_pts)

@@ -15,7 +15,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from policies.base import IndependentCoordinator
+from acslam_env.server import REWARD_VARIANTS
+from policies.base import IndependentCoordinator, check_choice
 
 __all__ = ["MAGSCoordinator", "best_finite"]
 
@@ -41,6 +42,7 @@ class MAGSCoordinator(IndependentCoordinator):
 
     def __init__(self, reward_variant: str = "placed") -> None:
         super().__init__()
+        check_choice(self.name, "reward_variant", reward_variant, REWARD_VARIANTS)
         self.reward_variant = reward_variant
 
     def _pick(self, agent: str, obs: Mapping[str, np.ndarray],

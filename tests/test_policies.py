@@ -265,6 +265,8 @@ def test_unknown_name_or_parameter_lists_the_valid_ones():
         ("acslam", {"min_pts": 5, "max_pts": 2}, ["max_pts"]),
         ("acslam", {"goal_skip_wait": 0}, ["goal_skip_wait"]),
         ("acslam", {"on_empty": "skip"}, ["on_empty", "relax", "unfiltered", "wait"]),
+        ("acslam", {"reward_variant": "gain"}, ["reward_variant", "placed", "entropy"]),
+        ("mags", {"reward_variant": "gain"}, ["reward_variant", "placed", "entropy"]),
         ("utility", {"beta": -1.0}, ["beta"]),
         ("hungarian", {"alpha": float("nan")}, ["alpha"]),
         ("random", {"seed": 1.5}, ["seed", "integer"]),

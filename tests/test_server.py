@@ -268,6 +268,17 @@ def test_reward_matrix_in_a_real_env(small_env):
             server.reward_wall_s) == (0, 0, 0, 0.0)
 
 
+def test_pose_graph_is_the_robots_own_and_charges_nothing(small_env):
+    env = small_env.unwrapped
+    graph = env.server.pose_graph("robot_1")
+    assert graph is env.sim.slam[1].graph and graph.num_nodes >= 1
+    # The first node is the robot's start pose: the origin of its own frame.
+    np.testing.assert_allclose(graph.poses[0], [0.0, 0.0, 0.0], atol=1e-9)
+    assert env.server.points_evaluated == 0
+    with pytest.raises(ActionError, match="robot_0, robot_1"):
+        env.server.pose_graph("robot_9")
+
+
 def test_path_lengths_keep_counting_points(small_env):
     server = small_env.unwrapped.server
     xy = server.merged_points()

@@ -44,7 +44,7 @@ class Settings:
     """seed of the run (env episodes, network initialisation)"""
     out: str = "runs/train"
     """output folder: settings.json, model.zip, checkpoints/, tb/ (TensorBoard), eval.csv,
-    episodes.csv, learning_curve.png"""
+    episodes.csv, baselines.csv, progress.csv, learning_curve.png"""
     resume: bool = False
     """continue from the latest checkpoint in --out with its saved settings (--timesteps may
     raise the total)"""

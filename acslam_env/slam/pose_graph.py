@@ -23,6 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from acslam_env.errors import ConfigError
 from acslam_env.geometry import relative, wrap_angle
 
 EDGE_KINDS = ("odometry", "loop")
@@ -230,11 +231,11 @@ class PoseGraph:
             An ``OptimizationResult``.
         """
         if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)):
-            raise ValueError(f"max_iterations must be an int, got {max_iterations!r}")
+            raise ConfigError(f"max_iterations must be an int, got {max_iterations!r}")
         if max_iterations < 1:
-            raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
+            raise ConfigError(f"max_iterations must be >= 1, got {max_iterations}")
         if not (np.isfinite(tolerance) and tolerance > 0):
-            raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
+            raise ConfigError(f"tolerance must be a positive number, got {tolerance!r}")
 
         poses = self.poses  # a view: the update below writes into the graph
         ei, ej, ez, info = self.edge_i, self.edge_j, self.edge_z, self.edge_info
