@@ -180,6 +180,11 @@ def test_bad_settings_are_clear_errors(capsys):
         parse_method("rl:")
     assert cli.main(["--methods", "nope", "--no-progress"]) == 2
     assert "unknown coordinator" in capsys.readouterr().err
+    # 0 is a value given, not "use the preset's": it reaches the checks.
+    assert cli.main(["--seeds", "0", "--no-progress"]) == 2
+    assert "--seeds must be at least 1, got 0" in capsys.readouterr().err
+    assert cli.main(["--time", "0", "--no-progress"]) == 2
+    assert "--time must be > 0" in capsys.readouterr().err
 
 
 def test_ray_backend_without_ray_names_the_package(tmp_path, monkeypatch):
