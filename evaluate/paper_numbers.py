@@ -20,6 +20,9 @@ labels of those map files (``willow_garage``, ``aws_hospital``); the built-in ``
   range.
 - ``coverage_gain_pp``: "Our approach covers an average of 10 % and 7.5 % more area in W.G and
   HOS compared to MAGS and Frontier" (Fig. 3), in percentage points of the map.
+- ``gain_3r_pp``: Fig. 4, W.G with 3 robots: "Our approach manages to explore 6.7 % and 13 %
+  percentage more area than Frontier and MAGS" (the coordination is not stated; compared with
+  async, the paper's method).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ PAPER_NUMBERS: dict[str, dict] = {
         "quality": {"acslam": (0.74, 5.43), "mags": (0.86, 6.34), "frontier": (0.20, 10.04)},
         "points_cut": (80.0, 78.0, 80.0, 65.0),
         "coverage_gain_pp": 10.0,
+        "gain_3r_pp": {"frontier": 6.7, "mags": 13.0},
     },
     "aws_hospital": {
         "name": "HOS",

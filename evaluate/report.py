@@ -361,6 +361,12 @@ def paper_comparison(groups: dict[Key, list[dict]]) -> list[str]:
             rows.append([name, "acslam coverage - mean of mags and frontier, mean over "
                          f"{len(gains)} settings [pp]", f"{paper['coverage_gain_pp']:+.1f}",
                          f"{np.mean(gains):+.1f}"])
+        for other, gain in paper.get("gain_3r_pp", {}).items():
+            a, b = (label, 3, "async", "acslam"), (label, 3, "async", other)
+            if a in groups and b in groups:
+                here = 100 * (_mean(groups, a, "coverage") - _mean(groups, b, "coverage"))
+                rows.append([name, f"acslam coverage - {other}, 3R async (Fig. 4) [pp]",
+                             f"{gain:+.1f}", f"{here:+.1f}"])
         cuts = []
         for s in settings:
             managed = _managed(groups, (*s, "acslam"))

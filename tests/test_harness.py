@@ -256,3 +256,7 @@ def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
     assert rows[3].endswith("| 76.2 / 5.1 / 8.5 % | 50.0 / 0.0 / 50.0 % |")
     assert rows[4].endswith("| 0.74 / 4.89 | 0.50 / 4.00 |")
     assert paper_comparison({("office", 3, "async", "acslam"): [record(0.9)]}) == []
+    willow = {("willow_garage", *k[1:]): v for k, v in groups.items()}
+    fig4 = [line for line in paper_comparison(willow) if "Fig. 4" in line]
+    assert fig4[0].endswith("- frontier, 3R async (Fig. 4) [pp] | +6.7 | +20.0 |")
+    assert fig4[1].endswith("- mags, 3R async (Fig. 4) [pp] | +13.0 | +10.0 |")
