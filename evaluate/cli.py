@@ -3,8 +3,10 @@ a report.
 
     python -m evaluate [PRESET] [--maps ...] [--robots 2 3] [--coordination sync async]
                        [--methods frontier mags acslam ...] [--seeds N] [--time S]
-                       [--workers N] [--backend local|ray] [--ray-address ADDR] [--out DIR]
+                       [--env NAME=VALUE ...] [--workers N] [--backend local|ray]
+                       [--ray-address ADDR] [--out DIR]
     python -m evaluate report DIR           rebuild DIR/report.md from DIR/episodes.jsonl
+                                            (+ sweep.json and maps/ when there)
     python -m evaluate bench [...]          the speed benchmark (evaluate.bench)
     python -m evaluate demo [...]           one short demo episode (evaluate.demo)
 
@@ -16,12 +18,14 @@ resumes: episodes already in ``OUT/episodes.jsonl`` are skipped.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from acslam_env.errors import ACSlamError
+from acslam_env.errors import ACSlamError, ConfigError
 from evaluate.presets import PRESETS, get_preset
 from evaluate.sweep import (
     BACKENDS,
@@ -54,6 +58,11 @@ def _parser() -> argparse.ArgumentParser:
                         help="coordinators: NAME or NAME:PATH (policies.make(NAME, path=PATH))")
     parser.add_argument("--seeds", type=int, help="number of seeds (0 .. N-1)")
     parser.add_argument("--time", type=float, dest="time_s", help="simulated seconds per episode")
+    parser.add_argument("--env", nargs="+", metavar="NAME=VALUE",
+                        help="env settings for every episode (acslam_env.parallel_env keywords; "
+                             "VALUE read as JSON, else as a string), over the preset's, e.g. "
+                             "--env unknown_cost=3 "
+                             "'frontier_detectors=[\"opencv\",\"rrt_global\"]'")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="worker processes (0: run in this process); with --backend ray "
                              "the most episodes in flight (default: %(default)s)")
@@ -119,6 +128,21 @@ def _subcommand(name: str, rest: list[str]) -> int:
     return 0
 
 
+def parse_env_settings(items: Sequence[str]) -> dict[str, Any]:
+    """``["NAME=VALUE", ...]`` -> {NAME: VALUE}, each VALUE parsed as JSON (numbers, lists,
+    true / false / null) or kept as a string when it is not JSON."""
+    settings: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            raise ConfigError(f"--env {item!r}: expected NAME=VALUE, e.g. unknown_cost=3")
+        try:
+            settings[name] = json.loads(text)
+        except ValueError:
+            settings[name] = text
+    return settings
+
+
 def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     from evaluate.report import build_report
 
@@ -132,7 +156,8 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     jobs = build_jobs([m for m in maps if m in worlds], args.robots or preset.robots,
                       args.coordination or preset.coordination, args.methods or preset.methods,
                       preset.seeds if args.seeds is None else args.seeds,
-                      preset.time_s if args.time_s is None else args.time_s, preset.env)
+                      preset.time_s if args.time_s is None else args.time_s,
+                      {**preset.env, **parse_env_settings(args.env or [])})
     out = args.out or Path("out") / "evaluate" / preset.name
     for job in {j.map: j for j in jobs}.values():
         write_map_png(out / truth_file(job.map_label), worlds[job.map].cells)

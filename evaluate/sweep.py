@@ -36,6 +36,7 @@ import cv2
 import numpy as np
 
 import policies
+from acslam_env.config import EnvConfig
 from acslam_env.env import load_world
 from acslam_env.errors import ACSlamError, ConfigError
 from acslam_env.rendering import map_image
@@ -48,6 +49,9 @@ MAPS_DIR = "maps"
 MAX_ATTEMPTS = 3  # tries of an episode whose worker process died
 BACKENDS = ("local", "ray")
 COORDINATIONS = ("sync", "async")
+# Env settings each job sets itself, and the option that gives them.
+JOB_SETTINGS = {"map": "--maps", "num_robots": "--robots", "coordination": "--coordination",
+                "max_time_s": "--time"}
 
 
 class OutputError(ACSlamError, OSError):
@@ -97,6 +101,11 @@ def build_jobs(maps: Sequence[str], robots: Sequence[int], coordination: Sequenc
     for c in coordination:
         if c not in COORDINATIONS:
             raise ConfigError(f"--coordination {c!r}: allowed: {', '.join(COORDINATIONS)}")
+    env = dict(env or {})
+    owned = sorted(set(env) & set(JOB_SETTINGS))
+    if owned:
+        raise ConfigError(f"--env {owned[0]}: set by {JOB_SETTINGS[owned[0]]} instead")
+    EnvConfig.from_kwargs(**env)  # an unknown setting or a bad value fails here, not per episode
     for spec in methods:
         name, _ = parse_method(spec)
         if name not in policies.available():
@@ -109,7 +118,7 @@ def build_jobs(maps: Sequence[str], robots: Sequence[int], coordination: Sequenc
                           "with distinct file names")
     first_seed = 0
     # Seeds outermost: a sweep stopped early holds every setting with about as many seeds.
-    return [Job(m, map_label(m), int(r), c, method, seed, float(time_s), dict(env or {}),
+    return [Job(m, map_label(m), int(r), c, method, seed, float(time_s), dict(env),
                 save_map=seed == first_seed)
             for seed in range(seeds) for m in maps for r in robots for c in coordination
             for method in methods]

@@ -76,7 +76,9 @@ def test_sweep_resumes_after_an_interruption_and_a_torn_write(tmp_path):
 
 
 def test_a_failing_episode_is_recorded_and_the_sweep_goes_on(tmp_path):
-    jobs = tiny_jobs(seeds=1) + tiny_jobs(seeds=1, lidar_range_m=-1.0)
+    # build_jobs rejects a bad setting up front; a job made by hand reaches the episode.
+    jobs = tiny_jobs(seeds=1) + [Job("small", "small", 2, "async", "frontier", 0, TIME_S,
+                                     {"lidar_range_m": -1.0})]
     done = run_sweep(jobs, tmp_path, workers=0, progress=False, log=lambda _: None)
     assert (done.ran, done.failed) == (2, 1)
     ok, failed = records(tmp_path)
@@ -180,6 +182,18 @@ def test_bad_settings_are_clear_errors(capsys):
         parse_method("rl:")
     assert cli.main(["--methods", "nope", "--no-progress"]) == 2
     assert "unknown coordinator" in capsys.readouterr().err
+    # --env: values read as JSON, checked against the env's settings before any episode runs.
+    assert cli.parse_env_settings(['frontier_detectors=["opencv","rrt_global"]', "slam=odometry",
+                                   "unknown_cost=3"]) == {
+        "frontier_detectors": ["opencv", "rrt_global"], "slam": "odometry", "unknown_cost": 3}
+    with pytest.raises(ConfigError, match="NAME=VALUE"):
+        cli.parse_env_settings(["unknown_cost"])
+    with pytest.raises(ConfigError, match=r"unknown setting 'unknown_cots' \(did you mean"):
+        build_jobs(["small"], [2], ["async"], ["frontier"], 1, TIME_S, {"unknown_cots": 3})
+    with pytest.raises(ConfigError, match=r"unknown_cost.*\[1.0, 1000.0\]"):
+        build_jobs(["small"], [2], ["async"], ["frontier"], 1, TIME_S, {"unknown_cost": 0.5})
+    with pytest.raises(ConfigError, match="set by --robots"):
+        build_jobs(["small"], [2], ["async"], ["frontier"], 1, TIME_S, {"num_robots": 4})
     # 0 is a value given, not "use the preset's": it reaches the checks.
     assert cli.main(["--seeds", "0", "--no-progress"]) == 2
     assert "--seeds must be at least 1, got 0" in capsys.readouterr().err
