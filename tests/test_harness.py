@@ -77,8 +77,8 @@ def test_sweep_resumes_after_an_interruption_and_a_torn_write(tmp_path):
 
 def test_a_failing_episode_is_recorded_and_the_sweep_goes_on(tmp_path):
     # build_jobs rejects a bad setting up front; a job made by hand reaches the episode.
-    jobs = tiny_jobs(seeds=1) + [Job("small", "small", 2, "async", "frontier", 0, TIME_S,
-                                     {"lidar_range_m": -1.0})]
+    bad = Job("small", "small", 2, "async", "frontier", 0, TIME_S, {"lidar_range_m": -1.0})
+    jobs = [*tiny_jobs(seeds=1), bad]
     done = run_sweep(jobs, tmp_path, workers=0, progress=False, log=lambda _: None)
     assert (done.ran, done.failed) == (2, 1)
     ok, failed = records(tmp_path)
