@@ -132,6 +132,9 @@ class EnvConfig:
     reward_travel_weight: float = _setting(
         0.0, "reward term: minus this times the metres the team travelled in the step", "1/m",
         lo=0.0)
+    reward_uncertainty_weight: float = _setting(
+        0.0, "reward term: this times the step's change of the sum over robots of log "
+        "D-optimality of their pose graphs (rises with loop closures)", lo=0.0)
     obs_map_crop_px: int = _setting(
         0, "side of the egocentric merged-map crop in the observation; 0: none", "px", lo=0,
         hi=512)

@@ -28,7 +28,10 @@ Observation space (``Dict``), K = ``max_candidates``:
   merged map, heading up: free 255, unknown 128, occupied 0.
 
 Reward: the team's newly explored area of the merged map [m²] since the last step, minus
-``reward_travel_weight`` times the metres travelled; every agent gets the same reward.
+``reward_travel_weight`` times the metres travelled, plus ``reward_uncertainty_weight`` times the
+change of Σ_robots log d_opt, d_opt = (n · τ_w)^(1/n) the D-optimality of a robot's pose graph
+(Placed & Castellanos 2021; ``slam.graph_d_optimality``), which a loop closure raises and a
+stretch of odometry lowers; every agent gets the same reward.
 Terminated when ``done_coverage`` of the reachable free area is explored, or when every robot is
 idle and no candidate is reachable; truncated at ``max_time_s``.
 ``infos[agent]``: ``coverage`` (share of reachable free area), ``explored_m2``, ``time_s``,
@@ -62,6 +65,7 @@ from acslam_env.frontiers import unknown_fraction
 from acslam_env.rendering import draw_frame, map_image
 from acslam_env.server import Server
 from acslam_env.simulation import Candidates, Event, Plan, Simulation
+from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.world import OccupancyGrid, load_map, make_preset, presets
 
 CANDIDATE_FEATURES = 8
@@ -157,6 +161,7 @@ class ACSlamEnv(ParallelEnv):
         self.agents = self.possible_agents[:]
         self.decision = self._decide()
         self._distance_m = self._team_distance_m()
+        self._log_d_opt = self._team_log_d_optimality()
         obs = self._observations()
         infos = self._infos([])
         if self.render_mode == "human":
@@ -173,9 +178,11 @@ class ACSlamEnv(ParallelEnv):
         previous = self.decision
         self.decision = self._decide()
         distance = self._team_distance_m()
+        log_d_opt = self._team_log_d_optimality()
         reward = (self.decision.explored_m2 - previous.explored_m2
-                  - self.config.reward_travel_weight * (distance - self._distance_m))
-        self._distance_m = distance
+                  - self.config.reward_travel_weight * (distance - self._distance_m)
+                  + self.config.reward_uncertainty_weight * (log_d_opt - self._log_d_opt))
+        self._distance_m, self._log_d_opt = distance, log_d_opt
 
         explored = self.decision.coverage >= self.config.done_coverage
         stuck = all(r.idle for r in self.sim.robots) and not any(
@@ -265,6 +272,13 @@ class ACSlamEnv(ParallelEnv):
 
     def _team_distance_m(self) -> float:
         return float(sum(robot.distance_m for robot in self.sim.robots))
+
+    def _team_log_d_optimality(self) -> float:
+        """Σ_robots log d_opt of the pose graphs; 0.0 unless the reward uses it (it costs a
+        sparse factorisation per robot)."""
+        if self.config.reward_uncertainty_weight == 0:
+            return 0.0
+        return float(sum(np.log(graph_d_optimality(slam.graph)) for slam in self.sim.slam))
 
     def _mask(self, index: int) -> np.ndarray:
         mask = np.zeros(self.config.max_candidates + 1, dtype=np.int8)

@@ -8,6 +8,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, ren
 
 import acslam_env
 from acslam_env.frontiers import still_frontier
+from acslam_env.slam.d_optimality import edge_weight
 from acslam_env.world import FREE
 
 SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
@@ -149,6 +150,44 @@ def test_tick_listeners_see_every_tick_between_decisions():
     dt_s, period_s = env.config.dt_s, env.config.server_period_s
     assert len(seen) == round(period_s / dt_s)
     np.testing.assert_allclose(seen, dt_s * np.arange(1, len(seen) + 1))
+
+
+def _log_d_optimality_by_hand(graph) -> float:
+    """log d_opt = (log n + log det L~) / n, L~ the weighted Laplacian without node 0's row
+    and column (Kirchhoff), with a dense determinant."""
+    n = graph.num_nodes
+    laplacian = np.zeros((n, n))
+    for i, j, w in zip(graph.edge_i, graph.edge_j, edge_weight(graph.edge_info), strict=True):
+        laplacian[[i, j], [i, j]] += w
+        laplacian[i, j] -= w
+        laplacian[j, i] -= w
+    sign, log_det = np.linalg.slogdet(laplacian[1:, 1:]) if n > 1 else (1.0, 0.0)
+    assert sign > 0
+    return (np.log(n) + log_det) / n
+
+
+def test_uncertainty_reward_is_the_change_of_log_d_optimality():
+    weight = 2.5
+    plain = acslam_env.parallel_env(**SHORT)
+    weighted = acslam_env.parallel_env(**SHORT, reward_uncertainty_weight=weight)
+    obs, _ = plain.reset(seed=1)
+    weighted.reset(seed=1)
+
+    def team() -> float:
+        return sum(_log_d_optimality_by_hand(slam.graph) for slam in weighted.sim.slam)
+
+    before, changes = team(), []
+    while plain.agents:
+        actions = {a: nearest_candidate(o) for a, o in obs.items()}
+        obs, plain_rewards, *_ = plain.step(actions)
+        _, rewards, *_ = weighted.step(actions)
+        after = team()
+        assert rewards["robot_0"] - plain_rewards["robot_0"] == pytest.approx(
+            weight * (after - before), rel=1e-9, abs=1e-9)
+        changes.append(after - before)
+        before = after
+    # Odometry alone lowers the information per node; a loop closure raises it.
+    assert min(changes) < 0 < max(changes)
 
 
 def test_true_and_estimated_pose_differ_with_odometry_only():

@@ -385,6 +385,7 @@ ENV_SETTINGS = {
     "done_coverage": st.floats(0.0, 1.0),
     "start_spread_m": st.floats(0.0, 50.0),
     "reward_travel_weight": st.floats(0.0, 100.0),
+    "reward_uncertainty_weight": st.floats(0.0, 100.0),
     "obs_map_crop_px": st.integers(0, 128),
     "obs_map_crop_m": st.floats(0.5, 200.0),
 }
