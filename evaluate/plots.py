@@ -6,8 +6,8 @@
 - ``final_coverage``: final coverage per method and setting, mean ± std (Fig. 3).
 - ``frontier_points``: box plots of frontier points per request before and after management
   (Fig. 5).
-- ``merged_maps``: the final merged map of the first seed of each method beside the ground
-  truth, one figure per map (Figs. 2, 7).
+- ``merged_maps``: the final merged maps of the first seed, a row per setting and a column per
+  method, beside the ground truth, one figure per map (Figs. 2, 7).
 """
 
 from __future__ import annotations
@@ -156,20 +156,29 @@ def frontier_points(groups: dict[tuple, list[dict]], path: Path) -> bool:
 
 
 def merged_maps(out_dir: Path, map_label: str, truth_png: str | None,
-                panels: Sequence[tuple[str, str]], path: Path) -> None:
-    """``panels``: (title, PNG path relative to ``out_dir``) of the merged maps, in order."""
+                rows: Sequence[tuple[str, dict[str, str]]], methods: Sequence[str],
+                path: Path) -> None:
+    """One row per setting, one column per method, the ground truth in the first column of
+    the first row. ``rows``: (setting label, {method: PNG path relative to ``out_dir``})."""
     plt = _pyplot()
-    images = ([("ground truth", truth_png)] if truth_png else []) + list(panels)
-    cols = min(len(images), 4)
-    rows = -(-len(images) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows), squeeze=False)
-    for ax, (title, file) in zip(axes.flat, images, strict=False):
-        image = plt.imread(out_dir / file)
-        ax.imshow(image, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
-        ax.set_title(title, fontsize=8)
+    lead = 1 if truth_png else 0
+    fig, axes = plt.subplots(len(rows), lead + len(methods),
+                             figsize=(3.2 * (lead + len(methods)), 3.0 * len(rows)),
+                             squeeze=False)
+    for ax in axes.flat:
         ax.set_axis_off()
-    for ax in axes.flat[len(images):]:
-        ax.set_visible(False)
+
+    def show(ax, title: str, file: str) -> None:
+        ax.imshow(plt.imread(out_dir / file), cmap="gray", vmin=0, vmax=1,
+                  interpolation="nearest")
+        ax.set_title(title, fontsize=8)
+
+    if truth_png:
+        show(axes[0, 0], "ground truth", truth_png)
+    for r, (setting, files) in enumerate(rows):
+        for c, method in enumerate(methods):
+            if method in files:
+                show(axes[r, lead + c], f"{method}, {setting}", files[method])
     fig.suptitle(f"{map_label}: final merged maps (first seed)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -489,21 +489,19 @@ def build_report(out_dir: Path) -> Path:
 def _map_figures(out_dir: Path, groups: dict[Key, list[dict]], methods: list[str]) -> list[str]:
     lines = ["## Final merged maps (Figs. 2 and 7)", ""]
     for map_label in sorted({k[0] for k in groups}):
-        panels = []
+        rows: dict[tuple[int, str], dict[str, str]] = {}
         for key, records in groups.items():
-            if key[0] != map_label:
-                continue
             saved = [r for r in records if r.get("map_file") and (out_dir / r["map_file"]).exists()]
-            if saved:
-                panels.append((key, f"{key[3]}, {key[1]}R {key[2]} (seed "
-                                    f"{saved[0]['job']['seed']})", saved[0]["map_file"]))
-        panels.sort(key=lambda p: (p[0][1], p[0][2], methods.index(p[0][3])))
-        truth = truth_file(map_label)
-        if not panels:
+            if key[0] == map_label and saved:
+                rows.setdefault((key[1], key[2]), {})[key[3]] = saved[0]["map_file"]
+        if not rows:
             continue
+        truth = truth_file(map_label)
         figure = f"maps_{slug(map_label)}.png"
-        plots.merged_maps(out_dir, map_label,
-                          truth if (out_dir / truth).exists() else None,
-                          [(title, file) for _, title, file in panels], out_dir / figure)
+        plots.merged_maps(out_dir, map_label, truth if (out_dir / truth).exists() else None,
+                          [(f"{robots}R {coordination}", files)
+                           for (robots, coordination), files in sorted(rows.items())],
+                          [m for m in methods if any(m in f for f in rows.values())],
+                          out_dir / figure)
         lines += [f"![merged maps, {map_label}]({figure})", ""]
     return lines
