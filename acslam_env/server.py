@@ -12,6 +12,7 @@ hallucinated along its planned path to each point (``acslam_env.slam.hallucinati
 from __future__ import annotations
 
 import time
+import weakref
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -51,8 +52,17 @@ class Server:
     """
 
     def __init__(self, env: ACSlamEnv) -> None:
-        self._env = env
+        # A weak reference: the env holds its server, and a cycle would keep a finished env's
+        # maps alive until the garbage collector's rare full pass.
+        self._env_ref = weakref.ref(env)
         self.reset()
+
+    @property
+    def _env(self) -> ACSlamEnv:
+        env = self._env_ref()
+        if env is None:
+            raise ReferenceError("the env of this server no longer exists")
+        return env
 
     def reset(self) -> None:
         self.points_evaluated = 0

@@ -218,12 +218,13 @@ class Simulation:
         other with a clear line of sight between them."""
         start = self.world_from_local[index]
         max_m = 0.5 * self.config.lidar_range_m
+        lidar = self.lidar  # not self: a closure over the simulation would be a cycle
 
         def overlap(a: np.ndarray, b: np.ndarray) -> bool:
             pa, pb = compose(start, a), compose(start, b)
             if np.hypot(pb[0] - pa[0], pb[1] - pa[1]) > max_m:
                 return False
-            return self.lidar.line_of_sight(pa[:2], pb[:2])
+            return lidar.line_of_sight(pa[:2], pb[:2])
 
         return overlap
 

@@ -137,11 +137,12 @@ class _CoverageProbe:
 
     The env's ``step`` runs many ticks between decision points, so the probe is one of the
     simulation's ``tick_listeners``. It only reads state (``Simulation.merged_logodds_as_placed``:
-    no feature-matching update, which would change the episode).
+    no feature-matching update, which would change the episode). It keeps no reference to the
+    simulation, which holds it: a cycle would keep the finished episode's maps alive.
     """
 
     def __init__(self, sim: Any, period_s: float) -> None:
-        self.sim, self.period_s = sim, period_s
+        self.period_s = period_s
         self.time_s: list[float] = []
         self.coverage: list[float] = []
         self.explored_m2: list[float] = []
@@ -150,10 +151,9 @@ class _CoverageProbe:
 
     def _after_tick(self, sim: Any) -> None:
         if sim.time_s + 1e-9 >= self._next_s:
-            self.sample()
+            self.sample(sim)
 
-    def sample(self) -> None:
-        sim = self.sim
+    def sample(self, sim: Any) -> None:
         cells = classify(sim.merged_logodds_as_placed())
         self.time_s.append(float(sim.time_s))
         self.coverage.append(metrics.coverage(cells, sim.reachable))
@@ -201,14 +201,14 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
     sim = env.unwrapped.sim
     obs, infos = env.reset(seed=job.seed)
     probe = _CoverageProbe(sim, SAMPLE_PERIOD_S)
-    probe.sample()
+    probe.sample(sim)
     coordinator.reset(env)
     decisions = 0
     while env.agents:
         obs, _, _, _, infos = env.step(coordinator.act(obs, infos))
         decisions += 1
     if probe.time_s[-1] < sim.time_s - 1e-9:
-        probe.sample()
+        probe.sample(sim)
     merged = env.unwrapped.decision.merged
     world = sim.world
     known = _known_in_world(sim)

@@ -190,6 +190,44 @@ def test_uncertainty_reward_is_the_change_of_log_d_optimality():
     assert min(changes) < 0 < max(changes)
 
 
+@pytest.mark.parametrize("wrapper", ["parallel", "central"])
+def test_a_finished_env_is_freed_without_the_garbage_collector(wrapper):
+    # A reference cycle through the env would keep every finished episode's maps until the
+    # collector's rare full pass: a sweep's worker grew ~20 MB per Willow Garage episode.
+    import gc
+    import weakref
+
+    import policies
+    from acslam_env.wrappers import CentralEnv
+    from evaluate.episode import _CoverageProbe
+
+    gc.collect()
+    gc.disable()
+    try:
+        if wrapper == "parallel":
+            env = acslam_env.parallel_env(**SHORT)
+            obs, infos = env.reset(seed=0)
+            coordinator = policies.make("acslam")
+            coordinator.reset(env)
+            _CoverageProbe(env.unwrapped.sim, 10.0)
+            for _ in range(3):
+                obs, _, _, _, infos = env.step(coordinator.act(obs, infos))
+            base = env.unwrapped
+        else:
+            env = CentralEnv(**SHORT)
+            env.reset(seed=0)
+            for _ in range(3):
+                env.step(int(env.action_masks().argmax()))
+            base = env.env.unwrapped
+        refs = [weakref.ref(base), weakref.ref(base.sim), weakref.ref(base.sim.maps[0])]
+        del env, base
+        if wrapper == "parallel":
+            del coordinator, obs, infos
+        assert [ref() is None for ref in refs] == [True, True, True]
+    finally:
+        gc.enable()
+
+
 def test_true_and_estimated_pose_differ_with_odometry_only():
     env = acslam_env.parallel_env(slam="odometry", **SHORT)
     obs, _ = env.reset(seed=0)
