@@ -57,6 +57,18 @@ class Server:
         self._env_ref = weakref.ref(env)
         self.reset()
 
+    def __getstate__(self) -> dict:
+        # A weak reference cannot be pickled (vectorised training copies envs): pickle the env
+        # itself, whose cycle with this server pickle resolves, and weaken it again on load.
+        state = self.__dict__.copy()
+        state["_env_ref"] = self._env
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        env = state.pop("_env_ref")
+        self.__dict__.update(state)
+        self._env_ref = weakref.ref(env)
+
     @property
     def _env(self) -> ACSlamEnv:
         env = self._env_ref()

@@ -85,6 +85,25 @@ class Candidates:
     seen_by: np.ndarray  # (K, R) bool: robot r's own frontier list has a point merged into it
 
 
+class ScanOverlap:
+    """Whether two true poses of one robot (its frame) see a common area: the simulated scan
+    matcher converges when they are within ``max_m`` of each other (half the lidar range) with
+    a clear line of sight between them.
+
+    A small object rather than a closure over the simulation: it pickles with the env, and
+    holds no reference back to the simulation (a cycle would keep finished episodes alive).
+    """
+
+    def __init__(self, world_from_local: np.ndarray, max_m: float, lidar: Lidar) -> None:
+        self.world_from_local, self.max_m, self.lidar = world_from_local, max_m, lidar
+
+    def __call__(self, a: np.ndarray, b: np.ndarray) -> bool:
+        pa, pb = compose(self.world_from_local, a), compose(self.world_from_local, b)
+        if np.hypot(pb[0] - pa[0], pb[1] - pa[1]) > self.max_m:
+            return False
+        return self.lidar.line_of_sight(pa[:2], pb[:2])
+
+
 class Simulation:
     """Robots exploring one ground-truth world.
 
@@ -212,21 +231,9 @@ class Simulation:
                 self._correct_map(i)
                 robot.est_pose = slam.pose
 
-    def _footprint_checker(self, index: int):
-        """Whether two true poses of robot ``index`` (its frame) see a common area: the
-        simulated scan matcher converges when they are within half the lidar range of each
-        other with a clear line of sight between them."""
-        start = self.world_from_local[index]
-        max_m = 0.5 * self.config.lidar_range_m
-        lidar = self.lidar  # not self: a closure over the simulation would be a cycle
-
-        def overlap(a: np.ndarray, b: np.ndarray) -> bool:
-            pa, pb = compose(start, a), compose(start, b)
-            if np.hypot(pb[0] - pa[0], pb[1] - pa[1]) > max_m:
-                return False
-            return lidar.line_of_sight(pa[:2], pb[:2])
-
-        return overlap
+    def _footprint_checker(self, index: int) -> ScanOverlap:
+        return ScanOverlap(self.world_from_local[index], 0.5 * self.config.lidar_range_m,
+                           self.lidar)
 
     def _correct_map(self, index: int) -> None:
         """Move the keyframe scans of robot ``index`` to their optimised poses (those that moved

@@ -190,6 +190,26 @@ def test_uncertainty_reward_is_the_change_of_log_d_optimality():
     assert min(changes) < 0 < max(changes)
 
 
+def test_an_env_pickled_mid_episode_continues_the_same_episode():
+    import pickle
+
+    env = acslam_env.parallel_env(**SHORT)
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.unwrapped.server.merged_map() is clone.unwrapped.decision.merged
+    copy_obs = obs
+    while env.agents:
+        actions = {a: nearest_candidate(o) for a, o in obs.items()}
+        obs, rewards, *_, infos = env.step(actions)
+        copy_obs, copy_rewards, *_, copy_infos = clone.step(actions)
+        assert copy_rewards == rewards
+        for agent in obs:
+            np.testing.assert_array_equal(copy_obs[agent]["candidates"], obs[agent]["candidates"])
+    assert not clone.agents and copy_infos["robot_0"]["coverage"] == infos["robot_0"]["coverage"]
+
+
 @pytest.mark.parametrize("wrapper", ["parallel", "central"])
 def test_a_finished_env_is_freed_without_the_garbage_collector(wrapper):
     # A reference cycle through the env would keep every finished episode's maps until the
