@@ -312,6 +312,24 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
                  f"{_verdict(in_range, len(cuts))}{' here' if cuts else ''}{beyond}"
                  + (f". {'; '.join(cuts)}." if cuts else " (no acslam episodes)."))
 
+    for other in ("mags", "frontier"):
+        pairs = [((*s, "acslam"), (*s, other)) for s in settings
+                 if (*s, "acslam") in groups and (*s, other) in groups]
+        if not pairs:
+            continue
+        parts = []
+        for name, label, sign in (("ssim", "higher SSIM", 1), ("rmse", "lower RMSE", -1),
+                                  ("alignment_error_m", "lower AE", -1)):
+            better = significant = 0
+            for a, b in pairs:
+                va, vb = _values(groups[a], name), _values(groups[b], name)
+                wins = sign * (np.mean(va) - np.mean(vb)) > 0
+                better += wins
+                significant += wins and mann_whitney(va, vb)[1] < ALPHA
+            parts.append(f"{label} in {better} of {len(pairs)} ({significant} significant)")
+        lines.append(f"- **acslam maps better than {other}** (the paper's Table III text: "
+                     f"lower RMSE and AE, higher SSIM): {'; '.join(parts)}.")
+
     pairs = [((*s, "frontier"), (*s, "mags")) for s in settings
              if (*s, "frontier") in groups and (*s, "mags") in groups]
     wins, total, sig, _ = _covers_more(groups, pairs)

@@ -16,6 +16,7 @@ from evaluate import cli
 from evaluate.episode import Job, parse_method, run_episode
 from evaluate.report import (
     busy_time_s,
+    claims,
     compute_line,
     mann_whitney,
     paper_comparison,
@@ -274,3 +275,21 @@ def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
     fig4 = [line for line in paper_comparison(willow) if "Fig. 4" in line]
     assert fig4[0].endswith("- frontier, 3R async (Fig. 4) [pp] | +6.7 | +20.0 |")
     assert fig4[1].endswith("- mags, 3R async (Fig. 4) [pp] | +13.0 | +10.0 |")
+
+
+def test_the_map_quality_claim_counts_settings_and_significance():
+    def records(ssim, rmse, ae):  # three seeds, spread so that 3 vs 3 can reach p = 0.1 only
+        return [{"metrics": {"coverage": 0.9, "ssim": ssim + d, "rmse": rmse + d,
+                             "alignment_error_m": ae + d}} for d in (0.0, 0.01, 0.02)]
+
+    groups = {("m", 2, "async", "acslam"): records(0.8, 0.2, 0.3),
+              ("m", 2, "async", "mags"): records(0.7, 0.3, 0.2),
+              ("m", 2, "async", "frontier"): records(0.9, 0.1, 0.4)}
+    text = "\n".join(claims(groups))
+    # Against mags: SSIM and RMSE better, AE worse; against frontier only AE better. With 3
+    # seeds a side the exact two-sided p is at least 0.1: nothing significant.
+    assert ("acslam maps better than mags** (the paper's Table III text: lower RMSE and AE, "
+            "higher SSIM): higher SSIM in 1 of 1 (0 significant); lower RMSE in 1 of 1 "
+            "(0 significant); lower AE in 0 of 1 (0 significant).") in text
+    assert ("higher SSIM in 0 of 1 (0 significant); lower RMSE in 0 of 1 (0 significant); "
+            "lower AE in 1 of 1 (0 significant).") in text
