@@ -173,7 +173,8 @@ class Simulation:
         self.maps = [self._new_local_map(pose) for pose in starts]
         # Per robot, the pose (its frame) each keyframe scan was integrated at.
         self._scan_poses: list[list[np.ndarray]] = [[] for _ in starts]
-        self._overlap = [self._footprint_checker(i) for i in range(len(starts))]
+        self._overlap = [ScanOverlap(frame, 0.5 * cfg.lidar_range_m, self.lidar)
+                         for frame in self.world_from_local]
         # Each robot's RRT detectors, and the points they found that are still frontiers.
         detectors = [d for d in cfg.frontier_detectors if d.startswith("rrt")]
         self.rrt = [[RRTFrontierDetector(cfg.rrt_local_eta_m if d == "rrt_local"
@@ -230,10 +231,6 @@ class Simulation:
             if optimised:
                 self._correct_map(i)
                 robot.est_pose = slam.pose
-
-    def _footprint_checker(self, index: int) -> ScanOverlap:
-        return ScanOverlap(self.world_from_local[index], 0.5 * self.config.lidar_range_m,
-                           self.lidar)
 
     def _correct_map(self, index: int) -> None:
         """Move the keyframe scans of robot ``index`` to their optimised poses (those that moved
