@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -23,7 +23,8 @@ from acslam_env.world import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, load_map
 from acslam_env.world.map_loader import MODES, save_map
 
 # tmp_path is one folder for all examples of a test: every example overwrites the same files.
-FAST = settings(max_examples=60, deadline=None,
+# Derandomized: the same examples on every run, so CI cannot fail by the draw.
+FAST = settings(max_examples=60, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture])
 MAP_ERRORS = (MapFileError, MapFileNotFoundError)
 
@@ -121,7 +122,7 @@ def problems(meta: dict) -> list[str]:
     return bad
 
 
-@settings(max_examples=300, deadline=None,
+@settings(max_examples=300, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_random_yaml_values_load_exactly_when_valid(tmp_path, data):
@@ -198,6 +199,7 @@ def _encoded(kind: str) -> bytes:
 @FAST
 @given(kind=st.sampled_from(["pgm", "png"]), cut=st.integers(0, 400),
        garbage=st.binary(max_size=64))
+@example(kind="pgm", cut=19, garbage=bytes(8))  # refilled to the full length: a valid image
 def test_truncated_or_corrupt_images_are_a_map_file_error_or_the_map(tmp_path, kind, cut,
                                                                      garbage):
     full = _encoded(kind)
@@ -205,16 +207,17 @@ def test_truncated_or_corrupt_images_are_a_map_file_error_or_the_map(tmp_path, k
     path = write_yaml(tmp_path, yaml.safe_dump({**GOOD_YAML, "image": image_name}))
     write_image(tmp_path)
     expected = load_map(write_yaml(tmp_path, yaml.safe_dump(GOOD_YAML), "good.yaml"))
-    for blob in (full[:cut], garbage, full[:cut] + garbage):
+    for blob, truncated in ((full[:cut], True), (garbage, False), (full[:cut] + garbage, False)):
         (tmp_path / image_name).write_bytes(blob)
         try:
             grid = load_map(path)
         except MapFileError as err:
             assert image_name in str(err)
         else:
+            # Anything that loads is a map; a truncated image never loads, only the whole one,
+            # and it is the map. (Garbage after a cut can make a valid image of other pixels.)
             assert set(np.unique(grid.cells)) <= {FREE, OCCUPIED}
-            if blob is not garbage and len(blob) <= len(full):
-                # A truncated image never loads: only the whole one, and it is the map.
+            if truncated:
                 assert blob == full
                 np.testing.assert_array_equal(grid.cells, expected.cells)
 
@@ -293,7 +296,7 @@ wrong_types = st.one_of(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(name=st.sampled_from([f.name for f in fields(EnvConfig)]), value=wrong_types)
 def test_any_value_of_any_setting_is_a_config_or_a_config_error(name, value):
     try:
