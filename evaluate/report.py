@@ -196,15 +196,28 @@ def _pooled(managed: Sequence[dict], name: str) -> list[float]:
     return [v for m in managed for v in m[name]]
 
 
+def _managed(records: Sequence[dict]) -> list[dict]:
+    """The frontier-management records of the episodes that have one."""
+    return [r["management"] for r in records if r.get("management")]
+
+
+def _points_cut(managed: Sequence[dict]) -> float | None:
+    """Share of the points management removed, pooled over requests; None without points."""
+    before = _pooled(managed, "points_before")
+    return (metrics.points_reduction(before, _pooled(managed, "points_after"))
+            if sum(before) else None)
+
+
 def management_tables(groups: dict[Key, list[dict]]) -> list[str]:
     """Points before / after and their cut, PER_UNK usage (Table I), RAD usage (Table II)."""
     points, per_unk, rad = [], [], []
     for key, records in groups.items():
-        managed = [r["management"] for r in records if r.get("management")]
+        managed = _managed(records)
         if not managed:
             continue
         before, after = _pooled(managed, "points_before"), _pooled(managed, "points_after")
-        cut = f"{100 * metrics.points_reduction(before, after):.0f} %" if sum(before) else "–"
+        share = _points_cut(managed)
+        cut = "–" if share is None else f"{100 * share:.0f} %"
         points.append([*_setting_cells(key), str(len(before)),
                        _fmt(summary(before), digits=1, ci=False),
                        _fmt(summary(after), digits=1, ci=False), cut])
@@ -297,11 +310,9 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
 
     cuts, in_range, above = [], 0, 0
     for key, records in groups.items():
-        managed = [r["management"] for r in records if r.get("management")]
-        before = _pooled(managed, "points_before")
-        if not sum(before):
+        cut = _points_cut(_managed(records))
+        if cut is None:
             continue
-        cut = metrics.points_reduction(before, _pooled(managed, "points_after"))
         in_range += PAPER_REDUCTION[0] <= cut <= PAPER_REDUCTION[1]
         above += cut > PAPER_REDUCTION[1]
         cuts.append(f"{at(key)} {key[3]}: {100 * cut:.0f} %")
@@ -353,10 +364,6 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
 
 
 # ------------------------------------------------------------------- against the paper
-def _managed(groups: dict[Key, list[dict]], key: Key) -> list[dict]:
-    return [r["management"] for r in groups.get(key, []) if r.get("management")]
-
-
 def paper_comparison(groups: dict[Key, list[dict]]) -> list[str]:
     """The paper's published figures (``evaluate.paper_numbers``) beside this sweep's, for
     the maps the paper used; [] when the sweep has none of them."""
@@ -385,19 +392,14 @@ def paper_comparison(groups: dict[Key, list[dict]]) -> list[str]:
                 here = 100 * (_mean(groups, a, "coverage") - _mean(groups, b, "coverage"))
                 rows.append([name, f"acslam coverage - {other}, 3R async (Fig. 4) [pp]",
                              f"{gain:+.1f}", f"{here:+.1f}"])
-        cuts = []
-        for s in settings:
-            managed = _managed(groups, (*s, "acslam"))
-            before = _pooled(managed, "points_before")
-            if sum(before):
-                cuts.append(100 * metrics.points_reduction(
-                    before, _pooled(managed, "points_after")))
+        cuts = [100 * cut for s in settings
+                if (cut := _points_cut(_managed(groups.get((*s, "acslam"), [])))) is not None]
         if cuts:
             rows.append([name, f"frontier points cut by management, range over {len(cuts)} "
                          "settings", f"{min(paper['points_cut']):.0f}-"
                          f"{max(paper['points_cut']):.0f} %",
                          f"{min(cuts):.0f}-{max(cuts):.0f} %"])
-        managed = _managed(groups, (label, 3, "async", "acslam"))
+        managed = _managed(groups.get((label, 3, "async", "acslam"), []))
         if managed:
             per_unk = metrics.per_unk_usage(_pooled(managed, "per_unk")).values()
             rad = metrics.rad_usage(_pooled(managed, "rad_m")).values()
@@ -509,8 +511,10 @@ def _map_figures(out_dir: Path, groups: dict[Key, list[dict]], methods: list[str
     for map_label in sorted({k[0] for k in groups}):
         rows: dict[tuple[int, str], dict[str, str]] = {}
         for key, records in groups.items():
+            if key[0] != map_label:
+                continue
             saved = [r for r in records if r.get("map_file") and (out_dir / r["map_file"]).exists()]
-            if key[0] == map_label and saved:
+            if saved:
                 rows.setdefault((key[1], key[2]), {})[key[3]] = saved[0]["map_file"]
         if not rows:
             continue
