@@ -14,7 +14,10 @@ from typing import Any
 import numpy as np
 
 from acslam_env.errors import ConfigError
-from acslam_env.robot import DEFAULT_ODOMETRY_ALPHAS
+
+# α1..α4 of the odometry noise model (acslam_env.robot): wheel odometry with IMU-aided heading
+# (rotation 3% of itself, 0.01 rad per √m of travel; translation 4.5% of itself).
+DEFAULT_ODOMETRY_ALPHAS = (0.001, 0.0001, 0.002, 0.0001)
 
 
 def _setting(default: Any, doc: str, unit: str = "", lo: float | None = None,

@@ -47,7 +47,6 @@ Version history: v0, first release.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -58,31 +57,16 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
-from acslam_env import metrics
 from acslam_env.config import EnvConfig
 from acslam_env.errors import ActionError, ConfigError
-from acslam_env.frontiers import unknown_fraction
 from acslam_env.rendering import draw_frame, map_image
 from acslam_env.server import Server
-from acslam_env.simulation import Candidates, Event, Plan, Simulation
+from acslam_env.simulation import Decision, Event, Simulation
 from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.world import OccupancyGrid, load_map, make_preset, presets
 
 CANDIDATE_FEATURES = 8
 SELF_FEATURES = 8
-
-
-@dataclass
-class Decision:
-    """What every agent sees at one decision point."""
-
-    merged: OccupancyGrid
-    candidates: Candidates
-    plans: dict[int, Plan]  # idle robots only
-    unknown_fraction: np.ndarray
-    explored_m2: float
-    coverage: float
-    time_s: float  # simulated time it was taken at
 
 
 def load_world(map_name: str, map_seed: int | None = None) -> OccupancyGrid:
@@ -111,10 +95,10 @@ class ACSlamEnv(ParallelEnv):
         self.config = EnvConfig.from_kwargs(**settings)
         self.render_mode = self.config.render_mode
         self.world = load_world(self.config.map, self.config.map_seed)
-        self.sim = Simulation(self.config, self.world)
-        self.server = Server(self)
         self.possible_agents = [f"robot_{i}" for i in range(self.config.num_robots)]
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
+        self.sim = Simulation(self.config, self.world)
+        self.server = Server(self.sim, self.possible_agents)
         self.agents: list[str] = []
         self._np_random: np.random.Generator | None = None
         self._window = None
@@ -133,12 +117,7 @@ class ACSlamEnv(ParallelEnv):
 
     # ----------------------------------------------------------------------- spaces
     def agent_index(self, agent: str) -> int:
-        try:
-            return self._index[agent]
-        except KeyError:
-            raise ActionError(
-                f"unknown agent {agent!r}; agents are {', '.join(self.possible_agents)}"
-            ) from None
+        return self.server.agent_index(agent)
 
     def observation_space(self, agent: str) -> spaces.Dict:
         return self._observation_spaces[self.possible_agents[self.agent_index(agent)]]
@@ -150,6 +129,11 @@ class ACSlamEnv(ParallelEnv):
     def wait_action(self) -> int:
         return self.config.max_candidates
 
+    @property
+    def decision(self) -> Decision:
+        """The decision point the robots are at (the server's)."""
+        return self.server.decision
+
     # ----------------------------------------------------------------------- API
     def reset(
         self, seed: int | None = None, options: dict | None = None
@@ -159,7 +143,6 @@ class ACSlamEnv(ParallelEnv):
         self.sim.reset(self._np_random)
         self.server.reset()
         self.agents = self.possible_agents[:]
-        self.decision = self._decide()
         self._distance_m = self._team_distance_m()
         self._log_d_opt = self._team_log_d_optimality()
         obs = self._observations()
@@ -171,12 +154,11 @@ class ACSlamEnv(ParallelEnv):
     def step(self, actions: dict[str, int]):
         if not self.agents:
             raise ActionError("the episode is over: call reset() before step()")
-        events = self._apply(actions)
-        self.sim.advance_to_decision()
+        previous = self.decision
+        events = self.server.serve(self._requests(actions))
+        self.server.advance()
         events += self.sim.events
         self.sim.events = []
-        previous = self.decision
-        self.decision = self._decide()
         distance = self._team_distance_m()
         log_d_opt = self._team_log_d_optimality()
         reward = (self.decision.explored_m2 - previous.explored_m2
@@ -218,10 +200,11 @@ class ACSlamEnv(ParallelEnv):
             self._window = None
 
     # ----------------------------------------------------------------- internals
-    def _apply(self, actions: dict[str, int]) -> list[Event]:
-        """Validate the actions and serve goal requests in priority (index) order."""
+    def _requests(self, actions: dict[str, int]) -> dict[int, int]:
+        """Validate the actions: {robot index: candidate index} of the goal requests (WAIT
+        left out)."""
         n_actions = self.config.max_candidates + 1
-        chosen: dict[int, int] = {}
+        requests: dict[int, int] = {}
         for agent, action in actions.items():
             index = self.agent_index(agent)
             if agent not in self.agents:
@@ -234,41 +217,9 @@ class ACSlamEnv(ParallelEnv):
             if not 0 <= action < n_actions:
                 raise ActionError(f"action {action} for {agent!r} is out of range; valid: "
                                   f"[0, {n_actions - 1}] ({n_actions - 1} = WAIT)")
-            chosen[index] = int(action)
-        events: list[Event] = []
-        now = self.sim.time_s
-        capacity = (self.config.server_capacity if self.config.coordination == "async"
-                    else len(self.sim.robots))
-        for index in sorted(chosen):
-            action, robot = chosen[index], self.sim.robots[index]
-            if action == self.wait_action or not robot.idle:
-                continue
-            if not self._mask(index)[action]:
-                events.append(Event(now, index, "invalid_action", {"action": action}))
-                continue
-            if capacity == 0:
-                events.append(Event(now, index, "deferred", {"action": action}))
-                continue
-            goal = self.decision.candidates.xy_m[action]
-            self.sim.assign(index, self.decision.plans[index], action, goal)
-            capacity -= 1
-            events.append(Event(now, index, "goal_assigned", {"goal_xy_m": goal.tolist()}))
-        return events
-
-    def _decide(self) -> Decision:
-        sim = self.sim
-        merged = sim.merged_grid()
-        candidates = sim.candidates()
-        plans = {r.index: sim.plan(r.index, candidates.xy_m) for r in sim.robots if r.idle}
-        return Decision(
-            merged=merged,
-            candidates=candidates,
-            plans=plans,
-            unknown_fraction=unknown_fraction(merged, candidates.xy_m, self.config.info_radius_m),
-            explored_m2=metrics.explored_area_m2(merged.cells, merged.resolution_m),
-            coverage=sim.coverage(merged),
-            time_s=sim.time_s,
-        )
+            if action != self.wait_action:
+                requests[index] = int(action)
+        return requests
 
     def _team_distance_m(self) -> float:
         return float(sum(robot.distance_m for robot in self.sim.robots))
@@ -278,7 +229,8 @@ class ACSlamEnv(ParallelEnv):
         sparse factorisation per robot)."""
         if self.config.reward_uncertainty_weight == 0:
             return 0.0
-        return float(sum(np.log(graph_d_optimality(slam.graph)) for slam in self.sim.slam))
+        return float(sum(np.log(graph_d_optimality(robot.slam.graph))
+                         for robot in self.sim.robots))
 
     def _mask(self, index: int) -> np.ndarray:
         mask = np.zeros(self.config.max_candidates + 1, dtype=np.int8)
@@ -294,7 +246,7 @@ class ACSlamEnv(ParallelEnv):
     def _observe(self, index: int) -> dict[str, np.ndarray]:
         sim, cfg, dec = self.sim, self.config, self.decision
         robot = sim.robots[index]
-        pose = sim.estimated_world_pose(index)
+        pose = robot.est_world_pose
         c, s = np.cos(pose[2]), np.sin(pose[2])
         xy = dec.candidates.xy_m
         n = len(xy)
@@ -309,7 +261,7 @@ class ACSlamEnv(ParallelEnv):
             table[:n, 3] = np.where(np.isfinite(lengths), lengths, -1.0)
             table[:n, 4] = dec.unknown_fraction
             others = [j for j in range(len(sim.robots)) if j != index]
-            table[:n, 5] = _nearest(xy, [sim.estimated_world_pose(j)[:2] for j in others])
+            table[:n, 5] = _nearest(xy, [sim.robots[j].est_world_pose[:2] for j in others])
             table[:n, 6] = _nearest(xy, [sim.robots[j].goal_world_xy_m for j in others
                                          if not sim.robots[j].idle])
             table[:n, 7] = dec.candidates.seen_by[:, index]
@@ -354,8 +306,8 @@ class ACSlamEnv(ParallelEnv):
                 "time_s": self.sim.time_s,
                 "ate_m": ate[index],
                 "team_ate_m": team_ate,
-                "loop_closures": self.sim.slam[index].graph.num_loop_closures,
-                "map_merged": self.sim.merge_from_local[index] is not None,
+                "loop_closures": self.sim.robots[index].slam.graph.num_loop_closures,
+                "map_merged": self.sim.merger.merge_from_local[index] is not None,
                 "events": [
                     {"time_s": e.time_s, "kind": e.kind, **e.detail}
                     for e in events if e.robot == index

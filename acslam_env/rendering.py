@@ -17,6 +17,7 @@ from acslam_env.geometry import transform_points
 from acslam_env.world import FREE, OCCUPIED, OccupancyGrid
 
 if TYPE_CHECKING:
+    from acslam_env.robot import Robot
     from acslam_env.simulation import Simulation
 
 ROBOT_COLOURS = [  # RGB, colour-blind friendly (Okabe & Ito)
@@ -52,9 +53,8 @@ def _canvas(grid: OccupancyGrid):
     return frame, px, scale
 
 
-def _draw_graph(frame: np.ndarray, px, sim: Simulation, index: int, to_frame: np.ndarray,
-                colour) -> None:
-    graph = sim.slam[index].graph
+def _draw_graph(frame: np.ndarray, px, robot: Robot, to_frame: np.ndarray, colour) -> None:
+    graph = robot.slam.graph
     nodes = px(transform_points(to_frame, graph.poses[:, :2]))
     loops = graph.edge_is_loop
     for i, j in zip(graph.edge_i[loops], graph.edge_j[loops], strict=True):
@@ -67,14 +67,12 @@ def _draw_graph(frame: np.ndarray, px, sim: Simulation, index: int, to_frame: np
 def draw_robot_map(sim: Simulation, index: int, margin_cells: int = 20) -> np.ndarray:
     """Robot ``index``'s own map in its own frame, cropped to what it has seen, with its pose
     graph and estimated pose."""
-    lmap = sim.maps[index]
-    r0, c0, r1, c1 = sim.crop_box(index, margin_cells)
-    frame, px, scale = _canvas(OccupancyGrid(lmap.to_grid().cells[r0:r1, c0:c1],
-                                             lmap.resolution_m,
-                                             sim.crop_origin(lmap, r0, c0)))
+    robot = sim.robots[index]
+    lmap = robot.map
+    frame, px, scale = _canvas(lmap.crop_grid(lmap.crop_box(margin_cells)))
     colour = ROBOT_COLOURS[index % len(ROBOT_COLOURS)]
-    _draw_graph(frame, px, sim, index, np.zeros(3), colour)
-    est = sim.robots[index].est_pose
+    _draw_graph(frame, px, robot, np.zeros(3), colour)
+    est = robot.est_pose
     radius_px = max(2, round(sim.config.robot_radius_m / lmap.resolution_m * scale))
     cv2.circle(frame, tuple(int(v) for v in px(est[:2])[0]), radius_px, colour, -1)
     return np.ascontiguousarray(frame[::-1])
@@ -89,8 +87,8 @@ def draw_frame(sim: Simulation, merged: OccupancyGrid, candidates_xy_m: np.ndarr
         colour = ROBOT_COLOURS[robot.index % len(ROBOT_COLOURS)]
         if len(robot.trajectory) > 1:
             cv2.polylines(frame, [px(np.array(robot.trajectory))], False, colour, 1)
-        frame_pose = sim.world_from_local[robot.index]
-        _draw_graph(frame, px, sim, robot.index, frame_pose, colour)
+        frame_pose = robot.world_from_local
+        _draw_graph(frame, px, robot, frame_pose, colour)
         if len(robot.waypoints):
             path = transform_points(frame_pose, robot.waypoints)
             cv2.polylines(frame, [px(path)], False, colour, 1, lineType=cv2.LINE_AA)
@@ -103,7 +101,7 @@ def draw_frame(sim: Simulation, merged: OccupancyGrid, candidates_xy_m: np.ndarr
         tip = true[:2] + 2.0 * sim.config.robot_radius_m * np.array([np.cos(true[2]),
                                                                      np.sin(true[2])])
         cv2.line(frame, centre, tuple(int(v) for v in px(tip)[0]), colour, 2)
-        est = sim.estimated_world_pose(robot.index)
+        est = robot.est_world_pose
         cv2.circle(frame, tuple(int(v) for v in px(est[:2])[0]), radius_px + 2, colour, 1,
                    lineType=cv2.LINE_AA)
     for p in px(candidates_xy_m):

@@ -16,15 +16,20 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from acslam_env.geometry import relative, wrap_angle
+from acslam_env.geometry import compose, relative, wrap_angle
+
+if TYPE_CHECKING:
+    from acslam_env.config import EnvConfig
+    from acslam_env.frontiers.candidates import FrontierList
+    from acslam_env.slam.graph_slam import GraphSLAM
+    from acslam_env.slam.occupancy import LogOddsMap
 
 PROGRESS_M = 0.1  # movement that counts as progress towards a goal [m]
-# α1..α4: wheel odometry with IMU-aided heading (rotation 3% of itself, 0.01 rad per √m of
-# travel; translation 4.5% of itself).
-DEFAULT_ODOMETRY_ALPHAS = (0.001, 0.0001, 0.002, 0.0001)
+LOOKAHEAD_M = 0.5  # pure-pursuit look-ahead of a RosBot-class controller [m]
 
 
 class GoalOutcome(enum.Enum):
@@ -35,7 +40,7 @@ class GoalOutcome(enum.Enum):
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """Physical and control parameters (defaults: a RosBot-class robot).
+    """Physical and control parameters; ``from_config`` takes them from the env's settings.
 
     Attributes:
         radius_m: footprint radius [m].
@@ -46,12 +51,19 @@ class RobotSpec:
         odometry_alphas: (α1, α2, α3, α4) of the odometry noise model (see module docstring).
     """
 
-    radius_m: float = 0.2
-    max_speed_mps: float = 0.5
-    max_turn_rate_radps: float = 1.5
-    lookahead_m: float = 0.5
-    goal_tolerance_m: float = 0.3
-    odometry_alphas: tuple[float, float, float, float] = DEFAULT_ODOMETRY_ALPHAS
+    radius_m: float
+    max_speed_mps: float
+    max_turn_rate_radps: float
+    lookahead_m: float
+    goal_tolerance_m: float
+    odometry_alphas: tuple[float, float, float, float]
+
+    @classmethod
+    def from_config(cls, config: EnvConfig) -> RobotSpec:
+        return cls(radius_m=config.robot_radius_m, max_speed_mps=config.max_speed_mps,
+                   max_turn_rate_radps=config.max_turn_rate_radps, lookahead_m=LOOKAHEAD_M,
+                   goal_tolerance_m=config.goal_tolerance_m,
+                   odometry_alphas=tuple(config.odometry_alphas))
 
 
 def follow_path(
@@ -113,29 +125,51 @@ def noisy_odometry(
 
 
 class Robot:
-    """One robot's state: true pose (world frame), estimated pose (its own map frame), its goal.
+    """One robot's record: its motion, its SLAM and map, its frontier list, its goal and timers.
+
+    Every attribute is set at construction; the simulation builds one per robot at reset.
 
     Attributes:
         index: priority index (robot_0 first).
         true_pose: (3,) ground-truth pose in the world frame.
         est_pose: (3,) pose its localization believes, in its own frame (its start pose).
+        world_from_local: (3,) its frame in the world: its start pose (known initial poses).
+        slam: its pose-graph SLAM front end.
+        map: its log-odds map, in its own frame.
+        scan_poses: per keyframe, the pose (its frame) the scan was integrated at.
+        frontiers: its own frontier list and detectors.
         waypoints: (M, 2) remaining path in its own frame, empty when idle.
-        goal_xy_m: goal in its own frame, or None when idle.
+        goal_xy_m: goal in its own frame, or None when idle; ``goal_world_xy_m`` the same in
+            the world frame.
+        released_s: when the server released it onto its goal [s]; it waits until then.
+        goal_started_s, last_progress_s: the goal's timers [s] (from the release).
+        path_checked_version: map version its path was last checked on (-1: not yet).
+        traversal_cache: ((map version, crop box), cells, cost) of its last plan, or None.
         distance_m: total true distance travelled [m].
     """
 
-    def __init__(self, index: int, true_pose: np.ndarray, spec: RobotSpec) -> None:
+    def __init__(self, index: int, true_pose: np.ndarray, spec: RobotSpec, slam: GraphSLAM,
+                 local_map: LogOddsMap, frontiers: FrontierList,
+                 scan_overlap: Callable[[np.ndarray, np.ndarray], bool]) -> None:
         self.index = index
         self.spec = spec
         self.true_pose = np.asarray(true_pose, dtype=np.float64).copy()
-        self.start_pose = self.true_pose.copy()
+        self.world_from_local = self.true_pose.copy()
         self.est_pose = np.zeros(3)
+        self.slam = slam
+        self.map = local_map
+        self.scan_poses: list[np.ndarray] = []
+        self.scan_overlap = scan_overlap
+        self.frontiers = frontiers
         self.waypoints = np.empty((0, 2))
         self.goal_xy_m: np.ndarray | None = None
         self.goal_world_xy_m: np.ndarray | None = None
+        self.released_s = 0.0
         self.goal_started_s = 0.0
         self.progress_xy_m = self.est_pose[:2].copy()  # where it last made progress
         self.last_progress_s = 0.0
+        self.path_checked_version = -1
+        self.traversal_cache: tuple | None = None
         self.distance_m = 0.0
         self.blocked = False  # a wall stopped the last translation
         self.trajectory: list[np.ndarray] = [self.true_pose[:2].copy()]
@@ -144,29 +178,37 @@ class Robot:
     def idle(self) -> bool:
         return self.goal_xy_m is None
 
+    @property
+    def est_world_pose(self) -> np.ndarray:
+        """(3,) its estimated pose in the world frame (through its known frame)."""
+        return compose(self.world_from_local, self.est_pose)
+
     def set_goal(
         self,
         goal_xy_m: np.ndarray,
         goal_world_xy_m: np.ndarray,
         waypoints: np.ndarray,
-        now_s: float,
+        released_s: float,
     ) -> None:
-        """Start a goal: ``goal_xy_m`` and ``waypoints`` in the robot's frame."""
+        """Start a goal: ``goal_xy_m`` and ``waypoints`` in the robot's frame; the robot moves,
+        and the goal's timers run, from ``released_s`` on (when the server answers)."""
         self.goal_xy_m = np.asarray(goal_xy_m, dtype=np.float64)
         self.goal_world_xy_m = np.asarray(goal_world_xy_m, dtype=np.float64)
         self.waypoints = waypoints
-        self.goal_started_s = now_s
-        self.last_progress_s = now_s
+        self.released_s = released_s
+        self.goal_started_s = released_s
+        self.last_progress_s = released_s
         self.progress_xy_m = self.est_pose[:2].copy()
+        self.path_checked_version = -1  # a new path: check it on the next round
 
     def clear_goal(self) -> None:
         self.goal_xy_m = None
         self.goal_world_xy_m = None
         self.waypoints = np.empty((0, 2))
 
-    def command(self) -> tuple[float, float]:
-        """(v, w) towards the current path; (0, 0) when idle."""
-        if self.idle or len(self.waypoints) == 0:
+    def command(self, now_s: float) -> tuple[float, float]:
+        """(v, w) towards the current path; (0, 0) when idle or not yet released."""
+        if self.idle or len(self.waypoints) == 0 or now_s < self.released_s:
             return 0.0, 0.0
         # After a wall stopped it, the robot steers at the next waypoint only, which pivots it
         # back onto the (collision-free) path instead of pushing on along the cut corner.

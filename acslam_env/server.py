@@ -1,8 +1,13 @@
-"""Central-server services that coordinators call, as the paper's server nodes provide them.
+"""The central server over the simulation: its clock, its queue, and the services coordinators
+call, as the paper's server nodes provide them.
 
-Each service counts its work; evaluating frontier points also charges
-``server_time_per_point_s`` of simulated time per point, so a coordinator that evaluates fewer
-points serves its robots sooner, as on the real server.
+The server owns the whole serving model. It advances the simulation to the next server cycle at
+which robots ask for goals and it is free (``advance``); it serves the goal requests of a cycle
+in priority order (robot_0 first), at most ``server_capacity`` of them in async mode, every
+robot in sync mode, and defers the rest (``serve``); every service that evaluates frontier
+points counts them and charges ``server_time_per_point_s`` of simulated time per point, and a
+robot served at a cycle is released onto its goal when the server has finished that work, so a
+coordinator that evaluates fewer points serves its robots sooner, as on the real server.
 
 The reward matrix R = [reward, x, y] (Ahmed et al. MFI 2024, Eq. 1) of a robot and a set of
 points is Placed & Castellanos's reward (IROS 2021): the D-optimality of the robot's pose graph
@@ -12,16 +17,16 @@ hallucinated along its planned path to each point (``acslam_env.slam.hallucinati
 from __future__ import annotations
 
 import time
-import weakref
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from acslam_env import planning
-from acslam_env.errors import ConfigError
+from acslam_env.errors import ActionError, ConfigError
 from acslam_env.frontiers import unknown_fraction
 from acslam_env.geometry import inverse, transform_points
-from acslam_env.simulation import Plan
+from acslam_env.navigation import PLAN_CROP_MARGIN_CELLS, Plan
+from acslam_env.simulation import Decision, Event, Simulation
 from acslam_env.slam.d_optimality import edge_weight, log_spanning_tree_count
 from acslam_env.slam.hallucination import (
     INFO_RADIUS_M,
@@ -30,20 +35,25 @@ from acslam_env.slam.hallucination import (
     hallucinated_node_indices,
     mean_ray_entropy,
 )
-from acslam_env.slam.occupancy import classify
 from acslam_env.world import OccupancyGrid, cell_to_world
 
 REWARD_VARIANTS = ("placed", "entropy")
 
 if TYPE_CHECKING:
-    from acslam_env.env import ACSlamEnv
     from acslam_env.slam.pose_graph import PoseGraph
 
 
 class Server:
-    """The services of one env. Agents are named as in the env (``robot_0`` ...).
+    """The central server of one env's simulation; agents are named ``robot_0`` ...
+
+    Args:
+        sim: the simulation it serves.
+        agents: the agents' names, by robot index.
 
     Attributes:
+        decision: the decision point the robots are at (``Simulation.decide``).
+        busy_until_s: simulated time [s] until which the server computes.
+        next_cycle_s: simulated time [s] of the next server cycle.
         points_evaluated: frontier points evaluated this episode (path lengths, rewards).
         calls: service calls that evaluated points this episode.
         reward_calls: ``reward_matrix`` calls this episode.
@@ -51,64 +61,113 @@ class Server:
         reward_wall_s: wall-clock time spent in them [s] (real time, not simulated).
     """
 
-    def __init__(self, env: ACSlamEnv) -> None:
-        # A weak reference: the env holds its server, and a cycle would keep a finished env's
-        # maps alive until the garbage collector's rare full pass.
-        self._env_ref = weakref.ref(env)
-        self.reset()
+    def __init__(self, sim: Simulation, agents: Sequence[str]) -> None:
+        self.sim = sim
+        self.config = sim.config
+        self.agents = list(agents)
+        self._index = {agent: i for i, agent in enumerate(self.agents)}
+        self.decision: Decision | None = None
+        self._reset_clock()
 
-    def __getstate__(self) -> dict:
-        # A weak reference cannot be pickled (vectorised training copies envs): pickle the env
-        # itself, whose cycle with this server pickle resolves, and weaken it again on load.
-        state = self.__dict__.copy()
-        state["_env_ref"] = self._env
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        env = state.pop("_env_ref")
-        self.__dict__.update(state)
-        self._env_ref = weakref.ref(env)
-
-    @property
-    def _env(self) -> ACSlamEnv:
-        env = self._env_ref()
-        if env is None:
-            raise ReferenceError("the env of this server no longer exists")
-        return env
-
-    def reset(self) -> None:
+    def _reset_clock(self) -> None:
+        self.busy_until_s = 0.0
+        self.next_cycle_s = self.config.server_period_s  # the decision at reset is cycle 0
         self.points_evaluated = 0
         self.calls = 0
         self.reward_calls = 0
         self.hallucinated_nodes = 0
         self.reward_wall_s = 0.0
 
+    def reset(self) -> Decision:
+        """Start the episode's serving (after ``sim.reset``): the first decision point."""
+        self._reset_clock()
+        self.decision = self.sim.decide()
+        return self.decision
+
+    def agent_index(self, agent: str) -> int:
+        try:
+            return self._index[agent]
+        except KeyError:
+            raise ActionError(
+                f"unknown agent {agent!r}; agents are {', '.join(self.agents)}"
+            ) from None
+
+    # --------------------------------------------------------------------- serving
+    def serve(self, requests: Mapping[int, int]) -> list[Event]:
+        """Serve this cycle's goal requests {robot index: candidate index} in priority order.
+
+        A request of a busy robot is ignored; one for a candidate the robot cannot reach is an
+        ``invalid_action`` event; past the cycle's capacity a request is ``deferred``. A served
+        robot is released onto its goal when the server is free (``busy_until_s``).
+        """
+        sim, decision = self.sim, self.decision
+        now = sim.time_s
+        capacity = (self.config.server_capacity if self.config.coordination == "async"
+                    else len(sim.robots))
+        events: list[Event] = []
+        for index in sorted(requests):
+            k, robot = requests[index], sim.robots[index]
+            if not robot.idle:
+                continue
+            plan = decision.plans.get(index)
+            if plan is None or not k < len(plan.lengths_m) or not np.isfinite(plan.lengths_m[k]):
+                events.append(Event(now, index, "invalid_action", {"action": k}))
+                continue
+            if capacity == 0:
+                events.append(Event(now, index, "deferred", {"action": k}))
+                continue
+            goal = decision.candidates.xy_m[k]
+            sim.navigator.assign(robot, plan, k, goal, max(now, self.busy_until_s))
+            capacity -= 1
+            events.append(Event(now, index, "goal_assigned", {"goal_xy_m": goal.tolist()}))
+        return events
+
+    def advance(self) -> Decision:
+        """Tick the simulation to the next server cycle at which robots ask for goals and the
+        server is free, or to the end of the episode; the decision point there."""
+        sim, period = self.sim, self.config.server_period_s
+        while sim.time_s < self.config.max_time_s - 1e-9:
+            sim.tick()
+            if sim.time_s + 1e-9 >= self.next_cycle_s:
+                self.next_cycle_s = (np.floor(sim.time_s / period + 1e-9) + 1) * period
+                if sim.time_s + 1e-9 >= self.busy_until_s and sim.decision_due():
+                    break
+        self.decision = sim.decide()
+        return self.decision
+
+    def _charge(self, points: int) -> None:
+        """Count ``points`` evaluated and charge the simulated clock for them."""
+        self.points_evaluated += points
+        self.calls += 1
+        cost = points * self.config.server_time_per_point_s
+        self.busy_until_s = max(self.busy_until_s, self.sim.time_s) + cost
+
+    # -------------------------------------------------------------------- services
     def merged_map(self) -> OccupancyGrid:
         """The merged map in the world frame at the current decision point."""
-        return self._env.decision.merged
+        return self.decision.merged
 
     def merged_points(self) -> np.ndarray:
         """(K, 2) the merged, de-duplicated frontier list in the world frame [m]."""
-        return self._env.decision.candidates.xy_m.copy()
+        return self.decision.candidates.xy_m.copy()
 
     def own_candidates(self, agent: str) -> np.ndarray:
         """Indices into the candidate table of the points in the robot's own frontier list."""
-        seen_by = self._env.decision.candidates.seen_by
-        return np.flatnonzero(seen_by[:, self._env.agent_index(agent)])
+        return np.flatnonzero(self.decision.candidates.seen_by[:, self.agent_index(agent)])
 
     def estimated_pose(self, agent: str) -> np.ndarray:
         """(3,) the robot's pose as its SLAM estimates it, in the world frame."""
-        return self._env.sim.estimated_world_pose(self._env.agent_index(agent))
+        return self.sim.robots[self.agent_index(agent)].est_world_pose
 
     def pose_graph(self, agent: str) -> PoseGraph:
         """The robot's pose graph, in its own frame, as its SLAM holds it (read it only)."""
-        return self._env.sim.slam[self._env.agent_index(agent)].graph
+        return self.sim.robots[self.agent_index(agent)].slam.graph
 
     def path_lengths_m(self, agent: str, xy_m: np.ndarray) -> np.ndarray:
         """(K,) path lengths [m] on the robot's own map to world points (inf: unreachable)."""
         xy_m = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
         self._charge(len(xy_m))
-        return self._env.sim.plan(self._env.agent_index(agent), xy_m).lengths_m
+        return self.sim.navigator.plan(self.sim.robots[self.agent_index(agent)], xy_m).lengths_m
 
     def reward_matrix(
         self,
@@ -120,7 +179,7 @@ class Server:
         """R = [reward, x, y]: the robot's reward of each world point, Placed's method.
 
         On the robot's own map and pose graph: one Dijkstra search from its estimated pose to
-        all K points (``Simulation.plan``); the cell path to each reached point, in the robot's
+        all K points (``Navigator.plan``); the cell path to each reached point, in the robot's
         frame; ceil(P / 100) + 1 hallucinated nodes along it, each edge's information scaled by
         1 + u, u the unknown fraction of the robot's map within ``info_radius_m`` of the node;
         the reward is the D-optimality of the grown graph (``hallucinated_d_optimality``).
@@ -152,7 +211,7 @@ class Server:
                               f"{', '.join(REWARD_VARIANTS)}")
         if not info_radius_m > 0:
             raise ConfigError(f"info_radius_m must be > 0, got {info_radius_m}")
-        index = self._env.agent_index(agent)
+        index = self.agent_index(agent)
         started = time.perf_counter()
         xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
         out = np.empty((len(xy), 3))
@@ -173,13 +232,13 @@ class Server:
     def _placed_rewards(self, index: int, xy: np.ndarray,
                         info_radius_m: float) -> tuple[np.ndarray, int]:
         """(K,) D-optimality rewards (-inf: unreachable) and the nodes hallucinated in all."""
-        sim = self._env.sim
-        lmap = sim.maps[index]
+        robot = self.sim.robots[index]
+        lmap = robot.map
         plan = self._plan(index, xy)
-        origin = sim.crop_origin(lmap, *plan.offset_rc)
+        origin = lmap.crop_origin(*plan.offset_rc)
         paths: list[tuple[int, np.ndarray, np.ndarray]] = []
         for k in np.flatnonzero(np.isfinite(plan.lengths_m)):
-            path_rc = planning.extract_path(plan.parent, plan.reached_rc[k], plan.start_rc)
+            path_rc = self.sim.navigator.path_rc(plan, k)
             if len(path_rc) == 0:
                 continue
             path_xy = cell_to_world(path_rc, lmap.resolution_m, origin)  # the robot's frame
@@ -190,12 +249,10 @@ class Server:
         # The unknown fraction on the seen crop of the robot's map is the one on its whole map
         # (``to_grid()``): every cell outside the seen box has log-odds 0, UNKNOWN, and
         # ``unknown_fraction`` counts cells off the grid as UNKNOWN too.
-        r0, c0, r1, c1 = sim.crop_box(index)
-        grid = OccupancyGrid(classify(lmap.evidence[r0:r1, c0:c1]), lmap.resolution_m,
-                             sim.crop_origin(lmap, r0, c0))
+        grid = lmap.crop_grid(lmap.crop_box(PLAN_CROP_MARGIN_CELLS))
         nodes = np.concatenate([nodes_xy for _, _, nodes_xy in paths])
         u_all = unknown_fraction(grid, nodes, info_radius_m)
-        graph = sim.slam[index].graph
+        graph = robot.slam.graph
         weights = edge_weight(graph.edge_info) if graph.num_edges else np.zeros(0)
         log_tree = log_spanning_tree_count(graph.num_nodes, graph.edge_i, graph.edge_j, weights)
         start = 0
@@ -207,10 +264,10 @@ class Server:
         return rewards, len(nodes)
 
     def _add_entropy_terms(self, index: int, xy: np.ndarray, out: np.ndarray) -> None:
-        sim = self._env.sim
-        lmap = sim.maps[index]
-        own = sim.robots[index].est_pose[:2]
-        local = transform_points(inverse(sim.world_from_local[index]), xy)
+        robot = self.sim.robots[index]
+        lmap = robot.map
+        own = robot.est_pose[:2]
+        local = transform_points(inverse(robot.world_from_local), xy)
         for k in np.flatnonzero(np.isfinite(out[:, 0])):
             h = mean_ray_entropy(lmap.logodds, lmap.resolution_m, lmap.origin_xy_m, own,
                                  local[k])
@@ -220,18 +277,11 @@ class Server:
     def _plan(self, index: int, xy_m: np.ndarray) -> Plan:
         """Paths from robot ``index`` to ``xy_m``: the decision point's own search when the
         points are all rows of its candidate table and nothing has moved since, else a new one."""
-        decision, sim = self._env.decision, self._env.sim
+        decision, sim = self.decision, self.sim
         plan = decision.plans.get(index)
         table = decision.candidates.xy_m
         if plan is not None and decision.time_s == sim.time_s and len(table):
             match = np.all(np.isclose(xy_m[:, None, :], table[None], rtol=0, atol=1e-9), axis=2)
             if match.any(axis=1).all():
-                rows = np.argmax(match, axis=1)
-                return Plan(plan.offset_rc, plan.start_rc, plan.parent, plan.lengths_m[rows],
-                            plan.reached_rc[rows])
-        return sim.plan(index, xy_m)
-
-    def _charge(self, points: int) -> None:
-        self.points_evaluated += points
-        self.calls += 1
-        self._env.sim.charge_server(points)
+                return plan.rows(np.argmax(match, axis=1))
+        return sim.navigator.plan(sim.robots[index], xy_m)

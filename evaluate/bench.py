@@ -20,16 +20,16 @@ Sections (``--only`` picks some) and their figures:
   unless no frontier is left). A **tick** is one ``Simulation.tick()``: ``dt_s`` of simulated
   time for every robot (motion, odometry, keyframe scans, mapping, SLAM, goal checks);
   **robot-ticks/s** = ticks/s x robots. Two throughputs: (a) **ticks only**, the wall time
-  inside ``Simulation.advance_to_decision`` (the ticks between decision points; the target is
+  inside ``Simulation.tick`` (the ticks between decision points; the target is
   judged on this one); (b) **whole episode**, the wall time of ``env.reset`` and of every
   ``env.step`` and ``coordinator.act``, decisions included. Then the **share of time** of each
   part in one more such episode whose methods are wrapped with timers for that run only
   (exclusive times: a part's time leaves out the time of the other parts it calls), as a
   percentage of that episode's wall time: lidar (``Lidar.scan``), mapping
   (``LogOddsMap.integrate`` outside map corrections), SLAM optimisation (``PoseGraph.optimize``),
-  map rebuild (``Simulation._correct_map`` / ``LogOddsMap.move_scans``, with the integrations they
-  make), merge (``Simulation.merged_grid`` / ``merged_logodds``), frontier detection
-  (``Simulation.candidates``), planning (``Simulation.plan``, ``_path_blocked``, ``_replan``,
+  map rebuild (``Simulation.correct_map`` / ``LogOddsMap.move_scans``, with the integrations they
+  make), merge (``Simulation.decide`` / ``merged_logodds``), frontier detection
+  (``Simulation.candidates``), planning (``Navigator.plan``, ``blocked``, ``replan``,
   ``assign``), coordinator (``coordinator.act`` less the server calls it makes), and, to
   locate the rest: server services, the SLAM front end (``GraphSLAM.update`` / ``add_scan``:
   odometry, keyframes, loop-closure search), the rest of the ticks (robot motion, goal checks),
@@ -37,7 +37,7 @@ Sections (``--only`` picks some) and their figures:
   left (reset, ``env.step`` bookkeeping). A method that is not found (the simulator changes) is
   reported and its time falls into the parts around it.
 - ``decisions``: per scripted coordinator (``policies.scripted()``; ``rl`` needs a model), 3
-  robots on ``hospital``: a **decision** is one decision point, ``ACSlamEnv._decide`` (merged
+  robots on ``hospital``: a **decision** is one decision point, ``Simulation.decide`` (merged
   map, candidate table, one path search per idle robot) plus the ``coordinator.act`` that
   answers it; latency median and p95 [ms] over the decisions of the episode, and decisions/s =
   decisions / their summed latency.
@@ -320,10 +320,10 @@ class EpisodeStats:
     robots: int
     ticks: int
     wall_s: float  # reset + every step and act
-    tick_s: float  # inside Simulation.advance_to_decision
+    tick_s: float  # inside Simulation.tick
     steps: int
     sim_time_s: float
-    decide_s: list[float] = field(default_factory=list)  # per decision: _decide + act
+    decide_s: list[float] = field(default_factory=list)  # per decision: decide + act
 
     @property
     def robot_ticks_per_s(self) -> float:
@@ -338,8 +338,9 @@ def run_episode(map_spec: str, robots: int, time_s: float, coordinator: str = CH
                 seed: int = SEED, latencies: bool = False,
                 instrument: Callable[[Any, Any], None] | None = None,
                 **settings: Any) -> EpisodeStats:
-    """One episode; times the ticks (``advance_to_decision``) and, with ``latencies``, every
-    decision (``_decide`` + ``act``). ``instrument(env, coordinator)`` runs before reset."""
+    """One episode; times the ticks (``Simulation.tick``) and, with ``latencies``, every
+    decision (``Simulation.decide`` + ``act``). ``instrument(env, coordinator)`` runs before
+    reset."""
     import policies
 
     settings.setdefault("done_coverage", 1.0)
@@ -348,20 +349,20 @@ def run_episode(map_spec: str, robots: int, time_s: float, coordinator: str = CH
     sim = base.sim
     agent = policies.make(coordinator)
     tick_s = [0.0]
-    advance = sim.advance_to_decision
+    tick = sim.tick
 
-    @functools.wraps(advance)
-    def timed_advance(*args, **kwargs):
+    @functools.wraps(tick)
+    def timed_tick(*args, **kwargs):
         start = time.perf_counter()
         try:
-            return advance(*args, **kwargs)
+            return tick(*args, **kwargs)
         finally:
             tick_s[0] += time.perf_counter() - start
 
-    sim.advance_to_decision = timed_advance
+    sim.tick = timed_tick
     decisions: list[float] = []
     pending = [0.0]
-    decide = base._decide  # the env's decision part (a private method)
+    decide = sim.decide  # the simulation's decision point
     if latencies:
         def timed_decide(*args, **kwargs):
             start = time.perf_counter()
@@ -370,7 +371,7 @@ def run_episode(map_spec: str, robots: int, time_s: float, coordinator: str = CH
             finally:
                 pending[0] = time.perf_counter() - start
 
-        base._decide = timed_decide
+        sim.decide = timed_decide
     if latencies:
         act = agent.act
 
@@ -394,14 +395,8 @@ def run_episode(map_spec: str, robots: int, time_s: float, coordinator: str = CH
         steps += 1
     wall = time.perf_counter() - start
     ticks = round(sim.time_s / base.config.dt_s)
-    return EpisodeStats(robots, ticks, wall, tick_s[0] if advance is not None else math.nan,
+    return EpisodeStats(robots, ticks, wall, tick_s[0],
                         steps, float(sim.time_s), decisions)
-
-
-def _env_class() -> type:
-    from acslam_env.env import ACSlamEnv
-
-    return ACSlamEnv
 
 
 def _coordinators() -> list[str]:
@@ -546,15 +541,15 @@ SHARE_PARTS: tuple[tuple[str, str, tuple[tuple[str, str, tuple[str, ...]], ...]]
      (("acslam_env.slam.occupancy", "LogOddsMap", ("integrate",)),)),
     ("slam_optimisation", "SLAM optimisation (PoseGraph.optimize)",
      (("acslam_env.slam.pose_graph", "PoseGraph", ("optimize",)),)),
-    ("map_rebuild", "map rebuild after a correction (_correct_map)",
-     (("acslam_env.simulation", "Simulation", ("_correct_map",)),
+    ("map_rebuild", "map rebuild after a correction (correct_map)",
+     (("acslam_env.simulation", "Simulation", ("correct_map",)),
       ("acslam_env.slam.occupancy", "LogOddsMap", ("move_scans",)))),
-    ("merge", "merge (merged_grid / merged_logodds)",
-     (("acslam_env.simulation", "Simulation", ("merged_grid", "merged_logodds")),)),
+    ("merge", "merge (MapMerger.merged_logodds)",
+     (("acslam_env.slam.merge", "MapMerger", ("merged_logodds",)),)),
     ("frontiers", "frontier detection (Simulation.candidates)",
      (("acslam_env.simulation", "Simulation", ("candidates",)),)),
-    ("planning", "planning (plan, _path_blocked, _replan, assign)",
-     (("acslam_env.simulation", "Simulation", ("plan", "_path_blocked", "_replan", "assign")),)),
+    ("planning", "planning (Navigator.plan, blocked, replan, assign)",
+     (("acslam_env.navigation", "Navigator", ("plan", "blocked", "replan", "assign")),)),
     ("coordinator", "coordinator (act, less its server calls)", ()),
     ("server", "server services (less their planning)",
      (("acslam_env.server", "Server",
@@ -565,7 +560,7 @@ SHARE_PARTS: tuple[tuple[str, str, tuple[tuple[str, str, tuple[str, ...]], ...]]
     ("tick_other", "rest of the ticks (motion, odometry, goal checks)",
      (("acslam_env.simulation", "Simulation", ("tick",)),)),
     ("decision_other", "rest of the decisions (coverage, unknown fraction)",
-     (("acslam_env.env", "ACSlamEnv", ("_decide",)),)),
+     (("acslam_env.simulation", "Simulation", ("decide",)),)),
     ("env_other", "observations and infos",
      (("acslam_env.env", "ACSlamEnv", ("_observations", "_infos")),)),
 )
@@ -685,7 +680,7 @@ def _bench_shares(budget: Budget, report: Report, unprofiled_s: float | None) ->
 
 def bench_decisions(budget: Budget, report: Report) -> None:
     report.section(f"decisions: {SIM_ROBOTS} robots on '{SIM_MAP}', async, "
-                   f"{budget.decision_time_s:g} s episodes; latency = _decide + act")
+                   f"{budget.decision_time_s:g} s episodes; latency = decide + act")
     for name in _coordinators():
         stats = run_episode(SIM_MAP, SIM_ROBOTS, budget.decision_time_s, coordinator=name,
                             latencies=True)
@@ -697,8 +692,7 @@ def bench_decisions(budget: Budget, report: Report) -> None:
         else:
             median = p95 = per_s = math.nan
         target = (Target("<=", TARGET_ACSLAM_LATENCY_MS) if name == "acslam" else None)
-        note = f"{n} decisions" + ("" if hasattr(_env_class(), "_decide")
-                                   else "; ACSlamEnv._decide not found: act only")
+        note = f"{n} decisions"
         report.add(Figure(f"decisions.{name}.per_s", f"{name}: decisions/s", per_s, "1/s",
                           runs=n, shortened=report.quick, note=note))
         report.add(Figure(f"decisions.{name}.latency_median_ms", f"{name}: latency, median",

@@ -165,9 +165,9 @@ def _known_in_world(sim: Any) -> np.ndarray:
     """bool (R, H, W): cells each robot's map knows, placed in the world by its start pose."""
     world = sim.world
     return np.stack([
-        classify(warp_to_world(lmap, sim.world_from_local[i], world.shape, world.resolution_m,
-                               world.origin_xy_m)) != UNKNOWN
-        for i, lmap in enumerate(sim.maps)])
+        classify(warp_to_world(robot.map, robot.world_from_local, world.shape,
+                               world.resolution_m, world.origin_xy_m)) != UNKNOWN
+        for robot in sim.robots])
 
 
 def run_episode(job: Job) -> tuple[dict[str, Any], np.ndarray | None]:

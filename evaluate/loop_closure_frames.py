@@ -28,18 +28,19 @@ def main(argv: list[str] | None = None) -> None:
                                   slam="pose_graph")
     sim = env.unwrapped.sim
     best = {"shift_m": 0.0}
-    correct = sim._correct_map
+    correct = sim.correct_map
 
-    def capture(index: int) -> None:
+    def capture(robot) -> None:
         # The map still holds the drifted scans; the graph is already optimised.
+        index = robot.index
         before = draw_robot_map(sim, index)
-        shift = sim.slam[index].last_correction_m
-        correct(index)
+        shift = robot.slam.last_correction_m
+        correct(robot)
         if shift > best["shift_m"]:
             best.update(shift_m=shift, robot=index, time_s=sim.time_s, before=before,
                         after=draw_robot_map(sim, index))
 
-    sim._correct_map = capture
+    sim.correct_map = capture
     obs, _ = env.reset(seed=args.seed)
     while env.agents:
         obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})

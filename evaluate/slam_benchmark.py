@@ -31,8 +31,8 @@ def episode(map_name: str, slam: str, robots: int, time_s: float, seed: int) -> 
     info = next(iter(infos.values()))
     return {
         "ate_m": info["team_ate_m"],
-        "closures": sum(s.graph.num_loop_closures for s in env.sim.slam),
-        "keyframes": sum(s.graph.num_nodes for s in env.sim.slam),
+        "closures": sum(s.graph.num_loop_closures for s in (r.slam for r in env.sim.robots)),
+        "keyframes": sum(s.graph.num_nodes for s in (r.slam for r in env.sim.robots)),
         "coverage": info["coverage"],
         "sim_s": info["time_s"],
         "wall_s": time.perf_counter() - start,

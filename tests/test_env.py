@@ -78,19 +78,19 @@ def test_same_seed_same_episode_different_seed_different_starts():
                 np.testing.assert_array_equal(oa[agent][key], ob[agent][key])
     a.reset(seed=6)
     b.reset(seed=5)
-    starts_a = [r.start_pose for r in a.sim.robots]
-    starts_b = [r.start_pose for r in b.sim.robots]
+    starts_a = [r.world_from_local for r in a.sim.robots]
+    starts_b = [r.world_from_local for r in b.sim.robots]
     assert not np.allclose(starts_a, starts_b)
 
 
 def test_reset_without_seed_continues_the_generator():
     env = acslam_env.parallel_env(**SHORT)
     env.reset(seed=1)
-    first = env.sim.robots[0].start_pose.copy()
+    first = env.sim.robots[0].world_from_local.copy()
     env.reset()
-    assert not np.allclose(env.sim.robots[0].start_pose, first)
+    assert not np.allclose(env.sim.robots[0].world_from_local, first)
     env.reset(seed=1)
-    np.testing.assert_array_equal(env.sim.robots[0].start_pose, first)
+    np.testing.assert_array_equal(env.sim.robots[0].world_from_local, first)
 
 
 def test_spaces_cached_and_observations_inside():
@@ -174,7 +174,7 @@ def test_uncertainty_reward_is_the_change_of_log_d_optimality():
     weighted.reset(seed=1)
 
     def team() -> float:
-        return sum(_log_d_optimality_by_hand(slam.graph) for slam in weighted.sim.slam)
+        return sum(_log_d_optimality_by_hand(r.slam.graph) for r in weighted.sim.robots)
 
     before, changes = team(), []
     while plain.agents:
@@ -239,7 +239,7 @@ def test_a_finished_env_is_freed_without_the_garbage_collector(wrapper):
             for _ in range(3):
                 env.step(int(env.action_masks().argmax()))
             base = env.env.unwrapped
-        refs = [weakref.ref(base), weakref.ref(base.sim), weakref.ref(base.sim.maps[0])]
+        refs = [weakref.ref(base), weakref.ref(base.sim), weakref.ref(base.sim.robots[0].map)]
         del env, base
         if wrapper == "parallel":
             del coordinator, obs, infos
@@ -256,13 +256,13 @@ def test_true_and_estimated_pose_differ_with_odometry_only():
             break
         obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
     robot = env.sim.robots[0]
-    drift = np.hypot(*(env.sim.estimated_world_pose(0)[:2] - robot.true_pose[:2]))
+    drift = np.hypot(*(env.sim.robots[0].est_world_pose[:2] - robot.true_pose[:2]))
     assert 0.0 < drift < 2.0
     perfect = acslam_env.parallel_env(slam="perfect", **SHORT)
     perfect.reset(seed=0)
     perfect.step({a: 0 for a in perfect.agents})
-    np.testing.assert_allclose(perfect.sim.estimated_world_pose(0), perfect.sim.robots[0].true_pose,
-                               atol=1e-9)
+    robot = perfect.sim.robots[0]
+    np.testing.assert_allclose(robot.est_world_pose, robot.true_pose, atol=1e-9)
 
 
 def test_reward_is_the_new_explored_area():
@@ -425,7 +425,7 @@ def test_server_path_lengths_charge_simulated_time():
     env.step({"robot_0": nearest_candidate(obs["robot_0"])})
     # n points x 0.5 s: the robot starts moving only after that much server time, and the
     # next decision is not due before the server is free.
-    assert env.sim.start_after_s[0] == pytest.approx(0.5 * n)
+    assert env.sim.robots[0].released_s == pytest.approx(0.5 * n)
     assert env.sim.time_s >= 0.5 * n
     assert not np.allclose(env.sim.robots[0].true_pose, start)
 
@@ -435,9 +435,9 @@ def test_rrt_detectors_join_the_candidate_table():
                                   frontier_detectors=("opencv", "rrt_global", "rrt_local"))
     obs, _ = env.reset(seed=0)
     env.step({a: nearest_candidate(o) for a, o in obs.items()})
-    assert any(len(p) for p in env.sim.rrt_points)
-    grid = env.sim.maps[0].to_grid()
-    assert still_frontier(grid, env.sim.rrt_points[0]).all()
+    assert any(len(r.frontiers.rrt_points) for r in env.sim.robots)
+    grid = env.sim.robots[0].map.to_grid()
+    assert still_frontier(grid, env.sim.robots[0].frontiers.rrt_points).all()
     only_rrt = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=30.0,
                                        frontier_detectors=("rrt_global",))
     obs, _ = only_rrt.reset(seed=0)
@@ -454,8 +454,8 @@ def test_estimated_map_merge_finds_the_frames_of_the_start_poses():
     while env.agents and not infos["robot_1"]["map_merged"]:
         obs, _, _, _, infos = env.step({a: nearest_candidate(o) for a, o in obs.items()})
     assert infos["robot_1"]["map_merged"], "robot_1's map was never placed"
-    estimated = env.sim.merge_from_local[1]
-    true = env.sim.world_from_local[1]
+    estimated = env.sim.merger.merge_from_local[1]
+    true = env.sim.robots[1].world_from_local
     assert np.hypot(*(estimated[:2] - true[:2])) < 0.1
     assert abs(np.degrees(np.angle(np.exp(1j * (estimated[2] - true[2]))))) < 1.0
 

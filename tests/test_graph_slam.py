@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import acslam_env
+from acslam_env.config import EnvConfig
 from acslam_env.geometry import compose, wrap_angle
 from acslam_env.simulation import MAP_CORRECTION_TOLERANCE_CELLS
 from acslam_env.slam import LogOddsMap
@@ -45,7 +46,8 @@ def _square_loop(side_m=4.0, step_m=0.1, laps=2):
 
 
 def test_keyframes_follow_travel_and_rotation():
-    spec = SlamSpec(mode="odometry", keyframe_distance_m=0.45, keyframe_rotation_rad=1.0)
+    spec = SlamSpec.from_config(EnvConfig(), mode="odometry", keyframe_distance_m=0.45,
+                                keyframe_rotation_rad=1.0)
     slam = GraphSLAM(spec, np.array([1.0, 2.0, 0.3]))
     rng = np.random.default_rng(0)
     _drive(slam, np.zeros(3), [], rng)
@@ -59,7 +61,7 @@ def test_keyframes_follow_travel_and_rotation():
 
 
 def test_odometry_mode_never_closes_loops():
-    slam = GraphSLAM(SlamSpec(mode="odometry"), np.zeros(3))
+    slam = GraphSLAM(SlamSpec.from_config(EnvConfig(), mode="odometry"), np.zeros(3))
     _, optimised = _drive(slam, np.zeros(3), _square_loop(), np.random.default_rng(1))
     assert slam.graph.num_loop_closures == 0 and optimised == 0
 
@@ -67,7 +69,7 @@ def test_odometry_mode_never_closes_loops():
 def test_loop_closures_cut_the_trajectory_error():
     errors = {}
     for mode in ("odometry", "pose_graph"):
-        slam = GraphSLAM(SlamSpec(mode=mode), np.zeros(3))
+        slam = GraphSLAM(SlamSpec.from_config(EnvConfig(), mode=mode), np.zeros(3))
         _drive(slam, np.zeros(3), _square_loop(laps=3), np.random.default_rng(2))
         errors[mode] = np.sqrt(np.mean(slam.trajectory_error_m() ** 2))
         if mode == "pose_graph":
@@ -80,18 +82,18 @@ def test_loop_closures_cut_the_trajectory_error():
 
 
 def test_no_closure_without_footprint_overlap_or_with_zero_probability():
-    slam = GraphSLAM(SlamSpec(), np.zeros(3))
+    slam = GraphSLAM(SlamSpec.from_config(EnvConfig()), np.zeros(3))
     _drive(slam, np.zeros(3), _square_loop(), np.random.default_rng(3),
            overlap=lambda a, b: False)
     assert slam.graph.num_loop_closures == 0
-    slam = GraphSLAM(SlamSpec(loop_closure_probability=0.0), np.zeros(3))
+    slam = GraphSLAM(SlamSpec.from_config(EnvConfig(), loop_closure_probability=0.0), np.zeros(3))
     _drive(slam, np.zeros(3), _square_loop(), np.random.default_rng(3))
     assert slam.graph.num_loop_closures == 0
 
 
 def test_perfect_mode_estimate_is_the_truth_in_the_robot_frame():
     start = np.array([3.0, -1.0, 1.2])
-    slam = GraphSLAM(SlamSpec(mode="perfect"), start)
+    slam = GraphSLAM(SlamSpec.from_config(EnvConfig(), mode="perfect"), start)
     true, _ = _drive(slam, start, _square_loop(laps=1), np.random.default_rng(4))
     np.testing.assert_allclose(compose(start, slam.pose), true, atol=1e-9)
     assert slam.trajectory_error_m().max() < 1e-9
@@ -102,13 +104,13 @@ def test_env_map_is_its_keyframe_scans_at_their_corrected_poses():
                                   slam="pose_graph")
     obs, _ = env.reset(seed=0)
     checks = []
-    original = env.sim._correct_map
+    original = env.sim.correct_map
     tolerance_m = MAP_CORRECTION_TOLERANCE_CELLS * env.sim.world.resolution_m
 
-    def correct_and_check(i):
-        original(i)
-        slam, lmap = env.sim.slam[i], env.sim.maps[i]
-        placed = np.array(env.sim._scan_poses[i])
+    def correct_and_check(robot):
+        original(robot)
+        slam, lmap = robot.slam, robot.map
+        placed = np.array(robot.scan_poses)
         # Each scan sits within the tolerance of its optimised keyframe ...
         delta = placed - slam.graph.poses
         shift_m = (np.hypot(delta[:, 0], delta[:, 1])
@@ -120,14 +122,14 @@ def test_env_map_is_its_keyframe_scans_at_their_corrected_poses():
         checks.append(np.array_equal(lmap.evidence, expected.evidence)
                       and bool((shift_m <= tolerance_m + 1e-9).all()))
 
-    env.sim._correct_map = correct_and_check
+    env.sim.correct_map = correct_and_check
     while env.agents and not checks:
         allowed = np.flatnonzero(obs["robot_0"]["action_mask"][:-1])
         obs, *_ = env.step({"robot_0": int(allowed[0]) if len(allowed) else env.wait_action})
     assert checks, "no loop closure in 400 s"
     assert all(checks)
     # After the optimisation the estimate is the corrected last keyframe.
-    np.testing.assert_allclose(env.sim.slam[0].pose[:2], env.sim.robots[0].est_pose[:2],
+    np.testing.assert_allclose(env.sim.robots[0].slam.pose[:2], env.sim.robots[0].est_pose[:2],
                                atol=0.5)
 
 
@@ -139,6 +141,6 @@ def test_infos_report_ate_and_closures():
     while env.agents:
         obs, _, _, _, infos = env.step({a: int(np.flatnonzero(o["action_mask"])[0])
                                         for a, o in obs.items()})
-    errors = np.concatenate([s.trajectory_error_m() for s in env.sim.slam])
+    errors = np.concatenate([s.trajectory_error_m() for s in (r.slam for r in env.sim.robots)])
     assert infos["robot_0"]["team_ate_m"] == pytest.approx(np.sqrt(np.mean(errors**2)))
     assert infos["robot_1"]["ate_m"] > 0.0

@@ -211,8 +211,9 @@ def small_env():
 def spec_rewards(env, index, xy, radius_m=1.5):
     """The placed reward, recomputed the spec's way: to_grid() of the robot's whole map."""
     sim = env.sim
-    lmap, plan = sim.maps[index], sim.plan(index, xy)
-    origin = sim.crop_origin(lmap, *plan.offset_rc)
+    robot = sim.robots[index]
+    lmap, plan = robot.map, sim.navigator.plan(robot, xy)
+    origin = lmap.crop_origin(*plan.offset_rc)
     grid = lmap.to_grid()
     out, nodes = np.full(len(xy), -np.inf), 0
     for k in np.flatnonzero(np.isfinite(plan.lengths_m)):
@@ -221,7 +222,7 @@ def spec_rewards(env, index, xy, radius_m=1.5):
         node_xy = path[hallucinated_node_indices(len(path))]
         nodes += len(node_xy)
         u = unknown_fraction(grid, node_xy, radius_m)
-        out[k] = d_optimality(*hallucinated_graph(sim.slam[index].graph, path, u)[:4])
+        out[k] = d_optimality(*hallucinated_graph(robot.slam.graph, path, u)[:4])
     return out, nodes
 
 
@@ -231,9 +232,9 @@ def test_reward_matrix_in_a_real_env(small_env):
     far = np.array([[-30.0, -30.0]])  # far outside the building: no path on any map
     xy = np.vstack([server.merged_points(), far])
     k = len(xy)
-    reachable = np.isfinite(env.sim.plan(0, xy).lengths_m)
+    reachable = np.isfinite(env.sim.navigator.plan(env.sim.robots[0], xy).lengths_m)
     assert reachable.any() and not reachable[-1]
-    busy = env.sim.server_busy_until_s
+    busy = server.busy_until_s
     expected, nodes = spec_rewards(env, 0, xy)
 
     R = server.reward_matrix("robot_0", xy)
@@ -246,13 +247,13 @@ def test_reward_matrix_in_a_real_env(small_env):
     assert server.reward_calls == 1
     assert server.hallucinated_nodes == nodes > 0
     assert server.reward_wall_s > 0
-    assert env.sim.server_busy_until_s == pytest.approx(busy + 0.5 * k)
+    assert server.busy_until_s == pytest.approx(busy + 0.5 * k)
 
     # The entropy variant, term by term, on robot_1's own map from its estimated position.
     E = server.reward_matrix("robot_1", xy, variant="entropy")
     placed = server.reward_matrix("robot_1", xy)
-    lmap, own = env.sim.maps[1], env.sim.robots[1].est_pose[:2]
-    local = transform_points(inverse(env.sim.world_from_local[1]), xy)
+    lmap, own = env.sim.robots[1].map, env.sim.robots[1].est_pose[:2]
+    local = transform_points(inverse(env.sim.robots[1].world_from_local), xy)
     for j in np.flatnonzero(np.isfinite(placed[:, 0])):
         h = mean_ray_entropy(lmap.logodds, lmap.resolution_m, lmap.origin_xy_m, own, local[j])
         d = float(np.linalg.norm(local[j] - own))
@@ -260,7 +261,7 @@ def test_reward_matrix_in_a_real_env(small_env):
     assert np.array_equal(np.isneginf(E[:, 0]), np.isneginf(placed[:, 0]))
     assert server.points_evaluated == 3 * k
     assert server.reward_calls == 3
-    assert env.sim.server_busy_until_s == pytest.approx(busy + 3 * 0.5 * k)
+    assert server.busy_until_s == pytest.approx(busy + 3 * 0.5 * k)
 
     assert server.reward_matrix("robot_0", np.empty((0, 2))).shape == (0, 3)
     small_env.reset(seed=0)
@@ -271,7 +272,7 @@ def test_reward_matrix_in_a_real_env(small_env):
 def test_pose_graph_is_the_robots_own_and_charges_nothing(small_env):
     env = small_env.unwrapped
     graph = env.server.pose_graph("robot_1")
-    assert graph is env.sim.slam[1].graph and graph.num_nodes >= 1
+    assert graph is env.sim.robots[1].slam.graph and graph.num_nodes >= 1
     # The first node is the robot's start pose: the origin of its own frame.
     np.testing.assert_allclose(graph.poses[0], [0.0, 0.0, 0.0], atol=1e-9)
     assert env.server.points_evaluated == 0

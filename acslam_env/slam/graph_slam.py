@@ -24,13 +24,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
 from acslam_env.geometry import compose, relative, wrap_angle
-from acslam_env.robot import DEFAULT_ODOMETRY_ALPHAS
 from acslam_env.slam.pose_graph import PoseGraph
+
+if TYPE_CHECKING:
+    from acslam_env.config import EnvConfig
+    from acslam_env.sensors import Lidar
 
 # Floor on an edge's covariance, so a robot standing still does not add an infinitely certain
 # edge: (1 mm)² in x and y, (0.5 mrad)² in yaw.
@@ -42,18 +46,45 @@ OPTIMIZE_TOLERANCE = 1e-4
 
 @dataclass(frozen=True)
 class SlamSpec:
-    """Parameters of the SLAM front end (see EnvConfig for their meaning and defaults)."""
+    """Parameters of the SLAM front end (see EnvConfig for their meaning, units and defaults)."""
 
-    mode: str = "pose_graph"
-    keyframe_distance_m: float = 0.5
-    keyframe_rotation_rad: float = 0.5
-    loop_closure_radius_m: float = 2.0
-    loop_closure_min_node_gap: int = 20
-    loop_closure_probability: float = 1.0
-    loop_closure_separation: int = 3
-    scan_match_std_xy_m: float = 0.02
-    scan_match_std_yaw_rad: float = 0.005
-    odometry_alphas: tuple[float, float, float, float] = DEFAULT_ODOMETRY_ALPHAS
+    mode: str
+    keyframe_distance_m: float
+    keyframe_rotation_rad: float
+    loop_closure_radius_m: float
+    loop_closure_min_node_gap: int
+    loop_closure_probability: float
+    loop_closure_separation: int
+    scan_match_std_xy_m: float
+    scan_match_std_yaw_rad: float
+    odometry_alphas: tuple[float, float, float, float]
+
+    @classmethod
+    def from_config(cls, config: EnvConfig, **overrides) -> SlamSpec:
+        """The spec of ``config``'s settings; ``overrides`` replace some (tests, benchmarks)."""
+        values = {name: getattr(config, "slam" if name == "mode" else name)
+                  for name in cls.__dataclass_fields__}
+        values["odometry_alphas"] = tuple(values["odometry_alphas"])
+        return cls(**{**values, **overrides})
+
+
+class ScanOverlap:
+    """Whether two true poses of one robot (its frame) see a common area: the simulated scan
+    matcher converges when they are within ``max_m`` of each other (half the lidar range) with
+    a clear line of sight between them.
+
+    A small object rather than a closure over the simulation: it pickles with the env, and
+    holds no reference back to the simulation (a cycle would keep finished episodes alive).
+    """
+
+    def __init__(self, world_from_local: np.ndarray, max_m: float, lidar: Lidar) -> None:
+        self.world_from_local, self.max_m, self.lidar = world_from_local, max_m, lidar
+
+    def __call__(self, a: np.ndarray, b: np.ndarray) -> bool:
+        pa, pb = compose(self.world_from_local, a), compose(self.world_from_local, b)
+        if np.hypot(pb[0] - pa[0], pb[1] - pa[1]) > self.max_m:
+            return False
+        return self.lidar.line_of_sight(pa[:2], pb[:2])
 
 
 @njit(cache=True)

@@ -1,6 +1,10 @@
-"""Map merging with known initial poses, as multirobot_map_merge does when the robots' start
-poses are given: each robot's map is warped into the world frame through the transform of its
-start pose, and the log-odds of all robots are added (independent evidence fuses by addition).
+"""The merged map: every robot's map placed in the world frame and fused.
+
+With known initial poses (``map_merge="known"``), as multirobot_map_merge does when the robots'
+start poses are given, each robot's map is warped into the world frame through the transform of
+its start pose; with ``map_merge="estimated"``, each map's frame is found by feature matching
+against robot_0's map (``feature_merge.estimate_relative_pose``), every ``merge_period_s``. The
+log-odds of all placed maps are added (independent evidence fuses by addition).
 """
 
 from __future__ import annotations
@@ -8,7 +12,13 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from acslam_env.config import EnvConfig
+from acslam_env.geometry import compose
+from acslam_env.slam.feature_merge import estimate_relative_pose
 from acslam_env.slam.occupancy import LogOddsMap
+from acslam_env.world import OccupancyGrid
+
+SEEN_MARGIN_CELLS = 2  # unknown room around a map's seen box for feature matching
 
 
 def _pixel_to_frame(resolution_m: float, origin_xy_m: tuple[float, float]) -> np.ndarray:
@@ -69,3 +79,52 @@ def merge_logodds(
     for local, pose in zip(maps, world_from_local, strict=True):
         merged += warp_to_world(local, pose, world_shape, world_resolution_m, world_origin_xy_m)
     return merged
+
+
+class MapMerger:
+    """The frames of the merged map and the merge itself, for one episode.
+
+    Args:
+        config: ``map_merge``, ``merge_period_s``, ``merge_confidence``.
+        world: the ground truth, whose grid the merged map shares.
+        start_poses: (R, 3) the robots' start poses in the world frame.
+
+    Attributes:
+        merge_from_local: per robot, its map's frame in the merged map: the known start pose,
+            or the estimated one (robot_0's frame anchors the world), None until one is found.
+    """
+
+    def __init__(self, config: EnvConfig, world: OccupancyGrid, start_poses: np.ndarray) -> None:
+        self.config = config
+        self.world = world
+        estimated = config.map_merge == "estimated"
+        self.merge_from_local: list[np.ndarray | None] = [
+            pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(start_poses)]
+        self._next_estimate_s = 0.0
+
+    def merged_logodds(self, maps: list[LogOddsMap], time_s: float) -> np.ndarray:
+        """The merged evidence at ``time_s``, after re-estimating the frames when that is due."""
+        if self.config.map_merge == "estimated" and time_s >= self._next_estimate_s:
+            self._next_estimate_s = time_s + self.config.merge_period_s
+            self._estimate_frames(maps)
+        return self.merged_logodds_as_placed(maps)
+
+    def merged_logodds_as_placed(self, maps: list[LogOddsMap]) -> np.ndarray:
+        """The merged evidence with the frames as they stand (changes no state)."""
+        placed = [i for i, pose in enumerate(self.merge_from_local) if pose is not None]
+        return merge_logodds([maps[i] for i in placed], [self.merge_from_local[i] for i in placed],
+                             self.world.shape, self.world.resolution_m, self.world.origin_xy_m)
+
+    def _estimate_frames(self, maps: list[LogOddsMap]) -> None:
+        """Place every other robot's map on robot_0's by feature matching; a map whose match
+        is not confident enough keeps its last frame (or stays out of the merge)."""
+
+        def seen(lmap: LogOddsMap) -> OccupancyGrid:
+            return lmap.crop_grid(lmap.crop_box(SEEN_MARGIN_CELLS))
+
+        reference = seen(maps[0])
+        for i in range(1, len(maps)):
+            found = estimate_relative_pose(reference, seen(maps[i]),
+                                           confidence_threshold=self.config.merge_confidence)
+            if found is not None:
+                self.merge_from_local[i] = compose(self.merge_from_local[0], found.pose)

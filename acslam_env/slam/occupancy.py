@@ -164,3 +164,22 @@ class LogOddsMap:
 
     def to_grid(self) -> OccupancyGrid:
         return OccupancyGrid(classify(self.evidence), self.resolution_m, self.origin_xy_m)
+
+    def crop_box(self, margin_cells: int) -> tuple[int, int, int, int]:
+        """Box (r0, c0, r1, c1) around what the map has seen, ``margin_cells`` wider, clipped
+        to the map: where planning and frontier detection need to look."""
+        r0, c0, r1, c1 = self.seen_box
+        rows, cols = self.evidence.shape
+        return (max(r0 - margin_cells, 0), max(c0 - margin_cells, 0),
+                min(r1 + margin_cells, rows), min(c1 + margin_cells, cols))
+
+    def crop_origin(self, r0: int, c0: int) -> tuple[float, float]:
+        """Lower-left corner [m] of the crop whose first cell is (``r0``, ``c0``)."""
+        return (self.origin_xy_m[0] + c0 * self.resolution_m,
+                self.origin_xy_m[1] + r0 * self.resolution_m)
+
+    def crop_grid(self, box: tuple[int, int, int, int]) -> OccupancyGrid:
+        """The classified cells of ``box`` (r0, c0, r1, c1) as a grid in the map's frame."""
+        r0, c0, r1, c1 = box
+        return OccupancyGrid(classify(self.evidence[r0:r1, c0:c1]), self.resolution_m,
+                             self.crop_origin(r0, c0))

@@ -1,0 +1,124 @@
+"""Each robot's frontier list, and the shared candidate table the server merges them into.
+
+A robot's list (``FrontierList``) holds what its detectors found on its own map, in its own
+frame: the OpenCV detector's contour centres, and the RRT detectors' points that are still
+frontiers, one per cell of the merge radius. ``candidate_table`` puts every robot's list in the
+world frame and merges them into one de-duplicated table, the same for every agent and in a
+deterministic order, capped at ``max_candidates``: the rows the env's actions index.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from acslam_env.config import EnvConfig
+from acslam_env.frontiers.filter import still_frontier
+from acslam_env.frontiers.opencv_detector import detect_frontiers
+from acslam_env.frontiers.rrt_detector import RRTFrontierDetector
+from acslam_env.slam.occupancy import LogOddsMap
+
+FRONTIER_CROP_MARGIN_CELLS = 2  # unknown room around a map's seen box for the detectors
+
+
+@dataclass
+class Candidates:
+    """The shared candidate table, in the world frame, in its deterministic order."""
+
+    xy_m: np.ndarray  # (K, 2)
+    radius_px: np.ndarray  # (K,) enclosing radius of the frontier contour (0: an RRT point)
+    seen_by: np.ndarray  # (K, R) bool: robot r's own frontier list has a point merged into it
+
+
+class FrontierList:
+    """One robot's frontier list in its own frame, and the detectors that make it.
+
+    Args:
+        config: the env's settings (``frontier_detectors`` and their parameters).
+        rng: the episode's generator (the RRT detectors sample from it).
+    """
+
+    def __init__(self, config: EnvConfig, rng: np.random.Generator) -> None:
+        self.config = config
+        self.rrt = [RRTFrontierDetector(config.rrt_local_eta_m if d == "rrt_local"
+                                        else config.rrt_global_eta_m, d == "rrt_local", rng)
+                    for d in config.frontier_detectors if d.startswith("rrt")]
+        self.rrt_points = np.empty((0, 2))  # the RRT points that are still frontiers
+        self._version = -1  # the map version the list was detected on
+        self._xy_m = np.empty((0, 2))
+        self._radius_px = np.empty(0)
+
+    def update(self, lmap: LogOddsMap, robot_xy_m: np.ndarray,
+               rrt_iterations: int) -> tuple[np.ndarray, np.ndarray]:
+        """The list on the seen part of ``lmap`` (the robot's map), ``robot_xy_m`` its position
+        in its frame: (K, 2) points in the robot's frame and each point's enclosing radius
+        (K,) [px]; RRT points have no contour and get 0, so they rank after the OpenCV
+        detector's. Without RRT detectors the list of an unchanged map is the last one."""
+        cfg = self.config
+        if not self.rrt and self._version == lmap.version:
+            return self._xy_m, self._radius_px
+        grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
+        points, radius = [np.empty((0, 2))], [np.empty(0)]
+        if "opencv" in cfg.frontier_detectors:
+            rc, rad = detect_frontiers(grid.cells, cfg.frontier_min_radius_px,
+                                       canny_thresholds=(0.0, cfg.frontier_canny_high))
+            points.append(grid.cell_to_world(rc).reshape(-1, 2))
+            radius.append(rad)
+        if self.rrt:
+            found = [d.step(grid, robot_xy_m, rrt_iterations) for d in self.rrt]
+            stored = np.concatenate([self.rrt_points, *found])
+            stored = stored[still_frontier(grid, stored)]
+            # The trees report one region again and again: keep one point per cell of the
+            # merge radius (rrt_exploration clusters them with mean shift).
+            cell = np.floor(stored / max(cfg.candidate_merge_radius_m, 1e-3))
+            _, first = np.unique(cell, axis=0, return_index=True)
+            self.rrt_points = stored[np.sort(first)]
+            points.append(self.rrt_points)
+            radius.append(np.zeros(len(self.rrt_points)))
+        self._version = lmap.version
+        self._xy_m, self._radius_px = np.concatenate(points), np.concatenate(radius)
+        return self._xy_m, self._radius_px
+
+
+def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarray],
+                    finished_goals_xy_m: list[np.ndarray], config: EnvConfig) -> Candidates:
+    """Every robot's frontier list (world frame) merged, de-duplicated and capped.
+
+    Order: larger frontiers (enclosing radius) first, then by x, then y, so the table is the
+    same whatever order the robots are processed in; a point within
+    ``candidate_merge_radius_m`` of one already kept is merged into it (its robot joins the
+    kept point's ``seen_by``). Points within ``blacklist_radius_m`` of a goal that already
+    ended (reached, aborted or timed out) are left out, as explore_lite blacklists them: a
+    frontier still there after a robot went to it cannot be seen from where robots can go.
+
+    Args:
+        lists_xy_m: per robot, (K_r, 2) its frontier points in the world frame [m].
+        lists_radius_px: per robot, (K_r,) their enclosing radii [px].
+        finished_goals_xy_m: world (x, y) [m] of every goal that ended.
+        config: ``max_candidates``, ``candidate_merge_radius_m``, ``blacklist_radius_m``.
+    """
+    robots = len(lists_xy_m)
+    xy_all = np.concatenate(lists_xy_m)
+    rad_all = np.concatenate(lists_radius_px)
+    src_all = np.concatenate([np.full(len(xy), i) for i, xy in enumerate(lists_xy_m)])
+    if len(xy_all) == 0:
+        return Candidates(np.empty((0, 2)), np.empty(0), np.zeros((0, robots), dtype=bool))
+    order = np.lexsort((np.round(xy_all[:, 1], 6), np.round(xy_all[:, 0], 6), -rad_all))
+    if finished_goals_xy_m and config.blacklist_radius_m > 0:
+        done = np.asarray(finished_goals_xy_m)
+        d2 = ((xy_all[order, None, :] - done[None]) ** 2).sum(axis=-1).min(axis=1)
+        order = order[d2 >= config.blacklist_radius_m**2]
+    keep: list[int] = []
+    seen_by: list[np.ndarray] = []
+    min_d2 = config.candidate_merge_radius_m ** 2
+    for k in order:
+        near = (((xy_all[keep] - xy_all[k]) ** 2).sum(axis=1) < min_d2) if keep else []
+        if np.any(near):
+            seen_by[int(np.argmax(near))][src_all[k]] = True
+            continue
+        if len(keep) < config.max_candidates:
+            keep.append(int(k))
+            seen_by.append(np.arange(robots) == src_all[k])
+    return Candidates(xy_all[keep], rad_all[keep],
+                      np.array(seen_by, dtype=bool).reshape(len(keep), robots))

@@ -1,0 +1,127 @@
+"""Navigation on each robot's own map: shortest paths to candidates, goals, replanning.
+
+A robot plans on what *its* map has seen (the seen box plus a margin), with the inflated
+obstacles and a soft clearance band of ``planning.traversal_cost``; one Dijkstra search from its
+estimated pose gives the path to every candidate at once (``plan``). A goal is the path to one
+candidate (``assign``). While it travels, its path is checked against its growing map every
+``REPLAN_CHECK_PERIOD_S``; a path that new walls block is replanned to the same goal, and a goal
+that became unreachable is aborted (``Navigator.blocked``, ``Navigator.replan``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from acslam_env import planning
+from acslam_env.config import EnvConfig
+from acslam_env.geometry import inverse, transform_points
+from acslam_env.robot import Robot
+from acslam_env.slam.occupancy import OCC_ABOVE
+from acslam_env.world import FREE, OCCUPIED, world_to_cell
+
+REPLAN_CHECK_PERIOD_S = 1.0  # how often a moving robot checks its path against its new map
+PLAN_MARGIN_M = 0.05  # hard inflation beyond the robot's radius, for tracking error
+PLAN_CLEARANCE_M = 0.3  # soft band beyond that where paths cost more (keeps off walls)
+PLAN_CLEARANCE_COST = 4.0
+PLAN_CROP_MARGIN_CELLS = 20  # unknown room around the seen box that paths may cross
+
+
+@dataclass
+class Plan:
+    """One robot's shortest paths from its pose, on the crop of its map it has seen."""
+
+    offset_rc: tuple[int, int]  # crop's (row, col) in the robot's full map
+    start_rc: tuple[int, int]  # the robot's cell in the crop
+    parent: np.ndarray
+    lengths_m: np.ndarray  # (K,) to each candidate, inf when unreachable
+    reached_rc: np.ndarray  # (K, 2) cell (crop) where each candidate's path ends
+
+    def rows(self, rows: np.ndarray) -> Plan:
+        """The same search, for the candidates ``rows`` only."""
+        return Plan(self.offset_rc, self.start_rc, self.parent, self.lengths_m[rows],
+                    self.reached_rc[rows])
+
+
+class Navigator:
+    """Plans, assigns and replans robots' paths with one env's settings; holds no state (each
+    robot's record keeps its own cache and timers)."""
+
+    def __init__(self, config: EnvConfig, resolution_m: float) -> None:
+        self.config = config
+        self.inflation_m = config.robot_radius_m + PLAN_MARGIN_M
+        self.goal_radius_cells = int(
+            np.ceil((config.robot_radius_m + config.goal_tolerance_m) / resolution_m))
+
+    def plan(self, robot: Robot, goals_world_xy: np.ndarray) -> Plan:
+        """Shortest paths on ``robot``'s map from its estimated pose to world points."""
+        lmap = robot.map
+        box = lmap.crop_box(PLAN_CROP_MARGIN_CELLS)
+        cached = robot.traversal_cache
+        if cached is not None and cached[0] == (lmap.version, box):
+            grid, cost = cached[1], cached[2]  # the same map: the same costs
+        else:
+            grid = lmap.crop_grid(box)
+            cost = planning.traversal_cost(grid.cells, self.inflation_m, lmap.resolution_m,
+                                           self.config.unknown_cost, PLAN_CLEARANCE_M,
+                                           PLAN_CLEARANCE_COST)
+            robot.traversal_cache = ((lmap.version, box), grid, cost)
+        local_xy = transform_points(inverse(robot.world_from_local), goals_world_xy)
+        goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
+        start_rc = grid.world_to_cell(robot.est_pose[:2])
+        start = tuple(int(v) for v in np.clip(start_rc, 0, np.array(grid.cells.shape) - 1))
+        cost = planning.escape_start(cost, grid.cells, start,
+                                     self.inflation_m / lmap.resolution_m + 1.0,
+                                     1.0 + PLAN_CLEARANCE_COST)
+        lengths, reached, _, parent = planning.path_lengths_m(
+            cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
+        return Plan((box[0], box[1]), start, parent, lengths, reached)
+
+    def path_rc(self, plan: Plan, k: int) -> np.ndarray:
+        """(P, 2) cells (of the plan's crop) of the path to candidate ``k``, start first."""
+        return planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]),
+                                     plan.start_rc)
+
+    def assign(self, robot: Robot, plan: Plan, k: int, goal_world_xy: np.ndarray,
+               released_s: float) -> bool:
+        """Send ``robot`` along ``plan`` to candidate ``k`` from ``released_s`` on; False when
+        the candidate is unreachable."""
+        if not np.isfinite(plan.lengths_m[k]):
+            return False
+        lmap = robot.map
+        waypoints = planning.path_to_waypoints_m(self.path_rc(plan, k), lmap.resolution_m,
+                                                 lmap.crop_origin(*plan.offset_rc))
+        robot.set_goal(waypoints[-1], goal_world_xy, waypoints, released_s)
+        return True
+
+    def blocked(self, robot: Robot) -> bool:
+        """Whether the rest of ``robot``'s path now passes through (inflated) obstacles of its
+        map. The rest of a path that was clear on this version of the map is still clear: only
+        a new or moved scan can block it."""
+        lmap = robot.map
+        if robot.path_checked_version == lmap.version:
+            return False
+        robot.path_checked_version = lmap.version
+        path_rc = world_to_cell(robot.waypoints, lmap.resolution_m, lmap.origin_xy_m)
+        pad = int(np.ceil(self.config.robot_radius_m / lmap.resolution_m)) + 1
+        rows, cols = lmap.evidence.shape
+        r0, c0 = np.maximum(path_rc.min(axis=0) - pad, 0)
+        r1, c1 = np.minimum(path_rc.max(axis=0) + pad + 1, (rows, cols))
+        window = lmap.evidence[r0:r1, c0:c1]
+        cells = np.where(window > OCC_ABOVE, OCCUPIED, FREE).astype(np.int8)
+        cost = planning.traversal_cost(cells, self.config.robot_radius_m, lmap.resolution_m)
+        # The first waypoints sit under the robot, which may brush a wall while turning.
+        return planning.path_is_blocked(cost, (path_rc - (r0, c0))[2:])
+
+    def replan(self, robot: Robot, now_s: float) -> bool:
+        """A new path to ``robot``'s goal, keeping the goal's clocks (it is the same goal);
+        False when the goal is no longer reachable."""
+        plan = self.plan(robot, robot.goal_world_xy_m[None, :])
+        started, progress_s = robot.goal_started_s, robot.last_progress_s
+        # A robot the server has not released yet stays held until then.
+        if not self.assign(robot, plan, 0, robot.goal_world_xy_m, max(now_s, robot.released_s)):
+            return False
+        robot.goal_started_s, robot.last_progress_s = started, progress_s
+        return True
+
