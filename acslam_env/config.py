@@ -142,6 +142,9 @@ class EnvConfig:
         0, "side of the egocentric merged-map crop in the observation; 0: none", "px", lo=0,
         hi=512)
     obs_map_crop_m: float = _setting(16.0, "side of that crop", "m", lo=0.5, hi=200.0)
+    state_map_px: int = _setting(
+        64, "side of the downsampled merged map in the global state (state())", "px", lo=4,
+        hi=512)
     render_mode: str | None = _setting(None, "rgb_array, human or None",
                                        choices=("rgb_array", "human"), optional=True)
 

@@ -27,6 +27,15 @@ Observation space (``Dict``), K = ``max_candidates``:
 - ``map`` (1, P, P) uint8, only when ``obs_map_crop_px`` = P > 0: an egocentric crop of the
   merged map, heading up: free 255, unknown 128, occupied 0.
 
+Global state (``state()``, ``state_space``: for centralised critics), a flat float32 ``Box`` of
+S² + 8 R values, S = ``state_map_px``, R = ``num_robots``:
+
+- the merged map resampled to S x S over the world's extent (nearest cell, row 0 = lowest y):
+  free 1, unknown 0.5, occupied 0;
+- per robot, in index order: x, y [m] and cos, sin of the yaw, estimated, world frame; goal
+  x, y [m] (world frame; its own position when idle); idle (0/1); elapsed share of
+  ``max_time_s``.
+
 Reward: the team's newly explored area of the merged map [m²] since the last step, minus
 ``reward_travel_weight`` times the metres travelled, plus ``reward_uncertainty_weight`` times the
 change of Σ_robots log d_opt, d_opt = (n · τ_w)^(1/n) the D-optimality of a robot's pose graph
@@ -47,6 +56,8 @@ Version history: v0, first release.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -63,10 +74,11 @@ from acslam_env.rendering import draw_frame, map_image
 from acslam_env.server import Server
 from acslam_env.simulation import Decision, Event, Simulation
 from acslam_env.slam.d_optimality import graph_d_optimality
-from acslam_env.world import OccupancyGrid, load_map, make_preset, presets
+from acslam_env.world import FREE, OCCUPIED, OccupancyGrid, load_map, make_preset, presets
 
 CANDIDATE_FEATURES = 8
 SELF_FEATURES = 8
+STATE_ROBOT_FEATURES = 8
 
 
 def load_world(map_name: str, map_seed: int | None = None) -> OccupancyGrid:
@@ -114,6 +126,18 @@ class ACSlamEnv(ParallelEnv):
         # One space object per agent, made once: PettingZoo requires the same object each call.
         self._observation_spaces = {a: spaces.Dict(obs) for a in self.possible_agents}
         self._action_spaces = {a: spaces.Discrete(k + 1) for a in self.possible_agents}
+        s = self.config.state_map_px
+        x0, y0 = self.world.origin_xy_m
+        w, h = self.world.size_m
+        reach = float(np.hypot(w, h))  # a goal or pose lies within the world (plus drift)
+        robot_low = [x0 - reach, y0 - reach, -1.0, -1.0, x0 - reach, y0 - reach, 0.0, 0.0]
+        robot_high = [x0 + w + reach, y0 + h + reach, 1.0, 1.0, x0 + w + reach, y0 + h + reach,
+                      1.0, 1.0]
+        n = self.config.num_robots
+        self.state_space = spaces.Box(
+            np.array([0.0] * (s * s) + robot_low * n, dtype=np.float32),
+            np.array([1.0] * (s * s) + robot_high * n, dtype=np.float32), dtype=np.float32)
+        self._headless_warned = False
 
     # ----------------------------------------------------------------------- spaces
     def agent_index(self, agent: str) -> int:
@@ -138,6 +162,12 @@ class ACSlamEnv(ParallelEnv):
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, dict], dict[str, dict]]:
+        if seed is not None:
+            if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+                raise ConfigError(f"seed must be a non-negative integer or None, got {seed!r}")
+            if seed < 0:
+                raise ConfigError(f"seed must be a non-negative integer or None, got {seed}")
+            seed = int(seed)  # numpy integers too: gymnasium's seeding takes Python ints only
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
         self.sim.reset(self._np_random)
@@ -154,6 +184,9 @@ class ACSlamEnv(ParallelEnv):
     def step(self, actions: dict[str, int]):
         if not self.agents:
             raise ActionError("the episode is over: call reset() before step()")
+        if not isinstance(actions, Mapping):
+            raise ActionError(f"step() takes a dict {{agent: action}} for every live agent "
+                              f"({', '.join(self.agents)}), got {type(actions).__name__}")
         previous = self.decision
         events = self.server.serve(self._requests(actions))
         self.server.advance()
@@ -183,6 +216,25 @@ class ACSlamEnv(ParallelEnv):
             self.render()
         return obs, rewards, terminations, truncations, infos
 
+    def state(self) -> np.ndarray:
+        """The global state (see the module docstring): the merged map downsampled to
+        ``state_map_px`` squared, and every robot's pose, goal and idle flag."""
+        cells = self.decision.merged.cells
+        s = self.config.state_map_px
+        rows = (np.arange(s) * cells.shape[0]) // s
+        cols = (np.arange(s) * cells.shape[1]) // s
+        sampled = cells[np.ix_(rows, cols)]
+        image = np.where(sampled == FREE, 1.0, np.where(sampled == OCCUPIED, 0.0, 0.5))
+        share = min(self.sim.time_s / self.config.max_time_s, 1.0)
+        robots = []
+        for robot in self.sim.robots:
+            pose = robot.est_world_pose
+            goal = pose[:2] if robot.idle else robot.goal_world_xy_m
+            robots.append([pose[0], pose[1], np.cos(pose[2]), np.sin(pose[2]), goal[0], goal[1],
+                           float(robot.idle), share])
+        state = np.concatenate([image.ravel(), np.ravel(robots)]).astype(np.float32)
+        return np.clip(state, self.state_space.low, self.state_space.high)
+
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
@@ -204,6 +256,10 @@ class ACSlamEnv(ParallelEnv):
         """Validate the actions: {robot index: candidate index} of the goal requests (WAIT
         left out)."""
         n_actions = self.config.max_candidates + 1
+        missing = [agent for agent in self.agents if agent not in actions]
+        if missing:
+            raise ActionError(f"no action for live agent(s) {', '.join(missing)}: give every "
+                              f"live agent an action (WAIT = {self.wait_action})")
         requests: dict[int, int] = {}
         for agent, action in actions.items():
             index = self.agent_index(agent)
@@ -318,11 +374,22 @@ class ACSlamEnv(ParallelEnv):
 
     def _show(self, frame: np.ndarray) -> None:
         try:
+            import matplotlib
             import matplotlib.pyplot as plt
+            from matplotlib.backends import BackendFilter, backend_registry
         except ImportError as err:
             raise ImportError(
                 "render_mode='human' needs matplotlib: pip install 'acslam-env[eval]'"
             ) from err
+        backend = matplotlib.get_backend().lower()
+        if backend in backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE):
+            # No window can open (no display): say so once, and do not sleep every step.
+            if not self._headless_warned:
+                warnings.warn(f"render_mode='human' shows nothing: matplotlib's backend is "
+                              f"{backend!r} (no display). Use render_mode='rgb_array' to get "
+                              "frames, or run where a display is available.", stacklevel=3)
+                self._headless_warned = True
+            return
         if self._window is None:
             fig, ax = plt.subplots()
             ax.set_axis_off()

@@ -313,3 +313,26 @@ def test_reward_matrix_reuses_the_decision_search_for_table_points():
     extra = np.vstack([table, table[:1] + 0.013])
     slow = server.reward_matrix("robot_0", extra)
     np.testing.assert_allclose(fast, slow[: len(table)])
+
+
+def test_goal_timers_start_when_the_server_releases_the_robot():
+    """20 points at 1 s each hold the robot 20 s, longer than the 15 s stuck timeout: the goal
+    must not be aborted while the robot waits for the server, and it must not move before."""
+    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=120.0,
+                                  server_time_per_point_s=1.0, stuck_timeout_s=15.0)
+    obs, _ = env.reset(seed=0)
+    server, robot = env.server, env.sim.robots[0]
+    server.path_lengths_m("robot_0", np.repeat(server.merged_points()[:1], 20, axis=0))
+    assert server.busy_until_s == 20.0
+    start = robot.true_pose.copy()
+    moved_early = []
+    env.sim.tick_listeners.append(lambda sim: moved_early.append(
+        sim.time_s < 20.0 - 1e-9 and not np.array_equal(sim.robots[0].true_pose, start)))
+    allowed = obs["robot_0"]["action_mask"][:-1].astype(bool)
+    k = int(np.argmax(np.where(allowed, obs["robot_0"]["candidates"][:, 3], -1.0)))
+    _, _, _, _, infos = env.step({"robot_0": k})
+    kinds = [(e["kind"], e["time_s"]) for e in infos["robot_0"]["events"]]
+    assert kinds[0] == ("goal_assigned", 0.0)
+    assert robot.released_s == 20.0 and robot.goal_started_s == 20.0
+    assert kinds[1][0] == "goal_reached" and kinds[1][1] > 20.0
+    assert not any(moved_early)
