@@ -160,3 +160,46 @@ def test_unknown_fraction_of_a_disc_by_hand():
     # At the corner (0, 0), 2 of the 5 disc cells fall outside the grid and count as unknown,
     # with the unknown corner itself: 3 of 5.
     np.testing.assert_allclose(unknown_fraction(grid, np.array([[0.5, 0.5]]), 1.0), [0.6])
+
+
+def _table_config(**settings):
+    from acslam_env.config import EnvConfig
+
+    return EnvConfig.from_kwargs(**settings)
+
+
+def test_a_full_table_keeps_a_fair_share_of_each_robots_own_frontiers():
+    from acslam_env.frontiers.candidates import candidate_table
+
+    # robot_0: 40 large frontiers 2 m apart; robot_1: 5 RRT points (radius 0), which rank
+    # after every contour, far from the others. 32 rows, 2 robots: 16 reserved for each.
+    big = np.column_stack([np.arange(40) * 2.0, np.zeros(40)])
+    small = np.column_stack([np.arange(5) * 2.0, np.full(5, 50.0)])
+    cfg = _table_config(max_candidates=32, candidate_merge_radius_m=0.5, blacklist_radius_m=0.0)
+    table = candidate_table([big, small], [np.full(40, 9.0), np.zeros(5)], [], cfg)
+    assert len(table.xy_m) == 32
+    assert table.seen_by[:, 1].sum() == 5  # all of robot_1's list: fewer than its 16
+    # The order stays the table's: the 27 contours by x, then the RRT points by x.
+    np.testing.assert_array_equal(table.xy_m[:27], big[:27])
+    np.testing.assert_array_equal(table.xy_m[27:], small)
+    # When everything fits, nothing is reserved: the first rows in order, as before.
+    roomy = candidate_table([big, small], [np.full(40, 9.0), np.zeros(5)], [],
+                            _table_config(max_candidates=64, candidate_merge_radius_m=0.5,
+                                          blacklist_radius_m=0.0))
+    np.testing.assert_array_equal(roomy.xy_m, np.vstack([big, small]))
+
+
+def test_reserved_rows_by_hand():
+    from acslam_env.frontiers.candidates import _reserved_rows
+
+    # 6 points, 3 robots, 3 rows: one reserved each. Robot 0 owns rows 0-3, robot 1 row 4,
+    # robot 2 row 5; row 1 is seen by robots 0 and 1.
+    seen = np.zeros((6, 3), dtype=bool)
+    seen[[0, 1, 2, 3], 0] = True
+    seen[[1, 4], 1] = True
+    seen[5, 2] = True
+    # Robot 0 takes row 0; robot 1's first unchosen row is 1 (shared); robot 2 takes row 5.
+    np.testing.assert_array_equal(_reserved_rows(seen, 3), [0, 1, 5])
+    np.testing.assert_array_equal(_reserved_rows(seen, 6), np.arange(6))
+    # 4 rows: quota 1 each as before, and one more row by the order (row 2).
+    np.testing.assert_array_equal(_reserved_rows(seen, 4), [0, 1, 2, 5])

@@ -4,7 +4,8 @@ A robot's list (``FrontierList``) holds what its detectors found on its own map,
 frame: the OpenCV detector's contour centres, and the RRT detectors' points that are still
 frontiers, one per cell of the merge radius. ``candidate_table`` puts every robot's list in the
 world frame and merges them into one de-duplicated table, the same for every agent and in a
-deterministic order, capped at ``max_candidates``: the rows the env's actions index.
+deterministic order, capped at ``max_candidates`` with a fair share of the rows reserved for
+each robot's own list: the rows the env's actions index.
 """
 
 from __future__ import annotations
@@ -88,7 +89,9 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
     Order: larger frontiers (enclosing radius) first, then by x, then y, so the table is the
     same whatever order the robots are processed in; a point within
     ``candidate_merge_radius_m`` of one already kept is merged into it (its robot joins the
-    kept point's ``seen_by``). Points within ``blacklist_radius_m`` of a goal that already
+    kept point's ``seen_by``). When more points remain than ``max_candidates``, each robot's
+    own list keeps at least ``max_candidates // R`` rows (``_reserved_rows``), the rest go by
+    the order. Points within ``blacklist_radius_m`` of a goal that already
     ended (reached, aborted or timed out) are left out, as explore_lite blacklists them: a
     frontier still there after a robot went to it cannot be seen from where robots can go.
 
@@ -109,16 +112,40 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
         done = np.asarray(finished_goals_xy_m)
         d2 = ((xy_all[order, None, :] - done[None]) ** 2).sum(axis=-1).min(axis=1)
         order = order[d2 >= config.blacklist_radius_m**2]
-    keep: list[int] = []
+    unique: list[int] = []  # first point of each merged group, in the table's order
     seen_by: list[np.ndarray] = []
     min_d2 = config.candidate_merge_radius_m ** 2
     for k in order:
-        near = (((xy_all[keep] - xy_all[k]) ** 2).sum(axis=1) < min_d2) if keep else []
+        near = (((xy_all[unique] - xy_all[k]) ** 2).sum(axis=1) < min_d2) if unique else []
         if np.any(near):
             seen_by[int(np.argmax(near))][src_all[k]] = True
             continue
-        if len(keep) < config.max_candidates:
-            keep.append(int(k))
-            seen_by.append(np.arange(robots) == src_all[k])
-    return Candidates(xy_all[keep], rad_all[keep],
-                      np.array(seen_by, dtype=bool).reshape(len(keep), robots))
+        unique.append(int(k))
+        seen_by.append(np.arange(robots) == src_all[k])
+    seen = np.array(seen_by, dtype=bool).reshape(len(unique), robots)
+    rows = _reserved_rows(seen, config.max_candidates)
+    keep = np.asarray(unique, dtype=np.int64)[rows]
+    return Candidates(xy_all[keep], rad_all[keep], seen[rows])
+
+
+def _reserved_rows(seen_by: np.ndarray, capacity: int) -> np.ndarray:
+    """Rows (ascending) of the merged points that the table of ``capacity`` rows keeps.
+
+    The first ``capacity`` in the table's order, except that each robot's own list keeps at
+    least ``capacity // R`` of its points (all of them when it has fewer): a robot whose
+    frontiers all rank after the others' would otherwise get no candidate of its own and
+    starve. When every list fits, this is the first ``capacity`` rows.
+    """
+    count, robots = seen_by.shape
+    if count <= capacity:
+        return np.arange(count)
+    chosen = np.zeros(count, dtype=bool)
+    quota = capacity // robots
+    for r in range(robots):
+        own = np.flatnonzero(seen_by[:, r])
+        missing = quota - int(chosen[own].sum())
+        if missing > 0:
+            chosen[own[~chosen[own]][:missing]] = True
+    rest = np.flatnonzero(~chosen)[: capacity - int(chosen.sum())]
+    chosen[rest] = True
+    return np.flatnonzero(chosen)
