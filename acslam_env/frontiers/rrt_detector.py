@@ -17,12 +17,12 @@ randomized trees", IROS 2017; the ROS package rrt_exploration (``src/global_rrt_
 
 Differences from the original, each for a reason:
 
-- The walk visits every cell the segment crosses (Amanatides & Woo traversal, a numba kernel)
-  instead of sampling it every ``resolution`` metres: a point sample can slip through the corner
-  where two diagonal wall cells touch, and ragged lidar walls are full of those. The vertex's own
-  cell is not checked (the original's first sample is one step along, too). The frontier point
-  is the middle of the segment's stretch inside the first UNKNOWN cell, so it always lies in an
-  UNKNOWN cell, within ``eta`` of a tree vertex.
+- The walk visits every cell the segment crosses (the Amanatides & Woo cell walk of
+  :mod:`acslam_env.world.raycast`) instead of sampling it every ``resolution`` metres: a point
+  sample can slip through the corner where two diagonal wall cells touch, and ragged lidar walls
+  are full of those. The vertex's own cell is not checked (the original's first sample is one
+  step along, too). The frontier point is the middle of the segment's stretch inside the first
+  UNKNOWN cell, so it always lies in an UNKNOWN cell, within ``eta`` of a tree vertex.
 - Cells outside the grid block the segment (the original reads out of bounds): a frontier point
   must be a place on the map that a planner can use. Any cell value other than FREE / UNKNOWN
   counts as an obstacle, as in :mod:`acslam_env.frontiers.opencv_detector`.
@@ -41,6 +41,7 @@ from numba import njit
 
 from acslam_env.errors import ConfigError
 from acslam_env.world.grid import FREE, UNKNOWN, OccupancyGrid
+from acslam_env.world.raycast import next_cell, segment_walk, t_exit
 
 __all__ = ["RRTFrontierDetector"]
 
@@ -60,51 +61,19 @@ def _obstacle_free(cells, resolution_m, origin_x, origin_y, x0, y0, x1, y1, out_
     segment's stretch in the first UNKNOWN cell [m].
     """
     rows, cols = cells.shape
-    px0 = (x0 - origin_x) / resolution_m
-    py0 = (y0 - origin_y) / resolution_m
-    dx = (x1 - x0) / resolution_m
-    dy = (y1 - y0) / resolution_m
-    cx = int(np.floor(px0))
-    cy = int(np.floor(py0))
-    ex = int(np.floor(px0 + dx))
-    ey = int(np.floor(py0 + dy))
-    big = 1e30
-    step_x = 1 if dx > 0 else -1
-    step_y = 1 if dy > 0 else -1
-    # t in [0, 1] along the segment; t_max_*: where it crosses the next cell boundary.
-    if dx != 0.0:
-        t_max_x = ((cx + 1.0 if dx > 0 else float(cx)) - px0) / dx
-        t_delta_x = abs(1.0 / dx)
-    else:
-        t_max_x = big
-        t_delta_x = big
-    if dy != 0.0:
-        t_max_y = ((cy + 1.0 if dy > 0 else float(cy)) - py0) / dy
-        t_delta_y = abs(1.0 / dy)
-    else:
-        t_max_y = big
-        t_delta_y = big
-    # The number of cells crossed is known; the cap also ends the walk if rounding at a corner
-    # steps past the end cell.
-    remaining = abs(ex - cx) + abs(ey - cy)
+    # t in [0, 1] along the segment, in cell units; the vertex's own cell is not checked.
+    walk, remaining = segment_walk((x0 - origin_x) / resolution_m, (y0 - origin_y) / resolution_m,
+                                   (x1 - x0) / resolution_m, (y1 - y0) / resolution_m)
     while remaining > 0:
         remaining -= 1
-        if t_max_x < t_max_y:
-            t_enter = t_max_x
-            t_max_x += t_delta_x
-            cx += step_x
-        else:
-            t_enter = t_max_y
-            t_max_y += t_delta_y
-            cy += step_y
+        walk, t_enter = next_cell(walk)
         if t_enter > 1.0:  # rounding: the end point lies on the boundary just crossed
             break
-        if cx < 0 or cx >= cols or cy < 0 or cy >= rows:
+        if walk.x < 0 or walk.x >= cols or walk.y < 0 or walk.y >= rows:
             return _BLOCKED
-        value = cells[cy, cx]
+        value = cells[walk.y, walk.x]
         if value == UNKNOWN:
-            t_exit = min(min(t_max_x, t_max_y), 1.0)
-            t_mid = 0.5 * (t_enter + t_exit)
+            t_mid = 0.5 * (t_enter + min(t_exit(walk), 1.0))
             out_xy[0] = x0 + t_mid * (x1 - x0)
             out_xy[1] = y0 + t_mid * (y1 - y0)
             return _FRONTIER

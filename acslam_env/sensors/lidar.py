@@ -1,10 +1,10 @@
 """2-D lidar: exact grid ray casting against the ground truth, batched over robots and beams.
 
 Each beam is traversed cell by cell with the voxel-traversal algorithm of Amanatides & Woo,
-"A Fast Voxel Traversal Algorithm for Ray Tracing" (Eurographics 1987), so the first occupied
-cell a beam enters is found exactly, never skipped at a corner. The range is the distance from
-the sensor to the boundary of that cell (the wall's surface), plus Gaussian range noise.
-Anything outside the grid counts as a wall.
+"A Fast Voxel Traversal Algorithm for Ray Tracing" (Eurographics 1987), the cell walk of
+:mod:`acslam_env.world.raycast`, so the first occupied cell a beam enters is found exactly, never
+skipped at a corner. The range is the distance from the sensor to the boundary of that cell (the
+wall's surface), plus Gaussian range noise. Anything outside the grid counts as a wall.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from acslam_env.world.grid import OccupancyGrid
+from acslam_env.world.raycast import next_cell, start_walk
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,6 @@ class LidarSpec:
 @njit(cache=True)
 def _cast(occupied, resolution_m, origin_x, origin_y, poses, angles, range_m, ranges, hits):
     rows, cols = occupied.shape
-    big = 1e30
     for r in range(poses.shape[0]):
         # Sensor position in cell units (x along columns, y along rows).
         px = (poses[r, 0] - origin_x) / resolution_m
@@ -51,41 +51,16 @@ def _cast(occupied, resolution_m, origin_x, origin_y, poses, angles, range_m, ra
         max_t = range_m / resolution_m
         for b in range(angles.shape[0]):
             theta = poses[r, 2] + angles[b]
-            dx = np.cos(theta)
-            dy = np.sin(theta)
-            cx = int(np.floor(px))
-            cy = int(np.floor(py))
-            step_x = 1 if dx > 0 else -1
-            step_y = 1 if dy > 0 else -1
-            # Ray parameter t (cells travelled) at the next vertical / horizontal cell boundary.
-            if dx != 0.0:
-                next_x = cx + 1.0 if dx > 0 else float(cx)
-                t_max_x = (next_x - px) / dx
-                t_delta_x = abs(1.0 / dx)
-            else:
-                t_max_x = big
-                t_delta_x = big
-            if dy != 0.0:
-                next_y = cy + 1.0 if dy > 0 else float(cy)
-                t_max_y = (next_y - py) / dy
-                t_delta_y = abs(1.0 / dy)
-            else:
-                t_max_y = big
-                t_delta_y = big
+            # A unit direction: t is the distance travelled [cells].
+            walk = start_walk(px, py, np.cos(theta), np.sin(theta))
             t = 0.0
             hit = False
             while t <= max_t:
-                if cx < 0 or cy < 0 or cx >= cols or cy >= rows or occupied[cy, cx]:
+                if (walk.x < 0 or walk.y < 0 or walk.x >= cols or walk.y >= rows
+                        or occupied[walk.y, walk.x]):
                     hit = True
                     break
-                if t_max_x < t_max_y:
-                    t = t_max_x
-                    t_max_x += t_delta_x
-                    cx += step_x
-                else:
-                    t = t_max_y
-                    t_max_y += t_delta_y
-                    cy += step_y
+                walk, t = next_cell(walk)
             if hit and t <= max_t:
                 ranges[r, b] = t * resolution_m
                 hits[r, b] = True

@@ -45,11 +45,11 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-from numba import njit
 
 from acslam_env.slam.d_optimality import edge_weight, log_spanning_tree_count
 from acslam_env.slam.occupancy import FREE_THRESHOLD, OCC_THRESHOLD
 from acslam_env.world.grid import world_to_cell
+from acslam_env.world.raycast import segment_cells
 
 if TYPE_CHECKING:
     from acslam_env.slam.pose_graph import PoseGraph
@@ -256,28 +256,14 @@ def entropy_variant_reward(spann: float, mean_entropy: float, distance_m: float)
                  + np.exp(-DISTANCE_DECAY_PER_M * distance_m))
 
 
-@njit(cache=True)
-def _walk(r0, c0, r1, c1):  # pragma: no cover - compiled
-    dx = abs(c1 - c0)
-    dy = abs(r1 - r0)
-    n = 1 + dx + dy
-    out = np.empty((n, 2), np.int64)
-    x, y = c0, r0
-    x_inc = 1 if c1 > c0 else -1
-    y_inc = 1 if r1 > r0 else -1
-    error = dx - dy
-    dx *= 2
-    dy *= 2
-    for k in range(n):
-        out[k, 0] = y
-        out[k, 1] = x
-        if error >= 0:
-            x += x_inc
-            error -= dy
-        else:
-            y += y_inc
-            error += dx
-    return out
+# Bresenham's error term after i column and j row steps is (2j + 1)|Δc| - (2i + 1)|Δr|: it steps
+# a column exactly when the segment between the two cell centres crosses its next column boundary
+# no later than its next row boundary, so its walk is that segment's cell walk, except at a tie
+# (the segment passes through a corner), where it steps the column and the cell walk the row.
+# Moving the segment by ε, this shift [cells], along its column direction brings every column
+# crossing ε / |Δc| earlier in t; distinct crossings are at least 1 / (2 |Δc| |Δr|) apart, so
+# only the ties change order while |Δr| < 1 / (2 ε) = 500 000 cells (rounding is ~1e-13).
+_COLUMN_FIRST_SHIFT = 1e-6
 
 
 def ray_cells(from_rc: tuple[int, int], to_rc: tuple[int, int]) -> np.ndarray:
@@ -285,12 +271,18 @@ def ray_cells(from_rc: tuple[int, int], to_rc: tuple[int, int]) -> np.ndarray:
     cells from ``from_rc`` to ``to_rc``, both included, each step along x (columns) while its
     error term is >= 0, else along y.
 
+    That is Bresenham's walk: the cells the segment between the two cells' centres crosses, with
+    the column step first where it passes exactly through a corner; computed as the cell walk
+    (:func:`acslam_env.world.raycast.segment_cells`) of that segment moved by
+    ``_COLUMN_FIRST_SHIFT`` along its columns.
+
     Returns:
         int64 (1 + |Δr| + |Δc|, 2) (row, col) cells.
     """
     r0, c0 = (int(v) for v in from_rc)
     r1, c1 = (int(v) for v in to_rc)
-    return _walk(r0, c0, r1, c1)
+    shift = _COLUMN_FIRST_SHIFT if c1 > c0 else -_COLUMN_FIRST_SHIFT
+    return segment_cells((c0 + 0.5 + shift, r0 + 0.5), (c1 + 0.5 + shift, r1 + 0.5))
 
 
 _CELL_MODELS = ("logodds", "public_code")

@@ -2,8 +2,9 @@
 Robotics*, ch. 9, inverse sensor model).
 
 Each beam lowers the log-odds of the cells it crosses (free) and raises the cell it ends in
-(occupied) when it hit something. Beams are traversed exactly (Amanatides & Woo), so one scan
-touches only the cells under it: the cost of an update does not grow with the map.
+(occupied) when it hit something. Beams are traversed exactly (Amanatides & Woo, the cell walk
+of :mod:`acslam_env.world.raycast`), so one scan touches only the cells under it: the cost of an
+update does not grow with the map.
 
 Log-odds are kept as integers in units of ``LOGODDS_UNIT`` (``evidence``) and are not clamped,
 so the map is exactly the sum of its scans: a scan can be taken out again (``sign=-1``) and
@@ -18,6 +19,7 @@ from numba import njit
 
 from acslam_env.geometry import wrap_angle
 from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from acslam_env.world.raycast import next_cell, start_walk, t_exit
 
 LOGODDS_UNIT = 0.05  # log-odds of one unit of ``evidence``
 HIT = 17  # 0.85 ≈ log(0.7 / 0.3): a hit [units]
@@ -35,35 +37,16 @@ def _integrate(evidence, resolution_m, origin_x, origin_y, pose, angles, ranges,
     hit, miss = sign * HIT, sign * PASS
     px = (pose[0] - origin_x) / resolution_m
     py = (pose[1] - origin_y) / resolution_m
-    big = 1e30
     for b in range(angles.shape[0]):
         theta = pose[2] + angles[b]
-        dx = np.cos(theta)
-        dy = np.sin(theta)
         # A hit is pushed half a cell past the measured surface so that it lands in the wall
         # cell that stopped the beam rather than in the free cell in front of it.
         t_end = ranges[b] / resolution_m + (0.5 if hits[b] else 0.0)
-        cx = int(np.floor(px))
-        cy = int(np.floor(py))
-        step_x = 1 if dx > 0 else -1
-        step_y = 1 if dy > 0 else -1
-        if dx != 0.0:
-            t_max_x = ((cx + 1.0 if dx > 0 else float(cx)) - px) / dx
-            t_delta_x = abs(1.0 / dx)
-        else:
-            t_max_x = big
-            t_delta_x = big
-        if dy != 0.0:
-            t_max_y = ((cy + 1.0 if dy > 0 else float(cy)) - py) / dy
-            t_delta_y = abs(1.0 / dy)
-        else:
-            t_max_y = big
-            t_delta_y = big
+        walk = start_walk(px, py, np.cos(theta), np.sin(theta))
         while True:
-            t_next = min(t_max_x, t_max_y)
-            inside = 0 <= cx < cols and 0 <= cy < rows
-            last = t_next >= t_end
-            if inside:
+            cx, cy = walk.x, walk.y
+            last = t_exit(walk) >= t_end
+            if 0 <= cx < cols and 0 <= cy < rows:
                 evidence[cy, cx] += hit if last and hits[b] else miss
                 bbox[0] = min(bbox[0], cy)
                 bbox[1] = min(bbox[1], cx)
@@ -71,12 +54,7 @@ def _integrate(evidence, resolution_m, origin_x, origin_y, pose, angles, ranges,
                 bbox[3] = max(bbox[3], cx + 1)
             if last:
                 break
-            if t_max_x < t_max_y:
-                t_max_x += t_delta_x
-                cx += step_x
-            else:
-                t_max_y += t_delta_y
-                cy += step_y
+            walk, _ = next_cell(walk)
 
 
 def classify(evidence: np.ndarray) -> np.ndarray:

@@ -1,5 +1,5 @@
-"""Ground truth: the occupancy grid type, the ROS map_server loader, procedural floor plans, and
-where disc-shaped robots fit and can start."""
+"""Ground truth: the occupancy grid type, the ROS map_server loader, procedural floor plans,
+where disc-shaped robots fit and can start, and the cell walk every ray on a grid takes."""
 
 from acslam_env.world.floorplan import generate_floorplan, make_preset, presets
 from acslam_env.world.grid import (
@@ -11,6 +11,14 @@ from acslam_env.world.grid import (
     world_to_cell,
 )
 from acslam_env.world.map_loader import load_map
+from acslam_env.world.raycast import (
+    CellWalk,
+    next_cell,
+    segment_cells,
+    segment_walk,
+    start_walk,
+    t_exit,
+)
 from acslam_env.world.reachability import (
     center_free_mask,
     reachable_free_mask,
@@ -22,15 +30,21 @@ __all__ = [
     "FREE",
     "OCCUPIED",
     "UNKNOWN",
+    "CellWalk",
     "OccupancyGrid",
     "cell_to_world",
     "center_free_mask",
     "generate_floorplan",
     "load_map",
     "make_preset",
+    "next_cell",
     "presets",
     "reachable_free_mask",
     "sample_start_poses",
+    "segment_cells",
+    "segment_walk",
+    "start_walk",
+    "t_exit",
     "validate_start_poses",
     "world_to_cell",
 ]
