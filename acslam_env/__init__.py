@@ -14,7 +14,7 @@ from acslam_env.errors import (
     MapFileError,
     MapFileNotFoundError,
 )
-from acslam_env.world import OccupancyGrid, load_map, make_preset, presets
+from acslam_env.world import OccupancyGrid, load_map, load_world, make_preset, presets, shipped_maps
 
 __version__ = "0.1.0"
 
@@ -29,8 +29,10 @@ __all__ = [
     "OccupancyGrid",
     "env",
     "load_map",
+    "load_world",
     "make_preset",
     "parallel_env",
     "presets",
     "raw_env",
+    "shipped_maps",
 ]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 from dataclasses import MISSING, dataclass, field, fields
 from typing import Any
 
@@ -248,7 +249,10 @@ def _short(v: Any, limit: int = 60) -> str:
 def _plain(value: Any, default: Any) -> Any:
     """A setting's value with NumPy scalars and arrays made plain Python numbers and tuples,
     so a value from a NumPy sweep (``np.int64(3)``, ``np.arange(...)``) is checked and stored
-    like the Python one; anything else is returned as given, to be checked."""
+    like the Python one, and a path (``os.PathLike``) a ``str``; anything else is returned as
+    given, to be checked."""
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
     if isinstance(value, (np.bool_, np.integer, np.floating)):
         return value.item()
     if isinstance(value, np.ndarray):

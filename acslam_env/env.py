@@ -48,7 +48,6 @@ Version history: v0, first release.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, ClassVar
 
 import cv2
@@ -60,13 +59,13 @@ from pettingzoo.utils import parallel_to_aec, wrappers
 
 from acslam_env import metrics
 from acslam_env.config import EnvConfig
-from acslam_env.errors import ActionError, ConfigError
+from acslam_env.errors import ActionError
 from acslam_env.frontiers import unknown_fraction
 from acslam_env.rendering import draw_frame, map_image
 from acslam_env.server import Server
 from acslam_env.simulation import Candidates, Event, Plan, Simulation
 from acslam_env.slam.d_optimality import graph_d_optimality
-from acslam_env.world import OccupancyGrid, load_map, make_preset, presets
+from acslam_env.world import OccupancyGrid, load_world
 
 CANDIDATE_FEATURES = 8
 SELF_FEATURES = 8
@@ -83,18 +82,6 @@ class Decision:
     explored_m2: float
     coverage: float
     time_s: float  # simulated time it was taken at
-
-
-def load_world(map_name: str, map_seed: int | None = None) -> OccupancyGrid:
-    """A preset's floor plan, or the map_server yaml at that path."""
-    if map_name in presets():
-        return make_preset(map_name, seed=map_seed)
-    if map_name.endswith((".yaml", ".yml")) or Path(map_name).exists():
-        return load_map(map_name)
-    raise ConfigError(
-        f"setting 'map' is {map_name!r}: neither a preset ({', '.join(presets())}) "
-        "nor the path of a map_server .yaml file"
-    )
 
 
 class ACSlamEnv(ParallelEnv):

@@ -43,8 +43,8 @@ Sections (``--only`` picks some) and their figures:
   decisions / their summed latency.
 - ``willow``: wall time (env construction, reset, every step and act) and peak memory
   (``ru_maxrss`` of the child process, which also ran a short warm-up episode) of a 1200 s,
-  3-robot ``acslam`` episode on ``../shared/maps/willow_garage.yaml`` (``--willow-map``; left
-  out when the file is not there), env defaults otherwise.
+  3-robot ``acslam`` episode on the shipped ``willow_garage`` map (``--willow-map`` YAML for
+  another; left out when the file is not there), env defaults otherwise.
 - ``scaling``: robot-ticks/s (ticks only, as in ``sim``) for 1, 2, 4, 8 and 16 robots on
   ``office`` (all starting within 4 m of one another: the default 1 m has no room for 16), and
   for 3 robots on office plans of about 150 (``small``), 1200 (procedural, seed
@@ -85,9 +85,10 @@ from typing import Any
 import numpy as np
 
 from acslam_env.sensors.lidar import reference_first_hit_cells
+from acslam_env.world import shipped_map_path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-WILLOW_YAML = REPO_ROOT.parent / "shared" / "maps" / "willow_garage.yaml"
+WILLOW_YAML = shipped_map_path("willow_garage")
 SECTIONS = ("lidar", "mapping", "sim", "decisions", "willow", "scaling")
 CHEAP_COORDINATOR = "frontier"  # drives the throughput episodes
 SEED = 0

@@ -11,8 +11,8 @@ from pathlib import Path
 import cv2
 
 import acslam_env
-from acslam_env.env import load_world
 from acslam_env.rendering import map_image
+from acslam_env.world import load_world
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -5,7 +5,7 @@
   2-core machine, and at 300 s the methods are still apart (later they all near the same
   coverage on this small map).
 - ``paper``: the protocol of Ahmed et al. (MFI 2024, Sec. IV): Willow Garage and the AWS
-  hospital (the ``office`` and ``hospital`` presets when no ``--maps`` are given), 2 and 3
+  hospital (the shipped ``willow_garage`` and ``aws_hospital`` maps), 2 and 3
   robots, sync and async, ``frontier``, ``mags`` and ``acslam`` with the paper's PER_UNK = 60 %,
   RAD = 1 m, MIN_PTS = 0, MAX_PTS = 10 (the coordinator's defaults), 15 seeds of 1200 s, with
   the env's default frontier detection (the OpenCV detector). Placed's system adds the global
@@ -54,7 +54,7 @@ PRESETS: dict[str, SweepPreset] = {
     "quick": SweepPreset("quick", maps=("hospital",), robots=(3,),
                          coordination=("sync", "async"), methods=PAPER_METHODS, seeds=3,
                          time_s=300.0),
-    "paper": SweepPreset("paper", maps=("office", "hospital"), robots=(2, 3),
+    "paper": SweepPreset("paper", maps=("willow_garage", "aws_hospital"), robots=(2, 3),
                          coordination=("sync", "async"), methods=PAPER_METHODS, seeds=15,
                          time_s=1200.0),
 }

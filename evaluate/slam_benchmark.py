@@ -1,7 +1,7 @@
 """SLAM figures: ATE with and without loop closures on real episodes, and the cost of the
 pose-graph optimisation and of the D-optimality criterion on a 2000-node graph.
 
-    python -m evaluate.slam_benchmark [--maps hospital ../shared/maps/willow_garage.yaml]
+    python -m evaluate.slam_benchmark [--maps hospital willow_garage]
                                       [--time 1200] [--seeds 2] [--robots 3]
 """
 
@@ -82,9 +82,8 @@ def median_s(fn, runs: int = 5) -> float:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m evaluate.slam_benchmark",
                                      description=__doc__)
-    shared = Path(__file__).resolve().parents[2] / "shared" / "maps" / "willow_garage.yaml"
-    parser.add_argument("--maps", nargs="*",
-                        default=["hospital"] + ([str(shared)] if shared.exists() else []))
+    parser.add_argument("--maps", nargs="*", default=["hospital", "willow_garage"],
+                        help="map names or map_server yaml paths")
     parser.add_argument("--time", type=float, default=1200.0)
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--robots", type=int, default=3)

@@ -1,6 +1,5 @@
 """The env against PettingZoo's conformance tests, its decision-point semantics, and bad input."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +10,6 @@ from acslam_env.frontiers import still_frontier
 from acslam_env.slam.d_optimality import edge_weight
 from acslam_env.world import FREE
 
-SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
 SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
 
 
@@ -291,13 +289,18 @@ def test_explicit_start_poses():
     np.testing.assert_allclose(env.sim.robots[0].true_pose, [2.0, 2.0, 0.5])
 
 
-@pytest.mark.skipif(not SHARED_MAPS.exists(), reason="shared/maps is not beside the checkout")
-def test_real_map_file_episode():
-    env = acslam_env.parallel_env(map=str(SHARED_MAPS / "aws_bookstore.yaml"), num_robots=2,
-                                  max_time_s=60.0)
+def test_shipped_map_episode():
+    env = acslam_env.parallel_env(map="aws_bookstore", num_robots=2, max_time_s=60.0)
     obs, infos = env.reset(seed=0)
     assert infos["robot_0"]["coverage"] > 0.0
     obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+
+
+def test_map_setting_takes_a_pathlike_yaml():
+    path = acslam_env.world.shipped_map_path("aws_small_house")
+    env = acslam_env.parallel_env(map=path, num_robots=1)
+    assert env.config.map == str(path)
+    np.testing.assert_array_equal(env.world.cells, acslam_env.load_map(path).cells)
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -9,8 +9,6 @@ estimator must recover that pose.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
@@ -18,9 +16,15 @@ import pytest
 from acslam_env.errors import ConfigError
 from acslam_env.geometry import inverse, transform_points, wrap_angle
 from acslam_env.slam.feature_merge import DETECTORS, MergeEstimate, estimate_relative_pose
-from acslam_env.world import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, load_map, make_preset
-
-SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
+from acslam_env.world import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    OccupancyGrid,
+    load_world,
+    make_preset,
+    shipped_maps,
+)
 
 TOL_XY_M = 0.1
 TOL_YAW_RAD = np.deg2rad(1.0)
@@ -121,14 +125,6 @@ def hospital() -> OccupancyGrid:
     return make_preset("hospital")
 
 
-def _shared_map_params():
-    paths = sorted(SHARED_MAPS.glob("*.yaml")) if SHARED_MAPS.is_dir() else []
-    if not paths:
-        reason = f"shared ground-truth maps not found at {SHARED_MAPS}"
-        return [pytest.param(None, marks=pytest.mark.skip(reason=reason), id="no-shared-maps")]
-    return [pytest.param(path, id=path.stem) for path in paths]
-
-
 @pytest.mark.parametrize(
     "pose",
     [
@@ -144,9 +140,9 @@ def test_recovers_known_transform_on_preset(hospital, pose):
     _assert_pose_close(estimate_relative_pose(reference, other), pose)
 
 
-@pytest.mark.parametrize("path", _shared_map_params())
-def test_recovers_known_transform_on_shared_maps(path):
-    reference, other = _overlapping_pair(load_map(path))
+@pytest.mark.parametrize("name", shipped_maps())
+def test_recovers_known_transform_on_shipped_maps(name):
+    reference, other = _overlapping_pair(load_world(name))
     _assert_pose_close(estimate_relative_pose(reference, other), TRUE_POSE)
 
 

@@ -45,6 +45,12 @@ def test_map_specs():
         with pytest.raises(ConfigError) as err:
             parse_map_spec(bad)
         assert all(w in str(err.value) for w in words)
+    assert parse_map_spec("willow_garage").settings() == {"map": "willow_garage",
+                                                           "map_seed": None}
+    with pytest.raises(ConfigError) as err:
+        parse_map_spec("aws_hospital:3")
+    assert str(err.value).startswith("map spec 'aws_hospital:3': 'aws_hospital' is a fixed "
+                                     "floor plan, it has no layout seeds; give a map name (")
     with pytest.raises(ConfigError, match="map_seed"):
         MultiMapEnv(["small"], map_seed=3)
     with pytest.raises(ConfigError, match="allowed: area, coverage"):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+import acslam_env
 from acslam_env.errors import ACSlamError, ConfigError, MapFileError, MapFileNotFoundError
 from acslam_env.world import (
     FREE,
@@ -20,14 +21,16 @@ from acslam_env.world import (
     center_free_mask,
     generate_floorplan,
     load_map,
+    load_world,
     make_preset,
     presets,
+    procedural_presets,
     reachable_free_mask,
     sample_start_poses,
+    shipped_map_path,
+    shipped_maps,
     validate_start_poses,
 )
-
-SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
 
 # A 6 x 4 image, top row first as in the file. With occupied_thresh 0.65 and free_thresh 0.196
 # and p = (255 - v) / 255: 254 -> 0.004 free, 255 -> 0 free, 230 -> 0.098 free,
@@ -237,8 +240,8 @@ def test_corrupt_image(tmp_path: Path) -> None:
     assert "tiny.yaml" in str(info.value)
 
 
-# Free areas from ../shared/maps/SOURCES.md [m²].
-SHARED_FREE_M2 = {
+# Free areas from acslam_env/maps/SOURCES.md [m²].
+SHIPPED_FREE_M2 = {
     "willow_garage": 2002.0,
     "aws_hospital": 1180.0,
     "aws_small_house": 158.0,
@@ -246,13 +249,65 @@ SHARED_FREE_M2 = {
 }
 
 
-@pytest.mark.skipif(not SHARED_MAPS.is_dir(), reason=f"shared maps folder {SHARED_MAPS} absent")
-@pytest.mark.parametrize(("name", "free_m2"), sorted(SHARED_FREE_M2.items()))
-def test_shared_maps_load_with_their_free_area(name: str, free_m2: float) -> None:
-    grid = load_map(SHARED_MAPS / f"{name}.yaml")
+@pytest.mark.parametrize(("name", "free_m2"), sorted(SHIPPED_FREE_M2.items()))
+def test_shipped_maps_load_by_name_with_their_free_area(name: str, free_m2: float) -> None:
+    grid = load_world(name)
+    np.testing.assert_array_equal(grid.cells, load_map(shipped_map_path(name)).cells)
     assert grid.resolution_m == pytest.approx(0.05)
     assert set(np.unique(grid.cells).tolist()) <= {int(FREE), int(OCCUPIED)}
     assert grid.free_area_m2() == pytest.approx(free_m2, rel=0.03)
+
+
+def test_load_world_takes_names_str_and_pathlike_paths(tmp_path: Path) -> None:
+    path = write_map(tmp_path)
+    for given in (path, str(path)):
+        np.testing.assert_array_equal(load_world(given).cells, load_map(path).cells)
+    np.testing.assert_array_equal(load_world("hospital", map_seed=3).cells,
+                                  generate_floorplan("hospital", 1200.0, seed=3).cells)
+
+
+def test_load_world_names_the_valid_maps_for_an_unknown_name() -> None:
+    with pytest.raises(ConfigError) as info:
+        load_world("wilow_garage")
+    assert str(info.value) == (
+        "setting 'map' is 'wilow_garage' (did you mean willow_garage?): neither a map name "
+        "(office, hospital, small, willow_garage, aws_hospital, aws_small_house, "
+        "aws_bookstore) nor the path of a map_server .yaml file")
+
+
+def test_load_world_says_to_pass_the_yaml_for_a_map_image(tmp_path: Path) -> None:
+    path = write_map(tmp_path)
+    image = path.with_suffix(".pgm")
+    assert image.is_file()
+    with pytest.raises(MapFileError) as info:
+        load_world(image)
+    assert str(info.value) == (f"map {str(image)!r} is an image; pass the map_server yaml that "
+                               f"names it instead: {str(path)!r}")
+    with pytest.raises(MapFileError) as info:
+        load_world(tmp_path / "plan.PNG")  # no yaml beside it, and no file at all
+    assert str(info.value) == (
+        f"map {str(tmp_path / 'plan.PNG')!r} is an image; pass the map_server yaml that names "
+        "it (image, resolution, origin, negate, occupied_thresh, free_thresh) instead")
+
+
+@pytest.mark.parametrize("name", ["willow_garage", "maps/lab.yaml"])
+def test_load_world_refuses_a_map_seed_for_a_fixed_floor_plan(name: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_world(name, map_seed=3)
+    assert str(info.value) == (
+        f"setting 'map_seed' is 3, but map {name!r} is a fixed floor plan; map_seed draws a "
+        "fresh layout of a procedural preset (office, hospital, small): leave it None")
+
+
+def test_shipped_maps_carry_their_licences() -> None:
+    sources = (shipped_map_path("willow_garage").parent / "SOURCES.md").read_text()
+    for name in shipped_maps():
+        assert f"`{name}`" in sources
+        assert shipped_map_path(name).is_file()
+    assert "CC-BY-3.0" in sources and "MIT-0" in sources
+    assert "https://creativecommons.org/licenses/by/3.0/" in sources
+    with pytest.raises(ConfigError, match="shipped maps: willow_garage, aws_hospital"):
+        shipped_map_path("office")
 
 
 # --- floor plans --------------------------------------------------------------------------
@@ -299,7 +354,11 @@ def test_floorplan_rejects_bad_settings() -> None:
 
 
 def test_presets() -> None:
-    assert presets() == ("office", "hospital", "small")
+    assert procedural_presets() == ("office", "hospital", "small")
+    assert shipped_maps() == ("willow_garage", "aws_hospital", "aws_small_house",
+                              "aws_bookstore")
+    assert presets() == procedural_presets() + shipped_maps()
+    assert acslam_env.presets() == presets()
     with pytest.raises(ConfigError, match="office, hospital, small"):
         make_preset("mansion")
     small = make_preset("small")

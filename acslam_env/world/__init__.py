@@ -1,7 +1,15 @@
-"""Ground truth: the occupancy grid type, the ROS map_server loader, procedural floor plans, and
-where disc-shaped robots fit and can start."""
+"""Ground truth: the occupancy grid type, the ROS map_server loader, procedural floor plans, the
+shipped real floor plans and the worlds by name (``load_world``), and where disc-shaped robots fit
+and can start."""
 
-from acslam_env.world.floorplan import generate_floorplan, make_preset, presets
+from acslam_env.world.catalog import (
+    MAPS_DIR,
+    load_world,
+    presets,
+    shipped_map_path,
+    shipped_maps,
+)
+from acslam_env.world.floorplan import generate_floorplan, make_preset, procedural_presets
 from acslam_env.world.grid import (
     FREE,
     OCCUPIED,
@@ -20,6 +28,7 @@ from acslam_env.world.reachability import (
 
 __all__ = [
     "FREE",
+    "MAPS_DIR",
     "OCCUPIED",
     "UNKNOWN",
     "OccupancyGrid",
@@ -27,10 +36,14 @@ __all__ = [
     "center_free_mask",
     "generate_floorplan",
     "load_map",
+    "load_world",
     "make_preset",
     "presets",
+    "procedural_presets",
     "reachable_free_mask",
     "sample_start_poses",
+    "shipped_map_path",
+    "shipped_maps",
     "validate_start_poses",
     "world_to_cell",
 ]

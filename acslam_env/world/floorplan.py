@@ -109,17 +109,20 @@ class _Room:
     corridor_above: bool  # the corridor is on the room's high-y side (the door wall)
 
 
-def presets() -> tuple[str, ...]:
-    """The names of the built-in worlds: ("office", "hospital", "small")."""
+def procedural_presets() -> tuple[str, ...]:
+    """The names of the procedural built-in worlds: ("office", "hospital", "small").
+
+    ``acslam_env.presets()`` lists these and the shipped real floor plans."""
     return tuple(_PRESETS)
 
 
 def make_preset(name: str, seed: int | None = None) -> OccupancyGrid:
-    """A built-in world.
+    """A procedural built-in world.
 
     Args:
-        name: one of ``presets()``: ``office`` (about 2000 m² of offices), ``hospital`` (about
-            1200 m²) or ``small`` (about 150 m²: a corridor and a few rooms).
+        name: one of ``procedural_presets()``: ``office`` (about 2000 m² of offices),
+            ``hospital`` (about 1200 m²) or ``small`` (about 150 m²: a corridor and a few
+            rooms).
         seed: None for the preset's fixed layout; an int for a fresh layout of the same kind
             and size.
 
@@ -127,7 +130,8 @@ def make_preset(name: str, seed: int | None = None) -> OccupancyGrid:
         ConfigError: unknown name.
     """
     if name not in _PRESETS:
-        raise ConfigError(f"unknown map preset {name!r}; valid presets: {', '.join(_PRESETS)}")
+        raise ConfigError(f"unknown procedural map preset {name!r}; valid presets: "
+                          f"{', '.join(_PRESETS)}")
     kind, area_m2, fixed_seed = _PRESETS[name]
     return generate_floorplan(kind, area_m2, fixed_seed if seed is None else seed)
 

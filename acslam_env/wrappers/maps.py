@@ -10,8 +10,9 @@ A *map spec* is one string:
 spec                   world of an episode
 =====================  ==========================================================================
 ``small``              a preset's fixed layout (``acslam_env.presets()``)
-``hospital:7``         a preset's kind and size, the procedural layout of seed 7 (``map_seed=7``)
-``hospital:random``    a preset's kind and size, a fresh procedural layout every episode
+``willow_garage``      a shipped real floor plan (``acslam_env.shipped_maps()``)
+``hospital:7``         a procedural preset's kind and size, the layout of seed 7 (``map_seed=7``)
+``hospital:random``    a procedural preset's kind and size, a fresh layout every episode
 ``procedural``         ``small:random``: fresh 150 m² office plans, the cheap way to generalise
 ``maps/lab.yaml``      a ROS map_server yaml
 =====================  ==========================================================================
@@ -54,7 +55,7 @@ from pettingzoo import ParallelEnv
 
 from acslam_env.env import ACSlamEnv
 from acslam_env.errors import ConfigError
-from acslam_env.world import presets
+from acslam_env.world import presets, procedural_presets, shipped_maps
 
 __all__ = ["REWARDS", "MapSpec", "MultiMapEnv", "parse_map_spec"]
 
@@ -103,15 +104,21 @@ def parse_map_spec(spec: str) -> MapSpec:
     if not isinstance(spec, str) or not spec:
         raise ConfigError(f"a map spec must be a non-empty string, got {spec!r}")
     spec = _ALIASES.get(spec, spec)
-    allowed = (f"a preset ({', '.join(presets())}), PRESET:SEED, PRESET:random, 'procedural' "
-               "or the path of a map_server .yaml")
+    allowed = (f"a map name ({', '.join(presets())}), PRESET:SEED, PRESET:random for a "
+               f"procedural preset ({', '.join(procedural_presets())}), 'procedural' or the path "
+               "of a map_server .yaml")
     if spec.endswith((".yaml", ".yml")):
         if not Path(spec).is_file():
             raise ConfigError(f"map spec {spec!r}: no such yaml file")
         return MapSpec(spec)
+    if spec in shipped_maps():
+        return MapSpec(spec)
     name, sep, rest = spec.partition(":")
-    if name not in presets():
-        raise ConfigError(f"map spec {spec!r}: {name!r} is not a preset; give {allowed}")
+    if name in shipped_maps():
+        raise ConfigError(f"map spec {spec!r}: {name!r} is a fixed floor plan, it has no "
+                          f"layout seeds; give {allowed}")
+    if name not in procedural_presets():
+        raise ConfigError(f"map spec {spec!r}: {name!r} is not a map name; give {allowed}")
     if not sep:
         return MapSpec(name)
     if rest == "random":
