@@ -1,8 +1,9 @@
 """The vectorised envs of the two ways of training.
 
-- ``ppo``: ``MultiMapEnv`` (a ParallelEnv) -> SuperSuit ``pettingzoo_env_to_vec_env_v1`` (one
-  vec slot per robot, so one shared policy acts for all) -> ``concat_vec_envs_v1`` (``num_envs``
-  copies, stepped in this process) -> an SB3 ``VecEnv`` -> ``VecMonitor``.
+- ``ppo``: ``MultiMapEnv`` (a ParallelEnv) -> ``acslam_env.wrappers.sb3_vec_env``: SuperSuit
+  ``pettingzoo_env_to_vec_env_v1`` (one vec slot per robot, so one shared policy acts for all)
+  -> ``concat_vec_envs_v1`` (``num_envs`` copies, stepped in this process) -> a seeded SB3
+  ``VecEnv`` -> ``VecMonitor``.
 - ``central``: ``CentralEnv`` over ``MultiMapEnv`` (a gymnasium Env, one step per served
   robot) -> SB3 ``DummyVecEnv`` of ``num_envs`` copies -> ``VecMonitor``.
 
@@ -16,43 +17,11 @@ so the state at the time limit *is* terminal for the objective (coverage by ``ma
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
-from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 
-from acslam_env.wrappers import CentralEnv, MultiMapEnv
+from acslam_env.wrappers import CentralEnv, MultiMapEnv, sb3_vec_env
 from train.settings import Settings
-
-
-class SeededSuperSuitVecEnv(SB3VecEnvWrapper):
-    """SuperSuit's SB3 adapter with ``seed`` (SB3 calls it; SuperSuit's has none): the seed is
-    kept for the next ``reset``, which resets copy i with ``seed + i``."""
-
-    def __init__(self, venv: Any) -> None:
-        super().__init__(venv)
-        self._seed: int | None = None
-
-    def seed(self, seed: int | None = None) -> list[int | None]:
-        self._seed = seed
-        return [None if seed is None else seed + i for i in range(self.num_envs)]
-
-    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        """The attribute of the ParallelEnv behind each slot (every robot of one env shares
-        it); ``render_mode`` as SB3 expects. ``indices`` are not supported (all slots)."""
-        if attr_name == "render_mode":
-            return [self.render_mode] * self.num_envs
-        values = []
-        for markov in self.venv.vec_envs:
-            values += [getattr(markov.par_env, attr_name)] * markov.num_envs
-        return values
-
-    def reset(self, seed: int | None = None, options: dict | None = None) -> Any:
-        seed = self._seed if seed is None else seed
-        self._seed = None
-        observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
-        return observations
 
 
 def multi_map_env(settings: Settings) -> MultiMapEnv:
@@ -63,16 +32,9 @@ def multi_map_env(settings: Settings) -> MultiMapEnv:
 def make_vec_env(settings: Settings) -> VecEnv:
     """The training ``VecEnv`` of ``settings.way``, monitored (episode returns in infos)."""
     if settings.way == "ppo":
-        import supersuit as ss
-
-        markov = ss.pettingzoo_env_to_vec_env_v1(multi_map_env(settings))
-        # num_cpus=1: copies are stepped in turn in this process (no worker processes).
-        concat = ss.concat_vec_envs_v1(markov, settings.num_envs, num_cpus=1,
-                                       base_class="gymnasium")
-        venv: VecEnv = SeededSuperSuitVecEnv(concat)
-    else:
-        venv = DummyVecEnv([lambda: CentralEnv(multi_map_env(settings))
-                            for _ in range(settings.num_envs)])
+        return sb3_vec_env(multi_map_env(settings), settings.num_envs, seed=settings.seed)
+    venv = DummyVecEnv([lambda: CentralEnv(multi_map_env(settings))
+                        for _ in range(settings.num_envs)])
     venv.seed(settings.seed)
     return VecMonitor(venv)
 
