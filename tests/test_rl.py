@@ -338,7 +338,7 @@ def evaluate_one_episode(path, coordination):
     return coordinator
 
 
-def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path):
+def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path, capsys):
     out = tmp_path / "ppo"
     wall = smoke("ppo", out, 512, 64, 128)
     print(f"ppo smoke: 512 timesteps in {wall:.1f} s")
@@ -360,9 +360,14 @@ def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path):
     # --resume continues from the latest checkpoint to the new total.
     from train import main
 
-    main(["ppo", "--out", str(out), "--resume", "--timesteps", "768"])
+    capsys.readouterr()
+    assert main(["ppo", "--out", str(out), "--resume", "--timesteps", "700"]) == 0
+    # 188 more asked, a rollout is 64 steps x 4 slots: one more rollout, to 768.
+    assert ("[train] --timesteps 700 is rounded up to 768: PPO learns in whole rollouts of 256 "
+            "timesteps, --n-steps 64 x 4 vec slots (--num-envs 2 x 2 robots)\n"
+            in capsys.readouterr().out)
     record = policies.rl.read_metadata(out / "model.zip")
-    assert record["timesteps"] >= 768 and record["way"] == "ppo"
+    assert record["timesteps"] == 768 and record["way"] == "ppo"
 
 
 @pytest.mark.slow

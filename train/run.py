@@ -21,6 +21,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
 from stable_baselines3.common.utils import LinearSchedule
 
+from acslam_env.errors import ConfigError
 from policies.rl import load_model, read_metadata, save
 from policies.rl_policy import CandidatePolicy, MaskableCandidatePolicy
 from train.callbacks import (
@@ -55,6 +56,30 @@ def hyperparameter_table(settings: Settings) -> str:
     """The settings as a Markdown table (CleanRL's ``hyperparameters`` text)."""
     rows = "\n".join(f"|{k}|{v}|" for k, v in dataclasses.asdict(settings).items())
     return "|param|value|\n|-|-|\n" + rows
+
+
+def timesteps_to_learn(settings: Settings, done: int = 0) -> tuple[int, str | None]:
+    """The timesteps PPO will add to the ``done`` ones to reach ``settings.timesteps``, and a
+    note saying so when that is more than asked for (else None).
+
+    PPO collects whole rollouts of ``n_steps`` per vec slot: a slot per robot of each of the
+    ``num_envs`` copies for ``ppo``, a slot per copy for ``central``; so the total is rounded
+    up to a whole number of rollouts.
+    """
+    asked = max(settings.timesteps - done, 0)
+    if settings.way == "ppo":
+        slots = settings.num_envs * settings.robots
+        how = (f"--n-steps {settings.n_steps} x {slots} vec slots (--num-envs "
+               f"{settings.num_envs} x {settings.robots} robots)")
+    else:
+        slots = settings.num_envs
+        how = f"--n-steps {settings.n_steps} x --num-envs {settings.num_envs}"
+    rollout = settings.n_steps * slots
+    learned = -(-asked // rollout) * rollout
+    if learned == asked:
+        return asked, None
+    return learned, (f"--timesteps {settings.timesteps} is rounded up to {done + learned}: "
+                     f"PPO learns in whole rollouts of {rollout} timesteps, {how}")
 
 
 def train(settings: Settings, given: set[str] | None = None) -> Path:
@@ -108,9 +133,12 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
                  Checkpoints(settings.checkpoint_every, out / "checkpoints", metadata,
                              wall_offset),
                  Evaluation(settings, out, wall_offset)]
+    remaining, note = timesteps_to_learn(settings, model.num_timesteps)
+    if note:
+        print(f"[train] {note}")
     start = time.perf_counter()
-    model.learn(total_timesteps=max(settings.timesteps - model.num_timesteps, 0),
-                callback=callbacks, reset_num_timesteps=checkpoint is None)
+    model.learn(total_timesteps=remaining, callback=callbacks,
+                reset_num_timesteps=checkpoint is None)
     wall = time.perf_counter() - start + wall_offset
     path = save(model, out / "model.zip", {**metadata, "timesteps": model.num_timesteps,
                                            "wall_s": wall})
@@ -131,8 +159,8 @@ def _resumed(settings: Settings, out: Path,
     saved = out / "settings.json"
     checkpoint = latest_checkpoint(out / "checkpoints")
     if not saved.is_file() or checkpoint is None:
-        raise FileNotFoundError(f"--resume: {str(out)!r} has no settings.json and checkpoints/"
-                                "model_*.zip of an earlier run; train without --resume first")
+        raise ConfigError(f"--resume: {str(out)!r} has no settings.json and checkpoints/"
+                          "model_*.zip of an earlier run; train without --resume first")
     record = json.loads(saved.read_text())
     fields = {f.name for f in dataclasses.fields(Settings)}
     resumed = Settings(**{k: v for k, v in record["settings"].items() if k in fields})
@@ -144,7 +172,7 @@ def _resumed(settings: Settings, out: Path,
         resumed.timesteps = settings.timesteps
     resumed.resume = True
     if resumed.way != settings.way:
-        raise ValueError(f"--resume: the run in {str(out)!r} trained {resumed.way!r}, not "
-                         f"{settings.way!r}")
+        raise ConfigError(f"--resume: the run in {str(out)!r} trained {resumed.way!r}, not "
+                          f"{settings.way!r}")
     load_model(checkpoint)  # a clear error now if the checkpoint is damaged
     return resumed, checkpoint, record["run_name"]
