@@ -9,6 +9,7 @@ a report.
                                             (+ sweep.json and maps/ when there)
     python -m evaluate bench [...]          the speed benchmark (evaluate.bench)
     python -m evaluate demo [...]           one short demo episode (evaluate.demo)
+    python -m evaluate replay [...]         a GIF or MP4 of one episode (evaluate.replay)
 
 PRESET is ``quick`` (the default, a few minutes) or ``paper`` (the paper's protocol); see
 ``evaluate.presets``. Options given override the preset's values. The same command run again
@@ -41,7 +42,7 @@ from evaluate.sweep import (
     write_map_png,
 )
 
-SUBCOMMANDS = ("report", "bench", "demo")
+SUBCOMMANDS = ("report", "bench", "demo", "replay")
 EXIT_USAGE, EXIT_OUTPUT, EXIT_INTERRUPTED = 2, 1, 130
 
 
@@ -107,6 +108,10 @@ def _subcommand(name: str, rest: list[str]) -> int:
                   file=sys.stderr)
             return EXIT_USAGE
         return bench_main(rest) or 0
+    if name == "replay":
+        from evaluate.replay import main as replay_main
+
+        return replay_main(rest)
     if name == "demo":
         from evaluate.demo import main as demo_main
 
