@@ -64,6 +64,15 @@ def test_replay_writes_an_mp4(tmp_path):
     assert out.stat().st_size > 1000 and out.read_bytes()[4:8] == b"ftyp"
 
 
+def test_replay_help(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        evaluate_main(["replay", "--help"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: python -m evaluate replay [-h] [--map MAP]")
+    assert "--period" in out and "--fps" in out
+
+
 @pytest.mark.parametrize(("argv", "message"), [
     (["--out", "x.avi"], "error: --out 'x.avi': the video's name must end in .gif or .mp4\n"),
     (["--fps", "0", "--out", "x.gif"], "error: --fps must be > 0, got 0.0\n"),
