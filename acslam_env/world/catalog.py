@@ -21,7 +21,7 @@ a path                 a ROS map_server yaml (``str`` or any ``os.PathLike``)
 
 The shipped maps are package data in ``acslam_env/maps/`` (a yaml and a lossless PNG each);
 ``acslam_env/maps/SOURCES.md`` holds their sources, licences and attribution. Loading one reads
-its PNG (Willow Garage, 1123 x 911 px: about 20 ms), so nothing is cached.
+its PNG (Willow Garage, 1123 x 911 px: about 25 ms), so nothing is cached.
 """
 
 from __future__ import annotations
