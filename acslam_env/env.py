@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any, ClassVar
 
 import cv2
@@ -74,23 +73,11 @@ from acslam_env.rendering import draw_frame, map_image
 from acslam_env.server import Server
 from acslam_env.simulation import Decision, Event, Simulation
 from acslam_env.slam.d_optimality import graph_d_optimality
-from acslam_env.world import FREE, OCCUPIED, OccupancyGrid, load_map, make_preset, presets
+from acslam_env.world import FREE, OCCUPIED, load_world
 
 CANDIDATE_FEATURES = 8
 SELF_FEATURES = 8
 STATE_ROBOT_FEATURES = 8
-
-
-def load_world(map_name: str, map_seed: int | None = None) -> OccupancyGrid:
-    """A preset's floor plan, or the map_server yaml at that path."""
-    if map_name in presets():
-        return make_preset(map_name, seed=map_seed)
-    if map_name.endswith((".yaml", ".yml")) or Path(map_name).exists():
-        return load_map(map_name)
-    raise ConfigError(
-        f"setting 'map' is {map_name!r}: neither a preset ({', '.join(presets())}) "
-        "nor the path of a map_server .yaml file"
-    )
 
 
 class ACSlamEnv(ParallelEnv):

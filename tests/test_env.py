@@ -1,7 +1,6 @@
 """The env against PettingZoo's conformance tests, its decision-point semantics, and bad input."""
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ from acslam_env.frontiers import still_frontier
 from acslam_env.slam.d_optimality import edge_weight
 from acslam_env.world import FREE, OCCUPIED
 
-SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
 SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
 
 
@@ -293,13 +291,18 @@ def test_explicit_start_poses():
     np.testing.assert_allclose(env.sim.robots[0].true_pose, [2.0, 2.0, 0.5])
 
 
-@pytest.mark.skipif(not SHARED_MAPS.exists(), reason="shared/maps is not beside the checkout")
-def test_real_map_file_episode():
-    env = acslam_env.parallel_env(map=str(SHARED_MAPS / "aws_bookstore.yaml"), num_robots=2,
-                                  max_time_s=60.0)
+def test_shipped_map_episode():
+    env = acslam_env.parallel_env(map="aws_bookstore", num_robots=2, max_time_s=60.0)
     obs, infos = env.reset(seed=0)
     assert infos["robot_0"]["coverage"] > 0.0
     obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+
+
+def test_map_setting_takes_a_pathlike_yaml():
+    path = acslam_env.world.shipped_map_path("aws_small_house")
+    env = acslam_env.parallel_env(map=path, num_robots=1)
+    assert env.config.map == str(path)
+    np.testing.assert_array_equal(env.world.cells, acslam_env.load_map(path).cells)
 
 
 # ----------------------------------------------------------------------------- bad input
@@ -340,10 +343,10 @@ def test_start_pose_in_a_wall_is_rejected():
 @pytest.mark.parametrize(
     ("actions", "words"),
     [
-        ({"robot_0": 99}, ["99", "robot_0", "[0, 32]"]),
-        ({"robot_0": -1}, ["robot_0", "[0, 32]"]),
-        ({"robot_0": 1.5}, ["robot_0", "integer"]),
-        ({"robot_7": 0}, ["robot_7", "robot_0, robot_1"]),
+        ({"robot_0": 99, "robot_1": 32}, ["99", "robot_0", "[0, 32]"]),
+        ({"robot_0": -1, "robot_1": 32}, ["robot_0", "[0, 32]"]),
+        ({"robot_0": 1.5, "robot_1": 32}, ["robot_0", "integer"]),
+        ({"robot_0": 32, "robot_1": 32, "robot_7": 0}, ["robot_7", "robot_0, robot_1"]),
     ],
 )
 def test_bad_actions_name_the_agent_and_the_valid_range(actions, words):

@@ -45,6 +45,12 @@ def test_map_specs():
         with pytest.raises(ConfigError) as err:
             parse_map_spec(bad)
         assert all(w in str(err.value) for w in words)
+    assert parse_map_spec("willow_garage").settings() == {"map": "willow_garage",
+                                                           "map_seed": None}
+    with pytest.raises(ConfigError) as err:
+        parse_map_spec("aws_hospital:3")
+    assert str(err.value).startswith("map spec 'aws_hospital:3': 'aws_hospital' is a fixed "
+                                     "floor plan, it has no layout seeds; give a map name (")
     with pytest.raises(ConfigError, match="map_seed"):
         MultiMapEnv(["small"], map_seed=3)
     with pytest.raises(ConfigError, match="allowed: area, coverage"):
@@ -332,7 +338,7 @@ def evaluate_one_episode(path, coordination):
     return coordinator
 
 
-def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path):
+def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path, capsys):
     out = tmp_path / "ppo"
     wall = smoke("ppo", out, 512, 64, 128)
     print(f"ppo smoke: 512 timesteps in {wall:.1f} s")
@@ -354,9 +360,14 @@ def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path):
     # --resume continues from the latest checkpoint to the new total.
     from train import main
 
-    main(["ppo", "--out", str(out), "--resume", "--timesteps", "768"])
+    capsys.readouterr()
+    assert main(["ppo", "--out", str(out), "--resume", "--timesteps", "700"]) == 0
+    # 188 more asked, a rollout is 64 steps x 4 slots: one more rollout, to 768.
+    assert ("[train] --timesteps 700 is rounded up to 768: PPO learns in whole rollouts of 256 "
+            "timesteps, --n-steps 64 x 4 vec slots (--num-envs 2 x 2 robots)\n"
+            in capsys.readouterr().out)
     record = policies.rl.read_metadata(out / "model.zip")
-    assert record["timesteps"] >= 768 and record["way"] == "ppo"
+    assert record["timesteps"] == 768 and record["way"] == "ppo"
 
 
 @pytest.mark.slow

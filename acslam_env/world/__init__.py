@@ -1,7 +1,15 @@
-"""Ground truth: the occupancy grid type, the ROS map_server loader, procedural floor plans,
-where disc-shaped robots fit and can start, and the cell walk every ray on a grid takes."""
+"""Ground truth: the occupancy grid type, the ROS map_server loader, procedural floor plans, the
+shipped real floor plans and the worlds by name (``load_world``), where disc-shaped robots fit
+and can start, and the cell walk every ray on a grid takes."""
 
-from acslam_env.world.floorplan import generate_floorplan, make_preset, presets
+from acslam_env.world.catalog import (
+    MAPS_DIR,
+    load_world,
+    presets,
+    shipped_map_path,
+    shipped_maps,
+)
+from acslam_env.world.floorplan import generate_floorplan, make_preset, procedural_presets
 from acslam_env.world.grid import (
     FREE,
     OCCUPIED,
@@ -28,6 +36,7 @@ from acslam_env.world.reachability import (
 
 __all__ = [
     "FREE",
+    "MAPS_DIR",
     "OCCUPIED",
     "UNKNOWN",
     "CellWalk",
@@ -36,13 +45,17 @@ __all__ = [
     "center_free_mask",
     "generate_floorplan",
     "load_map",
+    "load_world",
     "make_preset",
     "next_cell",
     "presets",
+    "procedural_presets",
     "reachable_free_mask",
     "sample_start_poses",
     "segment_cells",
     "segment_walk",
+    "shipped_map_path",
+    "shipped_maps",
     "start_walk",
     "t_exit",
     "validate_start_poses",
