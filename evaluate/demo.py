@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 import acslam_env
+from acslam_env.frontiers.columns import CandidateColumn
 
 
 def nearest_candidate(obs: dict) -> int:
@@ -18,7 +19,7 @@ def nearest_candidate(obs: dict) -> int:
     mask = obs["action_mask"][:-1].astype(bool)
     if not mask.any():
         return len(obs["action_mask"]) - 1
-    lengths = np.where(mask, obs["candidates"][:, 3], np.inf)
+    lengths = np.where(mask, obs["candidates"][:, CandidateColumn.PATH_M], np.inf)
     return int(np.argmin(lengths))
 
 

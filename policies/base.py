@@ -34,8 +34,6 @@ if TYPE_CHECKING:
 Observations = Mapping[str, Mapping[str, np.ndarray]]
 Infos = Mapping[str, Mapping[str, Any]]
 
-# Columns of obs["candidates"] (see acslam_env.env).
-COL_VALID, COL_DX, COL_DY, COL_PATH_M, COL_UNKNOWN, COL_ROBOT_M, COL_GOAL_M, COL_OWN = range(8)
 # obs["self"][IDLE] is 1 when the robot is idle (asking for a goal).
 IDLE = 0
 

@@ -7,9 +7,9 @@
 - ``random``: a uniformly random reachable candidate for each robot (a floor for the others).
 
 All three use the candidate table as the env gives it (no server reward): path lengths on each
-robot's own map (observation column 3) and the merged map's unknown fraction around each
-candidate (column 4). In async mode they serve ``server_capacity`` robots per cycle, lowest
-index first; the others WAIT.
+robot's own map (column ``CandidateColumn.PATH_M``) and the merged map's unknown fraction around
+each candidate (column ``CandidateColumn.UNKNOWN``). In async mode they serve
+``server_capacity`` robots per cycle, lowest index first; the others WAIT.
 """
 
 from __future__ import annotations
@@ -19,9 +19,8 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from acslam_env.frontiers.columns import CandidateColumn
 from policies.base import (
-    COL_PATH_M,
-    COL_UNKNOWN,
     Coordinator,
     IndependentCoordinator,
     Infos,
@@ -86,7 +85,7 @@ class UtilityCoordinator(Coordinator):
             for goal in targets:
                 d = np.hypot(*(xy - goal).T)
                 utility *= 1.0 - np.maximum(0.0, 1.0 - d / max_range)
-            cost = np.asarray(observations[agent]["candidates"])[allowed, COL_PATH_M]
+            cost = np.asarray(observations[agent]["candidates"])[allowed, CandidateColumn.PATH_M]
             k = int(allowed[int(np.argmax(utility * scale - self.beta * cost))])
             self._assign(goals, agent, k)
             targets.append(xy_all[k])
@@ -133,8 +132,8 @@ class HungarianCoordinator(Coordinator):
         for i, agent in enumerate(robots):
             allowed = allowed_candidates(observations[agent])
             table = np.asarray(observations[agent]["candidates"], dtype=np.float64)
-            cost[i, allowed] = (table[allowed, COL_PATH_M]
-                                - self.alpha * scale * table[allowed, COL_UNKNOWN])
+            cost[i, allowed] = (table[allowed, CandidateColumn.PATH_M]
+                                - self.alpha * scale * table[allowed, CandidateColumn.UNKNOWN])
         rows, cols = linear_sum_assignment(cost)
         goals: dict[str, int] = {}
         for i, t in sorted(zip(rows, cols, strict=True)):

@@ -6,7 +6,8 @@ B. Yamauchi, "A Frontier-Based Approach for Autonomous Exploration", CIRA 1997; 
 
 Each idle robot takes, among the frontiers of *its own* map (``server.own_candidates``) that it
 can reach (the action mask), the one with the shortest path on its own map (observation column
-3). Ties go to the lower candidate index. A robot whose own map has no reachable frontier WAITs.
+``CandidateColumn.PATH_M``). Ties go to the lower candidate index. A robot whose own map has no
+reachable frontier WAITs.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from policies.base import COL_PATH_M, IndependentCoordinator
+from acslam_env.frontiers.columns import CandidateColumn
+from policies.base import IndependentCoordinator
 
 __all__ = ["FrontierCoordinator"]
 
@@ -30,5 +32,5 @@ class FrontierCoordinator(IndependentCoordinator):
         own = np.intersect1d(self.env.server.own_candidates(agent), allowed)
         if len(own) == 0:
             return None
-        lengths = np.asarray(obs["candidates"])[own, COL_PATH_M]
+        lengths = np.asarray(obs["candidates"])[own, CandidateColumn.PATH_M]
         return int(own[int(np.argmin(lengths))])

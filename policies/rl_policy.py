@@ -6,8 +6,8 @@ with a set-level context:
 
 1. each candidate row i is turned into features f_i (below) and embedded, h_i = φ(f_i);
 2. the context c = ρ(mean_valid h, max_valid h, σ(self features [, map embedding])) pools the
-   embeddings over the rows that hold a candidate (column 0), so it does not depend on their
-   order;
+   embeddings over the rows that hold a candidate (``CandidateColumn.VALID``), so it does not
+   depend on their order;
 3. the logit of candidate i is ψ([h_i, c]); WAIT, when the action space has it (the
    decentralised env, ``Discrete(K + 1)``), has its own head ω(c), its bias starting at
    ``WAIT_PRIOR_LOGIT``; the value is v(c);
@@ -59,6 +59,8 @@ from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from acslam_env.frontiers.columns import CandidateColumn
+
 __all__ = [
     "CANDIDATE_INPUTS",
     "MASKED_LOGIT",
@@ -87,22 +89,22 @@ def candidate_inputs(table: th.Tensor, allowed: th.Tensor) -> th.Tensor:
     """Per-candidate inputs f_i (module docstring).
 
     Args:
-        table: (B, K, 8) candidate table (columns as in ``acslam_env.env``).
+        table: (B, K, 8) candidate table (columns: ``CandidateColumn``).
         allowed: (B, K) 1 where the action mask allows the candidate.
     Returns:
         (B, K, 16), zero on rows with no candidate.
     """
-    valid = (table[..., 0] > 0.5).float()
-    dx, dy = table[..., 1], table[..., 2]
+    valid = (table[..., CandidateColumn.VALID] > 0.5).float()
+    dx, dy = table[..., CandidateColumn.DX], table[..., CandidateColumn.DY]
     dist = th.sqrt(dx * dx + dy * dy)
     inv = th.where(dist > 1e-6, 1.0 / dist.clamp_min(1e-6), th.zeros_like(dist))
     log_d = th.log1p(dist)
-    path = table[..., 3]
+    path = table[..., CandidateColumn.PATH_M]
     reach = (path >= 0).float()
     log_path = th.log1p(path.clamp_min(0.0)) * reach
-    unknown = table[..., 4]
+    unknown = table[..., CandidateColumn.UNKNOWN]
     unknown_gap = unknown - (unknown * valid).amax(dim=1, keepdim=True)
-    robot, goal = table[..., 5], table[..., 6]
+    robot, goal = table[..., CandidateColumn.ROBOT_M], table[..., CandidateColumn.GOAL_M]
     has_robot, has_goal = (robot >= 0).float(), (goal >= 0).float()
     ok = allowed.float() * valid
     # log(1 + path) relative to the best allowed one (0 where nothing is allowed).
@@ -111,7 +113,7 @@ def candidate_inputs(table: th.Tensor, allowed: th.Tensor) -> th.Tensor:
     features = th.stack([
         valid, dx * inv, dy * inv, log_d, reach, log_path, (log_path - log_d) * reach,
         unknown, unknown_gap, has_robot, th.log1p(robot.clamp_min(0.0)), has_goal,
-        th.log1p(goal.clamp_min(0.0)), table[..., 7], ok, (log_path - best) * ok,
+        th.log1p(goal.clamp_min(0.0)), table[..., CandidateColumn.OWN], ok, (log_path - best) * ok,
     ], dim=-1)
     return features * valid.unsqueeze(-1)
 
@@ -122,8 +124,9 @@ def self_inputs(own: th.Tensor, table: th.Tensor, allowed: th.Tensor) -> th.Tens
     gx, gy = own[:, 5], own[:, 6]
     gd = th.sqrt(gx * gx + gy * gy)
     inv = th.where(gd > 1e-6, 1.0 / gd.clamp_min(1e-6), th.zeros_like(gd))
-    n_valid = (table[..., 0] > 0.5).float().sum(dim=1)
-    n_allowed = (allowed.float() * (table[..., 0] > 0.5).float()).sum(dim=1)
+    valid = (table[..., CandidateColumn.VALID] > 0.5).float()
+    n_valid = valid.sum(dim=1)
+    n_allowed = (allowed.float() * valid).sum(dim=1)
     return th.stack([own[:, 0], own[:, 7], th.log1p(gd), gx * inv, gy * inv,
                      th.log1p(n_valid), th.log1p(n_allowed)], dim=-1)
 
@@ -181,7 +184,7 @@ class CandidateScorer(nn.Module):
         table, own, mask = obs["candidates"], obs["self"], obs["action_mask"]
         k = table.shape[1]
         allowed = mask[:, :k] > 0.5
-        valid = (table[..., 0] > 0.5).unsqueeze(-1)
+        valid = (table[..., CandidateColumn.VALID] > 0.5).unsqueeze(-1)
         h = self.phi(candidate_inputs(table, allowed))                        # (B, K, H)
         count = valid.float().sum(dim=1).clamp_min(1.0)
         mean = (h * valid).sum(dim=1) / count

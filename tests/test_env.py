@@ -7,7 +7,9 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import acslam_env
+from acslam_env.env import CANDIDATE_FEATURES
 from acslam_env.frontiers import still_frontier
+from acslam_env.frontiers.columns import CandidateColumn
 from acslam_env.slam.d_optimality import edge_weight
 from acslam_env.world import FREE
 
@@ -17,7 +19,7 @@ SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
 
 def nearest_candidate(obs: dict) -> int:
     allowed = obs["action_mask"][:-1].astype(bool)
-    lengths = np.where(allowed, obs["candidates"][:, 3], np.inf)
+    lengths = np.where(allowed, obs["candidates"][:, CandidateColumn.PATH_M], np.inf)
     return int(np.argmin(lengths)) if allowed.any() else len(allowed)
 
 
@@ -419,7 +421,8 @@ def test_server_path_lengths_charge_simulated_time():
     n = len(points)
     assert n >= 2
     lengths = env.unwrapped.server.path_lengths_m("robot_0", points)
-    np.testing.assert_allclose(lengths, obs["robot_0"]["candidates"][:n, 3], rtol=1e-6)
+    np.testing.assert_allclose(lengths, obs["robot_0"]["candidates"][:n, CandidateColumn.PATH_M],
+                               rtol=1e-6)
     assert env.unwrapped.server.points_evaluated == n
     start = env.sim.robots[0].true_pose.copy()
     env.step({"robot_0": nearest_candidate(obs["robot_0"])})
@@ -442,7 +445,7 @@ def test_rrt_detectors_join_the_candidate_table():
                                        frontier_detectors=("rrt_global",))
     obs, _ = only_rrt.reset(seed=0)
     obs, *_ = only_rrt.step({"robot_0": only_rrt.wait_action})
-    assert obs["robot_0"]["candidates"][:, 0].sum() > 0
+    assert obs["robot_0"]["candidates"][:, CandidateColumn.VALID].sum() > 0
     with pytest.raises(ValueError, match="rrt_local"):
         acslam_env.parallel_env(frontier_detectors=("sobel",))
 
@@ -473,4 +476,25 @@ def test_candidates_record_which_robots_maps_have_them():
     for i, agent in enumerate(env.agents):
         own = env.unwrapped.server.own_candidates(agent)
         np.testing.assert_array_equal(own, np.flatnonzero(seen_by[:, i]))
-        np.testing.assert_array_equal(obs[agent]["candidates"][own, 7], 1.0)
+        np.testing.assert_array_equal(obs[agent]["candidates"][own, CandidateColumn.OWN], 1.0)
+
+
+def test_candidate_columns_name_the_table_columns():
+    C = CandidateColumn
+    assert [int(c) for c in C] == list(range(CANDIDATE_FEATURES))
+    env = acslam_env.parallel_env(**SHORT)
+    obs, infos = env.reset(seed=0)
+    o, xy = obs["robot_0"], infos["robot_0"]["candidates_xy_m"]
+    table, n = o["candidates"], len(xy)
+    assert n > 0 and (table[:n, C.VALID] == 1).all()
+    assert (table[n:] == 0).all()
+    # dx, dy: the candidate in the robot's heading frame, as far away as in the world frame.
+    here = o["self"][1:3]
+    np.testing.assert_allclose(np.hypot(table[:n, C.DX], table[:n, C.DY]),
+                               np.hypot(*(xy - here).T), rtol=1e-4, atol=1e-4)
+    allowed = np.flatnonzero(o["action_mask"][:-1])
+    assert len(allowed) and (table[allowed, C.PATH_M] >= 0).all()
+    assert ((table[:n, C.UNKNOWN] >= 0) & (table[:n, C.UNKNOWN] <= 1)).all()
+    assert (table[:n, C.ROBOT_M] > 0).all()  # the other robot is somewhere
+    assert (table[:n, C.GOAL_M] == -1).all()  # no robot has a goal yet
+    assert np.isin(table[:n, C.OWN], (0, 1)).all()

@@ -11,6 +11,7 @@ import yaml
 import acslam_env
 import policies
 from acslam_env import ConfigError
+from acslam_env.frontiers.columns import CandidateColumn
 from acslam_env.server import Server
 from acslam_env.world import FREE, UNKNOWN, OccupancyGrid
 from policies.management import (
@@ -331,9 +332,9 @@ def fake_obs(paths, unknown=None, idle=True, k_max=6):
     mask = np.zeros(k_max + 1, np.int8)
     mask[-1] = 1
     for k, length in enumerate(paths):
-        table[k, 0] = 1.0
-        table[k, 3] = -1.0 if length is None or not idle else length
-        table[k, 4] = 0.0 if unknown is None else unknown[k]
+        table[k, CandidateColumn.VALID] = 1.0
+        table[k, CandidateColumn.PATH_M] = -1.0 if length is None or not idle else length
+        table[k, CandidateColumn.UNKNOWN] = 0.0 if unknown is None else unknown[k]
         mask[k] = int(idle and length is not None)
     own = np.array([float(idle), 0, 0, 1, 0, 0, 0, 0], np.float32)
     return {"candidates": table, "self": own, "action_mask": mask}

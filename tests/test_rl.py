@@ -19,6 +19,7 @@ from pettingzoo.test import parallel_api_test
 import acslam_env
 import policies
 from acslam_env import ConfigError
+from acslam_env.frontiers.columns import CandidateColumn as Col
 from acslam_env.wrappers import CentralEnv, MultiMapEnv, parse_map_spec, served_observation
 
 FAST = {"num_robots": 2, "max_time_s": 30.0, "slam": "perfect", "lidar_beams": 90}
@@ -127,9 +128,9 @@ def test_central_observation_counts_goals_given_earlier_in_the_cycle():
     np.testing.assert_array_equal(plain["candidates"], mine["candidates"])
     assert plain["served"][0] == 1.0 and plain["action_mask"].shape == (32,)
     pending = served_observation(mine, 1, 2, xy, [xy[0]])
-    assert pending["candidates"][0, 6] == 0.0  # that goal is taken
+    assert pending["candidates"][0, Col.GOAL_M] == 0.0  # that goal is taken
     d = np.hypot(*(xy - xy[0]).T)
-    np.testing.assert_allclose(pending["candidates"][: len(xy), 6], d, atol=1e-5)
+    np.testing.assert_allclose(pending["candidates"][: len(xy), Col.GOAL_M], d, atol=1e-5)
 
 
 # ------------------------------------------------------------------------------ policy
@@ -156,18 +157,19 @@ def make_policy(th, k=12, wait=True, crop=0, maskable=False):
 def random_obs(k, n, busy=False, wait=True, crop=0, seed=0, batch=4):
     rng = np.random.default_rng(seed)
     table = np.zeros((batch, k, 8), np.float32)
-    table[:, :n, 0] = 1
-    table[:, :n, 1:3] = rng.normal(0, 5, (batch, n, 2))
-    table[:, :n, 3] = np.where(rng.random((batch, n)) < 0.2, -1, rng.uniform(1, 20, (batch, n)))
-    table[:, :n, 4] = rng.random((batch, n))
-    table[:, :n, 5] = rng.uniform(0, 10, (batch, n))
-    table[:, :n, 6] = -1
-    table[:, :n, 7] = rng.random((batch, n)) < 0.5
+    table[:, :n, Col.VALID] = 1
+    table[:, :n, Col.DX : Col.DY + 1] = rng.normal(0, 5, (batch, n, 2))
+    table[:, :n, Col.PATH_M] = np.where(rng.random((batch, n)) < 0.2, -1,
+                                        rng.uniform(1, 20, (batch, n)))
+    table[:, :n, Col.UNKNOWN] = rng.random((batch, n))
+    table[:, :n, Col.ROBOT_M] = rng.uniform(0, 10, (batch, n))
+    table[:, :n, Col.GOAL_M] = -1
+    table[:, :n, Col.OWN] = rng.random((batch, n)) < 0.5
     own = rng.normal(0, 1, (batch, 8)).astype(np.float32)
     own[:, 0] = 0.0 if busy else 1.0
     mask = np.zeros((batch, k + wait), np.int8)
     if not busy:
-        mask[:, :n] = table[:, :n, 3] >= 0
+        mask[:, :n] = table[:, :n, Col.PATH_M] >= 0
     if wait:
         mask[:, -1] = 1
     obs = {"candidates": table, "self": own, "action_mask": mask}

@@ -19,8 +19,9 @@ given to the agent (``action_masks()``) always allows at least one action.
 key                space                             meaning
 =================  ================================  ===========================================
 ``candidates``     Box (K, 8) float32                the served robot's candidate table, as
-                                                     in ``acslam_env.env``; column 6 (distance
-                                                     to the nearest other robot's goal) also
+                                                     in ``acslam_env.env``; column ``GOAL_M``
+                                                     (``CandidateColumn``: distance to the
+                                                     nearest other robot's goal) also
                                                      counts the goals given earlier in this
                                                      cycle
 ``self``           Box (8,) float32                  the served robot's ``self`` vector
@@ -53,12 +54,9 @@ from pettingzoo import ParallelEnv
 
 from acslam_env.env import CANDIDATE_FEATURES, SELF_FEATURES, parallel_env
 from acslam_env.errors import ActionError, ConfigError
+from acslam_env.frontiers.columns import CandidateColumn
 
 __all__ = ["CentralEnv", "central_observation_space", "served_observation"]
-
-# Column of the candidate table: distance to the nearest other robot's goal [m] (-1: none).
-_COL_GOAL_M = 6
-
 
 def central_observation_space(max_candidates: int, obs_map_crop_px: int = 0) -> spaces.Dict:
     """The observation space of ``CentralEnv`` for K = ``max_candidates`` and crop side P."""
@@ -86,15 +84,16 @@ def served_observation(obs: Mapping[str, np.ndarray], index: int, num_robots: in
         index: the robot's index; num_robots: N.
         candidates_xy_m: (K', 2) world positions [m] of the candidate rows (K' <= K).
         pending_goals_xy_m: world (x, y) [m] of goals given to other robots earlier in this
-            server cycle; they lower column 6 where they are nearer than the robots' goals.
+            server cycle; they lower column ``CandidateColumn.GOAL_M`` where they are nearer
+            than the robots' goals.
     """
     table = np.array(obs["candidates"], dtype=np.float32, copy=True)
     n = len(candidates_xy_m)
     if len(pending_goals_xy_m) and n:
         pending = np.asarray(pending_goals_xy_m, dtype=np.float64).reshape(-1, 2)
         d = np.sqrt(((candidates_xy_m[:, None, :] - pending[None]) ** 2).sum(-1)).min(axis=1)
-        current = table[:n, _COL_GOAL_M]
-        table[:n, _COL_GOAL_M] = np.where(current < 0, d, np.minimum(current, d))
+        current = table[:n, CandidateColumn.GOAL_M]
+        table[:n, CandidateColumn.GOAL_M] = np.where(current < 0, d, np.minimum(current, d))
     out = {
         "candidates": table,
         "self": np.asarray(obs["self"], dtype=np.float32).copy(),
