@@ -7,8 +7,9 @@
 - ``paper``: the protocol of Ahmed et al. (MFI 2024, Sec. IV): Willow Garage and the AWS
   hospital (the ``office`` and ``hospital`` presets when no ``--maps`` are given), 2 and 3
   robots, sync and async, ``frontier``, ``mags`` and ``acslam`` with the paper's PER_UNK = 60 %,
-  RAD = 1 m, MIN_PTS = 0, MAX_PTS = 10 (the coordinator's defaults), 15 seeds of 1200 s, with
-  the env's default frontier detection (the OpenCV detector). Placed's system adds the global
+  RAD = 1 m, MIN_PTS = 0, MAX_PTS = 10 (the coordinator's defaults,
+  ``policies.management.PAPER_MANAGEMENT``), 15 seeds of 1200 s, with the env's default
+  frontier detection (the OpenCV detector). Placed's system adds the global
   and local RRT detectors (``frontier_detectors=("opencv", "rrt_global", "rrt_local")``); they
   triple the wall time of a Willow Garage episode here (210 s against 65 s, measured), so the
   preset leaves them out; a preset of its own (``SweepPreset.env``) can add them.

@@ -10,8 +10,9 @@ For each request the central server
 1. takes the merged list: every candidate of the shared table the requesting robot can reach
    (its action mask);
 2. frontier management (III-A, ``management.manage_frontiers``): keeps the points whose circle
-   of radius RAD on the merged map is at least PER_UNK % unknown; RAD += 0.25 m while more than
-   MAX_PTS remain, PER_UNK -= 10 while fewer than MIN_PTS remain;
+   of radius RAD on the merged map is at least PER_UNK % unknown; RAD grows by ``rad_step_m``
+   while more than MAX_PTS remain, PER_UNK drops by ``per_unk_step`` while fewer than MIN_PTS
+   remain (the paper's values: ``management.PAPER_MANAGEMENT``);
 3. computes the robot's reward matrix R = [reward, x, y] on the kept points
    (``server.reward_matrix``, which counts the points and charges server time);
 4. spread policy (III-B, ``management.spread_update``): R_new = R_old - K / d² for every goal
@@ -28,7 +29,7 @@ that a robot that has waited ``goal_skip_wait`` cycles goes first
 Choices where the paper is silent:
 
 - Zero points left after filtering (with MIN_PTS = 0 the "fewer than MIN_PTS" rule never fires):
-  ``on_empty="relax"`` (default) lowers PER_UNK by 10 again, as the MIN_PTS rule does, until
+  ``on_empty="relax"`` (default) lowers PER_UNK by a step again, as the MIN_PTS rule does, until
   points pass (at PER_UNK = 0 all do, i.e. the unfiltered list). The paper's Table I reports
   PER_UNK at 50 % and <= 40 % in up to 64 % of the decisions with MIN_PTS = 0, which only an
   empty list lowering PER_UNK explains. ``"unfiltered"`` takes the whole list at once,
@@ -51,6 +52,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from acslam_env.errors import ConfigError
 from acslam_env.server import REWARD_VARIANTS
 from policies.base import (
     Coordinator,
@@ -59,10 +61,11 @@ from policies.base import (
     allowed_candidates,
     check_choice,
 )
-from policies.base import check_number as _check
 from policies.mags import best_finite
 from policies.management import (
+    PAPER_MANAGEMENT,
     SAME_GOAL_DISTANCE_M,
+    ManagementParameters,
     manage_frontiers,
     next_waits,
     serving_order,
@@ -76,14 +79,11 @@ class ACSlamCoordinator(Coordinator):
     """The paper's coordinator: frontier management, reward matrices, spread, priorities.
 
     Args:
-        per_unk: PER_UNK, initial percentage of unknown cells a point's circle needs [%] (60).
-        rad_m: RAD, initial radius of that circle [m] (1.0).
-        min_pts: MIN_PTS, below this many points PER_UNK is lowered (0).
-        max_pts: MAX_PTS, above this many points RAD is raised (10).
-        rad_step_m: RAD increment [m] (0.25).
-        per_unk_step: PER_UNK decrement [percentage points] (10).
-        max_rounds: bound on the filtering rounds per request (20; not in the paper).
-        goal_skip_wait: GOAL_SKIP_WAIT, cycles a robot may wait before it is served first (5).
+        per_unk, rad_m, min_pts, max_pts, rad_step_m, per_unk_step, max_rounds,
+        goal_skip_wait: the fields of ``management.ManagementParameters`` (PER_UNK [%], RAD
+            [m], MIN_PTS, MAX_PTS, RAD step [m], PER_UNK step [percentage points], the bound
+            on the filtering rounds, GOAL_SKIP_WAIT), which checks them; the defaults are the
+            paper's (``management.PAPER_MANAGEMENT``).
         on_empty: what an empty filtered list does: "relax", "unfiltered" or "wait" (see the
             module docstring).
         reward_variant: the ``variant`` passed to ``server.reward_matrix`` ("placed").
@@ -94,6 +94,8 @@ class ACSlamCoordinator(Coordinator):
             goals assigned before, left out), ``points_after``, ``per_unk`` and ``rad_m`` (the
             values used), ``rounds``, ``tried`` ([(PER_UNK, RAD), ...]), ``action`` (None:
             WAIT) and ``goal_xy_m``; for the paper's Tables I and II and Fig. 5.
+        management: the ``ManagementParameters`` built from the arguments above (each is also
+            an attribute: ``per_unk``, ``rad_m``, ...).
         waits: robot index -> server cycles it has waited (async mode).
     """
 
@@ -102,40 +104,41 @@ class ACSlamCoordinator(Coordinator):
 
     def __init__(
         self,
-        per_unk: float = 60.0,
-        rad_m: float = 1.0,
-        min_pts: int = 0,
-        max_pts: int = 10,
-        rad_step_m: float = 0.25,
-        per_unk_step: float = 10.0,
-        max_rounds: int = 20,
-        goal_skip_wait: int = 5,
+        per_unk: float = PAPER_MANAGEMENT.per_unk,
+        rad_m: float = PAPER_MANAGEMENT.rad_m,
+        min_pts: int = PAPER_MANAGEMENT.min_pts,
+        max_pts: int = PAPER_MANAGEMENT.max_pts,
+        rad_step_m: float = PAPER_MANAGEMENT.rad_step_m,
+        per_unk_step: float = PAPER_MANAGEMENT.per_unk_step,
+        max_rounds: int = PAPER_MANAGEMENT.max_rounds,
+        goal_skip_wait: int = PAPER_MANAGEMENT.goal_skip_wait,
         on_empty: str = "relax",
         reward_variant: str = "placed",
     ) -> None:
         super().__init__()
-        _check(self.name, "per_unk", per_unk, 0.0, 100.0)
-        _check(self.name, "rad_m", rad_m, 1e-3)
-        _check(self.name, "min_pts", min_pts, 0, integer=True)
-        _check(self.name, "max_pts", max_pts, min_pts, integer=True)
-        _check(self.name, "rad_step_m", rad_step_m, 0.0)
-        _check(self.name, "per_unk_step", per_unk_step, 1e-6, 100.0)
-        _check(self.name, "max_rounds", max_rounds, 1, integer=True)
-        _check(self.name, "goal_skip_wait", goal_skip_wait, 1, integer=True)
+        try:
+            self.management = ManagementParameters(
+                per_unk=per_unk, rad_m=rad_m, min_pts=min_pts, max_pts=max_pts,
+                rad_step_m=rad_step_m, per_unk_step=per_unk_step, goal_skip_wait=goal_skip_wait,
+                max_rounds=max_rounds)
+        except ConfigError as err:
+            raise ConfigError(f"{self.name}: {err}") from None
         check_choice(self.name, "on_empty", on_empty, self.ON_EMPTY)
         check_choice(self.name, "reward_variant", reward_variant, REWARD_VARIANTS)
-        self.per_unk = float(per_unk)
-        self.rad_m = float(rad_m)
-        self.min_pts = int(min_pts)
-        self.max_pts = int(max_pts)
-        self.rad_step_m = float(rad_step_m)
-        self.per_unk_step = float(per_unk_step)
-        self.max_rounds = int(max_rounds)
-        self.goal_skip_wait = int(goal_skip_wait)
         self.on_empty = on_empty
         self.reward_variant = reward_variant
         self.decisions: list[dict[str, Any]] = []
         self.waits: dict[int, int] = {}
+
+    # The management parameters, read-only (``management`` is frozen).
+    per_unk = property(lambda self: self.management.per_unk)
+    rad_m = property(lambda self: self.management.rad_m)
+    min_pts = property(lambda self: self.management.min_pts)
+    max_pts = property(lambda self: self.management.max_pts)
+    rad_step_m = property(lambda self: self.management.rad_step_m)
+    per_unk_step = property(lambda self: self.management.per_unk_step)
+    max_rounds = property(lambda self: self.management.max_rounds)
+    goal_skip_wait = property(lambda self: self.management.goal_skip_wait)
 
     def _on_reset(self) -> None:
         self.decisions = []
@@ -182,10 +185,11 @@ class ACSlamCoordinator(Coordinator):
         if len(allowed) == 0:
             return None
         xy = self.candidates_xy_m()[allowed]
+        m = self.management
         selection = manage_frontiers(
-            server.merged_map(), xy, self.per_unk, self.rad_m, self.min_pts, self.max_pts,
-            self.rad_step_m, self.per_unk_step, self.max_rounds,
-            relax_when_empty=self.on_empty == "relax")
+            server.merged_map(), xy, per_unk=m.per_unk, rad_m=m.rad_m, min_pts=m.min_pts,
+            max_pts=m.max_pts, rad_step_m=m.rad_step_m, per_unk_step=m.per_unk_step,
+            max_rounds=m.max_rounds, relax_when_empty=self.on_empty == "relax")
         kept = allowed[selection.keep]
         if len(kept) == 0 and self.on_empty == "unfiltered":
             kept = allowed

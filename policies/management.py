@@ -5,9 +5,10 @@ Frontier Management for Collaborative Active SLAM", MFI 2024 (Sections III-A to 
 
 - Frontier management (III-A): keep a point when the percentage of UNKNOWN cells in a
   discretised circle of radius RAD around it, on the merged map, is at least PER_UNK
-  (``filter_points``). When more than MAX_PTS points remain, RAD grows by 0.25 m and the list is
-  filtered again; when fewer than MIN_PTS remain, PER_UNK drops by 10 and the list is filtered
-  again (``adapt_filter``, ``manage_frontiers``).
+  (``filter_points``). When more than MAX_PTS points remain, RAD grows by a step and the list is
+  filtered again; when fewer than MIN_PTS remain, PER_UNK drops by a step and the list is
+  filtered again (``adapt_filter``, ``manage_frontiers``). The paper's values of these
+  parameters are ``PAPER_MANAGEMENT``, a ``ManagementParameters``.
 - Spread policy (III-B): R_new = R_old - K / d² for every goal assigned so far, with
   K = max reward / number of targets assigned and d the Euclidean distance to that goal
   (``spread_update``).
@@ -27,10 +28,13 @@ import numpy as np
 
 from acslam_env.frontiers import unknown_fraction
 from acslam_env.world import OccupancyGrid
+from policies.base import check_number
 
 __all__ = [
+    "PAPER_MANAGEMENT",
     "SAME_GOAL_DISTANCE_M",
     "FrontierSelection",
+    "ManagementParameters",
     "adapt_filter",
     "filter_points",
     "manage_frontiers",
@@ -47,6 +51,61 @@ __all__ = [
 SAME_GOAL_DISTANCE_M = 1e-6
 # Percentages are compared with this slack, so 3 unknown cells of 5 count as 60 % exactly.
 _PERCENT_EPS = 1e-9
+
+
+# ------------------------------------------------------------------------------ parameters
+@dataclass(frozen=True)
+class ManagementParameters:
+    """The server's frontier-management and serving parameters (Ahmed et al. 2024).
+
+    The defaults are the paper's: Section IV-A initialises PER_UNK, RAD, MIN_PTS and MAX_PTS
+    to 60 %, 1 m, 0 and 10; Section III-A raises RAD by 0.25 m and lowers PER_UNK by 10
+    (percentage points) per round. GOAL_SKIP_WAIT (III-B) is "a certain predefined
+    threshold" in the paper: 5 is this library's choice, as is ``max_rounds``.
+
+    Built from bad values it raises a ``ConfigError`` naming the parameter and its range; the
+    values are stored as float / int.
+
+    Attributes:
+        per_unk: PER_UNK, initial percentage of unknown cells a point's circle needs [%],
+            in [0, 100].
+        rad_m: RAD, initial radius of that circle [m], >= 1e-3.
+        min_pts: MIN_PTS, below this many points PER_UNK is lowered, >= 0.
+        max_pts: MAX_PTS, above this many points RAD is raised, >= ``min_pts``.
+        rad_step_m: RAD increment per round [m], >= 0.
+        per_unk_step: PER_UNK decrement per round [percentage points], in (0, 100].
+        goal_skip_wait: GOAL_SKIP_WAIT, server cycles a robot may wait before it is served
+            first (asynchronous mode), >= 1.
+        max_rounds: bound on the filtering rounds per request (not in the paper), >= 1.
+    """
+
+    per_unk: float = 60.0
+    rad_m: float = 1.0
+    min_pts: int = 0
+    max_pts: int = 10
+    rad_step_m: float = 0.25
+    per_unk_step: float = 10.0
+    goal_skip_wait: int = 5
+    max_rounds: int = 20
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        check_number(owner, "per_unk", self.per_unk, 0.0, 100.0)
+        check_number(owner, "rad_m", self.rad_m, 1e-3)
+        check_number(owner, "min_pts", self.min_pts, 0, integer=True)
+        check_number(owner, "max_pts", self.max_pts, self.min_pts, integer=True)
+        check_number(owner, "rad_step_m", self.rad_step_m, 0.0)
+        check_number(owner, "per_unk_step", self.per_unk_step, 1e-6, 100.0)
+        check_number(owner, "goal_skip_wait", self.goal_skip_wait, 1, integer=True)
+        check_number(owner, "max_rounds", self.max_rounds, 1, integer=True)
+        for name, kind in (("per_unk", float), ("rad_m", float), ("min_pts", int),
+                           ("max_pts", int), ("rad_step_m", float), ("per_unk_step", float),
+                           ("goal_skip_wait", int), ("max_rounds", int)):
+            object.__setattr__(self, name, kind(getattr(self, name)))
+
+
+PAPER_MANAGEMENT = ManagementParameters()
+"""The paper's values (the defaults of ``ManagementParameters``)."""
 
 
 # ------------------------------------------------------------------------ frontier management
@@ -91,13 +150,13 @@ class FrontierSelection:
 
 def adapt_filter(
     percent_at: Callable[[float], np.ndarray],
-    per_unk: float = 60.0,
-    rad_m: float = 1.0,
-    min_pts: int = 0,
-    max_pts: int = 10,
-    rad_step_m: float = 0.25,
-    per_unk_step: float = 10.0,
-    max_rounds: int = 20,
+    per_unk: float = PAPER_MANAGEMENT.per_unk,
+    rad_m: float = PAPER_MANAGEMENT.rad_m,
+    min_pts: int = PAPER_MANAGEMENT.min_pts,
+    max_pts: int = PAPER_MANAGEMENT.max_pts,
+    rad_step_m: float = PAPER_MANAGEMENT.rad_step_m,
+    per_unk_step: float = PAPER_MANAGEMENT.per_unk_step,
+    max_rounds: int = PAPER_MANAGEMENT.max_rounds,
     relax_when_empty: bool = True,
 ) -> FrontierSelection:
     """The MIN_PTS / MAX_PTS adaptation of PER_UNK and RAD (Ahmed et al. 2024, III-A).
@@ -119,14 +178,14 @@ def adapt_filter(
     once PER_UNK is 0 (every point passes, a larger circle changes nothing). When the rounds run
     out, the last round's list stands, even if it holds more than ``max_pts`` points.
 
-    Args:
+    Args (defaults: ``PAPER_MANAGEMENT``):
         percent_at: RAD [m] -> (K,) unknown percentage [0, 100] of each point within RAD.
         per_unk: initial PER_UNK [%].
         rad_m: initial RAD [m].
         min_pts: MIN_PTS, the fewest points wanted.
         max_pts: MAX_PTS, the most points wanted.
-        rad_step_m: RAD increment [m] (0.25 in the paper).
-        per_unk_step: PER_UNK decrement [percentage points] (10 in the paper).
+        rad_step_m: RAD increment [m].
+        per_unk_step: PER_UNK decrement [percentage points].
         max_rounds: bound on the filtering rounds (>= 1).
         relax_when_empty: whether an empty list lowers PER_UNK (see above).
 
@@ -161,13 +220,13 @@ def adapt_filter(
 def manage_frontiers(
     grid: OccupancyGrid,
     xy_m: np.ndarray,
-    per_unk: float = 60.0,
-    rad_m: float = 1.0,
-    min_pts: int = 0,
-    max_pts: int = 10,
-    rad_step_m: float = 0.25,
-    per_unk_step: float = 10.0,
-    max_rounds: int = 20,
+    per_unk: float = PAPER_MANAGEMENT.per_unk,
+    rad_m: float = PAPER_MANAGEMENT.rad_m,
+    min_pts: int = PAPER_MANAGEMENT.min_pts,
+    max_pts: int = PAPER_MANAGEMENT.max_pts,
+    rad_step_m: float = PAPER_MANAGEMENT.rad_step_m,
+    per_unk_step: float = PAPER_MANAGEMENT.per_unk_step,
+    max_rounds: int = PAPER_MANAGEMENT.max_rounds,
     relax_when_empty: bool = True,
 ) -> FrontierSelection:
     """Frontier management of the points ``xy_m`` (K, 2) [m] on the merged map ``grid``:
@@ -222,7 +281,7 @@ def spread_update(reward_matrix: np.ndarray, assigned_xy_m: np.ndarray | Sequenc
 
 # -------------------------------------------------------------------------- async serving
 def serving_order(requesting: Iterable[int], waits: Mapping[int, int],
-                  goal_skip_wait: int = 5) -> list[int]:
+                  goal_skip_wait: int = PAPER_MANAGEMENT.goal_skip_wait) -> list[int]:
     """The order in which the server answers this cycle's requests (Ahmed et al. 2024, III-B).
 
     Robots that have waited at least ``goal_skip_wait`` cycles come first, the longest-waiting
@@ -234,7 +293,7 @@ def serving_order(requesting: Iterable[int], waits: Mapping[int, int],
     Args:
         requesting: robot indices asking for a goal this cycle.
         waits: robot index -> cycles it has waited (missing: 0).
-        goal_skip_wait: GOAL_SKIP_WAIT (>= 1).
+        goal_skip_wait: GOAL_SKIP_WAIT (>= 1; default ``PAPER_MANAGEMENT``'s).
     """
     robots = sorted(set(requesting))
     starved = sorted((r for r in robots if waits.get(r, 0) >= goal_skip_wait),
@@ -251,7 +310,8 @@ def next_waits(requesting: Iterable[int], served: Iterable[int],
 
 
 def serve_cycle(requesting: Iterable[int], waits: Mapping[int, int], capacity: int = 1,
-                goal_skip_wait: int = 5) -> tuple[list[int], dict[int, int]]:
+                goal_skip_wait: int = PAPER_MANAGEMENT.goal_skip_wait,
+                ) -> tuple[list[int], dict[int, int]]:
     """One server cycle in which every robot served gets a goal: the first ``capacity`` robots
     of ``serving_order`` and the wait counters after the cycle."""
     requesting = list(requesting)

@@ -244,6 +244,49 @@ def test_available_and_make():
     assert policies.make("acslam", per_unk=50, max_pts=4).max_pts == 4
 
 
+def test_management_parameters_are_the_papers_and_checked_in_one_place():
+    import dataclasses
+    import inspect
+
+    from acslam_env.metrics import management as usage
+    from policies.management import PAPER_MANAGEMENT, ManagementParameters
+
+    # Ahmed et al. 2024, IV-A and III-A; GOAL_SKIP_WAIT and the bound on rounds are ours.
+    assert dataclasses.astuple(PAPER_MANAGEMENT) == (60.0, 1.0, 0, 10, 0.25, 10.0, 5, 20)
+    assert ManagementParameters() == PAPER_MANAGEMENT
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        PAPER_MANAGEMENT.per_unk = 50.0
+    p = ManagementParameters(per_unk=np.int64(50), min_pts=np.int32(2), max_pts=4)
+    assert (type(p.per_unk), type(p.min_pts), p.per_unk) == (float, int, 50.0)
+    for bad, words in [({"per_unk": 101}, ["per_unk", "[0.0, 100.0]"]),
+                       ({"rad_m": 0.0}, ["rad_m"]), ({"min_pts": 1.5}, ["min_pts", "integer"]),
+                       ({"min_pts": 3, "max_pts": 2}, ["max_pts", "[3, inf]"]),
+                       ({"per_unk_step": 0.0}, ["per_unk_step"]),
+                       ({"rad_step_m": float("nan")}, ["rad_step_m", "finite"]),
+                       ({"goal_skip_wait": 0}, ["goal_skip_wait"]),
+                       ({"max_rounds": True}, ["max_rounds", "integer"])]:
+        with pytest.raises(ConfigError) as err:
+            ManagementParameters(**bad)
+        assert all(w in str(err.value) for w in words), str(err.value)
+    # Every default of the coordinator and of the functions is the dataclass's.
+    acslam = policies.make("acslam")
+    assert acslam.management == PAPER_MANAGEMENT
+    fields = {f.name for f in dataclasses.fields(ManagementParameters)}
+    for fn in (policies.ACSlamCoordinator.__init__, adapt_filter, manage_frontiers,
+               serving_order, serve_cycle):
+        defaults = {name: q.default for name, q in inspect.signature(fn).parameters.items()
+                    if name in fields}
+        assert defaults, fn
+        assert defaults == {name: getattr(PAPER_MANAGEMENT, name) for name in defaults}, fn
+    # The report's Table I / II levels (acslam_env cannot import policies) start there too.
+    levels = inspect.signature(usage.per_unk_usage).parameters
+    assert (levels["start"].default, levels["step"].default) == (
+        PAPER_MANAGEMENT.per_unk, PAPER_MANAGEMENT.per_unk_step)
+    levels = inspect.signature(usage.rad_usage).parameters
+    assert (levels["start_m"].default, levels["step_m"].default) == (
+        PAPER_MANAGEMENT.rad_m, PAPER_MANAGEMENT.rad_step_m)
+
+
 def test_unknown_name_or_parameter_lists_the_valid_ones():
     with pytest.raises(ConfigError) as err:
         policies.make("acslm")

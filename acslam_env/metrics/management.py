@@ -17,6 +17,9 @@ from collections.abc import Sequence
 import numpy as np
 
 _TOL = 1e-6  # values are sums of the step sizes: compare with a tolerance
+# The default levels start at the paper's PER_UNK / RAD and step as its rounds do: those of
+# policies.management.PAPER_MANAGEMENT, which acslam_env cannot import (policies builds on it);
+# tests/test_policies.py checks that they agree.
 
 
 def points_reduction(points_before: Sequence[float], points_after: Sequence[float]) -> float:
