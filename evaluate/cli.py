@@ -18,14 +18,13 @@ resumes: episodes already in ``OUT/episodes.jsonl`` are skipped.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
-from acslam_env.errors import ACSlamError, ConfigError
+from acslam_env.cli_settings import parse_env_settings
+from acslam_env.errors import ACSlamError
 from evaluate.presets import PRESETS, get_preset
 from evaluate.sweep import (
     BACKENDS,
@@ -126,21 +125,6 @@ def _subcommand(name: str, rest: list[str]) -> int:
         return EXIT_OUTPUT
     print(f"report: {path}")
     return 0
-
-
-def parse_env_settings(items: Sequence[str]) -> dict[str, Any]:
-    """``["NAME=VALUE", ...]`` -> {NAME: VALUE}, each VALUE parsed as JSON (numbers, lists,
-    true / false / null) or kept as a string when it is not JSON."""
-    settings: dict[str, Any] = {}
-    for item in items:
-        name, sep, text = item.partition("=")
-        if not sep or not name:
-            raise ConfigError(f"--env {item!r}: expected NAME=VALUE, e.g. unknown_cost=3")
-        try:
-            settings[name] = json.loads(text)
-        except ValueError:
-            settings[name] = text
-    return settings
 
 
 def _sweep(args: argparse.Namespace, argv: list[str]) -> int:

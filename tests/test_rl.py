@@ -301,7 +301,7 @@ def test_cli_help_comes_from_the_settings_docstrings():
 
 # ------------------------------------------------------------------------------ smoke runs
 SMOKE = ["--map", "procedural", "--robots", "2", "--max-time-s", "30", "--env",
-         "slam='perfect'", "lidar_beams=90", "--num-envs", "2", "--n-epochs", "2",
+         "slam=perfect", "lidar_beams=90", "--num-envs", "2", "--n-epochs", "2",
          "--eval-maps", "small", "--eval-episodes", "1", "--eval-baselines", "frontier"]
 
 

@@ -16,6 +16,7 @@ import textwrap
 from dataclasses import dataclass, field
 from typing import Any
 
+from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.wrappers.maps import REWARDS
 
@@ -59,8 +60,8 @@ class Settings:
     those weighted by the share of the episode left (the return is the time-averaged
     coverage); area: the env's m²"""
     env: list[str] = field(default_factory=list)
-    """more env settings as NAME=VALUE (a Python literal), e.g. slam='perfect'
-    server_capacity=2"""
+    """more env settings as NAME=VALUE (VALUE read as JSON, else as a string, as python -m
+    evaluate does), e.g. slam=perfect server_capacity=2 odometry_alphas=[0.1,0.2,0.3,0.4]"""
     num_envs: int = 2
     """envs stepped in turn in this process (each with its robots for ppo)"""
     n_steps: int = 128
@@ -131,14 +132,7 @@ class Settings:
             "max_time_s": self.max_time_s, "max_candidates": self.max_candidates,
             "obs_map_crop_px": self.map_crop_px,
         }
-        for item in self.env:
-            name, sep, value = item.partition("=")
-            if not sep or not name:
-                raise ConfigError(f"--env {item!r}: give NAME=VALUE, e.g. slam='perfect'")
-            try:
-                settings[name] = ast.literal_eval(value)
-            except (ValueError, SyntaxError):
-                settings[name] = value  # a bare word: a string
+        settings.update(parse_env_settings(self.env))
         return settings
 
 
