@@ -97,10 +97,10 @@ class HungarianCoordinator(Coordinator):
 
     Cost of robot i going to candidate t: ``V_it - alpha · gain_scale_m · u_t``, V_it the path
     length on robot i's own map [m] and u_t the unknown fraction of the merged map around t
-    (``info_radius_m``; observation column 4). Masked pairs cost 1e9 and, when the assignment
-    still needs one (more robots than reachable candidates), that robot WAITs. In async mode
-    every idle robot enters the assignment and the first ``server_capacity`` of them (priority
-    order) get their part of it.
+    (``info_radius_m``; column ``CandidateColumn.UNKNOWN``). Masked pairs cost 1e9 and, when
+    the assignment still needs one (more robots than reachable candidates), that robot WAITs.
+    In async mode every idle robot enters the assignment and the first ``server_capacity`` of
+    them (priority order) get their part of it.
 
     Choice: u_t is a share in [0, 1]; ``gain_scale_m`` turns it into metres, by default the
     lidar range (a fully unknown neighbourhood is worth one sensor range of travel).
