@@ -69,13 +69,14 @@ from pettingzoo.utils import parallel_to_aec, wrappers
 
 from acslam_env.config import EnvConfig
 from acslam_env.errors import ActionError, ConfigError
+from acslam_env.frontiers.columns import CandidateColumn
 from acslam_env.rendering import draw_frame, map_image
 from acslam_env.server import Server
 from acslam_env.simulation import Decision, Event, Simulation
 from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.world import FREE, OCCUPIED, load_world
 
-CANDIDATE_FEATURES = 8
+CANDIDATE_FEATURES = len(CandidateColumn)
 SELF_FEATURES = 8
 STATE_ROBOT_FEATURES = 8
 
@@ -294,20 +295,21 @@ class ACSlamEnv(ParallelEnv):
         xy = dec.candidates.xy_m
         n = len(xy)
         table = np.zeros((cfg.max_candidates, CANDIDATE_FEATURES), dtype=np.float32)
+        C = CandidateColumn
         if n:
             d = xy - pose[:2]
-            table[:n, 0] = 1.0
-            table[:n, 1] = c * d[:, 0] + s * d[:, 1]
-            table[:n, 2] = -s * d[:, 0] + c * d[:, 1]
+            table[:n, C.VALID] = 1.0
+            table[:n, C.DX] = c * d[:, 0] + s * d[:, 1]
+            table[:n, C.DY] = -s * d[:, 0] + c * d[:, 1]
             plan = dec.plans.get(index)
             lengths = plan.lengths_m if plan is not None else np.full(n, np.inf)
-            table[:n, 3] = np.where(np.isfinite(lengths), lengths, -1.0)
-            table[:n, 4] = dec.unknown_fraction
+            table[:n, C.PATH_M] = np.where(np.isfinite(lengths), lengths, -1.0)
+            table[:n, C.UNKNOWN] = dec.unknown_fraction
             others = [j for j in range(len(sim.robots)) if j != index]
-            table[:n, 5] = _nearest(xy, [sim.robots[j].est_world_pose[:2] for j in others])
-            table[:n, 6] = _nearest(xy, [sim.robots[j].goal_world_xy_m for j in others
+            table[:n, C.ROBOT_M] = _nearest(xy, [sim.robots[j].est_world_pose[:2] for j in others])
+            table[:n, C.GOAL_M] = _nearest(xy, [sim.robots[j].goal_world_xy_m for j in others
                                          if not sim.robots[j].idle])
-            table[:n, 7] = dec.candidates.seen_by[:, index]
+            table[:n, C.OWN] = dec.candidates.seen_by[:, index]
         goal_dx = goal_dy = 0.0
         if not robot.idle:
             g = robot.goal_world_xy_m - pose[:2]
