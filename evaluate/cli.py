@@ -9,6 +9,16 @@ a report.
                                             (+ sweep.json and maps/ when there)
     python -m evaluate bench [...]          the speed benchmark (evaluate.bench)
     python -m evaluate demo [...]           one short demo episode (evaluate.demo)
+    python -m evaluate soak [...]           many episodes under the invariant checks, the
+                                            memory watched (evaluate.soak)
+    python -m evaluate slam_benchmark [...] ATE with and without loop closures, optimiser and
+                                            D-optimality timings (evaluate.slam_benchmark)
+    python -m evaluate loop_closure_frames [...]
+                                            a robot's map before and after its largest loop
+                                            closure (evaluate.loop_closure_frames)
+    python -m evaluate maps [MAP ...]       ground-truth floor plans to PNG (evaluate.maps)
+
+Every subcommand takes ``--help``.
 
 PRESET is ``quick`` (the default, a few minutes) or ``paper`` (the paper's protocol); see
 ``evaluate.presets``. Options given override the preset's values. The same command run again
@@ -18,6 +28,7 @@ resumes: episodes already in ``OUT/episodes.jsonl`` are skipped.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import sys
@@ -41,7 +52,10 @@ from evaluate.sweep import (
     write_map_png,
 )
 
-SUBCOMMANDS = ("report", "bench", "demo")
+# Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0).
+MODULE_SUBCOMMANDS = {name: f"evaluate.{name}" for name in (
+    "bench", "demo", "soak", "slam_benchmark", "loop_closure_frames", "maps")}
+SUBCOMMANDS = ("report", *MODULE_SUBCOMMANDS)
 EXIT_USAGE, EXIT_OUTPUT, EXIT_INTERRUPTED = 2, 1, 130
 
 
@@ -97,21 +111,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _subcommand(name: str, rest: list[str]) -> int:
-    if name == "bench":
+    if name in MODULE_SUBCOMMANDS:
+        module_name = MODULE_SUBCOMMANDS[name]
         try:
-            from evaluate.bench import main as bench_main
+            module = importlib.import_module(module_name)
         except ModuleNotFoundError as err:
-            if err.name != "evaluate.bench":
+            if err.name != module_name:
                 raise
-            print("error: the benchmark (evaluate/bench.py) is not in this checkout",
-                  file=sys.stderr)
+            print(f"error: {module_name} is not in this checkout", file=sys.stderr)
             return EXIT_USAGE
-        return bench_main(rest) or 0
-    if name == "demo":
-        from evaluate.demo import main as demo_main
-
-        demo_main(rest)
-        return 0
+        return module.main(rest) or 0
     parser = argparse.ArgumentParser(prog="python -m evaluate report",
                                      description="Rebuild DIR/report.md and its figures from "
                                                  "DIR/episodes.jsonl.")

@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 import acslam_env
+import policies
 
 
 def nearest_candidate(obs: dict) -> int:
@@ -22,21 +23,34 @@ def nearest_candidate(obs: dict) -> int:
     return int(np.argmin(lengths))
 
 
+class NearestCandidate:
+    """Every robot to its own nearest allowed candidate (``nearest_candidate``), with no
+    coordination: the demos' and the SLAM figures' driver."""
+
+    def reset(self, env) -> None:
+        """Nothing to remember between decisions."""
+
+    def act(self, observations: dict, infos: dict) -> dict[str, int]:
+        return {agent: nearest_candidate(obs) for agent, obs in observations.items()}
+
+
 def run(map_name: str, robots: int, time_s: float, seed: int, out: Path) -> None:
     env = acslam_env.parallel_env(map=map_name, num_robots=robots, max_time_s=time_s,
                                   render_mode="rgb_array")
     start = time.perf_counter()
-    obs, infos = env.reset(seed=seed)
-    steps, next_report_s = 0, 0.0
-    while env.agents:
-        info = next(iter(infos.values()))
-        if info["time_s"] >= next_report_s:
+    next_report_s = [0.0]
+
+    def progress(transition: policies.Transition) -> None:
+        """A line about every tenth of the episode, at the decisions it goes on from."""
+        info = next(iter(transition.infos.values()), None)
+        if env.agents and info is not None and info["time_s"] >= next_report_s[0]:
             print(f"  t = {info['time_s']:6.0f} s   coverage {info['coverage']:6.1%}   "
                   f"explored {info['explored_m2']:7.1f} m²")
-            next_report_s += max(time_s / 10, 1.0)
-        obs, _, _, _, infos = env.step({a: nearest_candidate(o) for a, o in obs.items()})
-        steps += 1
-    info = next(iter(infos.values()))
+            next_report_s[0] += max(time_s / 10, 1.0)
+
+    outcome = policies.run_episode(env, NearestCandidate(), seed, listeners=[progress])
+    steps = outcome.decisions
+    info = next(iter(outcome.infos.values()))
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"demo_{Path(map_name).stem}_{robots}robots_seed{seed}.png"
     cv2.imwrite(str(path), cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))

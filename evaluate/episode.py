@@ -39,9 +39,7 @@ import acslam_env
 import policies
 from acslam_env import metrics
 from acslam_env.errors import ConfigError
-from acslam_env.slam.merge import warp_to_world
-from acslam_env.slam.occupancy import classify
-from acslam_env.world import UNKNOWN
+from evaluate import probes
 
 SAMPLE_PERIOD_S = 10.0  # simulated seconds between coverage samples
 COVERAGE_LEVELS = (0.5, 0.9)  # for T50 and T90
@@ -136,8 +134,9 @@ class _CoverageProbe:
     """Samples the merged map's coverage every ``period_s`` simulated seconds.
 
     The env's ``step`` runs many ticks between decision points, so the probe is one of the
-    simulation's ``tick_listeners``. It only reads state (``Simulation.merged_logodds_as_placed``:
-    no feature-matching update, which would change the episode). It keeps no reference to the
+    simulation's ``tick_listeners``; as a listener of ``policies.run_episode`` it takes its
+    first sample after reset. It only reads state (``probes.coverage_sample``: no
+    feature-matching update, which would change the episode). It keeps no reference to the
     simulation, which holds it: a cycle would keep the finished episode's maps alive.
     """
 
@@ -154,23 +153,14 @@ class _CoverageProbe:
             self.sample(sim)
 
     def sample(self, sim: Any) -> None:
-        cells = classify(sim.merged_logodds_as_placed())
-        self.time_s.append(float(sim.time_s))
-        self.coverage.append(metrics.coverage(cells, sim.reachable))
-        self.explored_m2.append(metrics.explored_area_m2(cells, sim.world.resolution_m))
-        self._next_s = (math.floor(sim.time_s / self.period_s + 1e-9) + 1) * self.period_s
+        time_s, coverage, explored_m2 = probes.coverage_sample(sim)
+        self.time_s.append(time_s)
+        self.coverage.append(coverage)
+        self.explored_m2.append(explored_m2)
+        self._next_s = (math.floor(time_s / self.period_s + 1e-9) + 1) * self.period_s
 
 
-def _known_in_world(sim: Any) -> np.ndarray:
-    """bool (R, H, W): cells each robot's map knows, placed in the world by its start pose."""
-    world = sim.world
-    return np.stack([
-        classify(warp_to_world(lmap, sim.world_from_local[i], world.shape, world.resolution_m,
-                               world.origin_xy_m)) != UNKNOWN
-        for i, lmap in enumerate(sim.maps)])
-
-
-def run_episode(job: Job) -> tuple[dict[str, Any], np.ndarray | None]:
+def run_job(job: Job) -> tuple[dict[str, Any], np.ndarray | None]:
     """Run ``job``; returns its record and, when ``job.save_map``, the final merged cells.
 
     Never raises for a failing episode (an ``Exception``): the record says ``failed`` with the
@@ -199,19 +189,19 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
                                   **job.env)
     coordinator = make_coordinator(job.method, job.seed)
     sim = env.unwrapped.sim
-    obs, infos = env.reset(seed=job.seed)
     probe = _CoverageProbe(sim, SAMPLE_PERIOD_S)
-    probe.sample(sim)
-    coordinator.reset(env)
-    decisions = 0
-    while env.agents:
-        obs, _, _, _, infos = env.step(coordinator.act(obs, infos))
-        decisions += 1
+
+    def first_sample(transition: policies.Transition) -> None:
+        if transition.after_reset:
+            probe.sample(sim)
+
+    outcome = policies.run_episode(env, coordinator, job.seed, listeners=[first_sample])
+    infos, decisions = outcome.infos, outcome.decisions
     if probe.time_s[-1] < sim.time_s - 1e-9:
         probe.sample(sim)
     merged = env.unwrapped.decision.merged
     world = sim.world
-    known = _known_in_world(sim)
+    known = probes.known_in_world(sim)
     agents = env.unwrapped.possible_agents
     ate = [infos[a]["ate_m"] for a in agents]
     closures = [infos[a]["loop_closures"] for a in agents]

@@ -1,5 +1,5 @@
 """A robot's own map just before and just after the loop closure that corrected it most:
-``python -m evaluate.loop_closure_frames [--map hospital] [--time 600] --out DIR``."""
+``python -m evaluate loop_closure_frames [--map hospital] [--time 600] --out DIR``."""
 
 from __future__ import annotations
 
@@ -10,12 +10,14 @@ import cv2
 import numpy as np
 
 import acslam_env
+import policies
 from acslam_env.rendering import draw_robot_map
-from evaluate.demo import nearest_candidate
+from evaluate import probes
+from evaluate.demo import NearestCandidate
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.loop_closure_frames",
+    parser = argparse.ArgumentParser(prog="python -m evaluate loop_closure_frames",
                                      description=__doc__)
     parser.add_argument("--map", default="hospital")
     parser.add_argument("--robots", type=int, default=3)
@@ -28,21 +30,24 @@ def main(argv: list[str] | None = None) -> None:
                                   slam="pose_graph")
     sim = env.unwrapped.sim
     best = {"shift_m": 0.0}
-    correct = sim._correct_map
 
-    def capture(index: int) -> None:
-        # The map still holds the drifted scans; the graph is already optimised.
-        before = draw_robot_map(sim, index)
-        shift = sim.slam[index].last_correction_m
-        correct(index)
-        if shift > best["shift_m"]:
-            best.update(shift_m=shift, robot=index, time_s=sim.time_s, before=before,
-                        after=draw_robot_map(sim, index))
+    def capture(stage: str, move_scans):
+        # The map rebuild (probes.STAGES) takes the robot's map first.
+        def moved(lmap, *args, **kwargs):
+            index = next(i for i, m in enumerate(sim.maps) if m is lmap)
+            # The map still holds the drifted scans; the graph is already optimised.
+            before = draw_robot_map(sim, index)
+            shift = sim.slam[index].last_correction_m
+            placed = move_scans(lmap, *args, **kwargs)
+            if shift > best["shift_m"]:
+                best.update(shift_m=shift, robot=index, time_s=sim.time_s, before=before,
+                            after=draw_robot_map(sim, index))
+            return placed
 
-    sim._correct_map = capture
-    obs, _ = env.reset(seed=args.seed)
-    while env.agents:
-        obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
+        return moved
+
+    with probes.wrapped(["map_rebuild"], capture):
+        policies.run_episode(env, NearestCandidate(), args.seed)
     if "before" not in best:
         print("no loop closure in this episode")
         return

@@ -1,4 +1,4 @@
-"""Render ground-truth floor plans to PNG: ``python -m evaluate.maps [MAP ...] --out DIR``.
+"""Render ground-truth floor plans to PNG: ``python -m evaluate maps [MAP ...] --out DIR``.
 
 With no MAP, renders every preset. Free space is white, walls black, north up.
 """
@@ -16,7 +16,7 @@ from acslam_env.rendering import map_image
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.maps", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m evaluate maps", description=__doc__)
     parser.add_argument("maps", nargs="*", help="preset names or map_server yaml paths")
     parser.add_argument("--out", type=Path, default=Path("out") / "maps")
     args = parser.parse_args(argv)

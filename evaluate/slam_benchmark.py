@@ -1,7 +1,7 @@
 """SLAM figures: ATE with and without loop closures on real episodes, and the cost of the
 pose-graph optimisation and of the D-optimality criterion on a 2000-node graph.
 
-    python -m evaluate.slam_benchmark [--maps hospital ../shared/maps/willow_garage.yaml]
+    python -m evaluate slam_benchmark [--maps hospital ../shared/maps/willow_garage.yaml]
                                       [--time 1200] [--seeds 2] [--robots 3]
 """
 
@@ -15,20 +15,19 @@ from pathlib import Path
 import numpy as np
 
 import acslam_env
+import policies
 from acslam_env.geometry import compose, relative, wrap_angle
 from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.slam.pose_graph import PoseGraph
-from evaluate.demo import nearest_candidate
+from evaluate.demo import NearestCandidate
 
 
 def episode(map_name: str, slam: str, robots: int, time_s: float, seed: int) -> dict:
     env = acslam_env.parallel_env(map=map_name, num_robots=robots, max_time_s=time_s, slam=slam,
                                   done_coverage=1.0)
     start = time.perf_counter()
-    obs, infos = env.reset(seed=seed)
-    while env.agents:
-        obs, _, _, _, infos = env.step({a: nearest_candidate(o) for a, o in obs.items()})
-    info = next(iter(infos.values()))
+    outcome = policies.run_episode(env, NearestCandidate(), seed)
+    info = next(iter(outcome.infos.values()))
     return {
         "ate_m": info["team_ate_m"],
         "closures": sum(s.graph.num_loop_closures for s in env.sim.slam),
@@ -80,7 +79,7 @@ def median_s(fn, runs: int = 5) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.slam_benchmark",
+    parser = argparse.ArgumentParser(prog="python -m evaluate slam_benchmark",
                                      description=__doc__)
     shared = Path(__file__).resolve().parents[2] / "shared" / "maps" / "willow_garage.yaml"
     parser.add_argument("--maps", nargs="*",

@@ -1,8 +1,8 @@
 """Soak run: many episodes in one process, the env's invariants checked at every step, and the
 process's memory watched from episode to episode.
 
-    PYTHONPATH=. python -m evaluate.soak --episodes 60             # mixed worlds and teams
-    PYTHONPATH=. python -m evaluate.soak --episodes 200 --map small --robots 2 --max-time-s 60
+    python -m evaluate soak --episodes 60             # mixed worlds and teams
+    python -m evaluate soak --episodes 200 --map small --robots 2 --max-time-s 60
 
 The mixed schedule draws, for each episode, a procedural floor plan (every kind, 60 to
 2000 m², a fresh layout each time, written to a map_server yaml and loaded as a user's map
@@ -12,22 +12,9 @@ once in every round of that axis's length, in a seeded order, so a short run cov
 ``--map NAME`` runs the same settings in every episode instead (seeds vary), which is what the
 memory figure wants.
 
-Checked after ``reset`` and every ``step`` (an ``InvariantError`` names the episode, the step
-and what broke):
-
-- observations, rewards and infos hold no NaN or infinite value; the reward is the same for
-  every agent;
-- every robot's true pose is inside the map with its disc in free space (the ground truth);
-- coverage lies in [0, 1] and never falls by more than ``--coverage-drop-tolerance`` in
-  one step (a loop closure moves scans); the simulated time increases at every step and
-  never passes ``max_time_s`` by a tick; the episode ends (terminated or truncated, the same
-  for every agent) no later than ``max_time_s``, and within ``max_time_s / dt_s`` steps;
-- a decision is due at every step that does not end the episode (``async``: some robot is
-  idle; ``sync``: every robot is); the action mask always allows WAIT, allows a candidate only
-  to an idle robot and only a valid one with a path, and is not WAIT-only for every robot
-  while all of them are idle after a step (the env ends such an episode: nobody can go
-  anywhere; after ``reset`` it ends at the first step);
-- the coordinator's actions are allowed by the mask (no ``invalid_action`` event).
+Every episode runs under ``acslam_env.testing.InvariantChecker`` (the invariants it checks
+after ``reset`` and every ``step`` are listed there): an ``InvariantError`` names the episode,
+the step and what broke.
 
 Memory is the process's resident set (``VmRSS`` of ``/proc/self/status``) after each episode
 and a ``gc.collect()``; the growth is measured from the end of the warm-up (episode 20 by
@@ -41,7 +28,6 @@ from __future__ import annotations
 import argparse
 import gc
 import json
-import math
 import resource
 import signal
 import sys
@@ -55,7 +41,8 @@ import numpy as np
 
 import acslam_env
 import policies
-from acslam_env.world import center_free_mask, generate_floorplan
+from acslam_env.testing import InvariantError, check_episode_invariants
+from acslam_env.world import generate_floorplan
 from acslam_env.world.map_loader import save_map
 
 # Worlds of the mixed schedule: (kind, free area [m²]) of a procedural plan written to a yaml,
@@ -82,13 +69,6 @@ DEFAULT_WARMUP = 20
 # monotonic: a later scan from a drifted pose, or with a noisy endpoint, can turn a mapped
 # free cell unknown or occupied; such dips stay below 1 % a step (tests/test_soak.py).
 DEFAULT_COVERAGE_DROP_TOLERANCE = 0.02
-# Tolerance [s] of the time checks (the clock is a sum of dt_s).
-_TIME_EPS_S = 1e-6
-
-
-class InvariantError(AssertionError):
-    """An invariant of the env broke during a soak episode."""
-
 
 @dataclass(frozen=True)
 class EpisodeSpec:
@@ -196,186 +176,6 @@ def make_env(spec: EpisodeSpec, folder: Path, **settings: Any):
     return env
 
 
-# ------------------------------------------------------------------------------ invariants
-class InvariantChecker:
-    """The invariants of one episode, checked after ``reset`` and after every ``step``."""
-
-    def __init__(self, env, label: str = "episode", coverage_drop_tolerance: float = 0.0) -> None:
-        self.env = env.unwrapped
-        self.label = label
-        self.coverage_drop_tolerance = coverage_drop_tolerance
-        # Every decrease of the coverage within the tolerance: (step, drop).
-        self.coverage_drops: list[tuple[int, float]] = []
-        cfg = self.env.config
-        self.max_time_s = cfg.max_time_s
-        self.dt_s = cfg.dt_s
-        self.sync = cfg.coordination == "sync"
-        world = self.env.sim.world
-        self.world = world
-        # The robot's centre is where its disc touches no wall of the ground truth.
-        self.disc_free = center_free_mask(world, cfg.robot_radius_m)
-        self.max_steps = math.ceil(cfg.max_time_s / cfg.dt_s) + 1
-        self.steps = 0
-        self.coverage = -1.0
-        self.time_s = -1.0
-        self.ended = False
-        self.terminated = False
-
-    def fail(self, what: str) -> None:
-        raise InvariantError(f"{self.label}, step {self.steps}: {what}")
-
-    def after_reset(self, obs: dict, infos: dict) -> None:
-        self._check_obs(obs, ended=False)
-        self._check_infos(infos)
-        self._check_poses()
-
-    def before_step(self, obs: dict, actions: dict) -> None:
-        """The coordinator's actions: one per live agent, allowed by its mask."""
-        if set(actions) - set(obs):
-            self.fail(f"actions for agents without observations: {sorted(set(actions) - set(obs))}")
-        for agent, action in actions.items():
-            mask = obs[agent]["action_mask"]
-            if not (isinstance(action, int | np.integer) and 0 <= action < len(mask)
-                    and mask[action]):
-                self.fail(f"{agent}'s action {action!r} is not allowed by its mask "
-                          f"{np.flatnonzero(mask).tolist()}")
-
-    def after_step(self, obs, rewards, terminations, truncations, infos) -> None:
-        self.steps += 1
-        agents = set(rewards)
-        if set(terminations) != agents or set(truncations) != agents or set(infos) != agents:
-            self.fail("rewards, terminations, truncations and infos name different agents")
-        if len({bool(v) for v in terminations.values()}) > 1 or \
-                len({bool(v) for v in truncations.values()}) > 1:
-            self.fail(f"agents disagree on the end: {terminations}, {truncations}")
-        terminated = any(terminations.values())
-        truncated = any(truncations.values())
-        ended = terminated or truncated
-        if terminated and truncated:
-            self.fail("terminated and truncated at once")
-        values = list(rewards.values())
-        if not all(isinstance(r, float) and math.isfinite(r) for r in values):
-            self.fail(f"reward not a finite float: {rewards}")
-        if len(set(values)) > 1:
-            self.fail(f"the team reward differs between agents: {rewards}")
-        self._check_obs(obs, ended)
-        self._check_infos(infos)
-        self._check_poses()
-        time_s = self.env.sim.time_s
-        if truncated and time_s < self.max_time_s - _TIME_EPS_S:
-            self.fail(f"truncated at {time_s} s, before max_time_s = {self.max_time_s} s")
-        if not ended and time_s >= self.max_time_s - _TIME_EPS_S:
-            self.fail(f"not ended at {time_s} s >= max_time_s = {self.max_time_s} s")
-        if ended != (not self.env.agents):
-            self.fail(f"ended = {ended} but env.agents = {self.env.agents}")
-        if self.steps > self.max_steps:
-            self.fail(f"{self.steps} steps: more than max_time_s / dt_s = {self.max_steps - 1}")
-        for agent, info in infos.items():
-            kinds = [e["kind"] for e in info["events"]]
-            if "invalid_action" in kinds:
-                self.fail(f"{agent}: the env recorded an invalid action: {info['events']}")
-        self.ended = ended
-
-    # ------------------------------------------------------------------------ helpers
-    def _check_obs(self, obs: dict, ended: bool) -> None:
-        sim = self.env.sim
-        idle = []
-        any_choice = False
-        for agent, o in obs.items():
-            for key in ("candidates", "self"):
-                if not np.all(np.isfinite(o[key])):
-                    self.fail(f"{agent}: obs[{key!r}] holds NaN or inf: {o[key]}")
-            mask = np.asarray(o["action_mask"])
-            if mask.dtype != np.int8 or not np.isin(mask, (0, 1)).all():
-                self.fail(f"{agent}: action_mask is not 0/1 int8: {mask}")
-            if mask[-1] != 1:
-                self.fail(f"{agent}: WAIT is masked out")
-            allowed = np.flatnonzero(mask[:-1])
-            robot = sim.robots[self.env.agent_index(agent)]
-            if bool(o["self"][0] > 0.5) != robot.idle:
-                self.fail(f"{agent}: obs['self'] idle flag {o['self'][0]} but robot idle = "
-                          f"{robot.idle}")
-            if robot.idle:
-                idle.append(agent)
-            elif len(allowed):
-                self.fail(f"{agent} is busy but its mask allows candidates {allowed.tolist()}")
-            table = o["candidates"]
-            if len(allowed) and (np.any(table[allowed, 0] != 1.0)
-                                 or np.any(table[allowed, 3] < 0)):
-                self.fail(f"{agent}: the mask allows an invalid or unreachable candidate: "
-                          f"{table[allowed][:, [0, 3]].tolist()}")
-            any_choice |= bool(len(allowed))
-        if ended or not obs:
-            return
-        if self.sync and len(idle) != len(obs):
-            self.fail(f"sync decision with busy robots: idle {idle} of {sorted(obs)}")
-        if not idle:
-            self.fail("a decision point at which no robot is idle")
-        # After reset the env cannot end the episode yet (PettingZoo's reset does not
-        # terminate): a team that sees no candidate there ends at its first step.
-        if len(idle) == len(obs) and not any_choice and self.steps > 0:
-            self.fail("every robot is idle and no mask allows a candidate, yet the episode "
-                      "goes on")
-
-    def _check_infos(self, infos: dict) -> None:
-        for agent, info in infos.items():
-            for key in ("coverage", "explored_m2", "time_s", "ate_m", "team_ate_m"):
-                if not math.isfinite(info[key]):
-                    self.fail(f"{agent}: infos[{key!r}] = {info[key]}")
-            if not np.all(np.isfinite(info["candidates_xy_m"])):
-                self.fail(f"{agent}: candidates_xy_m holds NaN or inf")
-        if not infos:
-            return
-        info = next(iter(infos.values()))
-        coverage, time_s = info["coverage"], info["time_s"]
-        if not 0.0 <= coverage <= 1.0:
-            self.fail(f"coverage {coverage} outside [0, 1]")
-        if coverage < self.coverage:
-            drop = self.coverage - coverage
-            self.coverage_drops.append((self.steps, drop))
-            if drop > self.coverage_drop_tolerance:
-                self.fail(f"coverage decreased from {self.coverage:.6f} to {coverage:.6f} "
-                          f"(by {drop:.4f}; tolerance {self.coverage_drop_tolerance:g})")
-        if self.steps and time_s <= self.time_s:
-            self.fail(f"time did not advance: {self.time_s} s -> {time_s} s")
-        if time_s > self.max_time_s + self.dt_s + _TIME_EPS_S:
-            self.fail(f"time {time_s} s is past max_time_s = {self.max_time_s} s")
-        self.coverage, self.time_s = coverage, time_s
-
-    def _check_poses(self) -> None:
-        world = self.world
-        for robot in self.env.sim.robots:
-            pose = robot.true_pose
-            if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(robot.est_pose))):
-                self.fail(f"robot {robot.index}: pose not finite: true {pose}, "
-                          f"estimated {robot.est_pose}")
-            r, c = world.world_to_cell(pose[:2])
-            if not (world.contains((r, c)) and self.disc_free[r, c]):
-                self.fail(f"robot {robot.index}: true pose ({pose[0]:.3f}, {pose[1]:.3f}) m is "
-                          f"outside the map or its disc touches a wall")
-
-
-def run_episode(env, coordinator, seed: int, label: str = "episode",
-                coverage_drop_tolerance: float = 0.0) -> InvariantChecker:
-    """One episode under the checker; returns the checker (its ``steps``, final ``coverage``,
-    ``terminated`` and ``coverage_drops``).
-
-    Raises:
-        InvariantError: an invariant broke.
-    """
-    obs, infos = env.reset(seed=seed)
-    coordinator.reset(env)
-    checker = InvariantChecker(env, label, coverage_drop_tolerance)
-    checker.after_reset(obs, infos)
-    while env.agents:
-        actions = coordinator.act(obs, infos)
-        checker.before_step(obs, actions)
-        obs, rewards, terms, truncs, infos = env.step(actions)
-        checker.after_step(obs, rewards, terms, truncs, infos)
-        checker.terminated = any(terms.values())
-    return checker
-
-
 # ------------------------------------------------------------------------------- memory
 def rss_mb() -> float:
     """The process's resident set size [MB] now (``VmRSS``)."""
@@ -435,8 +235,8 @@ def soak(specs: list[EpisodeSpec], episode_timeout_s: float = 0.0, verbose: bool
                 previous = signal.signal(signal.SIGALRM, _on_alarm)
                 signal.setitimer(signal.ITIMER_REAL, episode_timeout_s)
             try:
-                checker = run_episode(env, coordinator, spec.seed, spec.label(),
-                                      coverage_drop_tolerance)
+                checker = check_episode_invariants(env, coordinator, spec.seed, spec.label(),
+                                                   coverage_drop_tolerance)
             except _EpisodeTimeoutError:
                 raise InvariantError(f"{spec.label()}: still running after "
                                      f"{episode_timeout_s} s of wall time (a hang?)") from None
@@ -504,7 +304,7 @@ def summary(report: SoakReport, warmup: int, bound_mb: float) -> tuple[str, bool
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m evaluate.soak",
+    parser = argparse.ArgumentParser(prog="python -m evaluate soak",
                                      description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=30, help="number of episodes")

@@ -41,7 +41,7 @@ from acslam_env.env import load_world
 from acslam_env.errors import ACSlamError, ConfigError
 from acslam_env.rendering import map_image
 from acslam_env.world import OccupancyGrid, presets
-from evaluate.episode import Job, failed_record, parse_method, run_episode
+from evaluate.episode import Job, failed_record, parse_method, run_job
 
 EPISODES_FILE = "episodes.jsonl"
 SWEEP_FILE = "sweep.json"
@@ -320,7 +320,7 @@ def run_sweep(jobs: Sequence[Job], out_dir: Path, workers: int = 2, backend: str
             _run_ray(todo, on_result, ray_address, max(workers, 1))
         elif workers == 0:
             for job in todo:
-                on_result(job, *run_episode(job))
+                on_result(job, *run_job(job))
         else:
             _run_local(todo, on_result, workers)
     finally:
@@ -359,7 +359,7 @@ def _run_local(jobs: Iterable[Job], on_result: OnResult, workers: int) -> None:
                     if suspect and in_flight:
                         break  # an episode whose worker died before runs alone
                     job = queue.popleft()
-                    in_flight[pool.submit(run_episode, job)] = job
+                    in_flight[pool.submit(run_job, job)] = job
                     if suspect:
                         break
                 finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
@@ -401,7 +401,7 @@ def _run_ray(jobs: Sequence[Job], on_result: OnResult, address: str | None,
     # from a checkout) travels with the job.
     ray.init(address=address, ignore_reinit_error=True,
              runtime_env={"py_modules": [str(Path(__file__).resolve().parent)]})
-    remote = ray.remote(max_retries=MAX_ATTEMPTS - 1)(run_episode)
+    remote = ray.remote(max_retries=MAX_ATTEMPTS - 1)(run_job)
     queue = deque(jobs)
     in_flight: dict[Any, Job] = {}
     while queue or in_flight:

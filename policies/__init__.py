@@ -8,6 +8,9 @@
     while env.agents:
         obs, rewards, terms, truncs, infos = env.step(coordinator.act(obs, infos))
 
+or, the same loop with listeners called after reset and every step (``policies.rollout``):
+``outcome = policies.run_episode(env, coordinator, seed=0, listeners=[...])``.
+
 =============  ===========================================================================
 name           method
 =============  ===========================================================================
@@ -41,22 +44,26 @@ from policies.baselines import HungarianCoordinator, RandomCoordinator, UtilityC
 from policies.frontier import FrontierCoordinator
 from policies.mags import MAGSCoordinator
 from policies.rl import RLCoordinator
+from policies.rollout import EpisodeOutcome, Transition, run_episode
 
 __all__ = [
     "ACSlamCoordinator",
     "Coordinator",
     "CoordinatorProtocol",
+    "EpisodeOutcome",
     "FrontierCoordinator",
     "HungarianCoordinator",
     "MAGSCoordinator",
     "NotResetError",
     "RLCoordinator",
     "RandomCoordinator",
+    "Transition",
     "UtilityCoordinator",
     "available",
     "make",
     "management",
     "register",
+    "run_episode",
     "scripted",
 ]
 

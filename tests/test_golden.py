@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from evaluate.episode import Job, run_episode
+from evaluate.episode import Job, run_job
 
 FIXTURE = Path(__file__).parent / "golden" / "episodes.json"
 PRESETS = ("office", "hospital")
@@ -34,7 +34,7 @@ JOBS = [Job(map=m, map_label=m, robots=ROBOTS, coordination=c, method=method, se
 
 
 def _replay(job: Job) -> dict:
-    record, _ = run_episode(job)
+    record, _ = run_job(job)
     assert record["status"] == "ok", record.get("traceback")
     # Through JSON, as the fixture was stored: what is compared is what a sweep writes.
     return json.loads(json.dumps({name: record[name] for name in COMPARED}))

@@ -13,7 +13,7 @@ import policies
 from acslam_env import make_preset
 from acslam_env.errors import ConfigError
 from evaluate import cli
-from evaluate.episode import Job, parse_method, run_episode
+from evaluate.episode import Job, parse_method, run_job
 from evaluate.report import (
     busy_time_s,
     claims,
@@ -40,7 +40,7 @@ def without_timing(record: dict) -> dict:
 
 
 def test_a_record_holds_the_settings_metrics_and_series():
-    record, cells = run_episode(Job("small", "small", 2, "async", "acslam", 0, TIME_S,
+    record, cells = run_job(Job("small", "small", 2, "async", "acslam", 0, TIME_S,
                                     save_map=True))
     assert record["status"] == "ok" and record["error"] is None
     assert record["job"]["method"] == "acslam" and record["settings"]["env"]["num_robots"] == 2

@@ -1,4 +1,4 @@
-"""Worlds nobody tested: each gives a working episode (every invariant of ``evaluate.soak``
+"""Worlds nobody tested: each gives a working episode (every invariant of ``acslam_env.testing``
 held at every step, the end by ``max_time_s``) or a clear error at reset, never a hang."""
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ import pytest
 
 import acslam_env
 import policies
+from acslam_env.testing import InvariantChecker, check_episode_invariants
 from acslam_env.world import (
     FREE,
     OCCUPIED,
@@ -20,7 +21,6 @@ from acslam_env.world import (
 )
 from acslam_env.world.map_loader import save_map
 from evaluate import soak
-from evaluate.soak import InvariantChecker, run_episode
 
 RES = 0.05
 # See tests/test_soak.py: coverage dips by a little when scans from drifted poses remap cells.
@@ -46,8 +46,8 @@ def map_file(tmp_path: Path, grid: OccupancyGrid, name: str = "odd") -> str:
 def episode(path: str, coordinator: str = "frontier", seed: int = 0, **settings):
     """Run one checked episode; return (env, checker)."""
     env = acslam_env.parallel_env(map=path, **settings)
-    checker = run_episode(env, policies.make(coordinator), seed, Path(path).stem,
-                          COVERAGE_DROP_TOLERANCE)
+    checker = check_episode_invariants(env, policies.make(coordinator), seed,
+                                       Path(path).stem, COVERAGE_DROP_TOLERANCE)
     return env, checker
 
 
@@ -184,7 +184,8 @@ def test_a_hall_far_longer_than_the_lidar_range(tmp_path):
                                   max_time_s=150.0)
     _, infos = env.reset(seed=0)
     first = infos["robot_0"]["coverage"]
-    checker = run_episode(env, policies.make("frontier"), 0, "hall", COVERAGE_DROP_TOLERANCE)
+    checker = check_episode_invariants(env, policies.make("frontier"), 0, "hall",
+                                       COVERAGE_DROP_TOLERANCE)
     assert first < 0.2 and checker.coverage > 2 * first
 
 

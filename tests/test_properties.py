@@ -407,7 +407,7 @@ def test_random_valid_settings_give_a_working_episode_or_a_clear_error(data):
         # Only the team's start can fail: a robot too big, or a team too big to start close.
         assert "robot" in str(err)
         return
-    from evaluate.soak import InvariantChecker
+    from acslam_env.testing import InvariantChecker
 
     checker = InvariantChecker(env, "random settings", coverage_drop_tolerance=0.05)
     checker.after_reset(obs, infos)

@@ -1,6 +1,6 @@
-"""Soak: many episodes in one process with the env's invariants checked at every step
-(``evaluate.soak``). CI runs a few; ``ACSLAM_SOAK_EPISODES=60`` runs more by hand, and
-``python -m evaluate.soak`` prints the figures and the memory growth."""
+"""Soak: many episodes in one process with the env's invariants (``acslam_env.testing``)
+checked at every step (``evaluate.soak``). CI runs a few; ``ACSLAM_SOAK_EPISODES=60`` runs more
+by hand, and ``python -m evaluate soak`` prints the figures and the memory growth."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import pytest
 
 import acslam_env
 import policies
+from acslam_env import testing
 from evaluate import soak
 
 SOAK_EPISODES = int(os.environ.get("ACSLAM_SOAK_EPISODES", "8"))
@@ -60,8 +61,9 @@ def test_coverage_falls_only_a_little_and_only_when_the_map_is_corrected(tmp_pat
     # and 8 (office:60, pose_graph, hungarian, where 4 closures come) of the mixed schedule.
     for spec in soak.schedule(9, seed=0, max_time_s=60.0)[2::6]:
         env = soak.make_env(spec, tmp_path)
-        checker = soak.run_episode(env, policies.make(spec.coordinator), spec.seed,
-                                   spec.label(), coverage_drop_tolerance=math.inf)
+        checker = testing.check_episode_invariants(
+            env, policies.make(spec.coordinator), spec.seed, spec.label(),
+            coverage_drop_tolerance=math.inf)
         fall = max((drop for _, drop in checker.coverage_drops), default=0.0)
         bound = soak.DEFAULT_COVERAGE_DROP_TOLERANCE if spec.slam == "pose_graph" else 1e-3
         assert fall < bound, (spec.label(), fall)
@@ -72,7 +74,7 @@ def test_coverage_falls_only_a_little_and_only_when_the_map_is_corrected(tmp_pat
 def checked_env():
     env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=30.0)
     obs, infos = env.reset(seed=0)
-    checker = soak.InvariantChecker(env, "test")
+    checker = testing.InvariantChecker(env, "test")
     checker.after_reset(obs, infos)
     actions = {a: env.wait_action for a in obs}
     checker.before_step(obs, actions)
@@ -126,14 +128,14 @@ def test_checker_catches_a_broken_invariant(checked_env, breakage, words):
         obs["robot_0"]["action_mask"][-1] = 0
     elif breakage == "disagree_end":
         terms["robot_0"] = True
-    with pytest.raises(soak.InvariantError, match=f"test, step 2: .*{words}"):
+    with pytest.raises(testing.InvariantError, match=f"test, step 2: .*{words}"):
         checker.after_step(obs, rewards, terms, truncs, infos)
 
 
 def test_checker_rejects_a_masked_action(checked_env):
     env, checker, (obs, *_) = checked_env
     masked = int(np.flatnonzero(obs["robot_0"]["action_mask"] == 0)[0])
-    with pytest.raises(soak.InvariantError, match="not allowed by its mask"):
+    with pytest.raises(testing.InvariantError, match="not allowed by its mask"):
         checker.before_step(obs, {"robot_0": masked, "robot_1": env.wait_action})
 
 

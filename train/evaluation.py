@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+import policies
 from acslam_env import metrics
 from acslam_env.env import ACSlamEnv
 from acslam_env.wrappers import parse_map_spec
@@ -56,18 +57,16 @@ def run_episode(coordinator: Any, method: str, map_spec: str, seed: int,
     """Run ``coordinator`` for one episode of ``map_spec`` with ``seed``."""
     spec = parse_map_spec(map_spec)
     env = ACSlamEnv(**env_settings, **spec.settings(np.random.default_rng(seed)))
-    start = time.perf_counter()
-    obs, infos = env.reset(seed=seed)
-    coordinator.reset(env)
-    info = next(iter(infos.values()))
-    times, coverage = [info["time_s"]], [info["coverage"]]
-    steps = 0
-    while env.agents:
-        obs, _, _, _, infos = env.step(coordinator.act(obs, infos))
-        info = next(iter(infos.values()))
+    times: list[float] = []  # simulated time [s] of every decision point
+    coverage: list[float] = []  # coverage at them
+
+    def record(transition: policies.Transition) -> None:
+        info = next(iter(transition.infos.values()))
         times.append(info["time_s"])
         coverage.append(info["coverage"])
-        steps += 1
+
+    start = time.perf_counter()
+    steps = policies.run_episode(env, coordinator, seed, listeners=[record]).decisions
     env.close()
     horizon = env.config.max_time_s
     t = np.append(np.asarray(times), max(horizon, times[-1]))

@@ -1,0 +1,5 @@
+import sys
+
+from evaluate.bench import main
+
+sys.exit(main())

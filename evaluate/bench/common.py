@@ -1,0 +1,146 @@
+"""What every section of the benchmark shares: the settings, the budgets of a full and a
+``--quick`` run, the machine description and small helpers."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+WILLOW_YAML = REPO_ROOT.parent / "shared" / "maps" / "willow_garage.yaml"
+SECTIONS = ("lidar", "mapping", "sim", "decisions", "willow", "scaling")
+CHEAP_COORDINATOR = "frontier"  # drives the throughput episodes
+SEED = 0
+SIM_MAP, SIM_ROBOTS = "hospital", 3
+LIDAR_BEAMS, LIDAR_RANGE_M = 360, 8.0
+
+# Targets (issue 6): this 2-core machine, one core, medians.
+TARGET_ROBOT_TICKS_PER_S = 2000.0
+TARGET_WILLOW_WALL_S = 10.0
+TARGET_WILLOW_PEAK_MIB = 1024.0  # 1 GB, read as 1 GiB
+TARGET_ROBOTS_RATIO = 0.7  # 16 robots against 1
+TARGET_MAP_RATIO = 0.7  # 8000 m² against 1200 m²
+TARGET_ACSLAM_LATENCY_MS = 20.0
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much each section measures: runs per figure and simulated seconds per episode."""
+
+    micro_runs: int  # runs of the lidar / mapping micro-benchmarks
+    lidar_batches: int  # 3-robot scans per lidar run
+    reference_batches: int  # 3-robot scans per reference-caster run
+    mapping_scans: int  # scans per mapping run
+    sim_runs: int
+    sim_time_s: float
+    share_time_s: float
+    decision_time_s: float
+    willow_time_s: float
+    willow_runs: int  # at most; runs stop once they took more than willow_budget_s
+    willow_budget_s: float
+    willow_timeout_s: float
+    scaling_runs: int
+    scaling_time_s: float
+    warmup_time_s: float
+
+
+FULL = Budget(micro_runs=7, lidar_batches=200, reference_batches=1, mapping_scans=600,
+              sim_runs=3, sim_time_s=300.0, share_time_s=300.0, decision_time_s=180.0,
+              willow_time_s=1200.0, willow_runs=3, willow_budget_s=40.0, willow_timeout_s=400.0,
+              scaling_runs=3, scaling_time_s=90.0, warmup_time_s=20.0)
+QUICK = Budget(micro_runs=3, lidar_batches=60, reference_batches=1, mapping_scans=150,
+               sim_runs=1, sim_time_s=60.0, share_time_s=60.0, decision_time_s=30.0,
+               willow_time_s=60.0, willow_runs=1, willow_budget_s=0.0, willow_timeout_s=120.0,
+               scaling_runs=1, scaling_time_s=15.0, warmup_time_s=10.0)
+
+
+# ------------------------------------------------------------------------------ helpers
+def timed(fn: Callable[[], Any]) -> float:
+    """Wall time [s] of one call of ``fn``."""
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def median(values: Sequence[float]) -> float:
+    """The median; NaN for no values."""
+    return float(statistics.median(values)) if values else math.nan
+
+
+@contextlib.contextmanager
+def one_core() -> Iterator[int | None]:
+    """Pin this process (and its children) to one CPU for the duration; yields that CPU."""
+    if not hasattr(os, "sched_setaffinity"):
+        yield None
+        return
+    before = os.sched_getaffinity(0)
+    cpu = min(before)
+    os.sched_setaffinity(0, {cpu})
+    try:
+        yield cpu
+    finally:
+        os.sched_setaffinity(0, before)
+
+
+def machine_info(pinned_cpu: int | None) -> dict[str, Any]:
+    """CPU model, cores and the versions that matter for speed."""
+    cpu = platform.processor() or platform.machine()
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    versions: dict[str, str | None] = {}
+    for name, module in (("numpy", "numpy"), ("numba", "numba"), ("scipy", "scipy"),
+                         ("opencv", "cv2")):
+        try:
+            versions[name] = __import__(module).__version__
+        except (ImportError, AttributeError):
+            versions[name] = None
+    return {"cpu": cpu, "cores": os.cpu_count(), "pinned_cpu": pinned_cpu,
+            "load_average_at_start": load_average(),
+            "platform": platform.platform(), "python": platform.python_version(), **versions}
+
+
+def load_average() -> list[float] | None:
+    """1, 5, 15-minute load averages: other work on the machine slows every figure."""
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
+def free_poses(world, count: int, rng: np.random.Generator) -> np.ndarray:
+    """(count, 3) poses at the centres of random free cells, random yaw."""
+    rows, cols = np.nonzero(world.free_mask())
+    pick = rng.integers(0, len(rows), size=count)
+    res = world.resolution_m
+    x = world.origin_xy_m[0] + (cols[pick] + 0.5) * res
+    y = world.origin_xy_m[1] + (rows[pick] + 0.5) * res
+    return np.stack([x, y, rng.uniform(-np.pi, np.pi, size=count)], axis=1)
+
+
+def make_env(map_spec: str, robots: int, time_s: float, **settings: Any):
+    """The benchmark's env: ``slam="pose_graph"``, ``time_s`` [s] of simulated time."""
+    import acslam_env
+
+    return acslam_env.parallel_env(map=map_spec, num_robots=robots, slam="pose_graph",
+                                   max_time_s=time_s, **settings)
+
+
+def coordinators() -> list[str]:
+    """The scripted coordinators (``rl`` needs a model)."""
+    import policies
+
+    return list(policies.scripted())
+

@@ -1,0 +1,95 @@
+"""The benchmark's runner: the sections in order, the JSON object, the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from evaluate.bench.common import (
+    FULL,
+    QUICK,
+    SECTIONS,
+    WILLOW_YAML,
+    Budget,
+    load_average,
+    machine_info,
+    one_core,
+)
+from evaluate.bench.decisions import bench_decisions
+from evaluate.bench.episodes import warm_up
+from evaluate.bench.figures import Report
+from evaluate.bench.lidar import bench_lidar
+from evaluate.bench.mapping import bench_mapping
+from evaluate.bench.scaling import bench_scaling
+from evaluate.bench.sim import bench_sim
+from evaluate.bench.willow import bench_willow
+
+SECTION_FUNCTIONS: dict[str, Callable[[Budget, Report], None]] = {
+    "lidar": bench_lidar, "mapping": bench_mapping, "sim": bench_sim,
+    "decisions": bench_decisions, "willow": bench_willow, "scaling": bench_scaling}
+
+
+def run(quick: bool = False, sections: Sequence[str] = SECTIONS,
+        out: Callable[[str], None] = print, willow_map: Path = WILLOW_YAML) -> dict[str, Any]:
+    """Run the benchmark; returns the JSON object (see the module docstring)."""
+    budget = QUICK if quick else FULL
+    report = Report(quick, out)
+    started = time.perf_counter()
+    with one_core() as cpu:
+        machine = machine_info(cpu)
+        out(f"acslam-env benchmark{' (--quick: shortened figures are marked *)' if quick else ''}"
+            f"\n  {machine['cpu']}, {machine['cores']} cores, pinned to cpu {cpu}; python "
+            f"{machine['python']}, numpy {machine['numpy']}, numba {machine['numba']}")
+        if set(sections) - {"lidar", "mapping", "willow"}:
+            warm_up(budget, report)
+        for name in SECTIONS:
+            if name == "willow" and name in sections:
+                bench_willow(budget, report, Path(willow_map))
+            elif name in sections:
+                SECTION_FUNCTIONS[name](budget, report)
+    total = time.perf_counter() - started
+    machine["load_average_at_end"] = load_average()
+    out(f"\ntotal {total:.1f} s; load average {machine['load_average_at_start']} at the start, "
+        f"{machine['load_average_at_end']} at the end ({machine['cores']} cores; the benchmark "
+        "itself accounts for about 1, more means other work shared the machine)")
+    return {"benchmark": "acslam-env bench", "quick": quick, "machine": machine,
+            "settings": asdict(budget), "sections": list(sections), "total_s": total,
+            "figures": {k: f.to_json() for k, f in report.figures.items()},
+            "missing": report.missing, "share_by_method": report.methods}
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m evaluate bench", description=sys.modules["evaluate.bench"].__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true",
+                        help="fewer runs, shorter episodes (under a minute; the CI smoke test)")
+    parser.add_argument("--json", type=Path, metavar="FILE", help="also write the figures here")
+    parser.add_argument("--only", nargs="+", choices=SECTIONS, metavar="SECTION",
+                        help=f"run only these sections ({', '.join(SECTIONS)})")
+    parser.add_argument("--willow-map", type=Path, default=WILLOW_YAML, metavar="YAML",
+                        help="map of the 1200 s episode (default: %(default)s)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m evaluate bench ARGS``; returns the exit status."""
+    args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    result = run(quick=args.quick, sections=args.only or SECTIONS, willow_map=args.willow_map)
+    if args.json is not None:
+        try:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(result, indent=2, allow_nan=False) + "\n",
+                                 encoding="utf-8")
+        except OSError as err:
+            print(f"error: cannot write {args.json}: {err}", file=sys.stderr)
+            return 1
+        print(f"json: {args.json}")
+    return 0
+
