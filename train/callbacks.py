@@ -20,7 +20,7 @@ from stable_baselines3.common.logger import Logger
 import policies
 from policies.rl import RLCoordinator, save
 from train.envs import env_steps
-from train.evaluation import EpisodeResult, evaluation_jobs, run_episode
+from train.evaluation import EpisodeResult, evaluation_episode, evaluation_jobs
 from train.settings import Settings
 
 # SB3's logger keys -> CleanRL's (sign: the entropy is logged, not SB3's entropy loss).
@@ -177,7 +177,8 @@ class Evaluation(BaseCallback):
 
     def run_baselines(self) -> None:
         """The scripted coordinators on the evaluation episodes, once per run."""
-        results = [run_episode(policies.make(name), name, m, seed, self.env_settings)
+        results = [evaluation_episode(policies.make(name), name, m, seed,
+                                      self.env_settings)
                    for name in self.settings.eval_baselines for m, seed in self.jobs]
         self.baselines_csv.write(r.row() for r in results)
         for name in self.settings.eval_baselines:
@@ -198,7 +199,7 @@ class Evaluation(BaseCallback):
     def evaluate(self) -> list[EpisodeResult]:
         self._last = self.num_timesteps
         coordinator = RLCoordinator.from_model(self.model, deterministic=True)
-        results = [run_episode(coordinator, "rl", m, seed, self.env_settings)
+        results = [evaluation_episode(coordinator, "rl", m, seed, self.env_settings)
                    for m, seed in self.jobs]
         steps = env_steps(self.settings, self.training_env, self.num_timesteps)
         wall = time.perf_counter() - self._start_wall + self.wall_offset_s

@@ -18,7 +18,7 @@ from acslam_env import metrics
 from acslam_env.env import ACSlamEnv
 from acslam_env.wrappers import parse_map_spec
 
-__all__ = ["EpisodeResult", "evaluation_jobs", "run_episode"]
+__all__ = ["EpisodeResult", "evaluation_episode", "evaluation_jobs"]
 
 
 @dataclass(frozen=True)
@@ -52,8 +52,8 @@ def evaluation_jobs(maps: list[str], episodes: int, first_seed: int) -> list[tup
     return [(m, first_seed + i) for m in maps for i in range(episodes)]
 
 
-def run_episode(coordinator: Any, method: str, map_spec: str, seed: int,
-                env_settings: dict[str, Any]) -> EpisodeResult:
+def evaluation_episode(coordinator: Any, method: str, map_spec: str, seed: int,
+                       env_settings: dict[str, Any]) -> EpisodeResult:
     """Run ``coordinator`` for one episode of ``map_spec`` with ``seed``."""
     spec = parse_map_spec(map_spec)
     env = ACSlamEnv(**env_settings, **spec.settings(np.random.default_rng(seed)))
