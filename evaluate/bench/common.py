@@ -8,6 +8,7 @@ import math
 import os
 import platform
 import statistics
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -90,6 +91,12 @@ def one_core() -> Iterator[int | None]:
         yield cpu
     finally:
         os.sched_setaffinity(0, before)
+        cv2 = sys.modules.get("cv2")
+        if cv2 is not None:
+            # OpenCV sizes its thread pool at first use from the CPUs the process may use:
+            # sized while pinned, it would keep one thread after the benchmark, and the env's
+            # results depend on OpenCV's thread count (tests/test_golden.py after this).
+            cv2.setNumThreads(len(before))
 
 
 def machine_info(pinned_cpu: int | None) -> dict[str, Any]:
