@@ -35,6 +35,7 @@ STAGES: dict[str, tuple[str, ...]] = {
     "lidar": ("acslam_env.sensors.lidar.Lidar.scan",),
     "mapping": ("acslam_env.slam.occupancy.LogOddsMap.integrate",),
     "slam_optimisation": ("acslam_env.slam.pose_graph.PoseGraph.optimize",),
+    # Called with the robot's map first: evaluate.loop_closure_frames draws that map around it.
     "map_rebuild": ("acslam_env.slam.occupancy.LogOddsMap.move_scans",),
     "merge": ("acslam_env.simulation.Simulation.merged_grid",
               "acslam_env.simulation.Simulation.merged_logodds"),
