@@ -46,7 +46,7 @@ def test_errors_found_while_training_are_one_line_too(tmp_path, capsys):
     assert capsys.readouterr().err == (
         f"error: --resume: {str(out)!r} has no settings.json and checkpoints/model_*.zip of an "
         "earlier run; train without --resume first\n")
-    assert main(["ppo", "--map", "small", "--env", "slam='exact'", "--out", str(out)]) == 2
+    assert main(["ppo", "--map", "small", "--env", "slam=exact", "--out", str(out)]) == 2
     assert capsys.readouterr().err == (
         "error: setting 'slam' is 'exact'; allowed: pose_graph, odometry, perfect\n")
 
