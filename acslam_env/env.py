@@ -32,9 +32,10 @@ S² + 8 R values, S = ``state_map_px``, R = ``num_robots``:
 
 - the merged map resampled to S x S over the world's extent (nearest cell, row 0 = lowest y):
   free 1, unknown 0.5, occupied 0;
-- per robot, in index order: x, y [m] and cos, sin of the yaw, estimated, world frame; goal
-  x, y [m] (world frame; its own position when idle); idle (0/1); elapsed share of
-  ``max_time_s``.
+- per robot, in index order: x, y and cos, sin of the yaw, estimated, world frame; goal x, y
+  (its own position when idle); idle (0/1); elapsed share of ``max_time_s``. Positions are
+  shares of the world's extent, (x - x0) / width and (y - y0) / height (x0, y0: the world's
+  origin), clipped to [0, 1], so every map has the same state space.
 
 Reward: the team's newly explored area of the merged map [m²] since the last step, minus
 ``reward_travel_weight`` times the metres travelled, plus ``reward_uncertainty_weight`` times the
@@ -114,14 +115,10 @@ class ACSlamEnv(ParallelEnv):
         # One space object per agent, made once: PettingZoo requires the same object each call.
         self._observation_spaces = {a: spaces.Dict(obs) for a in self.possible_agents}
         self._action_spaces = {a: spaces.Discrete(k + 1) for a in self.possible_agents}
-        s = self.config.state_map_px
-        x0, y0 = self.world.origin_xy_m
-        w, h = self.world.size_m
-        reach = float(np.hypot(w, h))  # a goal or pose lies within the world (plus drift)
-        robot_low = [x0 - reach, y0 - reach, -1.0, -1.0, x0 - reach, y0 - reach, 0.0, 0.0]
-        robot_high = [x0 + w + reach, y0 + h + reach, 1.0, 1.0, x0 + w + reach, y0 + h + reach,
-                      1.0, 1.0]
-        n = self.config.num_robots
+        s, n = self.config.state_map_px, self.config.num_robots
+        # Positions as shares of the world's extent: the same bounds on every map, so envs of
+        # different maps (MultiMapEnv) share one state space.
+        robot_low, robot_high = [0.0, 0.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0], [1.0] * 8
         self.state_space = spaces.Box(
             np.array([0.0] * (s * s) + robot_low * n, dtype=np.float32),
             np.array([1.0] * (s * s) + robot_high * n, dtype=np.float32), dtype=np.float32)
@@ -214,11 +211,13 @@ class ACSlamEnv(ParallelEnv):
         sampled = cells[np.ix_(rows, cols)]
         image = np.where(sampled == FREE, 1.0, np.where(sampled == OCCUPIED, 0.0, 0.5))
         share = min(self.sim.time_s / self.config.max_time_s, 1.0)
+        origin, size = np.asarray(self.world.origin_xy_m), np.asarray(self.world.size_m)
         robots = []
         for robot in self.sim.robots:
             pose = robot.est_world_pose
-            goal = pose[:2] if robot.idle else robot.goal_world_xy_m
-            robots.append([pose[0], pose[1], np.cos(pose[2]), np.sin(pose[2]), goal[0], goal[1],
+            xy = (pose[:2] - origin) / size
+            goal = xy if robot.idle else (robot.goal_world_xy_m - origin) / size
+            robots.append([xy[0], xy[1], np.cos(pose[2]), np.sin(pose[2]), goal[0], goal[1],
                            float(robot.idle), share])
         state = np.concatenate([image.ravel(), np.ravel(robots)]).astype(np.float32)
         return np.clip(state, self.state_space.low, self.state_space.high)

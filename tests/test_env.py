@@ -1,15 +1,18 @@
 """The env against PettingZoo's conformance tests, its decision-point semantics, and bad input."""
 
+import warnings
 
 import numpy as np
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import acslam_env
+from acslam_env.env import CANDIDATE_FEATURES
+from acslam_env.errors import ActionError
 from acslam_env.frontiers import still_frontier
 from acslam_env.frontiers.columns import CandidateColumn
 from acslam_env.slam.d_optimality import edge_weight
-from acslam_env.world import FREE
+from acslam_env.world import FREE, OCCUPIED
 
 SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
 
@@ -478,3 +481,130 @@ def test_candidates_record_which_robots_maps_have_them():
     for i, agent in enumerate(env.agents):
         own = env.unwrapped.server.own_candidates(agent)
         np.testing.assert_array_equal(own, np.flatnonzero(seen_by[:, i]))
+
+
+def test_multi_map_envs_share_one_state_space():
+    from acslam_env.wrappers import MultiMapEnv
+
+    env = MultiMapEnv(maps=["small", "office"], num_robots=2, max_time_s=10.0, state_map_px=8)
+    space = env.state_space
+    maps = set()
+    for seed in range(4):
+        _, infos = env.reset(seed=seed)
+        maps.add(infos["robot_0"]["map"])
+        assert env.state() in space and env.unwrapped.state_space == space
+    assert maps == {"small", "office"}
+
+
+def test_candidate_columns_name_the_table_columns():
+    C = CandidateColumn
+    assert [int(c) for c in C] == list(range(CANDIDATE_FEATURES))
+    env = acslam_env.parallel_env(**SHORT)
+    obs, infos = env.reset(seed=0)
+    o, xy = obs["robot_0"], infos["robot_0"]["candidates_xy_m"]
+    table, n = o["candidates"], len(xy)
+    assert n > 0 and (table[:n, C.VALID] == 1).all()
+    assert (table[n:] == 0).all()
+    # dx, dy: the candidate in the robot's heading frame, as far away as in the world frame.
+    here = o["self"][1:3]
+    np.testing.assert_allclose(np.hypot(table[:n, C.DX], table[:n, C.DY]),
+                               np.hypot(*(xy - here).T), rtol=1e-4, atol=1e-4)
+    allowed = np.flatnonzero(o["action_mask"][:-1])
+    assert len(allowed) and (table[allowed, C.PATH_M] >= 0).all()
+    assert ((table[:n, C.UNKNOWN] >= 0) & (table[:n, C.UNKNOWN] <= 1)).all()
+    assert (table[:n, C.ROBOT_M] > 0).all()  # the other robot is somewhere
+    assert (table[:n, C.GOAL_M] == -1).all()  # no robot has a goal yet
+    assert np.isin(table[:n, C.OWN], (0, 1)).all()
+
+
+# --------------------------------------------------------------- strict and forgiving inputs
+def _small_env(**settings):
+    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=30.0, **settings)
+    env.reset(seed=0)
+    return env
+
+
+def test_actions_missing_for_live_agents_are_an_error_naming_them():
+    env = _small_env()
+    with pytest.raises(ActionError) as err:
+        env.step({"robot_0": env.wait_action})
+    assert str(err.value) == ("no action for live agent(s) robot_1: give every live agent an "
+                              "action (WAIT = 32)")
+    with pytest.raises(ActionError, match=r"live agent\(s\) robot_0, robot_1"):
+        env.step({})
+
+
+def test_step_none_and_non_integer_actions_are_clear_errors():
+    env = _small_env()
+    with pytest.raises(ActionError) as err:
+        env.step(None)
+    assert str(err.value) == ("step() takes a dict {agent: action} for every live agent "
+                              "(robot_0, robot_1), got NoneType")
+    with pytest.raises(ActionError) as err:
+        env.step({"robot_0": 1.5, "robot_1": 0})
+    assert str(err.value) == "action for 'robot_0' must be an integer in [0, 32], got 1.5"
+    with pytest.raises(ActionError, match="unknown agent 'robot_7'"):
+        env.step({"robot_0": 0, "robot_1": 0, "robot_7": 0})
+
+
+def test_numpy_integer_seeds_give_the_same_episode_as_python_ints():
+    a, b = acslam_env.parallel_env(map="small"), acslam_env.parallel_env(map="small")
+    obs_a, _ = a.reset(seed=np.int64(3))
+    obs_b, _ = b.reset(seed=3)
+    np.testing.assert_array_equal(obs_a["robot_0"]["self"], obs_b["robot_0"]["self"])
+    for bad in (-1, 1.5, "3", True):
+        with pytest.raises(ValueError, match="seed must be a non-negative integer or None"):
+            a.reset(seed=bad)
+
+
+def test_state_follows_pettingzoo_state_api():
+    from pettingzoo.test import state_test
+
+    settings = {"map": "small", "num_robots": 2, "max_time_s": 20.0, "state_map_px": 16}
+    state_test(acslam_env.env(**settings), acslam_env.parallel_env(**settings), num_cycles=5)
+    parallel = _small_env(state_map_px=16)
+    assert parallel.state_space.shape == (16 * 16 + 8 * 2,)
+    assert parallel.state() in parallel.state_space
+
+
+def test_state_holds_the_merged_map_and_every_robots_pose_goal_and_idle_flag():
+    env = _small_env(state_map_px=8)
+    state = env.state()
+    image, robots = state[:64].reshape(8, 8), state[64:].reshape(2, 8)
+    cells = env.decision.merged.cells
+    # Cell (i, j) of the state is the merged map's cell (i * H // 8, j * W // 8).
+    r, c = 3 * cells.shape[0] // 8, 5 * cells.shape[1] // 8
+    expected = {FREE: 1.0, OCCUPIED: 0.0}.get(int(cells[r, c]), 0.5)
+    assert image[3, 5] == expected
+    assert set(np.unique(image)) <= {0.0, 0.5, 1.0}
+    pose = env.sim.robots[1].est_world_pose
+    (x0, y0), (w, h) = env.world.origin_xy_m, env.world.size_m
+    x, y = (pose[0] - x0) / w, (pose[1] - y0) / h
+    np.testing.assert_allclose(robots[1], [x, y, np.cos(pose[2]), np.sin(pose[2]), x, y, 1.0, 0.0],
+                               rtol=1e-6, atol=1e-6)
+    env.step({a: nearest_candidate(o) for a, o in obs_of(env).items()})
+    robots = env.state()[64:].reshape(2, 8)
+    for i, robot in enumerate(env.sim.robots):
+        assert robots[i, 6] == float(robot.idle)
+        if not robot.idle:
+            np.testing.assert_allclose(robots[i, 4:6], (robot.goal_world_xy_m - (x0, y0)) / (w, h),
+                                       rtol=1e-6)
+
+
+def obs_of(env):
+    return {a: env._observe(env.agent_index(a)) for a in env.agents}
+
+
+def test_human_rendering_without_a_display_warns_once_and_never_sleeps(monkeypatch):
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    matplotlib.use("Agg")
+    monkeypatch.setattr(plt, "pause", lambda *_: pytest.fail("slept without a display"))
+    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=5.0,
+                                  render_mode="human")
+    with pytest.warns(UserWarning, match="render_mode='human' shows nothing"):
+        env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the second frame: no second warning
+        env.step({"robot_0": env.wait_action})

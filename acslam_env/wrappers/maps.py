@@ -226,8 +226,13 @@ class MultiMapEnv(ParallelEnv):
         for env in self._fixed.values():
             env.close()
 
+    @property
+    def state_space(self):
+        """The same on every map (``ACSlamEnv.state``: positions as shares of the extent)."""
+        return self._env.state_space
+
     def state(self) -> np.ndarray:
-        raise NotImplementedError("acslam envs have no global state array")
+        return self._env.state()
 
     # ----------------------------------------------------------------- internals
     def _make(self, spec: MapSpec, rng: np.random.Generator) -> ACSlamEnv:
