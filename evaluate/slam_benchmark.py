@@ -30,8 +30,8 @@ def episode(map_name: str, slam: str, robots: int, time_s: float, seed: int) -> 
     info = next(iter(outcome.infos.values()))
     return {
         "ate_m": info["team_ate_m"],
-        "closures": sum(s.graph.num_loop_closures for s in (r.slam for r in env.sim.robots)),
-        "keyframes": sum(s.graph.num_nodes for s in (r.slam for r in env.sim.robots)),
+        "closures": sum(r.slam.graph.num_loop_closures for r in env.sim.robots),
+        "keyframes": sum(r.slam.graph.num_nodes for r in env.sim.robots),
         "coverage": info["coverage"],
         "sim_s": info["time_s"],
         "wall_s": time.perf_counter() - start,

@@ -141,6 +141,6 @@ def test_infos_report_ate_and_closures():
     while env.agents:
         obs, _, _, _, infos = env.step({a: int(np.flatnonzero(o["action_mask"])[0])
                                         for a, o in obs.items()})
-    errors = np.concatenate([s.trajectory_error_m() for s in (r.slam for r in env.sim.robots)])
+    errors = np.concatenate([r.slam.trajectory_error_m() for r in env.sim.robots])
     assert infos["robot_0"]["team_ate_m"] == pytest.approx(np.sqrt(np.mean(errors**2)))
     assert infos["robot_1"]["ate_m"] > 0.0
