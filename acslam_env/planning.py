@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from acslam_env.errors import ConfigError
+from acslam_env.world.distance import squared_distance_cells
 from acslam_env.world.grid import FREE, UNKNOWN, cell_to_world
 
 __all__ = [
@@ -43,7 +44,7 @@ __all__ = [
 ]
 
 # Tolerance [cells] on the inflation radius, so a cell at exactly ``robot_radius`` is blocked
-# despite float32 rounding in the distance transform.
+# despite the rounding of ``robot_radius_m / resolution_m``.
 _RADIUS_EPS_CELLS = 1e-4
 
 
@@ -70,7 +71,9 @@ def traversal_cost(
         cells: int8 (H, W) map, values FREE / OCCUPIED / UNKNOWN. Any other value is treated as an
             obstacle (conservatively, as the OpenCV frontier detector does).
         robot_radius_m: robot radius [m], >= 0. A cell whose centre lies within this distance of
-            the centre of an obstacle cell is impassable (exact Euclidean distance transform).
+            the centre of an obstacle cell is impassable (exact Euclidean distance transform, in
+            integers: the result depends only on the values of ``cells``, never on the memory
+            layout, the thread count or the CPU).
         resolution_m: side of one cell [m], > 0.
         unknown_cost: cost of an unknown cell [-], > 0; ``np.inf`` makes unknown space impassable.
         clearance_m: width of the soft band beyond the radius [m], >= 0.
@@ -94,17 +97,35 @@ def traversal_cost(
     obstacle = ~unknown & (cells != FREE)
     cost = np.where(unknown, np.float32(unknown_cost), np.float32(1.0)).astype(np.float32)
     if obstacle.any():
-        # Distance [cells] from each cell centre to the nearest obstacle cell centre: exact L2.
-        not_obstacle = (~obstacle).astype(np.uint8)
-        dist_cells = cv2.distanceTransform(not_obstacle, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         radius_cells = robot_radius_m / resolution_m
-        if clearance_m > 0 and clearance_cost > 0:
-            band = clearance_m / resolution_m
-            cost += np.float32(clearance_cost) * np.clip(
-                1.0 - (dist_cells - radius_cells) / band, 0.0, 1.0
-            ).astype(np.float32)
-        cost[dist_cells <= radius_cells + _RADIUS_EPS_CELLS] = np.inf
+        band_cells = clearance_m / resolution_m if clearance_m > 0 and clearance_cost > 0 else 0.0
+        # Exact squared distances [cells²] to the nearest obstacle cell, wanted only up to the
+        # outer edge of the band: integers, so the costs (and the path ties they decide) do not
+        # depend on the memory layout or the thread count as cv2.distanceTransform's do.
+        limit = int(np.floor(radius_cells + _RADIUS_EPS_CELLS + band_cells)) + 1
+        sq_cells = squared_distance_cells(obstacle, limit)
+        _inflate(cost, sq_cells, radius_cells, _RADIUS_EPS_CELLS, band_cells,
+                 float(clearance_cost))
     return cost
+
+
+@njit(cache=True)
+def _inflate(cost, sq_cells, radius, eps, band, extra):  # pragma: no cover - compiled
+    """In place: inf within ``radius + eps`` of an obstacle, ``+ extra`` falling to 0 over ``band``.
+
+    ``sq_cells`` is the exact squared distance [cells²]; a square root is correctly rounded, so
+    the result depends only on the values.
+    """
+    blocked2 = (radius + eps) ** 2
+    outer2 = (radius + band) ** 2
+    H, W = cost.shape
+    for r in range(H):
+        for c in range(W):
+            d2 = sq_cells[r, c]
+            if d2 <= blocked2:
+                cost[r, c] = np.inf
+            elif band > 0.0 and d2 < outer2:
+                cost[r, c] += np.float32(extra * (1.0 - (np.sqrt(np.float64(d2)) - radius) / band))
 
 
 def escape_start(
