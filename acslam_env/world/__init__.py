@@ -10,7 +10,7 @@ from acslam_env.world.grid import (
     cell_to_world,
     world_to_cell,
 )
-from acslam_env.world.map_loader import load_map
+from acslam_env.world.map_loader import MapSanityWarning, load_map
 from acslam_env.world.reachability import (
     center_free_mask,
     reachable_free_mask,
@@ -22,6 +22,7 @@ __all__ = [
     "FREE",
     "OCCUPIED",
     "UNKNOWN",
+    "MapSanityWarning",
     "OccupancyGrid",
     "cell_to_world",
     "center_free_mask",

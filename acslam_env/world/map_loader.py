@@ -18,12 +18,21 @@ percent (0..100, anything else unknown) and the same thresholds apply to ``value
 
 A ground truth has no unknown cells: every cell that is not free becomes ``OCCUPIED`` (several
 public maps were made by SLAM, so their walls are partly the edge between free and unknown).
+
+Sanity check: robots start in the largest free region (8-connected free cells). When that region
+touches the image's border, or covers more than ``MOST_OF_IMAGE`` of it, the map was almost
+certainly read wrongly: the outside of the building reads as free (an RGBA image whose outside is
+grey 230 does, as map_server would read it), and the robots would start outside the building or
+drive off the map. ``load_map`` then warns (:class:`MapSanityWarning`), with the grey level of
+the free border pixels and the thresholds that would read them otherwise; ``strict=True``
+refuses the map (:class:`~acslam_env.errors.MapFileError`).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -36,13 +45,23 @@ from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 MODES = ("trinary", "scale", "raw")
 _REQUIRED_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
+# Share [-] of the image above which the largest free region is "most of the image": a building
+# drawn tightly to its outer walls still has more than 5 % of walls (the shipped real maps' largest
+# free regions cover 25-78 %, the procedural presets' about 85 %).
+MOST_OF_IMAGE = 0.95
 
 
-def load_map(path: str | os.PathLike) -> OccupancyGrid:
+class MapSanityWarning(UserWarning):
+    """A map loads, but its free space is probably read wrongly (see :func:`load_map`)."""
+
+
+def load_map(path: str | os.PathLike, *, strict: bool = False) -> OccupancyGrid:
     """Load a map_server yaml (and the image it names) as a FREE / OCCUPIED grid.
 
     Args:
         path: the map's yaml file.
+        strict: refuse a map whose largest free region (where the robots start) touches the
+            image's border or covers more than ``MOST_OF_IMAGE`` of it, instead of warning.
 
     Returns:
         The grid, row 0 at the lowest y (the image is flipped: an image has row 0 at the top),
@@ -51,7 +70,12 @@ def load_map(path: str | os.PathLike) -> OccupancyGrid:
     Raises:
         MapFileNotFoundError: the yaml or its image does not exist.
         MapFileError: the yaml is malformed, a key is missing or has a wrong value, the origin
-            is rotated, or the image cannot be decoded.
+            is rotated, or the image cannot be decoded; with ``strict``, also a free space that
+            fails the sanity check.
+
+    Warns:
+        MapSanityWarning: the largest free region touches the image's border or covers more
+            than ``MOST_OF_IMAGE`` of it (without ``strict``).
     """
     yaml_path = Path(path)
     meta = _read_yaml(yaml_path)
@@ -59,6 +83,13 @@ def load_map(path: str | os.PathLike) -> OccupancyGrid:
     image = _read_image(image_path, yaml_path)
     value = _pixel_value(image, meta["mode"])
     free = _free_pixels(value, image.dtype, meta)
+    problem = _free_space_problem(free, value, image.dtype, meta)
+    if problem is not None:
+        message = f"map {yaml_path}: {problem}"
+        if strict:
+            raise MapFileError(message)
+        warnings.warn(message + " (load_map(..., strict=True) refuses such a map)",
+                      MapSanityWarning, stacklevel=2)
     cells = np.where(np.flipud(free), FREE, OCCUPIED).astype(np.int8)
     return OccupancyGrid(
         cells=np.ascontiguousarray(cells),
@@ -107,6 +138,52 @@ def save_map(grid: OccupancyGrid, path: str | os.PathLike) -> Path:
     except OSError as exc:
         raise MapFileError(f"cannot write the map {yaml_path}: {exc}") from exc
     return yaml_path
+
+
+def _free_space_problem(free: np.ndarray, value: np.ndarray, dtype: np.dtype,
+                        meta: dict[str, Any]) -> str | None:
+    """What is wrong with the largest free region of the image, or None when nothing is.
+
+    Args:
+        free: bool (H, W) free pixels, image orientation.
+        value: int64 (H, W) pixel values map_server reads (:func:`_pixel_value`).
+        dtype: the image's pixel type.
+        meta: the validated yaml.
+    """
+    if not free.any():
+        return None
+    count, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=8)
+    sizes = np.bincount(labels.ravel(), minlength=count)
+    sizes[0] = 0
+    region = labels == int(np.argmax(sizes))
+    share = float(sizes.max()) / free.size
+    edge = np.zeros_like(region)
+    edge[[0, -1], :] = True
+    edge[:, [0, -1]] = True
+    on_edge = region & edge
+    if not on_edge.any() and share <= MOST_OF_IMAGE:
+        return None
+    where = ("touches the image's border" if on_edge.any()
+             else f"is more than {MOST_OF_IMAGE:.0%} of the image")
+    # The grey level the wrongly free pixels most often have: the outside's, usually.
+    probe = on_edge if on_edge.any() else region
+    levels, counts = np.unique(value[probe], return_counts=True)
+    level = int(levels[np.argmax(counts)])
+    p = _occupancy(np.array([level]), dtype, meta)[0]
+    problem = (
+        f"the largest free region, where the robots would start, {where} ({share:.0%} of the "
+        f"image is in it): the outside of the building probably reads as free space, and the "
+        f"robots would start outside it or drive off the map. Most of those pixels have the "
+        f"value {level}, occupancy p = {p:.3f}, below free_thresh ({meta['free_thresh']}). "
+    )
+    if p > 0:
+        problem += (f"Check the yaml: a free_thresh below {p:.3f} reads them as unknown (a wall "
+                    f"in a ground truth); ")
+    return problem + (
+        f"negate (now {int(meta['negate'])}) if white means occupied in this image; "
+        f"occupied_thresh ({meta['occupied_thresh']}) for the walls. Or paint the outside of "
+        f"the building unknown (205) or occupied (0) and close its outer walls"
+    )
 
 
 def _read_yaml(yaml_path: Path) -> dict[str, Any]:
@@ -272,14 +349,17 @@ def _pixel_value(image: np.ndarray, mode: str) -> np.ndarray:
     return image[:, :, :used].astype(np.int64).sum(axis=2) // used
 
 
-def _free_pixels(value: np.ndarray, dtype: np.dtype, meta: dict[str, Any]) -> np.ndarray:
-    """Bool (H, W) image of the pixels map_server reads as free; all others are walls."""
+def _occupancy(value: np.ndarray, dtype: np.dtype, meta: dict[str, Any]) -> np.ndarray:
+    """float64 occupancy p map_server reads from pixel values (raw: > 1 for unknown ones)."""
     full = 65535 if dtype == np.uint16 else 255
     if meta["negate"]:
         value = full - value
     if meta["mode"] == "raw":
         # The pixel is the occupancy in percent; map_server reads other values as unknown.
-        p = value.astype(np.float64) / 100.0
-        return (value <= 100) & (p < meta["free_thresh"])
-    p = (full - value).astype(np.float64) / full
-    return p < meta["free_thresh"]
+        return np.where(value <= 100, value.astype(np.float64) / 100.0, np.inf)
+    return (full - value).astype(np.float64) / full
+
+
+def _free_pixels(value: np.ndarray, dtype: np.dtype, meta: dict[str, Any]) -> np.ndarray:
+    """Bool (H, W) image of the pixels map_server reads as free; all others are walls."""
+    return _occupancy(value, dtype, meta) < meta["free_thresh"]
