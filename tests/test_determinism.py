@@ -3,7 +3,8 @@
 Episodes on SLAM-made floor plans (the shipped ``aws_hospital`` and ``willow_garage``, and
 procedural plans made ragged by :func:`acslam_env.world.slam_style.slam_style`) run in separate
 processes: unpinned with two threads everywhere, pinned to one CPU (``taskset -c 0``: OpenCV then
-runs one thread), and unpinned with one OpenCV, OpenMP, BLAS and numba thread. Their records
+runs one thread), and unpinned with one OpenCV, OpenMP, BLAS and numba thread, each with its own
+PYTHONHASHSEED. Their records
 (metrics, coverage series, per-robot figures, management records) must be bit-identical.
 
 Before the exact distance transform of :mod:`acslam_env.world.distance`, the planner's costs came
@@ -72,9 +73,14 @@ def _slam_style_plan(folder: Path) -> str:
     return str(save_map(grid, folder / "slam_style_hospital.yaml"))
 
 
-def _episodes(maps: list[tuple[str, str]], *, pinned: bool, threads: int | None) -> dict:
-    """Records of the episodes on ``maps`` in a fresh process (``threads``: every library's)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONHASHSEED="0")
+def _episodes(maps: list[tuple[str, str]], *, pinned: bool, threads: int | None,
+              hash_seed: int) -> dict:
+    """Records of the episodes on ``maps`` in a fresh process.
+
+    ``threads``: every library's thread count (None: its default); ``hash_seed``: the process's
+    PYTHONHASHSEED, so an order that hangs on string hashing (a set's) shows too.
+    """
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONHASHSEED=str(hash_seed))
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                  "NUMBA_NUM_THREADS"):
         env.pop(name, None)
@@ -109,10 +115,10 @@ def test_episodes_replay_in_other_processes_pinned_and_threaded(tmp_path: Path) 
     maps = [("aws_hospital", shipped_map("aws_hospital")),
             ("willow_garage", shipped_map("willow_garage")),
             ("slam_style_hospital", _slam_style_plan(tmp_path))]
-    variants = {"unpinned, 2 threads": {"pinned": False, "threads": 2},
-                "unpinned, 1 thread": {"pinned": False, "threads": 1}}
+    variants = {"unpinned, 2 threads": {"pinned": False, "threads": 2, "hash_seed": 1},
+                "unpinned, 1 thread": {"pinned": False, "threads": 1, "hash_seed": 2}}
     if shutil.which("taskset"):
-        variants["pinned to one CPU"] = {"pinned": True, "threads": None}
+        variants["pinned to one CPU"] = {"pinned": True, "threads": None, "hash_seed": 3}
     with ThreadPoolExecutor(max_workers=2) as pool:
         futures = {name: pool.submit(_episodes, maps, **kw) for name, kw in variants.items()}
         records = {name: f.result() for name, f in futures.items()}
