@@ -99,33 +99,39 @@ def traversal_cost(
     if obstacle.any():
         radius_cells = robot_radius_m / resolution_m
         band_cells = clearance_m / resolution_m if clearance_m > 0 and clearance_cost > 0 else 0.0
-        # Exact squared distances [cells²] to the nearest obstacle cell, wanted only up to the
-        # outer edge of the band: integers, so the costs (and the path ties they decide) do not
-        # depend on the memory layout or the thread count as cv2.distanceTransform's do.
-        limit = int(np.floor(radius_cells + _RADIUS_EPS_CELLS + band_cells)) + 1
+        # Exact squared distances [cells²] to the nearest obstacle cell, wanted only up to a
+        # cell beyond the band: integers, so the costs (and the path ties they decide) do not
+        # depend on the memory layout or the thread count, as cv2.distanceTransform's did.
+        limit = int(np.floor(radius_cells + _RADIUS_EPS_CELLS + band_cells)) + 2
         sq_cells = squared_distance_cells(obstacle, limit)
-        _inflate(cost, sq_cells, radius_cells, _RADIUS_EPS_CELLS, band_cells,
-                 float(clearance_cost))
+        _inflate(cost, sq_cells, np.float32(radius_cells),
+                 np.float32(radius_cells + _RADIUS_EPS_CELLS), np.float32(band_cells),
+                 np.float32(clearance_cost))
     return cost
 
 
 @njit(cache=True)
-def _inflate(cost, sq_cells, radius, eps, band, extra):  # pragma: no cover - compiled
-    """In place: inf within ``radius + eps`` of an obstacle, ``+ extra`` falling to 0 over ``band``.
+def _inflate(cost, sq_cells, radius, blocked, band, extra):  # pragma: no cover - compiled
+    """In place: inf within ``blocked`` [cells] of an obstacle; beyond, ``+ extra`` falling
+    linearly to 0 from ``radius`` to ``radius + band`` (no band when ``band`` is 0).
 
-    ``sq_cells`` is the exact squared distance [cells²]; a square root is correctly rounded, so
-    the result depends only on the values.
+    ``sq_cells`` is the exact squared distance [cells²]. The distance is its square root rounded
+    to float32 (a correctly rounded square root: the value depends on nothing else), and the band
+    is computed in float32 (every argument is float32), as numpy computed it on the float32
+    output of cv2.distanceTransform: the same costs, bit for bit, where that output was exact.
     """
-    blocked2 = (radius + eps) ** 2
-    outer2 = (radius + band) ** 2
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
     H, W = cost.shape
     for r in range(H):
         for c in range(W):
-            d2 = sq_cells[r, c]
-            if d2 <= blocked2:
+            d = np.float32(np.sqrt(np.float64(sq_cells[r, c])))
+            if d <= blocked:
                 cost[r, c] = np.inf
-            elif band > 0.0 and d2 < outer2:
-                cost[r, c] += np.float32(extra * (1.0 - (np.sqrt(np.float64(d2)) - radius) / band))
+            elif band > zero:
+                share = one - (d - radius) / band
+                if share > zero:
+                    cost[r, c] += extra * (share if share < one else one)
 
 
 def escape_start(

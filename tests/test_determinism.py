@@ -8,9 +8,11 @@ PYTHONHASHSEED. Their records
 (metrics, coverage series, per-robot figures, management records) must be bit-identical.
 
 Before the exact distance transform of :mod:`acslam_env.world.distance`, the planner's costs came
-from ``cv2.distanceTransform(DIST_L2, DIST_MASK_PRECISE)``, whose one-thread path gives float32
-distances off by up to 1.4e-5 cells, differently for the same values at different buffer
-alignments; the clearance costs then broke path ties differently, and these episodes diverged.
+from ``cv2.distanceTransform(DIST_L2, DIST_MASK_PRECISE)``, whose one-thread path (taken under
+``taskset -c 0`` or ``cv2.setNumThreads(1)``) gives float32 distances off by up to 1.4e-5 cells,
+differently for the same values at different buffer alignments; the clearance costs then broke
+path ties differently, and these episodes diverged. The exact costs equal, bit for bit, what the
+several-thread path gave.
 """
 
 from __future__ import annotations
@@ -176,22 +178,25 @@ def test_traversal_cost_is_the_same_at_any_offset_and_thread_count(
         assert got.tobytes() == expected.tobytes()
 
 
-def test_traversal_cost_blocks_exactly_the_cells_within_the_radius(
+def test_traversal_cost_is_the_float32_formula_on_exact_distances(
     ragged_cells: np.ndarray,
 ) -> None:
+    """Bit for bit what numpy made of a correctly rounded float32 distance transform."""
     from scipy import ndimage
 
     obstacle = (ragged_cells != FREE) & (ragged_cells != UNKNOWN)
-    exact = ndimage.distance_transform_edt(~obstacle)
-    radius_cells = 0.25 / 0.05
-    cost = traversal_cost(ragged_cells, 0.25, 0.05, 2.0, 0.3, 4.0)
-    assert np.array_equal(~np.isfinite(cost), exact <= radius_cells + 1e-4)
-    band = (exact > radius_cells + 1e-4) & (exact < radius_cells + 6.0)
-    base = np.where(ragged_cells == UNKNOWN, 2.0, 1.0)
-    extra = 4.0 * (1.0 - (exact - radius_cells) / 6.0)
-    np.testing.assert_allclose(cost[band], (base + extra)[band], rtol=1e-6)
-    far = exact >= radius_cells + 6.0
-    assert np.array_equal(cost[far], base[far].astype(np.float32))
+    exact = ndimage.distance_transform_edt(~obstacle).astype(np.float32)
+    for radius_m, clearance_m, clearance_cost in ((0.25, 0.3, 4.0), (0.2, 0.0, 0.0),
+                                                  (0.33, 0.17, 2.5)):
+        radius_cells, band = radius_m / 0.05, clearance_m / 0.05
+        expected = np.where(ragged_cells == UNKNOWN, np.float32(2.0), np.float32(1.0))
+        if clearance_m:
+            expected += np.float32(clearance_cost) * np.clip(
+                1.0 - (exact - radius_cells) / band, 0.0, 1.0)
+        expected[exact <= radius_cells + 1e-4] = np.inf
+        cost = traversal_cost(ragged_cells, radius_m, 0.05, 2.0, clearance_m, clearance_cost)
+        assert cost.dtype == np.float32
+        assert cost.tobytes() == expected.astype(np.float32).tobytes(), radius_m
 
 
 @pytest.mark.parametrize("limit", [None, 1, 3, 7])

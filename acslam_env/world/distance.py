@@ -8,8 +8,10 @@ envelope of the parabolas ``(x - u)² + g(u)²``), both linear in the number of 
 Every step is integer arithmetic, so the squared distances are exact, and :func:`distance_cells`
 takes one correctly rounded square root of each: the result depends only on the input values,
 never on the memory layout of the buffer, the number of threads or the CPU's vector unit.
-(``cv2.distanceTransform(DIST_L2, DIST_MASK_PRECISE)`` does not: its float32 result differs by up
-to 1.5e-5 cells between one OpenCV thread and several, which breaks path ties differently.)
+(``cv2.distanceTransform(DIST_L2, DIST_MASK_PRECISE)`` does not: with one OpenCV thread, as under
+``taskset -c 0``, its float32 distances of 6 cells and more are off by up to 1.4e-5 cells, and
+which cells are off depends on the alignment of the input buffer; with several threads they are
+the correctly rounded ones. Planning costs made from them broke path ties differently.)
 
 Distances are between cell *centres*, in cells: a cell's distance is that from its centre to the
 centre of the nearest feature cell (0 on a feature cell).
