@@ -134,6 +134,22 @@ def test_episodes_replay_in_other_processes_pinned_and_threaded(tmp_path: Path) 
 # -------------------------------------------------------------------- one process, any buffer
 
 
+def test_an_episode_replays_in_one_process_with_one_opencv_thread_or_two(
+    tmp_path: Path, opencv_threads: None
+) -> None:
+    from evaluate.episode import Job, run_episode
+
+    job = Job(map=_slam_style_plan(tmp_path), map_label="slam_style_hospital", robots=3,
+              coordination="async", method="frontier", seed=0, time_s=TIME_S)
+    records = []
+    for threads in (2, 1):
+        cv2.setNumThreads(threads)
+        record, _ = run_episode(job)
+        assert record["status"] == "ok", record.get("traceback")
+        records.append({"x": {name: record[name] for name in COMPARED}})
+    assert _differences(*records) == []
+
+
 def _at_offset(array: np.ndarray, offset: int) -> np.ndarray:
     """A copy of ``array`` whose data starts ``offset`` bytes into a fresh buffer."""
     buffer = bytearray(array.nbytes + offset)
@@ -217,6 +233,30 @@ def test_squared_distances_are_exact(limit: int | None) -> None:
         assert got.dtype == np.int64
         assert np.array_equal(got, np.minimum(brute, cap))
     assert np.array_equal(distance_cells(np.eye(3, dtype=bool))[0], [0.0, 1.0, 2.0 ** 0.5])
+
+
+def test_alignment_error_is_the_same_with_one_opencv_thread_or_two(
+    ragged_cells: np.ndarray, opencv_threads: None
+) -> None:
+    from acslam_env.metrics.map_quality import alignment_error_m
+
+    walls = ragged_cells == OCCUPIED
+    rng = np.random.default_rng(2)
+    drawn = ragged_cells.copy()
+    drawn[walls & (rng.random(drawn.shape) < 0.99)] = FREE  # most walls not drawn
+    # True walls 6 cells or more from a drawn one, off the axes: checked one at a time, so no
+    # float32 mean hides a last-bit difference.
+    sq = squared_distance_cells(drawn == OCCUPIED)
+    far = np.argwhere(walls & (sq >= 36) & (np.rint(np.sqrt(sq)) ** 2 != sq))
+    assert len(far) >= 40
+    for r, c in far[rng.permutation(len(far))[:40]]:
+        one = np.zeros_like(walls)
+        one[r, c] = True
+        values = set()
+        for threads in (1, 2):
+            cv2.setNumThreads(threads)
+            values.add(alignment_error_m(drawn, one, 0.05))
+        assert values == {float(np.float32(np.sqrt(sq[r, c]))) * 0.05}, (r, c)
 
 
 def test_squared_distances_reject_a_bad_limit() -> None:

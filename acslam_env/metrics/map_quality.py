@@ -13,10 +13,10 @@ i.e. what the team could have mapped.
 - RMSE = sqrt(mean_{c ∈ Ω} (o_map(c) - o_truth(c))²), in [0, 1]; 0 for identical maps.
 - Alignment error AE [m]: the mean, over the ground-truth wall cells W that the map knows (not
   UNKNOWN), of the Euclidean distance from the cell to the nearest cell the map marks OCCUPIED
-  (``cv2.distanceTransform``, exact L2), times the cell side. Walls the team never saw are left
-  out, so AE measures where the drawn walls are, not how much was explored: a map shifted by k
-  cells across a straight wall has AE = k · res. NaN when W has no known cell or the map has no
-  wall.
+  (exact: :func:`acslam_env.world.distance.distance_cells`, as float32), times the cell side.
+  Walls the team never saw are left out, so AE measures where the drawn walls are, not how much
+  was explored: a map shifted by k cells across a straight wall has AE = k · res. NaN when W has
+  no known cell or the map has no wall.
 - Acceptance index (Birk & Carpin, Proc. IEEE 2006): agr / (agr + dis) over the cells of Ω known
   in both maps, agr the cells where both say FREE or both OCCUPIED, dis where one says FREE and
   the other OCCUPIED. In [0, 1]; NaN when no cell is known in both.
@@ -46,6 +46,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from acslam_env.world.distance import distance_cells
 from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN
 
 SSIM_WIN_SIZE = 7  # cells: skimage's default uniform window
@@ -143,9 +144,9 @@ def alignment_error_m(map_cells: np.ndarray, truth_walls: np.ndarray,
     mapped = map_cells == OCCUPIED
     if not checked.any() or not mapped.any():
         return float("nan")
-    # distanceTransform gives each non-zero pixel its distance to the nearest zero pixel.
-    source = np.where(mapped, 0, 255).astype(np.uint8)
-    distance_px = cv2.distanceTransform(source, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    # Exact, rounded to float32: what cv2.distanceTransform(DIST_L2, DIST_MASK_PRECISE) gives
+    # with several threads; its one-thread path is off in the last bits, by buffer alignment.
+    distance_px = distance_cells(mapped).astype(np.float32)
     return float(distance_px[checked].mean()) * resolution_m
 
 
