@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from acslam_env.errors import ConfigError
+from acslam_env.world.distance import squared_distance_cells
 from acslam_env.world.grid import FREE, UNKNOWN, cell_to_world
 
 __all__ = [
@@ -43,7 +44,7 @@ __all__ = [
 ]
 
 # Tolerance [cells] on the inflation radius, so a cell at exactly ``robot_radius`` is blocked
-# despite float32 rounding in the distance transform.
+# despite the rounding of ``robot_radius_m / resolution_m``.
 _RADIUS_EPS_CELLS = 1e-4
 
 
@@ -70,7 +71,9 @@ def traversal_cost(
         cells: int8 (H, W) map, values FREE / OCCUPIED / UNKNOWN. Any other value is treated as an
             obstacle (conservatively, as the OpenCV frontier detector does).
         robot_radius_m: robot radius [m], >= 0. A cell whose centre lies within this distance of
-            the centre of an obstacle cell is impassable (exact Euclidean distance transform).
+            the centre of an obstacle cell is impassable (exact Euclidean distance transform, in
+            integers: the result depends only on the values of ``cells``, never on the memory
+            layout, the thread count or the CPU).
         resolution_m: side of one cell [m], > 0.
         unknown_cost: cost of an unknown cell [-], > 0; ``np.inf`` makes unknown space impassable.
         clearance_m: width of the soft band beyond the radius [m], >= 0.
@@ -94,17 +97,41 @@ def traversal_cost(
     obstacle = ~unknown & (cells != FREE)
     cost = np.where(unknown, np.float32(unknown_cost), np.float32(1.0)).astype(np.float32)
     if obstacle.any():
-        # Distance [cells] from each cell centre to the nearest obstacle cell centre: exact L2.
-        not_obstacle = (~obstacle).astype(np.uint8)
-        dist_cells = cv2.distanceTransform(not_obstacle, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         radius_cells = robot_radius_m / resolution_m
-        if clearance_m > 0 and clearance_cost > 0:
-            band = clearance_m / resolution_m
-            cost += np.float32(clearance_cost) * np.clip(
-                1.0 - (dist_cells - radius_cells) / band, 0.0, 1.0
-            ).astype(np.float32)
-        cost[dist_cells <= radius_cells + _RADIUS_EPS_CELLS] = np.inf
+        band_cells = clearance_m / resolution_m if clearance_m > 0 and clearance_cost > 0 else 0.0
+        # Exact squared distances [cells²] to the nearest obstacle cell, wanted only up to a
+        # cell beyond the band: integers, so the costs (and the path ties they decide) do not
+        # depend on the memory layout or the thread count, as cv2.distanceTransform's did.
+        limit = int(np.floor(radius_cells + _RADIUS_EPS_CELLS + band_cells)) + 2
+        sq_cells = squared_distance_cells(obstacle, limit)
+        _inflate(cost, sq_cells, np.float32(radius_cells),
+                 np.float32(radius_cells + _RADIUS_EPS_CELLS), np.float32(band_cells),
+                 np.float32(clearance_cost))
     return cost
+
+
+@njit(cache=True)
+def _inflate(cost, sq_cells, radius, blocked, band, extra):  # pragma: no cover - compiled
+    """In place: inf within ``blocked`` [cells] of an obstacle; beyond, ``+ extra`` falling
+    linearly to 0 from ``radius`` to ``radius + band`` (no band when ``band`` is 0).
+
+    ``sq_cells`` is the exact squared distance [cells²]. The distance is its square root rounded
+    to float32 (a correctly rounded square root: the value depends on nothing else), and the band
+    is computed in float32 (every argument is float32), as numpy computed it on the float32
+    output of cv2.distanceTransform: the same costs, bit for bit, where that output was exact.
+    """
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
+    H, W = cost.shape
+    for r in range(H):
+        for c in range(W):
+            d = np.float32(np.sqrt(np.float64(sq_cells[r, c])))
+            if d <= blocked:
+                cost[r, c] = np.inf
+            elif band > zero:
+                share = one - (d - radius) / band
+                if share > zero:
+                    cost[r, c] += extra * (share if share < one else one)
 
 
 def escape_start(

@@ -18,7 +18,7 @@ from acslam_env.world.grid import (
     cell_to_world,
     world_to_cell,
 )
-from acslam_env.world.map_loader import load_map
+from acslam_env.world.map_loader import MapSanityWarning, load_map
 from acslam_env.world.raycast import (
     CellWalk,
     next_cell,
@@ -40,6 +40,7 @@ __all__ = [
     "OCCUPIED",
     "UNKNOWN",
     "CellWalk",
+    "MapSanityWarning",
     "OccupancyGrid",
     "cell_to_world",
     "center_free_mask",
