@@ -4,7 +4,7 @@ a report.
     python -m evaluate [PRESET] [--maps ...] [--robots 2 3] [--coordination sync async]
                        [--methods frontier mags acslam ...] [--seeds N] [--time S]
                        [--env NAME=VALUE ...] [--workers N] [--backend local|ray]
-                       [--ray-address ADDR] [--out DIR]
+                       [--ray-address ADDR] [--out DIR] [--append]
     python -m evaluate report DIR           rebuild DIR/report.md from DIR/episodes.jsonl
                                             (+ sweep.json and maps/ when there)
     python -m evaluate bench [...]          the speed benchmark (evaluate.bench)
@@ -23,7 +23,9 @@ Every subcommand takes ``--help``.
 
 PRESET is ``quick`` (the default, a few minutes) or ``paper`` (the paper's protocol); see
 ``evaluate.presets``. Options given override the preset's values. The same command run again
-resumes: episodes already in ``OUT/episodes.jsonl`` are skipped.
+resumes: episodes already in ``OUT/episodes.jsonl`` are skipped. A folder holds one sweep: a
+different sweep (other maps, robots, coordinations, methods, seeds, time or env settings) run
+into it is refused, naming what differs, unless ``--append`` is given.
 """
 
 from __future__ import annotations
@@ -41,15 +43,11 @@ from evaluate.presets import PRESETS, get_preset
 from evaluate.sweep import (
     BACKENDS,
     COORDINATIONS,
-    SWEEP_FILE,
+    IDENTITY_OPTIONS,
     OutputError,
     build_jobs,
     load_maps,
     run_sweep,
-    sweep_meta,
-    truth_file,
-    write_json,
-    write_map_png,
 )
 
 # Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0).
@@ -86,6 +84,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--retry-failed", action="store_true",
                         help="run again the episodes recorded as failed")
     parser.add_argument("--out", type=Path, help="output folder (default: out/evaluate/PRESET)")
+    parser.add_argument("--append", action="store_true",
+                        help="run this sweep into an --out that holds another sweep (without "
+                             "it, that is an error); the report keeps their rows apart")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -153,15 +154,17 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
                       preset.time_s if args.time_s is None else args.time_s,
                       {**preset.env, **parse_env_settings(args.env or [])})
     out = args.out or Path("out") / "evaluate" / preset.name
-    for job in {j.map: j for j in jobs}.values():
-        write_map_png(out / truth_file(job.map_label), worlds[job.map].cells)
-    write_json(out / SWEEP_FILE, sweep_meta(preset.name, argv, map_errors, jobs))
+    given = [flag for name, flag in IDENTITY_OPTIONS.items() if getattr(args, name) is not None]
+    about = {"preset": preset.name, "options_given": given, "argv": argv,
+             "map_errors": map_errors}
     print(f"{len(jobs)} episodes ({preset.name}) into {out}, {args.workers} worker(s)",
           file=sys.stderr)
     summary = run_sweep(jobs, out, workers=args.workers, backend=args.backend,
                         ray_address=args.ray_address, retry_failed=args.retry_failed,
                         progress=not args.no_progress,
-                        log=lambda text: print(text, file=sys.stderr))
+                        log=lambda text: print(text, file=sys.stderr), append=args.append,
+                        about=about,
+                        truths={j.map_label: worlds[j.map].cells for j in jobs})
     print(f"{summary.ran} episodes run ({summary.failed} failed), {summary.skipped} already "
           "done", file=sys.stderr)
     path = build_report(out)

@@ -5,7 +5,11 @@ The record (one line of ``episodes.jsonl``):
 - ``key``: the job's identity (``Job.key``), what resume matches on; ``job``: its fields.
 - ``status``: ``"ok"`` or ``"failed"``; ``error``: the exception (``"Type: message"``) and
   ``traceback`` for a failed one, else None.
-- ``settings``: every env setting used and the coordinator's parameters.
+- ``settings``: what the episode ran with: ``env`` every env setting (``EnvConfig``),
+  ``method`` the coordinator's parameters, ``time_s`` [s], and ``code_version`` (``git describe
+  --always --dirty`` of the checkout, else the installed package's version). The code version
+  is recorded, not part of the key: a harmless commit does not make a sweep run its episodes
+  again. A failed record carries ``time_s`` and ``code_version`` only.
 - ``metrics``: final values (see ``FINAL_METRICS`` below for names and units).
 - ``series``: ``time_s``, ``coverage``, ``explored_m2`` sampled every ``SAMPLE_PERIOD_S``
   simulated seconds from 0, and at the end.
@@ -21,11 +25,13 @@ Floats that are NaN or infinite are written as null.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import json
 import math
 import os
 import platform
+import subprocess
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -178,6 +184,7 @@ def run_job(job: Job) -> tuple[dict[str, Any], np.ndarray | None]:
     except Exception as err:  # a failed episode is data for the report, not a crash
         record.update(status="failed", error=f"{type(err).__name__}: {err}",
                       traceback=traceback.format_exc(limit=8))
+    record.setdefault("settings", {}).update(time_s=job.time_s, code_version=code_version())
     timing["wall_s"] = time.perf_counter() - started
     record["timing"] = timing
     return jsonable(record), (merged_cells if job.save_map else None)
@@ -270,4 +277,21 @@ def jsonable(value: Any) -> Any:
 def failed_record(job: Job, error: str, **timing: Any) -> dict[str, Any]:
     """The record of an episode that produced none itself (its worker died, say)."""
     return jsonable({"key": job.key, "job": job.as_dict(), "status": "failed", "error": error,
+                     "settings": {"time_s": job.time_s, "code_version": code_version()},
                      "timing": timing})
+
+
+@functools.cache
+def code_version() -> str:
+    """The code that runs the episodes: ``git <describe>`` of the checkout ``evaluate`` is run
+    from (``git describe --always --dirty``), else ``acslam-env <version>`` of the package."""
+    root = Path(__file__).resolve().parent.parent
+    if (root / ".git").exists():
+        try:
+            described = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=root,
+                                       capture_output=True, text=True, timeout=30, check=True)
+        except (OSError, subprocess.SubprocessError):
+            pass  # no git, or not a repository after all: fall back to the package version
+        else:
+            return f"git {described.stdout.strip()}"
+    return f"acslam-env {acslam_env.__version__}"

@@ -49,7 +49,8 @@ def resample(records: Sequence[dict[str, Any]], grid_s: np.ndarray) -> np.ndarra
 
 def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
                        path: Path) -> None:
-    """``groups``: (map, robots, coordination, method) -> records."""
+    """``groups``: (map, robots, coordination, variant, method) -> records (``report.group``;
+    the variant names the settings that differ, "" when none do)."""
     plt = _pyplot()
     # One row per map, one column per robot count.
     map_labels = sorted({k[0] for k in groups})
@@ -64,7 +65,7 @@ def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
     for map_label, robots in panels:
         ax = axes[map_labels.index(map_label), robot_counts.index(robots)]
         ax.set_visible(True)
-        for (m, r, coordination, method), records in sorted(groups.items()):
+        for (m, r, coordination, variant, method), records in sorted(groups.items()):
             if (m, r) != (map_label, robots):
                 continue
             end_s = max(rec["series"]["time_s"][-1] for rec in records)
@@ -72,7 +73,7 @@ def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
             cov = 100 * resample(records, grid)
             mean, std = cov.mean(axis=0), cov.std(axis=0)
             ax.plot(grid, mean, LINESTYLES.get(coordination, ":"), color=colours[method],
-                    label=f"{method} ({coordination})")
+                    label=f"{method} ({coordination}" + (f", {variant})" if variant else ")"))
             ax.fill_between(grid, mean - std, mean + std, color=colours[method], alpha=0.15,
                             linewidth=0)
         ax.set_title(f"{map_label}, {robots} robots")
@@ -88,7 +89,7 @@ def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
 
 def final_coverage(groups: dict[tuple, list[dict]], methods: Sequence[str], path: Path) -> None:
     plt = _pyplot()
-    settings = sorted({k[:3] for k in groups})
+    settings = sorted({k[:-1] for k in groups})
     colours = _colours(methods)
     width = 0.8 / max(len(methods), 1)
     fig, ax = plt.subplots(figsize=(max(6.0, 1.4 * len(settings) * max(len(methods), 1) / 2),
@@ -105,7 +106,8 @@ def final_coverage(groups: dict[tuple, list[dict]], methods: Sequence[str], path
             xs.append(i + (j - (len(methods) - 1) / 2) * width)
         ax.bar(xs, means, width, yerr=stds, capsize=3, color=colours[method], label=method)
     ax.set_xticks(range(len(settings)))
-    ax.set_xticklabels([f"{m}\n{r}R {c[0].upper()}" for m, r, c in settings], fontsize=8)
+    ax.set_xticklabels([f"{m}\n{r}R {c[0].upper()}" + (f"\n{v}" if v else "")
+                        for m, r, c, v in settings], fontsize=8)
     ax.set_ylabel("final coverage [%]")
     ax.set_ylim(0, 100)
     ax.grid(axis="y", alpha=0.3)
@@ -128,7 +130,8 @@ def frontier_points(groups: dict[tuple, list[dict]], path: Path) -> bool:
         before = [p for m in managed for p in m["points_before"]] or [0]
         after = [p for m in managed for p in m["points_after"]] or [0]
         per_map.setdefault(key[0], []).append(
-            (f"{key[1]}R {key[2][0].upper()}\n{key[3]}", before, after))
+            (f"{key[1]}R {key[2][0].upper()}" + (f" [{key[3]}]" if key[3] else "")
+             + f"\n{key[4]}", before, after))
     if not per_map:
         return False
     width = max(len(v) for v in per_map.values())

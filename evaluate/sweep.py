@@ -4,7 +4,18 @@
 - ``EpisodeLog``: ``OUT/episodes.jsonl``, one record a line, each written whole and flushed as
   its episode ends. Reading it back keeps the last record of each key, ignores (and reports) a
   partially written last line or a line that is not JSON; a sweep run again skips the keys
-  already there, so a stopped sweep resumes and loses nothing.
+  already there, so a stopped sweep resumes and loses nothing. A write that fails part way
+  (disk full) is cut back off, so the file never holds half a record before a whole one.
+- One sweep per folder: ``OUT/sweep.json`` records the folder's sweep, its identity
+  (``sweep_identity``: the maps, robot counts, coordinations, methods, seeds, time and env
+  settings of its jobs; the code version is recorded beside it, not part of it). A sweep whose
+  identity differs is refused with ``SweepMismatchError`` naming what differs, unless it is run with
+  ``append=True`` (``--append``): then the folder holds both, and the report keeps their rows
+  apart. Running the same sweep again resumes it.
+- ``FolderLock``: ``OUT/sweep.lock``, held (``fcntl.flock``) while a sweep runs, so a second
+  sweep started on the folder is refused with ``SweepLockedError`` naming the process that holds it.
+  The kernel drops the lock of a process that dies, so a lock left by a killed sweep (its pid
+  no longer running) is taken over, with a warning.
 - ``run_sweep``: runs the missing jobs in worker processes (``workers``; 0 runs them in this
   process) or on a Ray cluster (``backend="ray"``), with a progress bar and an ETA. The final
   merged map of each setting's first seed goes to ``OUT/maps/`` as a PNG.
@@ -19,8 +30,11 @@ stops the sweep with an ``OutputError`` naming the file and the cause; what was 
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
+import platform
 import re
 import sys
 import time
@@ -41,10 +55,17 @@ from acslam_env.env import load_world
 from acslam_env.errors import ACSlamError, ConfigError
 from acslam_env.rendering import map_image
 from acslam_env.world import OccupancyGrid, presets
-from evaluate.episode import Job, failed_record, parse_method, run_job
+from evaluate.episode import Job, code_version, failed_record, jsonable, parse_method, run_job
+
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks; FolderLock then only records its holder
+    fcntl = None
 
 EPISODES_FILE = "episodes.jsonl"
 SWEEP_FILE = "sweep.json"
+LOCK_FILE = "sweep.lock"
+SWEEP_FORMAT = 2  # sweep.json: {"format": 2, "sweeps": [...]}; format 1 had no identity
 MAPS_DIR = "maps"
 MAX_ATTEMPTS = 3  # tries of an episode whose worker process died
 BACKENDS = ("local", "ray")
@@ -56,6 +77,14 @@ JOB_SETTINGS = {"map": "--maps", "num_robots": "--robots", "coordination": "--co
 
 class OutputError(ACSlamError, OSError):
     """The sweep's output folder or a file in it cannot be written."""
+
+
+class SweepLockedError(OutputError):
+    """Another sweep is running into the same output folder."""
+
+
+class SweepMismatchError(ACSlamError, ValueError):
+    """The output folder holds another sweep's episodes (and ``append`` was not asked for)."""
 
 
 # ------------------------------------------------------------------------------- the grid
@@ -190,15 +219,25 @@ class EpisodeLog:
         return contents
 
     def append(self, record: dict[str, Any], kept: int) -> None:
-        """Write one record as one line and flush it to disk."""
-        line = json.dumps(record, sort_keys=True, allow_nan=False) + "\n"
+        """Write one record as one line and flush it to disk. A write that fails part way
+        (disk full) is cut back to the file's length before it, so the log stays whole."""
+        data = (json.dumps(record, sort_keys=True, allow_nan=False) + "\n").encode("utf-8")
         try:
-            with self.path.open("a", encoding="utf-8") as f:
-                f.write(line)
-                f.flush()
-                os.fsync(f.fileno())
+            fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         except OSError as err:
             raise OutputError(_write_failure(self.path, err, kept)) from err
+        try:
+            start = os.fstat(fd).st_size
+            view = memoryview(data)
+            while view:  # os.write may write less than asked
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        except OSError as err:
+            with contextlib.suppress(OSError):  # else the next prepare() cuts the torn tail
+                os.ftruncate(fd, start)
+            raise OutputError(_write_failure(self.path, err, kept)) from err
+        finally:
+            os.close(fd)
 
 
 def _parse(line: bytes) -> dict[str, Any] | None:
@@ -217,10 +256,14 @@ def _write_failure(path: Path, err: OSError, kept: int) -> str:
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
+    """Write ``data`` to ``path`` whole or not at all (a temporary file renamed over it)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        os.replace(tmp, path)
     except OSError as err:
+        tmp.unlink(missing_ok=True)
         raise OutputError(f"cannot write {path} in {path.parent}: "
                           f"{err.strerror or err}") from err
 
@@ -250,6 +293,216 @@ def truth_file(label: str) -> str:
     return f"{MAPS_DIR}/truth_{slug(label)}.png"
 
 
+# ------------------------------------------------------------------ one sweep per folder
+IDENTITY_OPTIONS = {"maps": "--maps", "robots": "--robots", "coordination": "--coordination",
+                    "methods": "--methods", "seeds": "--seeds", "time_s": "--time",
+                    "env": "--env"}
+
+
+def map_identity(spec: str) -> str:
+    """A map as the identity holds it: a preset's name, or the yaml's absolute path."""
+    return spec if spec in presets() else str(Path(spec).resolve())
+
+
+def sweep_identity(jobs: Sequence[Job]) -> dict[str, Any]:
+    """What makes a sweep this sweep: the values each option takes over its jobs (maps,
+    robot counts, coordinations, methods, seeds, time [s], env settings), each sorted, so the
+    order options were given in does not matter. The code version is not part of it."""
+    envs = {json.dumps(jsonable(j.env), sort_keys=True): j.env for j in jobs}
+    return {"maps": sorted({map_identity(j.map) for j in jobs}),
+            "robots": sorted({j.robots for j in jobs}),
+            "coordination": sorted({j.coordination for j in jobs}),
+            "methods": sorted({j.method for j in jobs}),
+            "seeds": sorted({j.seed for j in jobs}),
+            "time_s": sorted({float(j.time_s) for j in jobs}),
+            "env": [jsonable(envs[k]) for k in sorted(envs)]}
+
+
+def describe_values(name: str, values: list[Any]) -> str:
+    """An identity option's values in words: ``0-2``, ``300 s``, ``unknown_cost=3``."""
+    if name == "seeds" and values and values == list(range(values[0], values[-1] + 1)):
+        return f"{values[0]}-{values[-1]}" if len(values) > 1 else str(values[0])
+    if name == "time_s":
+        return ", ".join(f"{v:g} s" for v in values)
+    if name == "env":
+        texts = [", ".join(f"{k}={json.dumps(v)}" for k, v in sorted(env.items())) or "defaults"
+                 for env in values]
+        return "; ".join(texts)
+    if name == "maps":
+        return ", ".join(map_label(v) if v in presets() else v for v in values)
+    return ", ".join(str(v) for v in values)
+
+
+def identity_differences(here: dict[str, Any], there: dict[str, Any]) -> list[str]:
+    """``"time_s: 20 s here, 300 s in the folder"`` for each option that differs."""
+    return [f"{IDENTITY_OPTIONS.get(name, name)}: {describe_values(name, here.get(name, []))} "
+            f"here, {describe_values(name, there.get(name, []))} in the folder"
+            for name in IDENTITY_OPTIONS if here.get(name) != there.get(name)]
+
+
+class FolderLock:
+    """``OUT/sweep.lock`` held while a sweep writes into ``OUT``.
+
+    The lock is ``fcntl.flock`` on the file, which the kernel releases when its process dies
+    (SIGKILL included), so a killed sweep never leaves the folder locked; the file holds the
+    holder's pid, host and start time, to name it in the refusal and to notice a lock left
+    behind. The file stays in the folder between sweeps.
+    """
+
+    def __init__(self, out_dir: Path, log: Callable[[str], None] = print) -> None:
+        self.path = Path(out_dir) / LOCK_FILE
+        self.log = log
+        self._fd: int | None = None
+
+    def __enter__(self) -> FolderLock:
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:
+            raise OutputError(_write_failure(self.path, err, 0)) from err
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as err:
+                holder = _read_holder(fd)
+                os.close(fd)
+                if err.errno not in (errno.EWOULDBLOCK, errno.EACCES, errno.EAGAIN):
+                    raise OutputError(_write_failure(self.path, err, 0)) from err
+                raise SweepLockedError(
+                    f"another sweep is running into {self.path.parent} "
+                    f"({_holder_text(holder)}); wait for it to finish, or give this one "
+                    "another --out") from None
+        left = _read_holder(fd)
+        if left.get("pid") and not _alive(left):
+            self.log(f"warning: {self.path}: taking over the lock left by "
+                     f"{_holder_text(left)}, which is no longer running (killed?)")
+        me = {"pid": os.getpid(), "host": platform.node(),
+              "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, (json.dumps(me) + "\n").encode(), 0)
+        except OSError as err:
+            os.close(fd)
+            raise OutputError(_write_failure(self.path, err, 0)) from err
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, 0)  # nobody holds it now
+            os.close(self._fd)  # releases the flock
+            self._fd = None
+
+
+def _read_holder(fd: int) -> dict[str, Any]:
+    try:
+        holder = json.loads(os.pread(fd, 4096, 0) or b"{}")
+    except (OSError, ValueError):
+        return {}
+    return holder if isinstance(holder, dict) else {}
+
+
+def _alive(holder: dict[str, Any]) -> bool:
+    """Whether the lock's holder still runs (on another host: assumed so)."""
+    if holder.get("host") != platform.node():
+        return True
+    try:
+        os.kill(int(holder["pid"]), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, ValueError, TypeError, OverflowError):
+        return True
+    return True
+
+
+def _holder_text(holder: dict[str, Any]) -> str:
+    if not holder.get("pid"):
+        return "process unknown"
+    return (f"pid {holder['pid']} on {holder.get('host', '?')}, started "
+            f"{holder.get('started_at', '?')}")
+
+
+def claim_folder(out_dir: Path, jobs: Sequence[Job], done: dict[str, dict[str, Any]],
+                 append: bool = False, about: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Check that ``jobs`` are the sweep ``out_dir`` holds (or, with ``append``, add them as
+    another sweep of it), and write the folder's ``sweep.json``; returns what it wrote.
+
+    ``done``: the records already in the folder's log. A folder from before identities were
+    recorded (no ``sweep.json``, or one without ``sweeps``) is this sweep when each of its
+    records is one of these jobs.
+
+    Raises:
+        SweepMismatchError: the folder holds another sweep and ``append`` is false, or (with
+            ``append``) one map name stands for two different map files.
+    """
+    out_dir = Path(out_dir)
+    path = out_dir / SWEEP_FILE
+    meta: dict[str, Any] = {}
+    if path.exists():
+        try:
+            meta = json.loads(path.read_text())
+        except (OSError, ValueError):
+            meta = {}  # written whole (write_json) since format 2: an old or foreign file
+    sweeps: list[dict[str, Any]] = list(meta.get("sweeps", [])) if isinstance(meta, dict) else []
+    identity = sweep_identity(jobs)
+    keys = {job.key for job in jobs}
+    if not sweeps and done and not set(done) <= keys:
+        strangers = [r for k, r in done.items() if k not in keys]
+        example = strangers[0].get("job", {})
+        if not append:
+            raise SweepMismatchError(
+                f"{out_dir} holds {len(done)} episodes, {len(strangers)} of them not in this "
+                f"sweep (e.g. {example.get('map_label')} {example.get('robots')}R "
+                f"{example.get('coordination')} {example.get('method')} seed "
+                f"{example.get('seed')}, {example.get('time_s')} s), from a sweep that "
+                f"recorded no identity; running this one into it would pool them in the "
+                "report. Give this sweep another --out, or add --append to keep both in this "
+                "folder (the report keeps their rows apart by every setting that differs).")
+        sweeps.append({"identity": None, "episodes": len(done),
+                       "note": "episodes run before sweep identities were recorded"})
+    entry = next((s for s in sweeps if s.get("identity") == identity), None)
+    if entry is None:
+        known = [s for s in sweeps if s.get("identity")]
+        if known and not append:
+            nearest = min(known, key=lambda s: len(identity_differences(identity,
+                                                                         s["identity"])))
+            several = (f"{len(known)} sweeps; the nearest differs in: " if len(known) > 1
+                       else "another sweep; what differs: ")
+            raise SweepMismatchError(
+                f"{out_dir} holds {several}"
+                f"{'; '.join(identity_differences(identity, nearest['identity']))}. Running "
+                "this sweep into it would pool the two sweeps' episodes in the report. Give "
+                "it another --out, or add --append to keep both sweeps in this folder (the "
+                "report keeps their rows apart by every setting that differs).")
+        _check_map_names(out_dir, identity, known)
+        entry = {"identity": identity, "first_run_at": _now()}
+        sweeps.append(entry)
+    entry.update({k: v for k, v in (about or {}).items()}, episodes=len(jobs),
+                 last_run_at=_now(), code_version=code_version())
+    meta = {"format": SWEEP_FORMAT, "sweeps": sweeps}
+    write_json(path, meta)
+    return meta
+
+
+def _check_map_names(out_dir: Path, identity: dict[str, Any],
+                     known: Sequence[dict[str, Any]]) -> None:
+    """One map name (the label in keys) must mean one map file over a folder's sweeps."""
+    names: dict[str, str] = {}
+    for spec in [m for s in known for m in s["identity"]["maps"]]:
+        names.setdefault(map_label(spec), spec)
+    for spec in identity["maps"]:
+        other = names.get(map_label(spec), spec)
+        if other != spec:
+            raise SweepMismatchError(
+                f"{out_dir}: the map name {map_label(spec)!r} is {other} in the folder and "
+                f"{spec} here; their episodes would share keys. Give this sweep another --out.")
+
+
+def _now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
 # --------------------------------------------------------------------------- the runner
 @dataclass
 class SweepSummary:
@@ -264,16 +517,26 @@ class SweepSummary:
 
 def run_sweep(jobs: Sequence[Job], out_dir: Path, workers: int = 2, backend: str = "local",
               ray_address: str | None = None, retry_failed: bool = False,
-              progress: bool = True, log: Callable[[str], None] = print) -> SweepSummary:
+              progress: bool = True, log: Callable[[str], None] = print, *,
+              append: bool = False, about: dict[str, Any] | None = None,
+              truths: dict[str, np.ndarray] | None = None) -> SweepSummary:
     """Run the jobs not yet in ``out_dir``'s log, appending one record per finished episode.
+
+    The folder is locked while the sweep runs (``FolderLock``) and must hold this sweep, or
+    none (``claim_folder``).
 
     Args:
         workers: worker processes (local backend; 0: run in this process) or the most tasks
             in flight (ray backend).
         retry_failed: run again the jobs whose last record failed (by default they are kept).
+        append: run these jobs into a folder that holds another sweep, as a sweep of its own.
+        about: what ``sweep.json`` says of the command (preset, argv, options given, ...).
+        truths: {map label: ground-truth cells}, drawn to ``OUT/maps/`` for the figures.
 
     Raises:
         OutputError: the output cannot be written (finished records stay in the log).
+        SweepLockedError: another sweep is running into ``out_dir``.
+        SweepMismatchError: ``out_dir`` holds another sweep and ``append`` is false.
         ConfigError: a bad backend or worker count, or ray missing for ``backend="ray"``.
     """
     if backend not in BACKENDS:
@@ -281,7 +544,18 @@ def run_sweep(jobs: Sequence[Job], out_dir: Path, workers: int = 2, backend: str
     if workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {workers}")
     out_dir = Path(out_dir)
-    episode_log = EpisodeLog(out_dir)
+    with FolderLock(out_dir, log):
+        episode_log = EpisodeLog(out_dir)
+        claim_folder(out_dir, jobs, episode_log.read().records, append, about)
+        for label, cells in (truths or {}).items():
+            write_map_png(out_dir / truth_file(label), cells)
+        return _run_missing(jobs, out_dir, episode_log, workers, backend, ray_address,
+                            retry_failed, progress, log)
+
+
+def _run_missing(jobs: Sequence[Job], out_dir: Path, episode_log: EpisodeLog, workers: int,
+                 backend: str, ray_address: str | None, retry_failed: bool, progress: bool,
+                 log: Callable[[str], None]) -> SweepSummary:
     contents = episode_log.prepare()
     for warning in contents.warnings:
         log(f"warning: {warning}")
@@ -419,10 +693,3 @@ def _run_ray(jobs: Sequence[Job], on_result: OnResult, address: str | None,
                                              f"{type(err).__name__}: {err})",
                                         attempts=MAX_ATTEMPTS), None)
             on_result(job, *result)
-
-
-def sweep_meta(preset: str, argv: Sequence[str], map_errors: list[dict[str, str]],
-               jobs: Sequence[Job]) -> dict[str, Any]:
-    """What ``OUT/sweep.json`` records about the last command run into the folder."""
-    return {"preset": preset, "argv": list(argv), "map_errors": map_errors,
-            "episodes": len(jobs), "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}

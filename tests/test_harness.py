@@ -236,8 +236,9 @@ def test_ray_backend_runs_the_episode_function(tmp_path, monkeypatch):
 def test_statistics_against_hand_values():
     s = summary([1.0, 2.0, 3.0, None])
     assert s["n"] == 3 and s["mean"] == 2.0 and s["std"] == pytest.approx(1.0)
-    # t_{0.975, 2} = 4.302653: half-width 4.302653 / sqrt(3).
-    assert s["ci_high"] - 2.0 == pytest.approx(4.302653 / 3**0.5, rel=1e-5)
+    # Percentile bootstrap: a resample of 3 values is all the smallest with probability
+    # 1/27 = 3.7 % > 2.5 %, so the 95 % interval is exactly [min, max].
+    assert (s["ci_low"], s["ci_high"]) == (1.0, 3.0)
     u, p = mann_whitney([1, 2, 3], [4, 5, 6])
     assert u == 0.0 and p == pytest.approx(0.1)  # exact: 2 of the 20 orderings are as extreme
 
@@ -260,9 +261,9 @@ def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
 
     managed = {"points_before": [10, 10], "points_after": [2, 3],
                "per_unk": [60.0, 40.0], "rad_m": [1.0, 1.5]}
-    groups = {("aws_hospital", 3, "async", "acslam"): [record(0.9, managed)],
-              ("aws_hospital", 3, "async", "mags"): [record(0.8)],
-              ("aws_hospital", 3, "async", "frontier"): [record(0.7)]}
+    groups = {("aws_hospital", 3, "async", "", "acslam"): [record(0.9, managed)],
+              ("aws_hospital", 3, "async", "", "mags"): [record(0.8)],
+              ("aws_hospital", 3, "async", "", "frontier"): [record(0.7)]}
     rows = [line for line in paper_comparison(groups) if line.startswith("| aws")]
     # 90 - (80 + 70) / 2 = +15 pp; 1 - 5 / 20 = 75 % cut; one request at 60 %, one at 40 %.
     assert rows[0].endswith("| +7.5 | +15.0 |")
@@ -270,7 +271,7 @@ def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
     assert rows[2].endswith("| 67.3 / 4.3 / 28.2 % | 50.0 / 0.0 / 50.0 % |")
     assert rows[3].endswith("| 76.2 / 5.1 / 8.5 % | 50.0 / 0.0 / 50.0 % |")
     assert rows[4].endswith("| 0.74 / 4.89 | 0.50 / 4.00 |")
-    assert paper_comparison({("office", 3, "async", "acslam"): [record(0.9)]}) == []
+    assert paper_comparison({("office", 3, "async", "", "acslam"): [record(0.9)]}) == []
     willow = {("willow_garage", *k[1:]): v for k, v in groups.items()}
     fig4 = [line for line in paper_comparison(willow) if "Fig. 4" in line]
     assert fig4[0].endswith("- frontier, 3R async (Fig. 4) [pp] | +6.7 | +20.0 |")
@@ -282,14 +283,16 @@ def test_the_map_quality_claim_counts_settings_and_significance():
         return [{"metrics": {"coverage": 0.9, "ssim": ssim + d, "rmse": rmse + d,
                              "alignment_error_m": ae + d}} for d in (0.0, 0.01, 0.02)]
 
-    groups = {("m", 2, "async", "acslam"): records(0.8, 0.2, 0.3),
-              ("m", 2, "async", "mags"): records(0.7, 0.3, 0.2),
-              ("m", 2, "async", "frontier"): records(0.9, 0.1, 0.4)}
+    groups = {("m", 2, "async", "", "acslam"): records(0.8, 0.2, 0.3),
+              ("m", 2, "async", "", "mags"): records(0.7, 0.3, 0.2),
+              ("m", 2, "async", "", "frontier"): records(0.9, 0.1, 0.4)}
     text = "\n".join(claims(groups))
     # Against mags: SSIM and RMSE better, AE worse; against frontier only AE better. With 3
-    # seeds a side the exact two-sided p is at least 0.1: nothing significant.
+    # seeds a side the exact two-sided p is at least 0.1: nothing can be significant.
+    never = "0 significant, 0 significantly reversed, 1 cannot be significant with these n"
     assert ("acslam maps better than mags** (the paper's Table III text: lower RMSE and AE, "
-            "higher SSIM): higher SSIM in 1 of 1 (0 significant); lower RMSE in 1 of 1 "
-            "(0 significant); lower AE in 0 of 1 (0 significant).") in text
-    assert ("higher SSIM in 0 of 1 (0 significant); lower RMSE in 0 of 1 (0 significant); "
-            "lower AE in 1 of 1 (0 significant).") in text
+            f"higher SSIM): higher SSIM in 1 of 1 ({never}); lower RMSE in 1 of 1 "
+            f"({never}); lower AE in 0 of 1 ({never}).") in text
+    assert (f"higher SSIM in 0 of 1 ({never}); lower RMSE in 0 of 1 ({never}); "
+            f"lower AE in 1 of 1 ({never}).") in text
+    assert "3 vs 3 seeds: smallest possible p = 0.1" in text
