@@ -749,8 +749,10 @@ def what_ran(meta: dict[str, Any], records: Sequence[dict],
         options = "; ".join(f"{flag.lstrip('-')} {describe_values(name, identity[name])}"
                             for name, flag in IDENTITY_OPTIONS.items() if name in identity)
         given = sweep.get("options_given")
-        preset = sweep.get("preset", "?")
-        if given is None:
+        preset = sweep.get("preset")
+        if preset is None:
+            source = "run by `evaluate.sweep.run_sweep`"
+        elif given is None:
             source = f"preset `{preset}`"
         elif not given:
             source = f"the `{preset}` preset as it is"
@@ -758,7 +760,8 @@ def what_ran(meta: dict[str, Any], records: Sequence[dict],
             source = "every option given on the command line"
         else:
             source = f"the `{preset}` preset with {', '.join(given)} given"
-        lines.append(f"- Sweep ({source}): {options}. Command: `{command}`.")
+        lines.append(f"- Sweep ({source}): {options}."
+                     + (f" Command: `{command}`." if "argv" in sweep else ""))
     versions = Counter((r.get("settings") or {}).get("code_version", "not recorded")
                        for r in records)
     if versions:
