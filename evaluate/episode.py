@@ -62,9 +62,10 @@ FINAL_METRICS = {  # name: meaning [unit]
     "rmse": "RMSE of occupancy against the truth",
     "alignment_error_m": "mean distance from seen true walls to the nearest mapped wall [m]",
     "acceptance_index": "Birk & Carpin acceptance index",
-    "ssim_paper_compat": "the paper script's SSIM",
-    "rmse_paper_compat": "the paper script's 'RMSE'",
-    "alignment_error_paper_compat": "the paper script's AE",
+    "ssim_paper_compat": "the paper script's SSIM [no unit]",
+    "rmse_paper_compat": "the paper script's 'RMSE' [grey levels, 0-255]",
+    "alignment_error_paper_compat": ("the paper script's AE [sum over pixels of uint8 grey-level "
+                                     "differences: paper script units]"),
     "team_ate_m": "RMS keyframe position error of all robots [m]",
     "loop_closures": "loop closures of all robots",
     "points_evaluated": "frontier points the server evaluated",

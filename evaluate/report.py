@@ -474,7 +474,7 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
         verdict = _verdict(wins, len(pairs))
         suffix = ""
         if pairs:
-            suffix = f" ({_tally(results)}; p < {ALPHA})"
+            suffix = f" ({_tally(results)})"
             delta = np.mean([_mean(groups, a, "coverage") - _mean(groups, b, "coverage")
                              for a, b in pairs])
             suffix += f"; mean difference over the settings {100 * delta:+.1f} pp"

@@ -364,10 +364,14 @@ class FolderLock:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as err:
+                if err.errno not in (errno.EWOULDBLOCK, errno.EACCES, errno.EAGAIN):
+                    # A file system without locks (some network mounts): run, unprotected.
+                    self.log(f"warning: {self.path}: cannot lock ({err.strerror or err}); "
+                             "nothing stops a second sweep started on this folder")
+                    self._fd = fd
+                    return self
                 holder = _read_holder(fd)
                 os.close(fd)
-                if err.errno not in (errno.EWOULDBLOCK, errno.EACCES, errno.EAGAIN):
-                    raise OutputError(_write_failure(self.path, err, 0)) from err
                 raise SweepLockedError(
                     f"another sweep is running into {self.path.parent} "
                     f"({_holder_text(holder)}); wait for it to finish, or give this one "
@@ -380,7 +384,8 @@ class FolderLock:
               "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         try:
             os.ftruncate(fd, 0)
-            os.pwrite(fd, (json.dumps(me) + "\n").encode(), 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+            os.write(fd, (json.dumps(me) + "\n").encode())
         except OSError as err:
             os.close(fd)
             raise OutputError(_write_failure(self.path, err, 0)) from err
@@ -397,7 +402,8 @@ class FolderLock:
 
 def _read_holder(fd: int) -> dict[str, Any]:
     try:
-        holder = json.loads(os.pread(fd, 4096, 0) or b"{}")
+        os.lseek(fd, 0, os.SEEK_SET)
+        holder = json.loads(os.read(fd, 4096) or b"{}")
     except (OSError, ValueError):
         return {}
     return holder if isinstance(holder, dict) else {}
