@@ -69,10 +69,10 @@ def value_range(name: str) -> tuple[float, float]:
     return RANGES.get(name, (0.0, math.inf))
 
 
-def summary(values: Sequence[float],
-            bounds: tuple[float, float] = (-math.inf, math.inf)) -> dict[str, float]:
-    """n, mean, std (ddof 1) and the 95 % percentile bootstrap interval of the mean, clipped
-    to ``bounds`` (the quantity's range); NaNs and None dropped."""
+def summary(values: Sequence[float], bounds: tuple[float, float] = (-math.inf, math.inf),
+            ci: bool = True) -> dict[str, float]:
+    """n, mean, std (ddof 1) and (``ci``) the 95 % percentile bootstrap interval of the mean,
+    clipped to ``bounds`` (the quantity's range), else NaN; NaNs and None dropped."""
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=np.float64)
     n = v.size
     if n == 0:
@@ -81,7 +81,7 @@ def summary(values: Sequence[float],
     mean = float(v.mean())
     if n == 1:
         return {"n": 1, "mean": mean, "std": math.nan, "ci_low": math.nan, "ci_high": math.nan}
-    low, high = bootstrap_ci(v)
+    low, high = bootstrap_ci(v) if ci else (math.nan, math.nan)
     return {"n": n, "mean": mean, "std": float(v.std(ddof=1)),
             "ci_low": min(max(low, bounds[0]), bounds[1]),
             "ci_high": min(max(high, bounds[0]), bounds[1])}
@@ -300,7 +300,7 @@ def _setting_cells(key: Key, groups: dict[Key, list[dict]]) -> list[str]:
 
 def _cells(records: Sequence[dict], columns: Sequence[tuple]) -> list[str]:
     """One formatted summary per (metric, scale, digits, with CI) column."""
-    return [_fmt(summary(_values(records, name), value_range(name)), scale, digits, ci)
+    return [_fmt(summary(_values(records, name), value_range(name), ci), scale, digits, ci)
             for name, scale, digits, ci in columns]
 
 
@@ -363,8 +363,8 @@ def management_tables(groups: dict[Key, list[dict]]) -> list[str]:
         share = _points_cut(managed)
         cut = "–" if share is None else f"{100 * share:.0f} %"
         points.append([*_setting_cells(key, groups), str(len(before)),
-                       _fmt(summary(before), digits=1, ci=False),
-                       _fmt(summary(after), digits=1, ci=False), cut])
+                       _fmt(summary(before, ci=False), digits=1, ci=False),
+                       _fmt(summary(after, ci=False), digits=1, ci=False), cut])
         shares = metrics.per_unk_usage(_pooled(managed, "per_unk")).values()
         per_unk.append([*_setting_cells(key, groups), *(f"{100 * s:.1f} %" for s in shares)])
         shares = metrics.rad_usage(_pooled(managed, "rad_m")).values()
@@ -743,8 +743,8 @@ def what_ran(meta: dict[str, Any], records: Sequence[dict],
         command = " ".join(["python -m evaluate", *sweep.get("argv", [])])
         if identity is None:
             source = sweep.get("note", "a sweep that recorded no identity")
-            lines.append(f"- {sweep.get('episodes', '?')} {source}"
-                         + (f" (`{command}`)." if sweep.get("argv") else "."))
+            lines.append(f"- {source[0].upper()}{source[1:]} ({sweep.get('episodes', '?')} "
+                         "episodes" + (f"; `{command}`)." if sweep.get("argv") else ")."))
             continue
         options = "; ".join(f"{flag.lstrip('-')} {describe_values(name, identity[name])}"
                             for name, flag in IDENTITY_OPTIONS.items() if name in identity)
