@@ -14,6 +14,7 @@ from acslam_env.errors import (
     MapFileError,
     MapFileNotFoundError,
 )
+from acslam_env.profiles import profiles
 from acslam_env.world import OccupancyGrid, load_map, make_preset, presets
 
 __version__ = "0.1.0"
@@ -32,5 +33,6 @@ __all__ = [
     "make_preset",
     "parallel_env",
     "presets",
+    "profiles",
     "raw_env",
 ]

@@ -1,7 +1,10 @@
 """Every setting of the env, its unit, its default and its allowed range, in one dataclass.
 
 ``EnvConfig.from_kwargs(**settings)`` rejects unknown names and out-of-range values with a
-``ConfigError`` (also a ``ValueError``) that names the setting and what is allowed.
+``ConfigError`` (also a ``ValueError``) that names the setting and what is allowed. A
+``profile`` (``acslam_env.profiles``) gives its values as defaults: ``from_kwargs`` applies the
+profile first, then every explicit setting over it (constructing ``EnvConfig(...)`` directly
+records the name only).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from acslam_env.errors import ConfigError
+from acslam_env.profiles import profile_names, profile_settings
 
 # α1..α4 of the odometry noise model (acslam_env.robot): wheel odometry with IMU-aided heading
 # (rotation 3% of itself, 0.01 rad per √m of travel; translation 4.5% of itself).
@@ -34,6 +38,10 @@ def _setting(default: Any, doc: str, unit: str = "", lo: float | None = None,
 class EnvConfig:
     """Settings of ``acslam_env.parallel_env``; see each field's ``metadata['doc']``."""
 
+    profile: str = _setting(
+        "default", "named set of defaults (acslam_env.profiles()): default, the ideal fast "
+        "system; ahmed2024, the paper's ROS system; explicit settings override it",
+        choices=profile_names())
     map: str = _setting("hospital", "preset name (see acslam_env.presets()) or a map_server yaml")
     map_seed: int | None = _setting(
         None, "seed of a fresh procedural layout for a preset; None: the preset's own layout",
@@ -63,6 +71,19 @@ class EnvConfig:
         1, "goal requests served per server cycle in async mode", lo=1, hi=64)
     server_time_per_point_s: float = _setting(
         0.0, "simulated server time charged per evaluated frontier point", "s", lo=0.0)
+    server_time_per_request_s: float = _setting(
+        0.0, "simulated server time charged once per robot request that uses the server "
+        "(sync: a round costs the maximum over robots, async: the sum)", "s", lo=0.0)
+    controller_overhead_s: float = _setting(
+        0.0, "a robot whose request used the server starts its goal (and its timers) this long "
+        "after the server releases it: the controller loop's overheads", "s", lo=0.0)
+    merge_timeout_share: float = _setting(
+        0.0, "share of the merge-points requests on long lists (merge_timeout_min_points) "
+        "that time out and return no points, spread evenly; 0: none", lo=0.0, hi=1.0)
+    merge_timeout_min_points: int = _setting(
+        50, "a merge-points request on at least this many points is a long one", lo=1)
+    merge_timeout_s: float = _setting(
+        2.5, "a timed-out merge-points request holds the server this long", "s", lo=0.0)
     lidar_beams: int = _setting(360, "beams per scan", lo=1, hi=4096)
     lidar_fov_rad: float = _setting(2 * math.pi, "lidar field of view", "rad", lo=0.01,
                                     hi=2 * math.pi)
@@ -159,7 +180,13 @@ class EnvConfig:
                     f"unknown setting {name!r}{hint}. Valid settings: {', '.join(sorted(known))}"
                 )
         defaults = {f.name: f.default for f in fields(cls)}
-        config = cls(**{name: _plain(value, defaults[name]) for name, value in settings.items()})
+        profile = _plain(settings.get("profile", "default"), "")
+        if not isinstance(profile, str) or profile not in profile_names():
+            raise ConfigError(f"setting 'profile' is {profile!r}; valid profiles: "
+                              f"{', '.join(profile_names())} (see acslam_env.profiles())")
+        # The profile's values first, then every explicit setting over them.
+        merged = {**profile_settings(profile), **settings}
+        config = cls(**{name: _plain(value, defaults[name]) for name, value in merged.items()})
         config.validate()
         return config
 

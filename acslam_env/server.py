@@ -4,10 +4,16 @@ call, as the paper's server nodes provide them.
 The server owns the whole serving model. It advances the simulation to the next server cycle at
 which robots ask for goals and it is free (``advance``); it serves the goal requests of a cycle
 in priority order (robot_0 first), at most ``server_capacity`` of them in async mode, every
-robot in sync mode, and defers the rest (``serve``); every service that evaluates frontier
-points counts them and charges ``server_time_per_point_s`` of simulated time per point, and a
+robot in sync mode, and defers the rest (``serve``). Every service that evaluates frontier
+points counts them and charges the robot's request ``server_time_per_point_s`` of simulated
+time per point, plus ``server_time_per_request_s`` once per request; at ``serve`` the decision's
+charges are folded into the clock (``busy_until_s``): in async mode one request at a time (the
+sum), in sync mode the robots' matrices of a round in parallel (the maximum over robots). A
 robot served at a cycle is released onto its goal when the server has finished that work, so a
-coordinator that evaluates fewer points serves its robots sooner, as on the real server.
+coordinator that evaluates fewer points serves its robots sooner, as on the real server; a robot
+that arrives while the server is busy waits for the first cycle after it is free. A
+merge-points request (``merge_points``) may time out on a long list (``merge_timeout_share``):
+the robot gets no points and asks again at the next cycle.
 
 The reward matrix R = [reward, x, y] (Ahmed et al. MFI 2024, Eq. 1) of a robot and a set of
 points is Placed & Castellanos's reward (IROS 2021): the D-optimality of the robot's pose graph
@@ -16,6 +22,7 @@ hallucinated along its planned path to each point (``acslam_env.slam.hallucinati
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
@@ -52,10 +59,15 @@ class Server:
 
     Attributes:
         decision: the decision point the robots are at (``Simulation.decide``).
-        busy_until_s: simulated time [s] until which the server computes.
+        busy_until_s: simulated time [s] until which the server computes (a property: this
+            decision's charges included).
         next_cycle_s: simulated time [s] of the next server cycle.
         points_evaluated: frontier points evaluated this episode (path lengths, rewards).
         calls: service calls that evaluated points this episode.
+        requests: robot requests that used the server this episode (one per robot and
+            decision at which it called a charging service, timed-out merges included).
+        merge_requests: ``merge_points`` calls; ``long_merge_requests`` those on long lists
+            that the timeout rule counted; ``merge_timeouts`` those that timed out.
         reward_calls: ``reward_matrix`` calls this episode.
         hallucinated_nodes: pose-graph nodes hallucinated by those calls, in all.
         reward_wall_s: wall-clock time spent in them [s] (real time, not simulated).
@@ -70,13 +82,23 @@ class Server:
         self._reset_clock()
 
     def _reset_clock(self) -> None:
-        self.busy_until_s = 0.0
+        self._busy_s = 0.0  # committed work, up to the last fold
+        # The decision's charges, in order: (robot index, seconds); ``_evaluating``: the robots
+        # whose requests evaluated points at this decision, each pays the fixed cost once.
+        self._charges: list[tuple[int, float]] = []
+        self._evaluating: set[int] = set()
+        self._events: list[Event] = []
+        self._merge_outcome: bool | None = None  # sync: the round's one merge
         self.next_cycle_s = self.config.server_period_s  # the decision at reset is cycle 0
         self.points_evaluated = 0
         self.calls = 0
         self.reward_calls = 0
         self.hallucinated_nodes = 0
         self.reward_wall_s = 0.0
+        self.requests = 0
+        self.merge_requests = 0
+        self.long_merge_requests = 0
+        self.merge_timeouts = 0
 
     def reset(self) -> Decision:
         """Start the episode's serving (after ``sim.reset``): the first decision point."""
@@ -92,19 +114,68 @@ class Server:
                 f"unknown agent {agent!r}; agents are {', '.join(self.agents)}"
             ) from None
 
+    # ------------------------------------------------------------------------ clock
+    @property
+    def busy_until_s(self) -> float:
+        """Simulated time [s] until which the server computes, this decision's charges
+        included: from now (or the end of earlier work), in async mode the sum of the requests'
+        costs (one request at a time), in sync mode their maximum (the robots' matrices of a
+        round are computed in parallel). A request that evaluated points costs
+        ``server_time_per_request_s`` plus ``server_time_per_point_s`` per point; one whose
+        merge timed out, ``merge_timeout_s``."""
+        if not self._charges:
+            return self._busy_s
+        per_robot: dict[int, float] = {}
+        for index, seconds in self._charges:
+            if index not in per_robot:
+                per_robot[index] = (self.config.server_time_per_request_s
+                                    if index in self._evaluating else 0.0)
+            per_robot[index] += seconds
+        t = max(self._busy_s, self.sim.time_s)
+        if self.config.coordination == "sync":
+            return t + max(per_robot.values())
+        for seconds in per_robot.values():
+            t += seconds
+        return t
+
+    def _fold(self) -> set[int]:
+        """Commit this decision's charges to the clock (``busy_until_s``); the robots whose
+        requests used the server."""
+        requesting = {index for index, _ in self._charges}
+        if requesting:
+            self._busy_s = self.busy_until_s
+            self.requests += len(requesting)
+        self._charges, self._evaluating = [], set()
+        self._merge_outcome = None
+        return requesting
+
+    def _charge(self, index: int, points: int) -> None:
+        """Count ``points`` evaluated for robot ``index``'s request, and charge the clock
+        ``server_time_per_point_s`` each (and, once per request, the fixed cost)."""
+        self.points_evaluated += points
+        self.calls += 1
+        self._evaluating.add(index)
+        self._charges.append((index, points * self.config.server_time_per_point_s))
+
     # --------------------------------------------------------------------- serving
     def serve(self, requests: Mapping[int, int]) -> list[Event]:
         """Serve this cycle's goal requests {robot index: candidate index} in priority order.
 
         A request of a busy robot is ignored; one for a candidate the robot cannot reach is an
-        ``invalid_action`` event; past the cycle's capacity a request is ``deferred``. A served
-        robot is released onto its goal when the server is free (``busy_until_s``).
+        ``invalid_action`` event; past the cycle's capacity a request is ``deferred``. The
+        decision's charges are committed first (``busy_until_s``); a served robot is released
+        onto its goal when the server is free, ``controller_overhead_s`` later when its request
+        used the server (the controller's loop; a coordinator that runs on the robot, calling no
+        service, has none). The events also carry this decision's ``merge_timeout`` events.
         """
         sim, decision = self.sim, self.decision
         now = sim.time_s
+        requesting = self._fold()
+        release_s = max(now, self._busy_s)
+        overhead_s = self.config.controller_overhead_s
         capacity = (self.config.server_capacity if self.config.coordination == "async"
                     else len(sim.robots))
-        events: list[Event] = []
+        events, self._events = self._events, []
         for index in sorted(requests):
             k, robot = requests[index], sim.robots[index]
             if not robot.idle:
@@ -117,7 +188,8 @@ class Server:
                 events.append(Event(now, index, "deferred", {"action": k}))
                 continue
             goal = decision.candidates.xy_m[k]
-            sim.navigator.assign(robot, plan, k, goal, max(now, self.busy_until_s))
+            sim.navigator.assign(robot, plan, k, goal,
+                                 release_s + (overhead_s if index in requesting else 0.0))
             capacity -= 1
             events.append(Event(now, index, "goal_assigned", {"goal_xy_m": goal.tolist()}))
         return events
@@ -126,21 +198,15 @@ class Server:
         """Tick the simulation to the next server cycle at which robots ask for goals and the
         server is free, or to the end of the episode; the decision point there."""
         sim, period = self.sim, self.config.server_period_s
+        self._fold()
         while sim.time_s < self.config.max_time_s - 1e-9:
             sim.tick()
             if sim.time_s + 1e-9 >= self.next_cycle_s:
                 self.next_cycle_s = (np.floor(sim.time_s / period + 1e-9) + 1) * period
-                if sim.time_s + 1e-9 >= self.busy_until_s and sim.decision_due():
+                if sim.time_s + 1e-9 >= self._busy_s and sim.decision_due():
                     break
         self.decision = sim.decide()
         return self.decision
-
-    def _charge(self, points: int) -> None:
-        """Count ``points`` evaluated and charge the simulated clock for them."""
-        self.points_evaluated += points
-        self.calls += 1
-        cost = points * self.config.server_time_per_point_s
-        self.busy_until_s = max(self.busy_until_s, self.sim.time_s) + cost
 
     # -------------------------------------------------------------------- services
     def merged_map(self) -> OccupancyGrid:
@@ -150,6 +216,45 @@ class Server:
     def merged_points(self) -> np.ndarray:
         """(K, 2) the merged, de-duplicated frontier list in the world frame [m]."""
         return self.decision.candidates.xy_m.copy()
+
+    def merge_points(self, agent: str, rows: np.ndarray) -> np.ndarray:
+        """The robot's merge-points request on the candidate rows ``rows`` (its merged list):
+        the same rows, or none when the request times out.
+
+        The paper's merge-points client gives up after ``merge_timeout_s`` and returns an empty
+        list; the robot asks again at the next cycle. The reference gives no merge time per
+        point, only the share of long requests that timed out (80-90 % of those on lists of
+        >= 50 points), so the rule is that share, spread evenly and deterministically: the
+        k-th long request (at least ``merge_timeout_min_points`` rows) of the episode times out
+        when ceil(k · share) > ceil((k - 1) · share) (share 0.85: the 1st to 6th, 8th to 13th,
+        ...; 0.8: four of every five). In sync mode a round has one merge, so every robot of the
+        decision gets the first request's outcome. A timed-out request holds the server for
+        ``merge_timeout_s``, evaluates no point, and is a ``merge_timeout`` event; requests
+        that succeed cost nothing here (the fixed cost per request covers the merge).
+        """
+        index = self.agent_index(agent)
+        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
+        cfg = self.config
+        self.merge_requests += 1
+        long = len(rows) >= cfg.merge_timeout_min_points
+        if cfg.coordination == "sync" and self._merge_outcome is not None:
+            timed_out = self._merge_outcome
+        else:
+            timed_out = False
+            if long and cfg.merge_timeout_share > 0:
+                self.long_merge_requests += 1
+                k = self.long_merge_requests
+                share = cfg.merge_timeout_share
+                timed_out = (math.ceil(k * share - 1e-9)
+                             > math.ceil((k - 1) * share - 1e-9))
+            self._merge_outcome = timed_out
+        if not timed_out:
+            return rows
+        self.merge_timeouts += 1
+        self._charges.append((index, cfg.merge_timeout_s))
+        self._events.append(Event(self.sim.time_s, index, "merge_timeout",
+                                  {"points": len(rows)}))
+        return rows[:0]
 
     def own_candidates(self, agent: str) -> np.ndarray:
         """Indices into the candidate table of the points in the robot's own frontier list."""
@@ -166,7 +271,7 @@ class Server:
     def path_lengths_m(self, agent: str, xy_m: np.ndarray) -> np.ndarray:
         """(K,) path lengths [m] on the robot's own map to world points (inf: unreachable)."""
         xy_m = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-        self._charge(len(xy_m))
+        self._charge(self.agent_index(agent), len(xy_m))
         return self.sim.navigator.plan(self.sim.robots[self.agent_index(agent)], xy_m).lengths_m
 
     def reward_matrix(
@@ -224,7 +329,7 @@ class Server:
             if variant == "entropy":
                 self._add_entropy_terms(index, xy, out)
             self.hallucinated_nodes += new_nodes
-        self._charge(len(xy))
+        self._charge(index, len(xy))
         self.reward_calls += 1
         self.reward_wall_s += time.perf_counter() - started
         return out

@@ -93,7 +93,9 @@ class ACSlamCoordinator(Coordinator):
             ``points_before`` (the merged list), ``already_assigned`` (points of it that are
             goals assigned before, left out), ``points_after``, ``per_unk`` and ``rad_m`` (the
             values used), ``rounds``, ``tried`` ([(PER_UNK, RAD), ...]), ``action`` (None:
-            WAIT) and ``goal_xy_m``; for the paper's Tables I and II and Fig. 5.
+            WAIT), ``goal_xy_m`` and ``merge_timeout`` (the merge-points call timed out:
+            ``server.merge_points``; then PER_UNK = RAD = 0, as the public runs log it); for
+            the paper's Tables I and II (with and without the timed-out requests) and Fig. 5.
         waits: robot index -> server cycles it has waited (async mode).
     """
 
@@ -169,9 +171,14 @@ class ACSlamCoordinator(Coordinator):
         record: dict[str, Any] = {
             "time_s": info.get("time_s"), "agent": agent, "points_before": len(allowed),
             "points_after": 0, "per_unk": self.per_unk, "rad_m": self.rad_m, "rounds": 0,
-            "tried": [], "action": None, "goal_xy_m": None,
+            "tried": [], "action": None, "goal_xy_m": None, "merge_timeout": False,
         }
         self.decisions.append(record)
+        # The merge-points call: on a long list it may time out and return nothing (logged,
+        # as the public runs log it, with PER_UNK = RAD = 0); the robot asks again next cycle.
+        if len(allowed) and len(server.merge_points(agent, allowed)) == 0:
+            record.update(merge_timeout=True, per_unk=0.0, rad_m=0.0)
+            return None
         # Goals already assigned can never be chosen again (their reward is -inf): they leave
         # the list before management, so they take no place among the MAX_PTS points.
         if self.assigned_goals_xy_m and len(allowed):

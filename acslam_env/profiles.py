@@ -1,0 +1,120 @@
+"""Named profiles: sets of settings that make the env behave like one system.
+
+``parallel_env(profile="ahmed2024")`` takes the profile's values as its defaults; any setting
+given explicitly overrides them (``EnvConfig.from_kwargs`` applies the profile first, then the
+explicit settings, and records ``profile`` in the config). ``acslam_env.profiles()`` returns
+every profile as {name: {setting: (value, source)}}; printed, it is a table.
+
+- ``default``: this env's own defaults, an *ideal, fast* system: an instant server (no time per
+  request or per point, no merge timeouts), robots at 0.5 m/s that start a goal the moment the
+  server answers, an 8 m / 360-beam lidar. What every setting is when no profile is named.
+- ``ahmed2024``: the paper's ROS system (Ahmed et al., MFI 2024) as its public code runs it
+  (MF-Ahmed/ACSLAM_Karto over JulioPlaced/active_graph_slam): a server that serves one request
+  at a time and takes seconds per request and per evaluated point, a merge-points call that
+  times out on long lists, robots capped at 0.35 m/s with a 90 s goal wait, a 12 m / 720-beam
+  lidar. Every value cites the line of ``reference/ahmed2024-real-system.md`` (which names the
+  file of the public code) or the section of the paper it comes from.
+
+Not (yet) in ``ahmed2024``, though the reference describes them: the candidate pipeline of
+Placed's system (RRT detectors, MeanShift filter, exact-duplicates-only merging), Karto's
+sequential scan matcher, the paper's start poses; their settings keep the default values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+__all__ = ["PROFILES", "Profiles", "profile_names", "profile_settings", "profiles"]
+
+_REF = "reference/ahmed2024-real-system.md"
+
+# name -> {setting: (value, source)}. The default profile's values are EnvConfig's field
+# defaults for the settings ahmed2024 sets (a test checks that they agree).
+PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
+    "default": {
+        "server_time_per_request_s": (0.0, "acslam_env default: an instant server"),
+        "server_time_per_point_s": (0.0, "acslam_env default: an instant server"),
+        "server_capacity": (1, "acslam_env default: one goal per server cycle (async)"),
+        "server_period_s": (1.0, "acslam_env default: a 1 s server cycle"),
+        "controller_overhead_s": (0.0, "acslam_env default: a goal starts when the server answers"),
+        "merge_timeout_share": (0.0, "acslam_env default: merge-points never times out"),
+        "merge_timeout_min_points": (50, "acslam_env default (inactive: share 0)"),
+        "merge_timeout_s": (2.5, "acslam_env default (inactive: share 0)"),
+        "max_candidates": (32, "acslam_env default: a 32-row candidate table"),
+        "max_speed_mps": (0.5, "acslam_env default: an ideal, fast robot"),
+        "goal_timeout_s": (120.0, "acslam_env default"),
+        "goal_tolerance_m": (0.3, "acslam_env default"),
+        "lidar_range_m": (8.0, "acslam_env default"),
+        "lidar_beams": (360, "acslam_env default: one beam per degree"),
+    },
+    "ahmed2024": {
+        "server_time_per_request_s": (
+            6.7, f"{_REF}, Server and timing: fit of seconds per request against points per "
+            "request on the public 3-robot server-bound runs, about 6.7 s fixed"),
+        "server_time_per_point_s": (
+            2.4, f"{_REF}, Server and timing: the same fit's slope, 2.41 s per point on Willow "
+            "Garage, 2.37 s on the hospital; 2.4, the value both give at the precision of the "
+            "6.7 s intercept (set 2.41 or 2.37 explicitly for one map)"),
+        "server_capacity": (
+            1, f"{_REF}, Server and timing: one request at a time, the manager holds the server "
+            "until the robot's reward matrix is back (async manager.py); paper III-C: the server "
+            "is used once at a time"),
+        "server_period_s": (
+            1.0, f"{_REF}, Server and timing: the controller loop's 1 Hz rate"),
+        "controller_overhead_s": (
+            1.5, f"{_REF}, Server and timing: controller loop overheads, sleep(1) and a 0.5 s "
+            "delay per cycle (the 1 Hz rate is server_period_s)"),
+        "merge_timeout_share": (
+            0.85, f"{_REF}, Server and timing: 80-90 % of the requests whose input list has "
+            ">= 50 points time out; 0.85, the middle of that range"),
+        "merge_timeout_min_points": (
+            50, f"{_REF}, Server and timing: the >= 50-point lists of that share"),
+        "merge_timeout_s": (
+            2.5, f"{_REF}, Server and timing: the merge-points client times out at 2.5 s and "
+            "returns an empty list (logged with RAD = PER_UNK = 0)"),
+        "max_candidates": (
+            128, f"{_REF}, Frontier candidates: the server concatenates every robot's list with "
+            "no cap, lists of 27-50 points (median) up to about 100; 128 holds them all"),
+        "max_speed_mps": (
+            0.35, f"{_REF}, Robots and navigation: TrajectoryPlannerROS (the DWA line is "
+            "commented out in move_baseSafe.launch), max 0.35 m/s in trajectory_planner.yaml; "
+            "the paper (III) names DWA, whose file says 0.2 m/s: the code ran the figures"),
+        "goal_timeout_s": (
+            90.0, f"{_REF}, Server and timing: sendGoal waits up to 90 s"),
+        "goal_tolerance_m": (
+            0.25, f"{_REF}, Robots and navigation: goal tolerance about 0.25 m"),
+        "lidar_range_m": (
+            12.0, f"{_REF}, Robots and navigation: lidar of the robot model, about 12 m"),
+        "lidar_beams": (
+            720, f"{_REF}, Robots and navigation: lidar of the robot model, 720 beams"),
+    },
+}
+
+
+class Profiles(dict):
+    """{profile: {setting: (value, source)}}; ``str()`` is a table of every value and source."""
+
+    def __str__(self) -> str:
+        lines = []
+        for name, settings in self.items():
+            lines.append(f"profile {name!r}:")
+            width = max((len(s) for s in settings), default=0)
+            for setting, (value, source) in settings.items():
+                lines.append(f"  {setting:<{width}}  {value!r:<6}  {source}")
+        return "\n".join(lines)
+
+
+def profile_names() -> tuple[str, ...]:
+    """The names a ``profile`` setting accepts: ("default", "ahmed2024")."""
+    return tuple(PROFILES)
+
+
+def profiles() -> Profiles:
+    """Every profile: {name: {setting: (value, source)}}; ``print(profiles())`` shows a table."""
+    return Profiles({name: dict(settings) for name, settings in PROFILES.items()})
+
+
+def profile_settings(name: str) -> Mapping[str, Any]:
+    """{setting: value} of profile ``name`` (the caller checks the name)."""
+    return {setting: value for setting, (value, _) in PROFILES[name].items()}
