@@ -8,19 +8,21 @@
     while env.agents:
         obs, rewards, terms, truncs, infos = env.step(coordinator.act(obs, infos))
 
-=============  ===========================================================================
-name           method
-=============  ===========================================================================
-``acslam``     Ahmed et al., MFI 2024: merged list, PER_UNK / RAD frontier management,
-               D-optimality reward matrices, spread R - K/d², priorities, GOAL_SKIP_WAIT
-``mags``       Placed & Castellanos, IROS 2021, on each robot's own frontiers (MAGS)
-``frontier``   Yamauchi 1997: nearest own frontier by path length
-``utility``    Burgard et al., T-RO 2005: utility reduction near assigned targets
-``hungarian``  optimal assignment (Kuhn 1955) on path length minus information gain
-``random``     a uniformly random reachable candidate
-``rl``         a model trained by ``python -m train`` (``make("rl", path=...)``; needs the
-               ``rl`` extra, imported only when a model is loaded)
-=============  ===========================================================================
+================  ===========================================================================
+name              method
+================  ===========================================================================
+``acslam``        Ahmed et al., MFI 2024: merged list, PER_UNK / RAD frontier management,
+                  D-optimality reward matrices, spread R - K/d², priorities, GOAL_SKIP_WAIT
+``mags``          Placed & Castellanos, IROS 2021, on each robot's own frontiers (MAGS)
+``frontier``      Yamauchi 1997: nearest own frontier by path length
+``explore_lite``  m-explore's explore_lite on each robot (the paper's Frontier baseline as
+                  run): cost 3 x distance - frontier size, frontiers >= 0.5 m, a blacklist
+``utility``       Burgard et al., T-RO 2005: utility reduction near assigned targets
+``hungarian``     optimal assignment (Kuhn 1955) on path length minus information gain
+``random``        a uniformly random reachable candidate
+``rl``            a model trained by ``python -m train`` (``make("rl", path=...)``; needs the
+                  ``rl`` extra, imported only when a model is loaded)
+================  ===========================================================================
 
 ``make(name, **params)`` builds one; every parameter is a constructor argument with the paper's
 value as its default. An unknown name or parameter is a ``ConfigError`` (a ``ValueError``) that
@@ -38,6 +40,7 @@ from policies import management
 from policies.acslam import ACSlamCoordinator
 from policies.base import Coordinator, CoordinatorProtocol, NotResetError
 from policies.baselines import HungarianCoordinator, RandomCoordinator, UtilityCoordinator
+from policies.explore_lite import ExploreLiteCoordinator
 from policies.frontier import FrontierCoordinator
 from policies.mags import MAGSCoordinator
 from policies.rl import RLCoordinator
@@ -46,6 +49,7 @@ __all__ = [
     "ACSlamCoordinator",
     "Coordinator",
     "CoordinatorProtocol",
+    "ExploreLiteCoordinator",
     "FrontierCoordinator",
     "HungarianCoordinator",
     "MAGSCoordinator",
@@ -124,7 +128,8 @@ def _parameters(cls: type) -> tuple[str, ...]:
                  if name != "self" and p.kind in kinds)
 
 
-for _cls in (ACSlamCoordinator, FrontierCoordinator, HungarianCoordinator, MAGSCoordinator,
-             RandomCoordinator, RLCoordinator, UtilityCoordinator):
+for _cls in (ACSlamCoordinator, ExploreLiteCoordinator, FrontierCoordinator,
+             HungarianCoordinator, MAGSCoordinator, RandomCoordinator, RLCoordinator,
+             UtilityCoordinator):
     register(_cls.name, _cls)
 del _cls

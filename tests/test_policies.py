@@ -226,10 +226,10 @@ def test_every_robot_asking_every_cycle_is_served_within_the_bound():
 
 # ------------------------------------------------------------------------------- registry
 def test_available_and_make():
-    assert policies.available() == ("acslam", "frontier", "hungarian", "mags", "random", "rl",
-                                    "utility")
-    assert policies.scripted() == ("acslam", "frontier", "hungarian", "mags", "random",
-                                   "utility")
+    assert policies.available() == ("acslam", "explore_lite", "frontier", "hungarian", "mags",
+                                    "random", "rl", "utility")
+    assert policies.scripted() == ("acslam", "explore_lite", "frontier", "hungarian", "mags",
+                                   "random", "utility")
     with pytest.raises(ConfigError, match="'path'"):
         policies.make("rl")  # a trained model needs its file
     for name in policies.scripted():
@@ -296,6 +296,9 @@ class FakeServer:
 
     def merged_map(self):
         return self.grid
+
+    def merge_points(self, agent, rows):
+        return np.asarray(rows)  # never times out
 
     def reward_matrix(self, agent, xy_m, variant="placed"):
         xy = np.asarray(xy_m).reshape(-1, 2)
