@@ -7,6 +7,14 @@ reachable ones only) with its reward matrix R = [reward, x, y] (``server.reward_
 D-optimality of its pose graph with the path to each point hallucinated) and takes the best. No
 frontier management, no spread: two robots may pick the same point. Ties go to the lower
 candidate index; a robot without a finite reward WAITs.
+
+``candidates="merged"``: MAGS as the paper's public code ran it (``MAGS`` branch;
+``reference/ahmed2024-real-system.md``, Baselines): each robot scores the *merged* list of all
+robots (every candidate it can reach), no management (points before = points after), served
+one at a time through the same server, paying the same cost per request and per point. The
+reference does not say that MAGS's merge-points requests timed out (the logged timeouts are the
+managed method's), and a merge without management is the cheaper one, so this mode does not go
+through ``server.merge_points`` and never times out.
 """
 
 from __future__ import annotations
@@ -36,18 +44,24 @@ class MAGSCoordinator(IndependentCoordinator):
     Args:
         reward_variant: the ``variant`` passed to ``server.reward_matrix`` ("placed": Placed's
             reward).
+        candidates: which points a robot scores: "own" (its own frontier list) or "merged"
+            (the merged list of all robots, as the paper's runs; see the module docstring).
     """
 
     name = "mags"
+    CANDIDATES = ("own", "merged")
 
-    def __init__(self, reward_variant: str = "placed") -> None:
+    def __init__(self, reward_variant: str = "placed", candidates: str = "own") -> None:
         super().__init__()
         check_choice(self.name, "reward_variant", reward_variant, REWARD_VARIANTS)
+        check_choice(self.name, "candidates", candidates, self.CANDIDATES)
         self.reward_variant = reward_variant
+        self.candidates = candidates
 
     def _pick(self, agent: str, obs: Mapping[str, np.ndarray],
               allowed: np.ndarray) -> int | None:
-        own = np.intersect1d(self.env.server.own_candidates(agent), allowed)
+        own = (allowed if self.candidates == "merged"
+               else np.intersect1d(self.env.server.own_candidates(agent), allowed))
         if len(own) == 0:
             return None
         R = self.env.server.reward_matrix(agent, self.candidates_xy_m()[own],

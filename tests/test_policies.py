@@ -415,6 +415,22 @@ def test_mags_takes_the_best_own_reward_and_ignores_the_others():
     assert env.server.evaluated == [("robot_0", 3), ("robot_1", 2)]
 
 
+def test_mags_as_the_paper_ran_it_scores_the_merged_list():
+    xy = [[0.0, 0.0], [1.0, 0.0], [9.0, 0.0]]
+    rewards = {a: {(0.0, 0.0): 10.0, (1.0, 0.0): 9.0, (9.0, 0.0): 12.0}
+               for a in ("robot_0", "robot_1")}
+    env = FakeEnv(xy, rewards=rewards, own={"robot_0": [0, 1], "robot_1": [0, 1]})
+    obs = {"robot_0": fake_obs([1.0, 1.0, 8.0]), "robot_1": fake_obs([1.0, 1.0, None])}
+    coordinator = policies.make("mags", candidates="merged")
+    coordinator.reset(env)
+    # robot_0 scores all three (its own list has only 0 and 1): point 2's 12 wins; robot_1
+    # cannot reach point 2 and takes point 0 (10), the same as no spread would give.
+    assert coordinator.act(obs, {}) == {"robot_0": 2, "robot_1": 0}
+    assert env.server.evaluated == [("robot_0", 3), ("robot_1", 2)]
+    with pytest.raises(ConfigError, match="own, merged"):
+        policies.make("mags", candidates="all")
+
+
 def test_acslam_sync_spreads_the_second_robot_by_hand():
     xy = [[0.0, 0.0], [1.0, 0.0], [0.0, 4.0]]
     rewards = {a: {(0.0, 0.0): 10.0, (1.0, 0.0): 8.0, (0.0, 4.0): 7.5}
