@@ -47,7 +47,8 @@ def test_schedule_is_deterministic_and_a_shorter_run_is_its_start():
     assert soak.schedule(20, seed=4) != long
     # Each value of an axis comes once in every round of that axis's length.
     assert sorted(s.num_robots for s in long[:8]) == list(soak.ROBOTS)
-    assert sorted(s.coordinator for s in long[:6]) == sorted(policies.scripted())
+    names = policies.scripted()
+    assert sorted(s.coordinator for s in long[:len(names)]) == sorted(names)
     assert {"acslam", "mags", "frontier", "utility", "hungarian", "random"} <= set(
         policies.scripted())
 
