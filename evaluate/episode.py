@@ -14,7 +14,8 @@ The record (one line of ``episodes.jsonl``):
 - ``series``: ``time_s``, ``coverage``, ``explored_m2`` sampled every ``SAMPLE_PERIOD_S``
   simulated seconds from 0, and at the end.
 - ``management``: per request of a coordinator that records them (``acslam``):
-  ``points_before``, ``points_after``, ``per_unk``, ``rad_m``; else None.
+  ``points_before``, ``points_after``, ``per_unk``, ``rad_m``, ``merge_timeout`` (the
+  request's merge-points call timed out: ``merge_timeout_share``); else None.
 - ``robots``: per robot ``distance_m`` (true path), ``ate_m``, ``loop_closures``.
 - ``timing``: everything that differs between two runs of one job (wall time, host, process,
   attempts); drop it and two runs of one seed give the same record.
@@ -219,7 +220,8 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
     management = None
     if hasattr(coordinator, "decisions"):
         management = {name: [d[name] for d in coordinator.decisions]
-                      for name in ("points_before", "points_after", "per_unk", "rad_m")}
+                      for name in ("points_before", "points_after", "per_unk", "rad_m",
+                                   "merge_timeout")}
     server = env.unwrapped.server
     final = {
         "coverage": metrics.coverage(merged.cells, sim.reachable),

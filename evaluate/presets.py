@@ -4,9 +4,12 @@
   paper's three methods, 3 seeds of 300 simulated seconds: about 2-3 minutes with 2 workers on a
   2-core machine, and at 300 s the methods are still apart (later they all near the same
   coverage on this small map).
-- ``paper``: the protocol of Ahmed et al. (MFI 2024, Sec. IV): Willow Garage and the AWS
-  hospital (the shipped ``willow_garage`` and ``aws_hospital`` maps), 2 and 3
-  robots, sync and async, ``frontier``, ``mags`` and ``acslam`` with the paper's PER_UNK = 60 %,
+- ``paper``: the protocol of Ahmed et al. (MFI 2024, Sec. IV) on the paper's ROS system as its
+  code runs (``profile="ahmed2024"``: the server's cost per request and per point, one request
+  at a time, the merge timeout, 0.35 m/s robots; ``acslam_env.profiles()``): Willow Garage and
+  the AWS hospital (the shipped ``willow_garage`` and ``aws_hospital`` maps), 2 and 3 robots,
+  sync and async, ``frontier``, ``explore_lite`` (the paper's Frontier baseline as it ran),
+  ``mags`` and ``acslam`` with the paper's PER_UNK = 60 %,
   RAD = 1 m, MIN_PTS = 0, MAX_PTS = 10 (the coordinator's defaults,
   ``policies.management.PAPER_MANAGEMENT``), 15 seeds of 1200 s, with the env's default
   frontier detection (the OpenCV detector). Placed's system adds the global
@@ -56,8 +59,9 @@ PRESETS: dict[str, SweepPreset] = {
                          coordination=("sync", "async"), methods=PAPER_METHODS, seeds=3,
                          time_s=300.0),
     "paper": SweepPreset("paper", maps=("willow_garage", "aws_hospital"), robots=(2, 3),
-                         coordination=("sync", "async"), methods=PAPER_METHODS, seeds=15,
-                         time_s=1200.0),
+                         coordination=("sync", "async"),
+                         methods=("frontier", "explore_lite", "mags", "acslam"), seeds=15,
+                         time_s=1200.0, env={"profile": "ahmed2024"}),
 }
 
 

@@ -336,8 +336,18 @@ def map_quality_table(groups: dict[Key, list[dict]]) -> list[str]:
     return _table(header, rows)
 
 
-def _pooled(managed: Sequence[dict], name: str) -> list[float]:
-    return [v for m in managed for v in m[name]]
+def _pooled(managed: Sequence[dict], name: str, answered_only: bool = False) -> list[float]:
+    """``name`` of every request, pooled; ``answered_only``: leaving out the requests whose
+    merge-points call timed out (they are logged with PER_UNK = RAD = 0, as the real runs)."""
+    if not answered_only:
+        return [v for m in managed for v in m[name]]
+    return [v for m in managed
+            for v, out in zip(m[name], m.get("merge_timeout") or [False] * len(m[name]),
+                              strict=True) if not out]
+
+
+def _timed_out(managed: Sequence[dict]) -> int:
+    return sum(bool(out) for m in managed for out in (m.get("merge_timeout") or []))
 
 
 def _managed(records: Sequence[dict]) -> list[dict]:
@@ -354,7 +364,8 @@ def _points_cut(managed: Sequence[dict]) -> float | None:
 
 def management_tables(groups: dict[Key, list[dict]]) -> list[str]:
     """Points before / after and their cut, PER_UNK usage (Table I), RAD usage (Table II)."""
-    points, per_unk, rad = [], [], []
+    points, per_unk, rad, per_unk_answered, rad_answered = [], [], [], [], []
+    timed_out = 0
     for key, records in groups.items():
         managed = _managed(records)
         if not managed:
@@ -363,22 +374,34 @@ def management_tables(groups: dict[Key, list[dict]]) -> list[str]:
         share = _points_cut(managed)
         cut = "–" if share is None else f"{100 * share:.0f} %"
         points.append([*_setting_cells(key, groups), str(len(before)),
+                       str(_timed_out(managed)),
                        _fmt(summary(before, ci=False), digits=1, ci=False),
                        _fmt(summary(after, ci=False), digits=1, ci=False), cut])
-        shares = metrics.per_unk_usage(_pooled(managed, "per_unk")).values()
-        per_unk.append([*_setting_cells(key, groups), *(f"{100 * s:.1f} %" for s in shares)])
-        shares = metrics.rad_usage(_pooled(managed, "rad_m")).values()
-        rad.append([*_setting_cells(key, groups), *(f"{100 * s:.1f} %" for s in shares)])
+        timed_out += _timed_out(managed)
+        for rows, answered in ((per_unk, False), (per_unk_answered, True)):
+            shares = metrics.per_unk_usage(_pooled(managed, "per_unk", answered)).values()
+            rows.append([*_setting_cells(key, groups), *(f"{100 * s:.1f} %" for s in shares)])
+        for rows, answered in ((rad, False), (rad_answered, True)):
+            shares = metrics.rad_usage(_pooled(managed, "rad_m", answered)).values()
+            rows.append([*_setting_cells(key, groups), *(f"{100 * s:.1f} %" for s in shares)])
     if not points:
         return ["No method in this sweep records frontier management (run `acslam`).", ""]
     head = _head(groups)
-    return ["Frontier points per request (Fig. 5):", "",
-            *_table([*head, "requests [count]", "before [points]", "after [points]",
-                     "cut [%]"], points),
-            "PER_UNK usage, share of requests by the PER_UNK they ended at (Table I):", "",
-            *_table([*head, "60 %", "50 %", "≤ 40 %"], per_unk),
-            "RAD usage, share of requests by the RAD they ended at (Table II):", "",
-            *_table([*head, "1.00 m", "1.25 m", "≥ 1.50 m"], rad)]
+    per_unk_head, rad_head = [*head, "60 %", "50 %", "≤ 40 %"], [*head, "1.00 m", "1.25 m",
+                                                                 "≥ 1.50 m"]
+    lines = ["Frontier points per request (Fig. 5); timed out: requests whose merge-points call "
+             "timed out (``merge_timeout_share``), logged with PER_UNK = RAD = 0 as the real "
+             "runs log them:", "",
+             *_table([*head, "requests [count]", "timed out [count]", "before [points]",
+                      "after [points]", "cut [%]"], points),
+             "PER_UNK usage, share of requests by the PER_UNK they ended at (Table I):", "",
+             *_table(per_unk_head, per_unk),
+             "RAD usage, share of requests by the RAD they ended at (Table II):", "",
+             *_table(rad_head, rad)]
+    if timed_out:
+        lines += ["Tables I and II without the timed-out requests:", "",
+                  *_table(per_unk_head, per_unk_answered), *_table(rad_head, rad_answered)]
+    return lines
 
 
 def mann_whitney_table(groups: dict[Key, list[dict]]) -> list[str]:

@@ -330,3 +330,20 @@ def test_a_significantly_reversed_claim_is_marked_apart_from_not_significant():
     assert "m 3R async: 12.0 vs 52.0 % (p = 0.0079, **significantly reversed**)" in line
     assert "m 3R sync: 52.0 vs 41.0 % (p = 0.1, cannot be significant with these n)" in line
     assert "3 vs 3 seeds: smallest possible p = 0.1" in text  # said once, at the top
+
+
+def test_tables_i_and_ii_leave_out_timed_out_requests_when_asked():
+    from evaluate.report import _pooled, _timed_out
+
+    # Two episodes' records: 5 requests, 2 timed out (logged with PER_UNK = RAD = 0).
+    managed = [{"per_unk": [60.0, 0.0, 50.0], "rad_m": [1.0, 0.0, 1.25],
+                "merge_timeout": [False, True, False]},
+               {"per_unk": [0.0, 40.0], "rad_m": [0.0, 1.5], "merge_timeout": [True, False]}]
+    assert _pooled(managed, "per_unk") == [60.0, 0.0, 50.0, 0.0, 40.0]
+    assert _pooled(managed, "per_unk", answered_only=True) == [60.0, 50.0, 40.0]
+    assert _pooled(managed, "rad_m", answered_only=True) == [1.0, 1.25, 1.5]
+    assert _timed_out(managed) == 2
+    # Records written before the merge timeout existed have no such list: nothing timed out.
+    old = [{"per_unk": [60.0, 50.0], "rad_m": [1.0, 1.0]}]
+    assert _pooled(old, "per_unk", answered_only=True) == [60.0, 50.0]
+    assert _timed_out(old) == 0
