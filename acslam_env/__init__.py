@@ -15,6 +15,7 @@ from acslam_env.errors import (
     MapFileNotFoundError,
 )
 from acslam_env.profiles import profiles
+from acslam_env.rollout import run_episode
 from acslam_env.world import OccupancyGrid, load_map, load_world, make_preset, presets, shipped_maps
 
 __version__ = "0.1.0"
@@ -36,5 +37,6 @@ __all__ = [
     "presets",
     "profiles",
     "raw_env",
+    "run_episode",
     "shipped_maps",
 ]

@@ -7,7 +7,7 @@ PettingZoo envs.
 or, beside other listeners of the episode loop::
 
     checker = InvariantChecker(env, "my run", coverage_drop_tolerance=0.02)
-    policies.run_episode(env, my_coordinator, seed=0, listeners=[checker])
+    acslam_env.run_episode(env, my_coordinator, seed=0, listeners=[checker])
 
 Checked after ``reset`` and every ``step`` (an ``InvariantError`` names the episode, the step
 and what broke):
@@ -35,15 +35,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from acslam_env.errors import ACSlamError
+from acslam_env.rollout import Transition, run_episode
 from acslam_env.world import center_free_mask
-
-if TYPE_CHECKING:
-    from policies.rollout import Transition
 
 __all__ = ["InvariantChecker", "InvariantError", "check_episode_invariants"]
 
@@ -59,7 +57,7 @@ class InvariantChecker:
     """The invariants of one episode (see the module docstring), checked after ``reset`` and
     after every ``step``.
 
-    A listener of ``policies.run_episode`` (call it with each ``Transition``), or driven by
+    A listener of ``acslam_env.run_episode`` (call it with each ``Transition``), or driven by
     hand: ``after_reset``, then per step ``before_step`` and ``after_step``.
 
     Args:
@@ -95,7 +93,7 @@ class InvariantChecker:
         self._last_obs: Mapping[str, Any] = {}
 
     def __call__(self, transition: Transition) -> None:
-        """Check one transition of ``policies.run_episode``: the actions against the mask the
+        """Check one transition of ``acslam_env.run_episode``: the actions against the mask the
         coordinator saw, then what the step returned."""
         if transition.after_reset:
             self.after_reset(transition.observations, transition.infos)
@@ -256,10 +254,6 @@ def check_episode_invariants(env, coordinator, seed: int | None = 0, label: str 
     Raises:
         InvariantError: an invariant broke.
     """
-    # The episode loop lives with the coordinators (policies.rollout); imported here so that
-    # importing acslam_env never imports policies.
-    from policies.rollout import run_episode
-
     checker = InvariantChecker(env, label, coverage_drop_tolerance)
     run_episode(env, coordinator, seed, listeners=[checker])
     return checker

@@ -8,7 +8,7 @@
     while env.agents:
         obs, rewards, terms, truncs, infos = env.step(coordinator.act(obs, infos))
 
-or, the same loop with listeners called after reset and every step (``policies.rollout``):
+or, the same loop with listeners called after reset and every step (``acslam_env.rollout``):
 ``outcome = policies.run_episode(env, coordinator, seed=0, listeners=[...])``.
 
 name           method
@@ -52,6 +52,7 @@ import inspect
 from typing import Any
 
 from acslam_env.errors import ConfigError
+from acslam_env.rollout import EpisodeOutcome, Transition, run_episode
 from policies import management
 from policies.acslam import ACSlamCoordinator
 from policies.base import Coordinator, CoordinatorProtocol, NotResetError
@@ -60,7 +61,6 @@ from policies.explore_lite import ExploreLiteCoordinator
 from policies.frontier import FrontierCoordinator
 from policies.mags import MAGSCoordinator
 from policies.rl import RLCoordinator
-from policies.rollout import EpisodeOutcome, Transition, run_episode
 
 __all__ = [
     "ACSlamCoordinator",

@@ -20,11 +20,12 @@ from __future__ import annotations
 import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from acslam_env.errors import ACSlamError, ConfigError
+from acslam_env.rollout import CoordinatorProtocol  # noqa: F401 (policies' public name)
 
 if TYPE_CHECKING:
     from pettingzoo import ParallelEnv
@@ -40,15 +41,6 @@ IDLE = 0
 
 class NotResetError(ACSlamError, RuntimeError):
     """``act`` was called before ``reset(env)``."""
-
-
-@runtime_checkable
-class CoordinatorProtocol(Protocol):
-    """What the evaluation harness relies on; scripted and trained coordinators alike."""
-
-    def reset(self, env: ParallelEnv) -> None: ...
-
-    def act(self, observations: Observations, infos: Infos) -> dict[str, int]: ...
 
 
 # --------------------------------------------------------------------------------- helpers

@@ -1,6 +1,6 @@
 """One episode of a coordinator on an env: the loop every harness of the project runs.
 
-    result = policies.run_episode(env, coordinator, seed=0, listeners=[checker, probe])
+    result = acslam_env.run_episode(env, coordinator, seed=0, listeners=[checker, probe])
     result.decisions, result.infos["robot_0"]["coverage"]
 
 ``run_episode`` resets the env with ``seed`` and the coordinator on it, then steps the env
@@ -15,14 +15,23 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
     from pettingzoo import ParallelEnv
 
-    from policies.base import CoordinatorProtocol
+__all__ = ["CoordinatorProtocol", "EpisodeOutcome", "Listener", "Transition", "run_episode"]
 
-__all__ = ["EpisodeOutcome", "Listener", "Transition", "run_episode"]
+
+@runtime_checkable
+class CoordinatorProtocol(Protocol):
+    """What the loop (and the evaluation harness) relies on: scripted coordinators
+    (``policies``) and trained ones alike."""
+
+    def reset(self, env: ParallelEnv) -> None: ...
+
+    def act(self, observations: Mapping[str, Mapping[str, Any]],
+            infos: Mapping[str, Mapping[str, Any]]) -> dict[str, int]: ...
 
 
 @dataclass(frozen=True)
