@@ -680,7 +680,7 @@ def build_report(out_dir: Path) -> Path:
                   "Coverage over time (mean ± std over seeds; solid async, dashed sync), as the "
                   "paper's Figs. 3 and 4:", "", "![coverage over time](coverage_over_time.png)",
                   "", "Final coverage (Fig. 3):", "", "![final coverage](final_coverage.png)",
-                  "", "Mean ± std [95 % bootstrap interval of the mean] over seeds (with 3 "
+                  "", "Mean ± std [95 % bootstrap interval of the mean] over seeds (with few "
                   "seeds the interval is narrow: it cannot reach beyond the seeds' own "
                   "values); T50 / T90 the time to 50 / 90 % coverage, over the seeds that "
                   "reached it; overlap the share of the known area that more than one robot "
