@@ -19,7 +19,7 @@ from acslam_env.config import EnvConfig
 from acslam_env.geometry import inverse, transform_points
 from acslam_env.robot import Robot
 from acslam_env.slam.occupancy import OCC_ABOVE
-from acslam_env.world import FREE, OCCUPIED, world_to_cell
+from acslam_env.world import world_to_cell
 
 REPLAN_CHECK_PERIOD_S = 1.0  # how often a moving robot checks its path against its new map
 PLAN_MARGIN_M = 0.05  # hard inflation beyond the robot's radius, for tracking error
@@ -108,11 +108,10 @@ class Navigator:
         rows, cols = lmap.evidence.shape
         r0, c0 = np.maximum(path_rc.min(axis=0) - pad, 0)
         r1, c1 = np.minimum(path_rc.max(axis=0) + pad + 1, (rows, cols))
-        window = lmap.evidence[r0:r1, c0:c1]
-        cells = np.where(window > OCC_ABOVE, OCCUPIED, FREE).astype(np.int8)
-        cost = planning.traversal_cost(cells, self.config.robot_radius_m, lmap.resolution_m)
+        obstacle = lmap.evidence[r0:r1, c0:c1] > OCC_ABOVE
         # The first waypoints sit under the robot, which may brush a wall while turning.
-        return planning.path_is_blocked(cost, (path_rc - (r0, c0))[2:])
+        return planning.path_meets_inflation(obstacle, (path_rc - (r0, c0))[2:],
+                                             self.config.robot_radius_m, lmap.resolution_m)
 
     def replan(self, robot: Robot, now_s: float) -> bool:
         """A new path to ``robot``'s goal, keeping the goal's clocks (it is the same goal);

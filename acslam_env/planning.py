@@ -22,6 +22,7 @@ Conventions:
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import cv2
@@ -36,8 +37,10 @@ __all__ = [
     "dijkstra",
     "escape_start",
     "extract_path",
+    "inflation_offsets",
     "path_is_blocked",
     "path_lengths_m",
+    "path_meets_inflation",
     "path_to_waypoints_m",
     "traversal_cost",
 ]
@@ -662,3 +665,47 @@ def path_is_blocked(cost: np.ndarray, path_rc: np.ndarray) -> bool:
     if not inside.all():
         return True
     return bool(not np.isfinite(cost[path[:, 0], path[:, 1]]).all())
+
+
+@functools.lru_cache(maxsize=32)
+def inflation_offsets(robot_radius_m: float, resolution_m: float) -> np.ndarray:
+    """(D, 2) int64 (row, col) offsets of the cells that an obstacle at (0, 0) makes impassable
+    in :func:`traversal_cost`: those whose centre lies within ``robot_radius_m`` [m] of it (the
+    same float32 distance and tolerance as the distance transform there). Cached (a robot's
+    path is checked every second with the same disc): the array is read-only."""
+    radius_cells = robot_radius_m / resolution_m
+    g = int(np.floor(radius_cells + _RADIUS_EPS_CELLS))
+    d = np.arange(-g, g + 1)
+    dr, dc = np.meshgrid(d, d, indexing="ij")
+    dist_cells = np.sqrt((dr**2 + dc**2).astype(np.float64)).astype(np.float32)
+    keep = dist_cells <= radius_cells + _RADIUS_EPS_CELLS
+    offsets = np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
+    offsets.flags.writeable = False
+    return offsets
+
+
+def path_meets_inflation(
+    obstacle: np.ndarray, path_rc: np.ndarray, robot_radius_m: float, resolution_m: float
+) -> bool:
+    """Whether any cell of ``path_rc`` is off the grid or within ``robot_radius_m`` of an
+    obstacle cell: ``path_is_blocked(traversal_cost(cells, robot_radius_m, resolution_m),
+    path_rc)`` for a map of free and obstacle cells, without a distance transform of the whole
+    map (only the discs around the path's cells are read: a path is short next to its map).
+
+    Args:
+        obstacle: bool (H, W), True for an obstacle cell.
+        path_rc: (N, 2) integer (row, col) cells; an empty path is never blocked.
+        robot_radius_m: robot radius [m], >= 0.
+        resolution_m: side of one cell [m], > 0.
+    """
+    path = np.asarray(path_rc, dtype=np.int64).reshape(-1, 2)
+    if len(path) == 0:
+        return False
+    H, W = obstacle.shape
+    if not ((path[:, 0] >= 0) & (path[:, 0] < H) & (path[:, 1] >= 0) & (path[:, 1] < W)).all():
+        return True
+    offsets = inflation_offsets(float(robot_radius_m), float(resolution_m))
+    disc = (path[:, None, :] + offsets[None]).reshape(-1, 2)
+    inside = (disc[:, 0] >= 0) & (disc[:, 0] < H) & (disc[:, 1] >= 0) & (disc[:, 1] < W)
+    disc = disc[inside]
+    return bool(obstacle[disc[:, 0], disc[:, 1]].any())

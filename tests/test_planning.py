@@ -13,6 +13,7 @@ from acslam_env.planning import (
     extract_path,
     path_is_blocked,
     path_lengths_m,
+    path_meets_inflation,
     path_to_waypoints_m,
     traversal_cost,
 )
@@ -407,3 +408,18 @@ def test_path_is_blocked():
     cost[3, 3] = np.inf
     assert path_is_blocked(cost, path)
     assert not path_is_blocked(cost, path[4:])  # the part still ahead is clear
+
+
+@pytest.mark.parametrize("radius_m", [0.0, 0.05, 0.17, 0.2, 0.25, 0.33])
+def test_path_meets_inflation_matches_the_distance_transform(radius_m):
+    """The disc test gives what the inflated cost map says, on random walls and paths that
+    wander, leave the grid, or are empty (a non-square grid, so an axis swap shows)."""
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        shape = (int(rng.integers(5, 40)), int(rng.integers(5, 40)))
+        obstacle = rng.random(shape) < rng.uniform(0.0, 0.08)
+        cells = np.where(obstacle, OCCUPIED, FREE).astype(np.int8)
+        cost = traversal_cost(cells, radius_m, RES)
+        steps = rng.integers(-1, 2, size=(int(rng.integers(0, 30)), 2))
+        path = np.cumsum(steps, axis=0) + rng.integers(0, shape)  # may walk off the grid
+        assert path_meets_inflation(obstacle, path, radius_m, RES) == path_is_blocked(cost, path)
