@@ -175,14 +175,16 @@ def _heap_sift_up(keys, nodes, pos, i):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _heap_sift_down(keys, nodes, pos, i, size):  # pragma: no cover - compiled
+    """The classic sift-down, with ``keys[size]`` = +inf as a sentinel (the caller keeps it):
+    the right child needs no bounds test and the smaller child is picked without a branch,
+    ties to the left as before, so the heap holds the same entries in the same places."""
     key = keys[i]
     node = nodes[i]
     while True:
         child = 2 * i + 1
         if child >= size:
             break
-        if child + 1 < size and keys[child + 1] < keys[child]:
-            child += 1
+        child += keys[child + 1] < keys[child]
         if keys[child] >= key:
             break
         keys[i] = keys[child]
@@ -221,25 +223,38 @@ def _dijkstra_kernel(
     centre, so h is consistent and zero on goal cells: the first goal cell settled is still the
     cheapest. ``slack < 0``: plain Dijkstra.
 
-    Tentative costs live only in the heap (float64); a cell's cost is written to the float32
-    output when it is settled, so cells not settled at an early exit read as unreached without a
-    pass over the grid, and only O(N) memsets of int32/float32/bool are paid per call.
+    The search runs on a copy of the costs framed by one impassable cell on every side, so a
+    neighbour needs no bounds test and is one flat offset away; each cell keeps the direction
+    it was last improved from (``came_from``), and its parent and cost are written to the
+    (H, W) outputs when it is settled, so cells not settled at an early exit read as unreached
+    without a pass over the grid. Tentative costs live only in the heap (float64). The heap
+    operations are the same, in the same order, as on the unframed grid: ties are broken alike.
 
     Returns (dist float32 (N,), parent int32 (N,), reached int64 (n_goals,) flat cell per group
     or -1).
     """
     H, W = cost.shape
     N = H * W
-    flat = cost.ravel()
+    Wf = W + 2  # the framed grid
     inf = np.inf
     UNSEEN = -1  # state codes in ``pos``; >= 0 is the cell's index in the heap
     SETTLED = -2
 
+    framed = np.full((H + 2) * Wf, inf, np.float32)
+    for r in range(H):
+        framed[(r + 1) * Wf + 1:(r + 1) * Wf + 1 + W] = cost[r]
+    start_row = start // W
+    start_f = (start_row + 1) * Wf + (start - start_row * W) + 1
+    # The start is passable even when its cost says otherwise (robot brushing an inflated wall).
+    if not framed[start_f] < inf:
+        framed[start_f] = 1.0
+
     dist = np.full(N, inf, np.float32)
     parent = np.full(N, -1, np.int32)
-    pos = np.full(N, UNSEEN, np.int32)
-    heap_keys = np.empty(N, np.float64)
-    heap_nodes = np.empty(N, np.int32)
+    pos = np.full(framed.shape[0], UNSEEN, np.int32)
+    came_from = np.empty(framed.shape[0], np.int8)
+    heap_keys = np.empty(framed.shape[0] + 1, np.float64)
+    heap_nodes = np.empty(framed.shape[0], np.int32)
 
     reached = np.full(n_goals, -1, np.int64)
     is_goal_cell = np.zeros(N, np.bool_)
@@ -252,89 +267,83 @@ def _dijkstra_kernel(
         if has_cell[k]:
             remaining += 1
 
-    # The start is passable even when its cost says otherwise (robot brushing an inflated wall).
-    start_cost = np.float64(flat[start])
-    if not start_cost < inf:
-        start_cost = 1.0
-
     dr = np.array([-1, 1, 0, 0, -1, -1, 1, 1])
     dc = np.array([0, 0, -1, 1, -1, 1, -1, 1])
+    step_framed = dr * Wf + dc  # the neighbour's flat offset, framed grid
+    step_out = dr * W + dc  # and on the (H, W) grid
 
     astar = slack >= 0.0
     heap_keys[0] = 0.0
     if astar:
-        heap_keys[0] = _octile_excess(start // W, start % W, goal_r, goal_c, slack, weight)
-    heap_nodes[0] = start
-    pos[start] = 0
+        heap_keys[0] = _octile_excess(start_row, start % W, goal_r, goal_c, slack, weight)
+    heap_nodes[0] = start_f
+    heap_keys[1] = inf  # the sift-down's sentinel: keys[size] = +inf
+    pos[start_f] = 0
     size = 1
 
     while size > 0:
         u = np.int64(heap_nodes[0])
-        r = u // W
-        c = u - r * W
+        r = u // Wf - 1  # (row, col) on the (H, W) grid
+        c = u - (r + 1) * Wf - 1
+        out = r * W + c
         du = heap_keys[0]
         if astar:
             du -= _octile_excess(r, c, goal_r, goal_c, slack, weight)
         size -= 1
         pos[u] = SETTLED
-        dist[u] = du
+        dist[out] = du
+        if u != start_f:
+            parent[out] = out - step_out[came_from[u]]
         if size > 0:
             heap_keys[0] = heap_keys[size]
             heap_nodes[0] = heap_nodes[size]
             pos[heap_nodes[0]] = 0
+        heap_keys[size] = inf
+        if size > 0:
             _heap_sift_down(heap_keys, heap_nodes, pos, 0, size)
 
-        if is_goal_cell[u]:
-            j = np.searchsorted(goal_cells, u)
-            while j < goal_cells.shape[0] and goal_cells[j] == u:
+        if is_goal_cell[out]:
+            j = np.searchsorted(goal_cells, out)
+            while j < goal_cells.shape[0] and goal_cells[j] == out:
                 k = goal_ids[j]
                 if reached[k] < 0:
-                    reached[k] = u
+                    reached[k] = out
                     remaining -= 1
                 j += 1
             if early_exit and remaining <= 0:
                 break
 
-        cu = start_cost if u == start else np.float64(flat[u])
+        cu = np.float64(framed[u])
         for n in range(8):
-            rr = r + dr[n]
-            cc = c + dc[n]
-            if rr < 0 or rr >= H or cc < 0 or cc >= W:
+            v = u + step_framed[n]
+            cv = np.float64(framed[v])
+            if not cv < inf:
                 continue
-            v = rr * W + cc
             pv = pos[v]
             if pv == SETTLED:
                 continue
-            cv = np.float64(flat[v])
-            if not cv < inf:
-                continue
             if n >= 4:
                 # No corner cutting: both orthogonal cells impassable -> no diagonal step.
-                a = rr * W + c
-                b = r * W + cc
-                if not (a == start or flat[a] < inf) and not (b == start or flat[b] < inf):
+                if not framed[u + dr[n] * Wf] < inf and not framed[u + dc[n]] < inf:
                     continue
                 step = 1.4142135623730951
             else:
                 step = 1.0
             nd = du + step * 0.5 * (cu + cv)
             if astar:
-                nd += _octile_excess(rr, cc, goal_r, goal_c, slack, weight)
+                nd += _octile_excess(r + dr[n], c + dc[n], goal_r, goal_c, slack, weight)
             if pv == UNSEEN:
-                parent[v] = u
+                came_from[v] = n
                 heap_keys[size] = nd
                 heap_nodes[size] = v
                 pos[v] = size
                 size += 1
+                heap_keys[size] = inf
                 _heap_sift_up(heap_keys, heap_nodes, pos, np.int64(size - 1))
             elif nd < heap_keys[pv]:
-                parent[v] = u
+                came_from[v] = n
                 heap_keys[pv] = nd
                 _heap_sift_up(heap_keys, heap_nodes, pos, np.int64(pv))
-
-    # Early exit: cells still in the heap hold tentative parents; they read as unreached.
-    for i in range(size):
-        parent[heap_nodes[i]] = -1
     return dist, parent, reached
 
 

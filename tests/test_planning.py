@@ -339,6 +339,31 @@ def test_matches_scipy_on_random_grid(start_blocked):
     np.testing.assert_allclose(ours[finite], ref[finite], rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.parametrize("start", [(0, 0), (0, 36), (22, 0), (22, 36), (11, 36), (0, 17)])
+def test_search_from_the_grid_edges(start):
+    """The kernel frames the grid with impassable cells: from starts on every edge and corner
+    of a non-square grid, costs match scipy and every parent is an 8-neighbour inside the grid
+    whose cost plus the step gives the cell's cost."""
+    rng = np.random.default_rng(4)
+    cost = _random_cost(rng, (23, 37), p_block=0.2)
+    cost[start] = 1.0
+    ours, parent = dijkstra(cost, start)
+    ref = _scipy_reference(cost, start)
+    np.testing.assert_array_equal(np.isinf(ours), np.isinf(ref))
+    np.testing.assert_allclose(ours[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=1e-4)
+    W = cost.shape[1]
+    assert parent[start] == -1
+    cells = np.argwhere(np.isfinite(ours) & (parent >= 0))
+    assert len(cells) == np.isfinite(ours).sum() - 1  # every reached cell but the start
+    p = parent[cells[:, 0], cells[:, 1]]
+    pr, pc = p // W, p % W
+    dr, dc = cells[:, 0] - pr, cells[:, 1] - pc
+    assert ((np.abs(dr) <= 1) & (np.abs(dc) <= 1) & ((dr != 0) | (dc != 0))).all()
+    step = np.where((dr != 0) & (dc != 0), SQRT2, 1.0)
+    via = ours[pr, pc] + step * 0.5 * (cost[pr, pc] + cost[cells[:, 0], cells[:, 1]])
+    np.testing.assert_allclose(ours[cells[:, 0], cells[:, 1]], via, rtol=1e-5)
+
+
 @pytest.mark.parametrize("unknown_cost", [2.0, 0.5])
 def test_one_goal_search_is_optimal(unknown_cost):
     # One goal takes the A* path of path_lengths_m; its cost to the goal's cheapest disc cell must
