@@ -13,6 +13,17 @@ def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(angle_rad) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def _poses(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(..., 3) poses from their components (of one shape): ``np.stack(..., axis=-1)``
+    without its per-call overhead, which dominated these small arrays (one pose per call in
+    the ticks)."""
+    out = np.empty((*np.shape(x), 3))
+    out[..., 0] = x
+    out[..., 1] = y
+    out[..., 2] = yaw
+    return out
+
+
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a ⊕ b: pose b, given in a's frame, expressed in a's parent frame; broadcasts (..., 3)."""
     a = np.asarray(a, dtype=np.float64)
@@ -20,7 +31,7 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
     y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
-    return np.stack([x, y, wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
+    return _poses(x, y, wrap_angle(a[..., 2] + b[..., 2]))
 
 
 def inverse(a: np.ndarray) -> np.ndarray:
@@ -29,7 +40,7 @@ def inverse(a: np.ndarray) -> np.ndarray:
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = -c * a[..., 0] - s * a[..., 1]
     y = s * a[..., 0] - c * a[..., 1]
-    return np.stack([x, y, wrap_angle(-a[..., 2])], axis=-1)
+    return _poses(x, y, wrap_angle(-a[..., 2]))
 
 
 def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
