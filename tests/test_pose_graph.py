@@ -4,9 +4,10 @@ and input checks."""
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.sparse as sp
 
 from acslam_env.geometry import compose, relative, wrap_angle
-from acslam_env.slam.pose_graph import OptimizationResult, PoseGraph, _linear_system
+from acslam_env.slam.pose_graph import OptimizationResult, PoseGraph, _jacobians, _linear_system
 
 # Wheel odometry per 0.5 m step, and a scan matcher's loop closures, as standard deviations
 # [m, m, rad]; the informations are Ω = Σ⁻¹ of exactly that noise.
@@ -204,3 +205,43 @@ def test_bad_nodes_and_settings_raise_value_error():
         g.optimize(max_iterations=0)
     with pytest.raises(ValueError, match="tolerance"):
         g.optimize(tolerance=-1.0)
+
+
+def _coo_reference_system(g: PoseGraph) -> sp.csc_matrix:
+    """H as the triplet list and SciPy's COO -> CSC conversion make it (the assembly before
+    ``_SystemPattern``)."""
+    poses, ei, ej, ez, info = g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info
+    n = len(poses) - 1
+    A, B = _jacobians(poses, ei, ej, ez)
+    oa, ob = info @ A, info @ B
+    At, Bt = A.transpose(0, 2, 1), B.transpose(0, 2, 1)
+    blocks = np.stack([At @ oa, At @ ob, Bt @ oa, Bt @ ob], axis=1)
+    bi, bj = ei - 1, ej - 1
+    brow, bcol = np.stack([bi, bi, bj, bj], axis=1), np.stack([bi, bj, bi, bj], axis=1)
+    r3 = np.arange(3)
+    rows, cols = np.broadcast_arrays(3 * brow[:, :, None, None] + r3[None, None, :, None],
+                                     3 * bcol[:, :, None, None] + r3[None, None, None, :])
+    keep = np.broadcast_to(((brow >= 0) & (bcol >= 0))[:, :, None, None], rows.shape)
+    return sp.coo_matrix((blocks[keep], (rows[keep], cols[keep])), shape=(3 * n, 3 * n)).tocsc()
+
+
+@pytest.mark.parametrize("loops", [0, 5, 60])
+def test_system_pattern_assembles_h_bit_for_bit(loops):
+    """The cached pattern gives the same H, entry for entry and bit for bit, as the COO -> CSC
+    conversion, also with many closures on a few nodes (columns long enough that SciPy sorts
+    them with introsort, not insertion sort) and repeated edges."""
+    rng = np.random.default_rng(loops)
+    g = PoseGraph()
+    for k in range(40):
+        g.add_node(rng.normal(size=3))
+        if k:
+            g.add_edge(k - 1, k, rng.normal(size=3), np.diag(rng.uniform(1, 1e4, 3)))
+    for _ in range(loops):
+        i, j = (int(v) for v in rng.choice(8 if loops > 10 else 40, size=2, replace=False))
+        m = rng.normal(size=(3, 3))
+        g.add_edge(i, j, rng.normal(size=3), m @ m.T + np.eye(3), "loop")
+    H, _ = _linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info)
+    ref = _coo_reference_system(g)
+    np.testing.assert_array_equal(H.indptr, ref.indptr)
+    np.testing.assert_array_equal(H.indices, ref.indices)
+    assert H.data.tobytes() == ref.data.tobytes()

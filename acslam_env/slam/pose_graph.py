@@ -244,6 +244,8 @@ class PoseGraph:
         if self._num_nodes < 2 or self._num_edges == 0 or chi2 == 0.0:
             return OptimizationResult(0, initial, chi2, True)
 
+        # The sparsity of H is the graph's: worked out once, not at every relinearisation.
+        pattern = _SystemPattern(ei, ej, self._num_nodes)
         lam = None
         nu = 2.0
         iterations = 0
@@ -252,7 +254,7 @@ class PoseGraph:
         relinearise = True
         while iterations < max_iterations:
             if relinearise:
-                H, b = _linear_system(poses, ei, ej, ez, info)
+                H, b = _linear_system(poses, ei, ej, ez, info, pattern)
                 diag_max = float(H.diagonal().max()) if H.shape[0] else 0.0
                 scale = diag_max if diag_max > 0 else 1.0
                 if lam is None:
@@ -346,21 +348,75 @@ def _jacobians(
     return A, B
 
 
+class _SystemPattern:
+    """Where the Jacobian blocks of a graph's edges go in H (node 0, the gauge, removed).
+
+    ``_linear_system`` puts the four 3x3 blocks of every edge into one COO triplet list, and
+    SciPy's COO -> CSC conversion sums the duplicates: a stable counting sort by column, a
+    sort of each column's rows (``csr_sort_indices``), then a left-to-right sum of each run
+    of equal rows. That work depends on the graph's structure only, so it is done here once,
+    on tags (the triplets' positions as values): ``order`` is the triplet at each position of
+    the sorted, unsummed CSC data, ``slot`` the entry of H's data it is added to. Adding the
+    values in that order (``np.bincount``: one pass, left to right) gives H bit for bit as
+    the conversion would, without sorting at every Levenberg-Marquardt iteration.
+    """
+
+    def __init__(self, ei: np.ndarray, ej: np.ndarray, num_nodes: int) -> None:
+        n = num_nodes - 1  # unknown nodes: 1..N-1
+        self.size = 3 * n
+        # Block rows and columns in the reduced system (node k -> block k-1; node 0 -> -1).
+        bi, bj = ei - 1, ej - 1
+        block_row = np.stack([bi, bi, bj, bj], axis=1)  # (E, 4): blocks ii, ij, ji, jj
+        block_col = np.stack([bi, bj, bi, bj], axis=1)
+        r3 = np.arange(3)
+        rows = 3 * block_row[:, :, None, None] + r3[None, None, :, None]  # (E, 4, 3, 1)
+        cols = 3 * block_col[:, :, None, None] + r3[None, None, None, :]  # (E, 4, 1, 3)
+        rows, cols = np.broadcast_arrays(rows, cols)
+        self.keep = np.broadcast_to(((block_row >= 0) & (block_col >= 0))[:, :, None, None],
+                                    rows.shape)
+        rows, cols = rows[self.keep], cols[self.keep]
+        # SciPy's conversion, on tags.
+        by_col = np.argsort(cols, kind="stable")
+        indptr = np.zeros(self.size + 1, dtype=np.int32)
+        np.cumsum(np.bincount(cols, minlength=self.size), out=indptr[1:])
+        tagged = sp.csc_matrix(
+            (by_col.astype(np.float64), rows[by_col].astype(np.int32), indptr),
+            shape=(self.size, self.size))
+        tagged.sort_indices()
+        self.order = tagged.data.astype(np.int64)
+        indices = tagged.indices
+        column = np.repeat(np.arange(self.size), np.diff(indptr))
+        new = np.ones(len(indices), dtype=bool)
+        new[1:] = (indices[1:] != indices[:-1]) | (column[1:] != column[:-1])
+        self.slot = np.cumsum(new) - 1
+        self.indices = indices[new]
+        self.indptr = np.zeros(self.size + 1, dtype=np.int32)
+        np.cumsum(np.bincount(column[new], minlength=self.size), out=self.indptr[1:])
+
+    def assemble(self, blocks: np.ndarray) -> sp.csc_matrix:
+        """H from the (E, 4, 3, 3) blocks ii, ij, ji, jj of every edge."""
+        values = blocks[self.keep][self.order]
+        data = np.bincount(self.slot, weights=values, minlength=len(self.indices))
+        return sp.csc_matrix((data, self.indices.copy(), self.indptr.copy()),
+                             shape=(self.size, self.size))
+
+
 def _linear_system(
     poses: np.ndarray,
     ei: np.ndarray,
     ej: np.ndarray,
     ez: np.ndarray,
     info: np.ndarray,
+    pattern: _SystemPattern | None = None,
 ) -> tuple[sp.csc_matrix, np.ndarray]:
     """H and b of the linearised problem over nodes 1..N-1 (node 0, the gauge, removed).
 
     Per edge (Grisetti et al., Eq. 34-35): H_ii += A_ijᵀ Ω A_ij, H_ij += A_ijᵀ Ω B_ij,
     H_ji += B_ijᵀ Ω A_ij, H_jj += B_ijᵀ Ω B_ij, b_i += A_ijᵀ Ω e_ij, b_j += B_ijᵀ Ω e_ij.
-    All four 3x3 blocks of all edges go into one COO triplet list; duplicates are summed by the
-    CSC conversion, which is exactly the "+=" above.
+    The "+=" of the H blocks is ``pattern``'s (``_SystemPattern``: made here when not given).
     """
-    n = len(poses) - 1  # unknown nodes: 1..N-1
+    if pattern is None:
+        pattern = _SystemPattern(ei, ej, len(poses))
     e = _edge_errors(poses, ei, ej, ez)
     A, B = _jacobians(poses, ei, ej, ez)
     omega_a = info @ A
@@ -368,23 +424,16 @@ def _linear_system(
     At, Bt = A.transpose(0, 2, 1), B.transpose(0, 2, 1)
     # (E, 4, 3, 3): blocks ii, ij, ji, jj.
     blocks = np.stack([At @ omega_a, At @ omega_b, Bt @ omega_a, Bt @ omega_b], axis=1)
-    # Block rows and columns in the reduced system (node k -> block k-1; node 0 -> -1, dropped).
-    bi, bj = ei - 1, ej - 1
-    block_row = np.stack([bi, bi, bj, bj], axis=1)  # (E, 4)
-    block_col = np.stack([bi, bj, bi, bj], axis=1)
-    r3 = np.arange(3)
-    rows = 3 * block_row[:, :, None, None] + r3[None, None, :, None]  # (E, 4, 3, 1)
-    cols = 3 * block_col[:, :, None, None] + r3[None, None, None, :]  # (E, 4, 1, 3)
-    rows, cols = np.broadcast_arrays(rows, cols)
-    keep = np.broadcast_to(((block_row >= 0) & (block_col >= 0))[:, :, None, None], rows.shape)
-    H = sp.coo_matrix((blocks[keep], (rows[keep], cols[keep])), shape=(3 * n, 3 * n)).tocsc()
+    H = pattern.assemble(blocks)
 
+    bi, bj = ei - 1, ej - 1
+    r3 = np.arange(3)
     g_i = np.einsum("eji,ej->ei", omega_a, e)  # A_ijᵀ Ω e_ij
     g_j = np.einsum("eji,ej->ei", omega_b, e)  # B_ijᵀ Ω e_ij
     idx = np.concatenate([3 * bi[:, None] + r3, 3 * bj[:, None] + r3])
     val = np.concatenate([g_i, g_j])
     ok = idx >= 0
-    b = np.bincount(idx[ok], weights=val[ok], minlength=3 * n)
+    b = np.bincount(idx[ok], weights=val[ok], minlength=pattern.size)
     return H, b
 
 
