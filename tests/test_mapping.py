@@ -24,6 +24,20 @@ def test_one_beam_marks_cells_free_and_the_hit_occupied():
     assert tuple(lmap.seen_box) == (5, 2, 6, 16)
 
 
+def test_seen_box_bounds_every_touched_cell_from_outside_the_map_too():
+    """The seen box grows once per beam, from the beam's first and last cells on the map: it
+    is still the box of every touched cell when beams start off the map and cross it."""
+    rng = np.random.default_rng(5)
+    for pose in ([-0.7, 0.4, 0.3], [0.9, 0.6, -2.0], [2.6, -0.5, 2.2]):
+        lmap = LogOddsMap((13, 21), 0.1, (0.0, 0.0))
+        angles = rng.uniform(-np.pi, np.pi, 40)
+        lmap.integrate(np.array(pose), angles, rng.uniform(0.2, 3.0, 40), rng.random(40) < 0.5)
+        rows, cols = np.nonzero(lmap.evidence)
+        expected = (rows.min(), cols.min(), rows.max() + 1, cols.max() + 1) if len(rows) else None
+        box = tuple(int(v) for v in lmap.seen_box)
+        assert box == expected
+
+
 def test_a_miss_marks_free_to_max_range_only():
     lmap = LogOddsMap((10, 40), 0.1, (0.0, 0.0))
     lmap.integrate(np.array([0.05, 0.55, 0.0]), np.array([0.0]), np.array([2.0]),

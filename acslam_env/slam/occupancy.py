@@ -43,18 +43,25 @@ def _integrate(evidence, resolution_m, origin_x, origin_y, pose, angles, ranges,
         # cell that stopped the beam rather than in the free cell in front of it.
         t_end = ranges[b] / resolution_m + (0.5 if hits[b] else 0.0)
         walk = start_walk(px, py, np.cos(theta), np.sin(theta))
+        # The walk is monotone in x and in y, so the cells it visits on the map form one run,
+        # and the first and last of them bound it: the seen box grows once per beam.
+        first_x, first_y, last_x, last_y = -1, -1, -1, -1
         while True:
             cx, cy = walk.x, walk.y
             last = t_exit(walk) >= t_end
             if 0 <= cx < cols and 0 <= cy < rows:
                 evidence[cy, cx] += hit if last and hits[b] else miss
-                bbox[0] = min(bbox[0], cy)
-                bbox[1] = min(bbox[1], cx)
-                bbox[2] = max(bbox[2], cy + 1)
-                bbox[3] = max(bbox[3], cx + 1)
+                if first_x < 0:
+                    first_x, first_y = cx, cy
+                last_x, last_y = cx, cy
             if last:
                 break
             walk, _ = next_cell(walk)
+        if first_x >= 0:
+            bbox[0] = min(bbox[0], min(first_y, last_y))
+            bbox[1] = min(bbox[1], min(first_x, last_x))
+            bbox[2] = max(bbox[2], max(first_y, last_y) + 1)
+            bbox[3] = max(bbox[3], max(first_x, last_x) + 1)
 
 
 def classify(evidence: np.ndarray) -> np.ndarray:
