@@ -196,7 +196,7 @@ class Simulation:
         placed = robot.map.move_scans(self.lidar.angles_rad, robot.slam.keyframe_scans,
                                       np.array(robot.scan_poses), robot.slam.graph.poses,
                                       MAP_CORRECTION_TOLERANCE_CELLS * robot.map.resolution_m,
-                                      self.config.lidar_range_m)
+                                      self.config.lidar_range_m, complete=True)
         robot.scan_poses = list(placed)
 
     def _finish_goal(self, robot: Robot, outcome: GoalOutcome, **detail) -> None:

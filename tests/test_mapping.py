@@ -1,6 +1,7 @@
 """Occupancy integration, classification and merging with known frames."""
 
 import numpy as np
+import pytest
 
 from acslam_env.geometry import compose, inverse, relative, transform_points
 from acslam_env.sensors import cast_rays
@@ -116,6 +117,31 @@ def test_a_scan_taken_out_leaves_the_map_as_before():
     lmap.integrate(poses[1], angles, ranges[1], hits[1])
     lmap.integrate(poses[1], angles, ranges[1], hits[1], sign=-1)
     assert np.array_equal(lmap.evidence, before)
+
+
+@pytest.mark.parametrize("moving", [(1,), (0, 1), (0, 1, 2)])
+def test_complete_move_rebuilds_to_the_same_map(moving):
+    """With ``complete``, a map whose scans mostly move is rebuilt from them: the same
+    evidence, seen box, version and placed poses as moving them one by one."""
+    occ, angles, poses, ranges, hits = _two_scans_of_a_room()
+    poses = np.vstack([poses, poses[:1] + np.array([0.3, 0.2, 0.4])])
+    ranges = np.vstack([ranges, ranges[:1]])
+    hits = np.vstack([hits, hits[:1]])
+    scans = list(zip(ranges.astype(np.float32), hits, strict=True))
+    new = poses.copy()
+    new[list(moving)] += [0.25, -0.3, 0.1]  # far enough to grow the seen box
+    maps = []
+    for complete in (False, True):
+        lmap = LogOddsMap(occ.shape, 0.05, (0.0, 0.0))
+        for pose, scan in zip(poses, scans, strict=True):
+            lmap.integrate(pose, angles, *scan)
+        placed = lmap.move_scans(angles, scans, poses, new, 0.01, 8.0, complete=complete)
+        maps.append((lmap, placed))
+    (one_by_one, placed_a), (rebuilt, placed_b) = maps
+    np.testing.assert_array_equal(placed_a, placed_b)
+    assert np.array_equal(one_by_one.evidence, rebuilt.evidence)
+    np.testing.assert_array_equal(one_by_one.seen_box, rebuilt.seen_box)
+    assert one_by_one.version == rebuilt.version
 
 
 def test_move_scans_moves_only_the_scans_beyond_the_tolerance():

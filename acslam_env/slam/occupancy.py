@@ -9,7 +9,7 @@ update does not grow with the map.
 Log-odds are kept as integers in units of ``LOGODDS_UNIT`` (``evidence``) and are not clamped,
 so the map is exactly the sum of its scans: a scan can be taken out again (``sign=-1``) and
 put back at a corrected pose, which is how a pose-graph correction moves only the keyframes
-that moved (``LogOddsMap.move_scans``) instead of rebuilding the map.
+that moved (``LogOddsMap.move_scans``), or rebuilds the map from its scans when most moved.
 """
 
 from __future__ import annotations
@@ -127,10 +127,18 @@ class LogOddsMap:
         new_poses: np.ndarray,
         tolerance_m: float,
         range_m: float,
+        complete: bool = False,
     ) -> np.ndarray:
         """Move the scans fused at ``old_poses`` to ``new_poses`` (both (N, 3)), taking out and
         putting back only those whose beams would move by more than ``tolerance_m``: a beam
         end moves by at most |Δxy| + ``range_m`` · |Δyaw|.
+
+        With ``complete`` (``scans`` are every scan fused into this map, as the simulation
+        keeps them), a map in which more than half of them move is rebuilt from all of them
+        instead: N walks rather than 2 per moved scan. The evidence is the same, since the map
+        is exactly the sum of its scans (integers, no clamping); the seen box keeps every cell
+        it had (the rebuild only walks cells already in it, or those the moved scans enter),
+        and ``version`` counts as if each moved scan went out and in.
 
         Returns:
             (N, 3) the poses the scans now sit at (``new_poses`` where moved, else the old).
@@ -139,12 +147,20 @@ class LogOddsMap:
         new = np.asarray(new_poses, dtype=np.float64)
         shift_m = (np.hypot(*(new[:, :2] - old[:, :2]).T)
                    + range_m * np.abs(wrap_angle(new[:, 2] - old[:, 2])))
+        moved = np.flatnonzero(shift_m > tolerance_m)
         placed = old.copy()
-        for k in np.flatnonzero(shift_m > tolerance_m):
+        placed[moved] = new[moved]
+        if complete and 2 * len(moved) > len(scans):
+            version = self.version + 2 * len(moved)
+            self.evidence[:] = 0
+            for k, (ranges, hits) in enumerate(scans):
+                self.integrate(placed[k], angles_rad, ranges, hits)
+            self.version = version
+            return placed
+        for k in moved:
             ranges, hits = scans[k]
             self.integrate(old[k], angles_rad, ranges, hits, sign=-1)
             self.integrate(new[k], angles_rad, ranges, hits)
-            placed[k] = new[k]
         return placed
 
     def to_grid(self) -> OccupancyGrid:
