@@ -687,7 +687,7 @@ def inflation_offsets(robot_radius_m: float, resolution_m: float) -> np.ndarray:
     d = np.arange(-g, g + 1)
     dr, dc = np.meshgrid(d, d, indexing="ij")
     dist_cells = np.sqrt((dr**2 + dc**2).astype(np.float64)).astype(np.float32)
-    keep = dist_cells <= radius_cells + _RADIUS_EPS_CELLS
+    keep = dist_cells <= np.float32(radius_cells + _RADIUS_EPS_CELLS)
     offsets = np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
     offsets.flags.writeable = False
     return offsets
