@@ -13,6 +13,7 @@ from acslam_env.planning import (
     extract_path,
     path_is_blocked,
     path_lengths_m,
+    path_meets_inflation,
     path_to_waypoints_m,
     traversal_cost,
 )
@@ -338,6 +339,31 @@ def test_matches_scipy_on_random_grid(start_blocked):
     np.testing.assert_allclose(ours[finite], ref[finite], rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.parametrize("start", [(0, 0), (0, 36), (22, 0), (22, 36), (11, 36), (0, 17)])
+def test_search_from_the_grid_edges(start):
+    """The kernel frames the grid with impassable cells: from starts on every edge and corner
+    of a non-square grid, costs match scipy and every parent is an 8-neighbour inside the grid
+    whose cost plus the step gives the cell's cost."""
+    rng = np.random.default_rng(4)
+    cost = _random_cost(rng, (23, 37), p_block=0.2)
+    cost[start] = 1.0
+    ours, parent = dijkstra(cost, start)
+    ref = _scipy_reference(cost, start)
+    np.testing.assert_array_equal(np.isinf(ours), np.isinf(ref))
+    np.testing.assert_allclose(ours[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=1e-4)
+    W = cost.shape[1]
+    assert parent[start] == -1
+    cells = np.argwhere(np.isfinite(ours) & (parent >= 0))
+    assert len(cells) == np.isfinite(ours).sum() - 1  # every reached cell but the start
+    p = parent[cells[:, 0], cells[:, 1]]
+    pr, pc = p // W, p % W
+    dr, dc = cells[:, 0] - pr, cells[:, 1] - pc
+    assert ((np.abs(dr) <= 1) & (np.abs(dc) <= 1) & ((dr != 0) | (dc != 0))).all()
+    step = np.where((dr != 0) & (dc != 0), SQRT2, 1.0)
+    via = ours[pr, pc] + step * 0.5 * (cost[pr, pc] + cost[cells[:, 0], cells[:, 1]])
+    np.testing.assert_allclose(ours[cells[:, 0], cells[:, 1]], via, rtol=1e-5)
+
+
 @pytest.mark.parametrize("unknown_cost", [2.0, 0.5])
 def test_one_goal_search_is_optimal(unknown_cost):
     # One goal takes the A* path of path_lengths_m; its cost to the goal's cheapest disc cell must
@@ -407,3 +433,18 @@ def test_path_is_blocked():
     cost[3, 3] = np.inf
     assert path_is_blocked(cost, path)
     assert not path_is_blocked(cost, path[4:])  # the part still ahead is clear
+
+
+@pytest.mark.parametrize("radius_m", [0.0, 0.05, 0.17, 0.2, 0.25, 0.33])
+def test_path_meets_inflation_matches_the_distance_transform(radius_m):
+    """The disc test gives what the inflated cost map says, on random walls and paths that
+    wander, leave the grid, or are empty (a non-square grid, so an axis swap shows)."""
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        shape = (int(rng.integers(5, 40)), int(rng.integers(5, 40)))
+        obstacle = rng.random(shape) < rng.uniform(0.0, 0.08)
+        cells = np.where(obstacle, OCCUPIED, FREE).astype(np.int8)
+        cost = traversal_cost(cells, radius_m, RES)
+        steps = rng.integers(-1, 2, size=(int(rng.integers(0, 30)), 2))
+        path = np.cumsum(steps, axis=0) + rng.integers(0, shape)  # may walk off the grid
+        assert path_meets_inflation(obstacle, path, radius_m, RES) == path_is_blocked(cost, path)

@@ -9,7 +9,7 @@ update does not grow with the map.
 Log-odds are kept as integers in units of ``LOGODDS_UNIT`` (``evidence``) and are not clamped,
 so the map is exactly the sum of its scans: a scan can be taken out again (``sign=-1``) and
 put back at a corrected pose, which is how a pose-graph correction moves only the keyframes
-that moved (``LogOddsMap.move_scans``) instead of rebuilding the map.
+that moved (``LogOddsMap.move_scans``), or rebuilds the map from its scans when most moved.
 """
 
 from __future__ import annotations
@@ -43,18 +43,25 @@ def _integrate(evidence, resolution_m, origin_x, origin_y, pose, angles, ranges,
         # cell that stopped the beam rather than in the free cell in front of it.
         t_end = ranges[b] / resolution_m + (0.5 if hits[b] else 0.0)
         walk = start_walk(px, py, np.cos(theta), np.sin(theta))
+        # The walk is monotone in x and in y, so the cells it visits on the map form one run,
+        # and the first and last of them bound it: the seen box grows once per beam.
+        first_x, first_y, last_x, last_y = -1, -1, -1, -1
         while True:
             cx, cy = walk.x, walk.y
             last = t_exit(walk) >= t_end
             if 0 <= cx < cols and 0 <= cy < rows:
                 evidence[cy, cx] += hit if last and hits[b] else miss
-                bbox[0] = min(bbox[0], cy)
-                bbox[1] = min(bbox[1], cx)
-                bbox[2] = max(bbox[2], cy + 1)
-                bbox[3] = max(bbox[3], cx + 1)
+                if first_x < 0:
+                    first_x, first_y = cx, cy
+                last_x, last_y = cx, cy
             if last:
                 break
             walk, _ = next_cell(walk)
+        if first_x >= 0:
+            bbox[0] = min(bbox[0], min(first_y, last_y))
+            bbox[1] = min(bbox[1], min(first_x, last_x))
+            bbox[2] = max(bbox[2], max(first_y, last_y) + 1)
+            bbox[3] = max(bbox[3], max(first_x, last_x) + 1)
 
 
 def classify(evidence: np.ndarray) -> np.ndarray:
@@ -120,10 +127,18 @@ class LogOddsMap:
         new_poses: np.ndarray,
         tolerance_m: float,
         range_m: float,
+        complete: bool = False,
     ) -> np.ndarray:
         """Move the scans fused at ``old_poses`` to ``new_poses`` (both (N, 3)), taking out and
         putting back only those whose beams would move by more than ``tolerance_m``: a beam
         end moves by at most |Δxy| + ``range_m`` · |Δyaw|.
+
+        With ``complete`` (``scans`` are every scan fused into this map, as the simulation
+        keeps them), a map in which more than half of them move is rebuilt from all of them
+        instead: N walks rather than 2 per moved scan. The evidence is the same, since the map
+        is exactly the sum of its scans (integers, no clamping); the seen box keeps every cell
+        it had (the rebuild only walks cells already in it, or those the moved scans enter),
+        and ``version`` counts as if each moved scan went out and in.
 
         Returns:
             (N, 3) the poses the scans now sit at (``new_poses`` where moved, else the old).
@@ -132,12 +147,20 @@ class LogOddsMap:
         new = np.asarray(new_poses, dtype=np.float64)
         shift_m = (np.hypot(*(new[:, :2] - old[:, :2]).T)
                    + range_m * np.abs(wrap_angle(new[:, 2] - old[:, 2])))
+        moved = np.flatnonzero(shift_m > tolerance_m)
         placed = old.copy()
-        for k in np.flatnonzero(shift_m > tolerance_m):
+        placed[moved] = new[moved]
+        if complete and 2 * len(moved) > len(scans):
+            version = self.version + 2 * len(moved)
+            self.evidence[:] = 0
+            for k, (ranges, hits) in enumerate(scans):
+                self.integrate(placed[k], angles_rad, ranges, hits)
+            self.version = version
+            return placed
+        for k in moved:
             ranges, hits = scans[k]
             self.integrate(old[k], angles_rad, ranges, hits, sign=-1)
             self.integrate(new[k], angles_rad, ranges, hits)
-            placed[k] = new[k]
         return placed
 
     def to_grid(self) -> OccupancyGrid:
