@@ -490,3 +490,23 @@ def test_validate_start_poses_errors() -> None:
         validate_start_poses(grid, np.array([good[0], [1.85, -1.45, 0.0]]), 0.2)
     with pytest.raises(ConfigError, match=r"\(N, 3\)"):
         validate_start_poses(grid, good[:, :2], 0.2)
+
+
+def test_the_shipped_maps_frames_match_the_papers_gazebo_worlds():
+    """The launch files' start poses (Gazebo world frame, reference/ahmed2024-real-system.md)
+    land in the free space of the shipped maps at the same coordinates: Willow Garage's three
+    where a robot's disc fits; the hospital's in free cells, the two beside walls within 1 m of
+    where the disc fits (the SLAM-made walls are thicker than Gazebo's)."""
+    willow = acslam_env.load_map(shipped_map_path("willow_garage"))
+    fits = center_free_mask(willow, 0.2)
+    for xy in [(-6.0, 0.0), (-6.0, 6.0), (7.0, -7.0)]:
+        r, c = willow.world_to_cell(np.array(xy))
+        assert fits[r, c], xy
+    hospital = acslam_env.load_map(shipped_map_path("aws_hospital"))
+    fits = center_free_mask(hospital, 0.2)
+    rows, cols = np.nonzero(fits)
+    for xy in [(1.0, 8.0), (-10.0, 0.0), (-10.0, 2.0), (10.0, 0.0)]:
+        r, c = hospital.world_to_cell(np.array(xy))
+        assert hospital.cells[r, c] == FREE, xy
+        nearest_m = np.hypot(rows - r, cols - c).min() * hospital.resolution_m
+        assert nearest_m <= 1.0, (xy, nearest_m)
