@@ -31,6 +31,7 @@ EXPECTED = [
     "willow.wall_s", "willow.peak_memory_mib",
     *(f"scaling.robots.{n}" for n in (1, 2, 4, 8, 16)), "scaling.robots_ratio",
     *(f"scaling.map.{a}" for a in (150, 1200, 2000, 8000)), "scaling.map_ratio",
+    "rl.central_decisions_per_s", "rl.central_vec_decisions_per_s", "protocol.paper_wall_s",
 ]
 # The targets: (figure, op, value).
 TARGETS = [
@@ -40,6 +41,9 @@ TARGETS = [
     ("scaling.robots_ratio", ">=", 0.7),
     ("scaling.map_ratio", ">=", 0.7),
     ("decisions.acslam.latency_median_ms", "<=", 20.0),
+    ("rl.central_decisions_per_s", ">=", 100.0),
+    ("rl.central_vec_decisions_per_s", ">=", 180.0),
+    ("protocol.paper_wall_s", "<=", 1800.0),
 ]
 
 
@@ -64,8 +68,9 @@ def test_quick_completes_and_writes_every_key(quick_run):
     for key, figure in figures.items():
         assert set(figure) >= {"label", "value", "unit", "target", "met", "runs", "shortened"}
         value = figure["value"]
-        if key.startswith("willow.") and value is None:
-            assert figure["note"], "a Willow figure without a value says why"
+        if (key.startswith("willow.") or key == "rl.central_vec_decisions_per_s") and (
+                value is None):
+            assert figure["note"], "a Willow or multi-process figure without a value says why"
             continue
         assert isinstance(value, float) and math.isfinite(value) and value >= 0, key
         if figure["target"] is None:

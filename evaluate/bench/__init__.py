@@ -52,6 +52,13 @@ Sections (``--only`` picks some) and their figures:
   ``office`` (all starting within 4 m of one another: the default 1 m has no room for 16), and
   for 3 robots on office plans of about 150 (``small``), 1200 (procedural, seed
   2), 2000 (``office``) and 8000 m² (procedural, seed 2); the output gives each plan's free area.
+- ``rl``: decisions/s of the central wrapper (``CentralEnv`` as ``python -m train central``
+  builds it) on ``hospital``, env only (random valid actions from ``action_masks()``), in this
+  process and as a ``SubprocVecEnv`` of 2 processes (unpinned for that figure; a failure is
+  reported as a missing figure with its reason).
+- ``protocol``: the ``paper`` sweep preset's projected wall time on 2 workers, from one sampled
+  episode per map x method (``evaluate.episode.run_job``), scaled to the preset's episode
+  length by simulated time under ``--quick`` (see ``evaluate.bench.protocol``).
 
 ``--quick`` (the CI smoke test) runs every section with fewer runs and shorter episodes, and the
 Willow episode for 60 simulated seconds: a shortened figure is marked ``*`` and its target is
@@ -64,8 +71,8 @@ runs, shortened, note}``; ``met`` is null where there is no target or it is not 
 per wrapped function, largest first).
 
 One module per section (``lidar``, ``mapping``, ``sim`` with ``profiler``, ``decisions``,
-``willow``, ``scaling``), over ``common`` (settings, budgets, machine), ``figures`` and
-``episodes`` (the timed episode); ``runner`` runs them in order.
+``willow``, ``scaling``, ``rl``, ``protocol``), over ``common`` (settings, budgets, machine),
+``figures`` and ``episodes`` (the timed episode); ``runner`` runs them in order.
 """
 
 from evaluate.bench.common import FULL, QUICK, SECTIONS, Budget, machine_info

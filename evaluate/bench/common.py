@@ -21,7 +21,7 @@ from acslam_env.world import shipped_map_path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 WILLOW_YAML = shipped_map_path("willow_garage")
-SECTIONS = ("lidar", "mapping", "sim", "decisions", "willow", "scaling")
+SECTIONS = ("lidar", "mapping", "sim", "decisions", "willow", "scaling", "rl", "protocol")
 CHEAP_COORDINATOR = "frontier"  # drives the throughput episodes
 SEED = 0
 SIM_MAP, SIM_ROBOTS = "hospital", 3
@@ -34,6 +34,10 @@ TARGET_WILLOW_PEAK_MIB = 1024.0  # 1 GB, read as 1 GiB
 TARGET_ROBOTS_RATIO = 0.7  # 16 robots against 1
 TARGET_MAP_RATIO = 0.7  # 8000 m² against 1200 m²
 TARGET_ACSLAM_LATENCY_MS = 20.0
+# Targets (issue 16).
+TARGET_RL_DECISIONS_PER_S = 100.0  # central wrapper, env only, one process
+TARGET_RL_VEC_DECISIONS_PER_S = 180.0  # the same, SubprocVecEnv over 2 processes
+TARGET_PROTOCOL_WALL_S = 1800.0  # the paper protocol on 2 workers
 
 
 @dataclass(frozen=True)
@@ -55,16 +59,21 @@ class Budget:
     scaling_runs: int
     scaling_time_s: float
     warmup_time_s: float
+    rl_time_s: float  # max_time_s of the central-wrapper episodes
+    rl_episodes: int  # episodes of the one-process run (the vectorised run makes as many steps)
+    protocol_time_s: float  # simulated length of each sampled protocol episode
 
 
 FULL = Budget(micro_runs=7, lidar_batches=200, reference_batches=1, mapping_scans=600,
               sim_runs=3, sim_time_s=300.0, share_time_s=300.0, decision_time_s=180.0,
               willow_time_s=1200.0, willow_runs=3, willow_budget_s=40.0, willow_timeout_s=400.0,
-              scaling_runs=3, scaling_time_s=90.0, warmup_time_s=20.0)
+              scaling_runs=3, scaling_time_s=90.0, warmup_time_s=20.0,
+              rl_time_s=300.0, rl_episodes=2, protocol_time_s=1200.0)
 QUICK = Budget(micro_runs=3, lidar_batches=60, reference_batches=1, mapping_scans=150,
                sim_runs=1, sim_time_s=60.0, share_time_s=60.0, decision_time_s=30.0,
                willow_time_s=60.0, willow_runs=1, willow_budget_s=0.0, willow_timeout_s=120.0,
-               scaling_runs=1, scaling_time_s=15.0, warmup_time_s=10.0)
+               scaling_runs=1, scaling_time_s=15.0, warmup_time_s=10.0,
+               rl_time_s=30.0, rl_episodes=1, protocol_time_s=20.0)
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -80,6 +89,9 @@ def median(values: Sequence[float]) -> float:
     return float(statistics.median(values)) if values else math.nan
 
 
+_UNPINNED: list[set[int]] = []  # the CPUs this process could use before one_core pinned it
+
+
 @contextlib.contextmanager
 def one_core() -> Iterator[int | None]:
     """Pin this process (and its children) to one CPU for the duration; yields that CPU."""
@@ -89,9 +101,11 @@ def one_core() -> Iterator[int | None]:
     before = os.sched_getaffinity(0)
     cpu = min(before)
     os.sched_setaffinity(0, {cpu})
+    _UNPINNED.append(before)
     try:
         yield cpu
     finally:
+        _UNPINNED.pop()
         os.sched_setaffinity(0, before)
         cv2 = sys.modules.get("cv2")
         if cv2 is not None:
@@ -99,6 +113,22 @@ def one_core() -> Iterator[int | None]:
             # sized while pinned, it would keep one thread after the benchmark, and the env's
             # results depend on OpenCV's thread count (tests/test_golden.py after this).
             cv2.setNumThreads(len(before))
+
+
+@contextlib.contextmanager
+def all_cores() -> Iterator[int]:
+    """Undo ``one_core`` for the duration (for a figure of several processes); yields the
+    number of CPUs this process (and the children it starts) may use."""
+    if not hasattr(os, "sched_setaffinity"):
+        yield os.cpu_count() or 1
+        return
+    pinned = os.sched_getaffinity(0)
+    free = _UNPINNED[-1] if _UNPINNED else pinned
+    os.sched_setaffinity(0, free)
+    try:
+        yield len(free)
+    finally:
+        os.sched_setaffinity(0, pinned)
 
 
 def machine_info(pinned_cpu: int | None) -> dict[str, Any]:
