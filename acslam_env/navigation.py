@@ -1,9 +1,10 @@
 """Navigation on each robot's own map: shortest paths to candidates, goals, replanning.
 
 A robot plans on what *its* map has seen (the seen box plus a margin), with the inflated
-obstacles and a soft clearance band of ``planning.traversal_cost``; one Dijkstra search from its
-estimated pose gives the path to every candidate at once (``plan``). A goal is the path to one
-candidate (``assign``). While it travels, its path is checked against its growing map every
+obstacles and a soft clearance band of ``planning.traversal_cost`` (updated from the robot's
+previous plan where its map changed, ``planning.updated_traversal_cost``); one Dijkstra search
+from its estimated pose gives the path to every candidate at once (``plan``). A goal is the path
+to one candidate (``assign``). While it travels, its path is checked against its growing map every
 ``REPLAN_CHECK_PERIOD_S``; a path that new walls block is replanned to the same goal, and a goal
 that became unreachable is aborted (``Navigator.blocked``, ``Navigator.replan``).
 """
@@ -63,9 +64,7 @@ class Navigator:
             grid, cost = cached[1], cached[2]  # the same map: the same costs
         else:
             grid = lmap.crop_grid(box)
-            cost = planning.traversal_cost(grid.cells, self.inflation_m, lmap.resolution_m,
-                                           self.config.unknown_cost, PLAN_CLEARANCE_M,
-                                           PLAN_CLEARANCE_COST)
+            cost = self._traversal_cost(grid.cells, box, cached, lmap.resolution_m)
             robot.traversal_cache = ((lmap.version, box), grid, cost)
         local_xy = transform_points(inverse(robot.world_from_local), goals_world_xy)
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
@@ -77,6 +76,21 @@ class Navigator:
         lengths, reached, _, parent = planning.path_lengths_m(
             cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
         return Plan((box[0], box[1]), start, parent, lengths, reached)
+
+    def _traversal_cost(self, cells: np.ndarray, box: tuple[int, int, int, int],
+                        cached: tuple | None, resolution_m: float) -> np.ndarray:
+        """``planning.traversal_cost`` of the crop ``cells`` at ``box``, updated from the
+        robot's cached costs of an earlier version when that crop lies inside this one (the
+        same costs, bit for bit: ``planning.updated_traversal_cost``)."""
+        settings = (self.inflation_m, resolution_m, self.config.unknown_cost, PLAN_CLEARANCE_M,
+                    PLAN_CLEARANCE_COST)
+        if cached is not None:
+            (_, (r0, c0, r1, c1)), old_grid, old_cost = cached
+            if box[0] <= r0 and box[1] <= c0 and r1 <= box[2] and c1 <= box[3]:
+                return planning.updated_traversal_cost(
+                    cells, old_grid.cells, old_cost, *settings,
+                    previous_offset_rc=(r0 - box[0], c0 - box[1]))
+        return planning.traversal_cost(cells, *settings)
 
     def path_rc(self, plan: Plan, k: int) -> np.ndarray:
         """(P, 2) cells (of the plan's crop) of the path to candidate ``k``, start first."""

@@ -144,7 +144,8 @@ class Robot:
         released_s: when the server released it onto its goal [s]; it waits until then.
         goal_started_s, last_progress_s: the goal's timers [s] (from the release).
         path_checked_version: map version its path was last checked on (-1: not yet).
-        traversal_cache: ((map version, crop box), cells, cost) of its last plan, or None.
+        traversal_cache: ((map version, crop box), cells, cost) of its last plan, or None; the
+            next plan on a newer version updates that cost where the cells changed.
         distance_m: total true distance travelled [m].
     """
 

@@ -7,6 +7,7 @@ import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra as scipy_dijkstra
 
+from acslam_env import planning
 from acslam_env.planning import (
     dijkstra,
     escape_start,
@@ -16,6 +17,8 @@ from acslam_env.planning import (
     path_meets_inflation,
     path_to_waypoints_m,
     traversal_cost,
+    traversal_influence_cells,
+    updated_traversal_cost,
 )
 from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN, cell_to_world
 
@@ -120,6 +123,88 @@ def test_inflation_covers_unknown_and_unknown_cost():
     assert cost[1, 1] == 3.0  # sqrt 2 cells away: outside a 1-cell radius
     impassable_unknown = traversal_cost(cells, 0.0, RES, unknown_cost=np.inf)
     assert np.isinf(impassable_unknown).all()
+
+
+def _random_map(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
+    """Walls (lines and specks), free space and unknown blocks: a map worth inflating."""
+    cells = np.full(shape, FREE, np.int8)
+    cells[rng.random(shape) < 0.01] = OCCUPIED
+    for _ in range(4):
+        r, c = rng.integers(0, shape[0]), rng.integers(0, shape[1])
+        cells[r, c:c + rng.integers(5, 60)] = OCCUPIED
+        cells[r:r + rng.integers(5, 60), c] = OCCUPIED
+    r, c = rng.integers(0, shape[0]), rng.integers(0, shape[1])
+    cells[r:r + 40, c:c + 50] = UNKNOWN
+    return cells
+
+
+def _edit(rng: np.random.Generator, cells: np.ndarray) -> np.ndarray:
+    """A few scan-like edits: boxes overwritten with random classes, lone cells flipped."""
+    out = cells.copy()
+    H, W = out.shape
+    for _ in range(rng.integers(0, 4)):
+        r, c = rng.integers(0, H), rng.integers(0, W)
+        h, w = rng.integers(1, 50), rng.integers(1, 50)
+        out[r:r + h, c:c + w] = rng.choice([FREE, OCCUPIED, UNKNOWN], size=out[r:r + h,
+                                                                           c:c + w].shape,
+                                           p=[0.8, 0.1, 0.1])
+    for _ in range(rng.integers(0, 6)):
+        out[rng.integers(0, H), rng.integers(0, W)] = rng.choice([FREE, OCCUPIED, UNKNOWN])
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("settings", [(0.3, 2.0, 0.3, 4.0), (0.1, np.inf, 0.0, 0.0),
+                                      (0.26, 3.0, 0.15, 1.0)])
+def test_updated_traversal_cost_equals_a_full_recompute(seed, settings, monkeypatch):
+    """Windowed updates, chained over edits and crop boxes that grow, give the full
+    recompute's costs bit for bit (infinities included)."""
+    radius_m, unknown_cost, clearance_m, clearance_cost = settings
+    args = (radius_m, RES, unknown_cost, clearance_m, clearance_cost)
+    windows = []
+
+    def recorded(cells, *rest):
+        windows.append(cells.shape)
+        return traversal_cost(cells, *rest)
+
+    monkeypatch.setattr(planning, "traversal_cost", recorded)
+    rng = np.random.default_rng(seed)
+    world = _random_map(rng, (420, 530))  # not square: axis-order bugs show
+    box = (100, 120, 300, 380)  # (r0, c0, r1, c1) of the crop inside ``world``
+    cells = world[box[0]:box[2], box[1]:box[3]].copy()
+    cost = traversal_cost(cells, *args)
+    for _ in range(12):
+        world = _edit(rng, world)
+        grow = rng.integers(0, 40, size=4) * (rng.random(4) < 0.4)
+        new_box = (max(box[0] - grow[0], 0), max(box[1] - grow[1], 0),
+                   min(box[2] + grow[2], world.shape[0]), min(box[3] + grow[3], world.shape[1]))
+        new_cells = world[new_box[0]:new_box[2], new_box[1]:new_box[3]].copy()
+        offset = (box[0] - new_box[0], box[1] - new_box[1])
+        updated = updated_traversal_cost(new_cells, cells, cost, *args,
+                                         previous_offset_rc=offset)
+        full = traversal_cost(new_cells, *args)
+        assert updated.dtype == np.float32 and updated.shape == full.shape
+        assert updated.tobytes() == full.tobytes()
+        box, cells, cost = new_box, new_cells, updated
+    assert any(w[0] * w[1] < 0.5 * cells.size for w in windows), "no update was windowed"
+
+
+def test_updated_traversal_cost_reuses_and_reaches():
+    args = (0.3, RES, 2.0, 0.3, 4.0)
+    cells = np.full((200, 240), FREE, np.int8)
+    cells[100, 10:230] = OCCUPIED
+    cost = traversal_cost(cells, *args)
+    assert updated_traversal_cost(cells.copy(), cells, cost, *args) is cost  # nothing changed
+    # One new obstacle cell changes costs nearer than the reach, and none farther.
+    reach = traversal_influence_cells(0.3, RES, 0.3, 4.0)
+    edited = cells.copy()
+    edited[30, 120] = OCCUPIED
+    new = updated_traversal_cost(edited, cells, cost, *args)
+    assert new is not cost and new.tobytes() == traversal_cost(edited, *args).tobytes()
+    rr, cc = np.nonzero(new != cost)
+    assert len(rr) and (np.hypot(rr - 30, cc - 120) < reach).all()
+    with pytest.raises(ValueError, match="inside"):
+        updated_traversal_cost(cells[:50], cells, cost, *args)
 
 
 def test_traversal_cost_rejects_bad_settings():
