@@ -3,8 +3,9 @@
 workers, from a sample of its episodes.
 
 The sample is one episode per map x method (``evaluate.episode.run_job``, as a sweep runs it:
-the env of the preset, the metrics at the end), the robot counts and coordinations taken in
-turn so that the sample covers each of them. Each sampled episode's wall time stands for its
+the env of the preset, the metrics at the end), the robot count x coordination settings taken
+in turn, forwards on the first map and backwards on the second, so that each method meets
+both robot counts and both coordinations. Each sampled episode's wall time stands for its
 map x method cell (every robot count, coordination and seed); an episode shorter than the
 preset's (``--quick``) is scaled by the ratio of simulated times, which ignores the fixed
 costs (env construction, metrics) and that later decisions cost more on a larger map: a rough
@@ -36,11 +37,13 @@ def bench_protocol(budget: Budget, report: Report) -> None:
     report.section(f"protocol: the '{PRESET}' preset ({total} episodes of {preset.time_s:g} s) "
                    f"projected on {WORKERS} workers from one {sample_s:g} s episode per "
                    "map x method")
-    settings = itertools.cycle(itertools.product(preset.robots, preset.coordination))
+    settings = list(itertools.product(preset.robots, preset.coordination))
     projected, failed, sampled = 0.0, [], 0.0
-    for map_spec in preset.maps:
-        for method in preset.methods:
-            robots, coordination = next(settings)
+    for i, map_spec in enumerate(preset.maps):
+        for j, method in enumerate(preset.methods):
+            # Forwards on one map, backwards on the next: each method meets both robot counts
+            # and both coordinations (async episodes make more decisions than sync ones).
+            robots, coordination = settings[(j if i % 2 == 0 else -1 - j) % len(settings)]
             job = Job(map_spec, map_label(map_spec), robots, coordination, method, SEED,
                       sample_s, dict(preset.env))
             record, _ = run_job(job)
