@@ -20,7 +20,7 @@ from acslam_env.config import EnvConfig
 from acslam_env.geometry import inverse, transform_points
 from acslam_env.robot import Robot
 from acslam_env.slam.occupancy import OCC_ABOVE
-from acslam_env.world import world_to_cell
+from acslam_env.world import OccupancyGrid, world_to_cell
 
 REPLAN_CHECK_PERIOD_S = 1.0  # how often a moving robot checks its path against its new map
 PLAN_MARGIN_M = 0.05  # hard inflation beyond the robot's radius, for tracking error
@@ -76,6 +76,16 @@ class Navigator:
         lengths, reached, _, parent = planning.path_lengths_m(
             cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
         return Plan((box[0], box[1]), start, parent, lengths, reached)
+
+    def plan_grid(self, robot: Robot) -> OccupancyGrid:
+        """The classified crop of ``robot``'s map that ``plan`` searches now: the one cached with
+        its costs when the map has not changed since the last plan (read only)."""
+        lmap = robot.map
+        box = lmap.crop_box(PLAN_CROP_MARGIN_CELLS)
+        cached = robot.traversal_cache
+        if cached is not None and cached[0] == (lmap.version, box):
+            return cached[1]
+        return lmap.crop_grid(box)
 
     def _traversal_cost(self, cells: np.ndarray, box: tuple[int, int, int, int],
                         cached: tuple | None, resolution_m: float) -> np.ndarray:

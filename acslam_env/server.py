@@ -32,7 +32,7 @@ import numpy as np
 from acslam_env.errors import ActionError, ConfigError
 from acslam_env.frontiers import unknown_fraction
 from acslam_env.geometry import inverse, transform_points
-from acslam_env.navigation import PLAN_CROP_MARGIN_CELLS, Plan
+from acslam_env.navigation import Plan
 from acslam_env.simulation import Decision, Event, Simulation
 from acslam_env.slam.d_optimality import edge_weight, log_spanning_tree_count
 from acslam_env.slam.hallucination import (
@@ -354,7 +354,7 @@ class Server:
         # The unknown fraction on the seen crop of the robot's map is the one on its whole map
         # (``to_grid()``): every cell outside the seen box has log-odds 0, UNKNOWN, and
         # ``unknown_fraction`` counts cells off the grid as UNKNOWN too.
-        grid = lmap.crop_grid(lmap.crop_box(PLAN_CROP_MARGIN_CELLS))
+        grid = self.sim.navigator.plan_grid(robot)  # the plan's crop
         nodes = np.concatenate([nodes_xy for _, _, nodes_xy in paths])
         u_all = unknown_fraction(grid, nodes, info_radius_m)
         graph = robot.slam.graph
