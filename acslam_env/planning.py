@@ -924,7 +924,20 @@ def path_meets_inflation(
     if not ((path[:, 0] >= 0) & (path[:, 0] < H) & (path[:, 1] >= 0) & (path[:, 1] < W)).all():
         return True
     offsets = inflation_offsets(float(robot_radius_m), float(resolution_m))
-    disc = (path[:, None, :] + offsets[None]).reshape(-1, 2)
-    inside = (disc[:, 0] >= 0) & (disc[:, 0] < H) & (disc[:, 1] >= 0) & (disc[:, 1] < W)
-    disc = disc[inside]
-    return bool(obstacle[disc[:, 0], disc[:, 1]].any())
+    return bool(_disc_meets(np.ascontiguousarray(obstacle, dtype=np.bool_), path,
+                            np.ascontiguousarray(offsets, dtype=np.int64)))
+
+
+@njit(cache=True)
+def _disc_meets(obstacle, path, offsets):  # pragma: no cover - compiled
+    """Whether an obstacle cell lies at ``path[i] + offsets[j]`` for some i, j (offsets off
+    the grid skipped); stops at the first."""
+    H, W = obstacle.shape
+    for i in range(path.shape[0]):
+        r, c = path[i, 0], path[i, 1]
+        for j in range(offsets.shape[0]):
+            rr = r + offsets[j, 0]
+            cc = c + offsets[j, 1]
+            if 0 <= rr < H and 0 <= cc < W and obstacle[rr, cc]:
+                return True
+    return False
