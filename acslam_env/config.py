@@ -139,8 +139,27 @@ class EnvConfig:
         100.0, "Canny high threshold of the frontier detector. Placed's code has 255, which "
         "keeps a free/unknown boundary only where it touches a wall (their system found the "
         "rest with RRT detectors); 100 keeps every one", lo=1.0, hi=1000.0)
+    frontier_cluster_bandwidth_m: float = _setting(
+        0.0, "each robot's frontier list is clustered by mean shift with this bandwidth and "
+        "replaced by the cluster centres, as Placed's filter node (1.5 m); 0: no clustering",
+        "m", lo=0.0, hi=20.0)
+    frontier_min_unknown_m2: float = _setting(
+        0.0, "points of a robot's list with less unknown area than this within "
+        "frontier_unknown_radius_m on its map are dropped, as Placed's filter (0.45 m²); "
+        "0: none", "m²", lo=0.0, hi=1000.0)
+    frontier_unknown_radius_m: float = _setting(
+        1.0, "radius of the disc of frontier_min_unknown_m2", "m", lo=0.05, hi=20.0)
+    frontier_costmap_threshold: int = _setting(
+        0, "points of a robot's list on a cell of its costmap at or above this are dropped, as "
+        "Placed's filter (70); the costmap is 100 on obstacles, 99 within robot_radius_m of "
+        "one, 0 elsewhere; 0: none", lo=0, hi=100)
+    candidate_merge: str = _setting(
+        "radius", "how the server merges the robots' lists: radius (points within "
+        "candidate_merge_radius_m become one) or exact (concatenate, drop exact duplicates "
+        "only, as Placed's server)", choices=("radius", "exact"))
     candidate_merge_radius_m: float = _setting(
-        0.5, "candidates closer than this are merged into one", "m", lo=0.0, hi=10.0)
+        0.5, "candidates closer than this are merged into one (candidate_merge radius)", "m",
+        lo=0.0, hi=10.0)
     blacklist_radius_m: float = _setting(
         0.5, "candidates this close to a goal that already ended are left out; 0: never", "m",
         lo=0.0, hi=10.0)

@@ -15,9 +15,11 @@ every profile as {name: {setting: (value, source)}}; printed, it is a table.
   lidar. Every value cites the line of ``reference/ahmed2024-real-system.md`` (which names the
   file of the public code) or the section of the paper it comes from.
 
-Not (yet) in ``ahmed2024``, though the reference describes them: the candidate pipeline of
-Placed's system (RRT detectors, MeanShift filter, exact-duplicates-only merging), Karto's
-sequential scan matcher, the paper's start poses; their settings keep the default values.
+Placed's candidate pipeline is in ``ahmed2024`` as its filter node and server run it: each
+robot's points clustered by mean shift (1.5 m), centres with less than 0.45 m² of unknown
+within 1 m or on costmap cells >= 70 dropped, the lists concatenated with exact duplicates
+removed. Not (yet) in ``ahmed2024``, though the reference describes them: Karto's sequential
+scan matcher, the paper's start poses; their settings keep the default values.
 """
 
 from __future__ import annotations
@@ -47,6 +49,12 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         "goal_tolerance_m": (0.3, "acslam_env default"),
         "lidar_range_m": (8.0, "acslam_env default"),
         "lidar_beams": (360, "acslam_env default: one beam per degree"),
+        "frontier_cluster_bandwidth_m": (0.0, "acslam_env default: no clustering"),
+        "frontier_min_unknown_m2": (0.0, "acslam_env default: no information-gain filter"),
+        "frontier_unknown_radius_m": (1.0, "acslam_env default (inactive: 0 m² minimum)"),
+        "frontier_costmap_threshold": (0, "acslam_env default: no costmap filter"),
+        "candidate_merge": ("radius", "acslam_env default: points within "
+                            "candidate_merge_radius_m (0.5 m) become one"),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
@@ -88,6 +96,21 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             12.0, f"{_REF}, Robots and navigation: lidar of the robot model, about 12 m"),
         "lidar_beams": (
             720, f"{_REF}, Robots and navigation: lidar of the robot model, 720 beams"),
+        "frontier_cluster_bandwidth_m": (
+            1.5, f"{_REF}, Frontier candidates: the filter node clusters points with MeanShift "
+            "(bandwidth 1.5 m)"),
+        "frontier_min_unknown_m2": (
+            0.45, f"{_REF}, Frontier candidates: the filter drops points with less than "
+            "0.45 m² of unknown within 1 m"),
+        "frontier_unknown_radius_m": (
+            1.0, f"{_REF}, Frontier candidates: the same line's 'within 1 m', a disc (the "
+            "square window that line's neighbour names is PER_UNK's, in server_merge.py)"),
+        "frontier_costmap_threshold": (
+            70, f"{_REF}, Frontier candidates: the filter drops points on costmap cells >= 70 "
+            "(here: obstacle cells and cells within robot_radius_m of one)"),
+        "candidate_merge": (
+            "exact", f"{_REF}, Frontier candidates: the server concatenates every robot's "
+            "list and removes exact duplicates only"),
     },
 }
 

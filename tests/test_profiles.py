@@ -16,7 +16,9 @@ AHMED2024 = {
     "server_period_s": 1.0, "controller_overhead_s": 1.5, "merge_timeout_share": 0.85,
     "merge_timeout_min_points": 50, "merge_timeout_s": 2.5, "max_candidates": 128,
     "max_speed_mps": 0.35, "goal_timeout_s": 90.0, "goal_tolerance_m": 0.25,
-    "lidar_range_m": 12.0, "lidar_beams": 720,
+    "lidar_range_m": 12.0, "lidar_beams": 720, "frontier_cluster_bandwidth_m": 1.5,
+    "frontier_min_unknown_m2": 0.45, "frontier_unknown_radius_m": 1.0,
+    "frontier_costmap_threshold": 70, "candidate_merge": "exact",
 }
 
 

@@ -6,6 +6,11 @@ frontiers, one per cell of the merge radius. ``candidate_table`` puts every robo
 world frame and merges them into one de-duplicated table, the same for every agent and in a
 deterministic order, capped at ``max_candidates`` with a fair share of the rows reserved for
 each robot's own list: the rows the env's actions index.
+
+Placed's system (the ``ahmed2024`` profile) is available as settings: ``filter_list`` clusters a
+robot's points by mean shift and drops those with little unknown around them or on its
+costmap's obstacles (his filter node), and ``candidate_merge="exact"`` merges the lists by
+dropping exact duplicates only (his server). By default neither runs.
 """
 
 from __future__ import annotations
@@ -15,10 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from acslam_env.config import EnvConfig
-from acslam_env.frontiers.filter import still_frontier
+from acslam_env.frontiers.filter import costmap_value, still_frontier, unknown_area_m2
+from acslam_env.frontiers.mean_shift import mean_shift
 from acslam_env.frontiers.opencv_detector import detect_frontiers
 from acslam_env.frontiers.rrt_detector import RRTFrontierDetector
 from acslam_env.slam.occupancy import LogOddsMap
+from acslam_env.world.grid import OccupancyGrid
 
 FRONTIER_CROP_MARGIN_CELLS = 2  # unknown room around a map's seen box for the detectors
 
@@ -78,8 +85,44 @@ class FrontierList:
             points.append(self.rrt_points)
             radius.append(np.zeros(len(self.rrt_points)))
         self._version = lmap.version
-        self._xy_m, self._radius_px = np.concatenate(points), np.concatenate(radius)
+        self._xy_m, self._radius_px = filter_list(grid, np.concatenate(points),
+                                                  np.concatenate(radius), cfg)
         return self._xy_m, self._radius_px
+
+
+def filter_list(grid: OccupancyGrid, xy_m: np.ndarray, radius_px: np.ndarray,
+                config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """One robot's detected points through Placed's filter node, as far as the settings ask.
+
+    1. ``frontier_cluster_bandwidth_m`` > 0: the points are clustered by mean shift
+       (:func:`~acslam_env.frontiers.mean_shift.mean_shift`) and replaced by the cluster
+       centres, in the clustering's order; a centre's radius is the largest of its points'.
+    2. ``frontier_costmap_threshold`` > 0: points where the robot's costmap
+       (:func:`~acslam_env.frontiers.filter.costmap_value`) is at or above it are dropped.
+    3. ``frontier_min_unknown_m2`` > 0: points with less unknown area than that within
+       ``frontier_unknown_radius_m`` on the robot's map are dropped.
+
+    With every setting at its default (0) the list is returned as it is.
+
+    Args:
+        grid: the robot's map (the detectors' crop of it), in the robot's frame.
+        xy_m: (K, 2) the detected points, in the robot's frame [m].
+        radius_px: (K,) their enclosing radii [px] (0: an RRT point).
+        config: the filter's settings, and ``robot_radius_m`` for the costmap.
+    """
+    if config.frontier_cluster_bandwidth_m > 0 and len(xy_m) > 1:
+        centres, labels = mean_shift(xy_m, config.frontier_cluster_bandwidth_m)
+        top = np.zeros(len(centres))
+        np.maximum.at(top, labels, radius_px)
+        xy_m, radius_px = centres, top
+    keep = np.ones(len(xy_m), dtype=bool)
+    if config.frontier_costmap_threshold > 0:
+        keep &= (costmap_value(grid, xy_m, config.robot_radius_m)
+                 < config.frontier_costmap_threshold)
+    if config.frontier_min_unknown_m2 > 0:
+        keep &= (unknown_area_m2(grid, xy_m, config.frontier_unknown_radius_m)
+                 >= config.frontier_min_unknown_m2)
+    return xy_m[keep], radius_px[keep]
 
 
 def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarray],
@@ -89,7 +132,8 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
     Order: larger frontiers (enclosing radius) first, then by x, then y, so the table is the
     same whatever order the robots are processed in; a point within
     ``candidate_merge_radius_m`` of one already kept is merged into it (its robot joins the
-    kept point's ``seen_by``). When more points remain than ``max_candidates``, each robot's
+    kept point's ``seen_by``), or with ``candidate_merge="exact"`` only a point with exactly
+    the same coordinates. When more points remain than ``max_candidates``, each robot's
     own list keeps at least ``max_candidates // R`` rows (``_reserved_rows``), the rest go by
     the order. Points within ``blacklist_radius_m`` of a goal that already
     ended (reached, aborted or timed out) are left out, as explore_lite blacklists them: a
@@ -99,7 +143,8 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
         lists_xy_m: per robot, (K_r, 2) its frontier points in the world frame [m].
         lists_radius_px: per robot, (K_r,) their enclosing radii [px].
         finished_goals_xy_m: world (x, y) [m] of every goal that ended.
-        config: ``max_candidates``, ``candidate_merge_radius_m``, ``blacklist_radius_m``.
+        config: ``max_candidates``, ``candidate_merge``, ``candidate_merge_radius_m``,
+            ``blacklist_radius_m``.
     """
     robots = len(lists_xy_m)
     xy_all = np.concatenate(lists_xy_m)
@@ -112,6 +157,12 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
         done = np.asarray(finished_goals_xy_m)
         d2 = ((xy_all[order, None, :] - done[None]) ** 2).sum(axis=-1).min(axis=1)
         order = order[d2 >= config.blacklist_radius_m**2]
+    if config.candidate_merge == "exact":
+        unique, seen = _exact_merge(xy_all[order], src_all[order], robots)
+        unique = order[unique]
+        rows = _reserved_rows(seen, config.max_candidates)
+        keep = unique[rows]
+        return Candidates(xy_all[keep], rad_all[keep], seen[rows])
     unique: list[int] = []  # first point of each merged group, in the table's order
     seen_by: list[np.ndarray] = []
     min_d2 = config.candidate_merge_radius_m ** 2
@@ -126,6 +177,22 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
     rows = _reserved_rows(seen, config.max_candidates)
     keep = np.asarray(unique, dtype=np.int64)[rows]
     return Candidates(xy_all[keep], rad_all[keep], seen[rows])
+
+
+def _exact_merge(xy_m: np.ndarray, source: np.ndarray,
+                 robots: int) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (into ``xy_m``, ascending) of the first of each group of points with exactly
+    the same coordinates, and (U, R) which robots' lists hold each group: Placed's server
+    concatenates the robots' lists and drops exact duplicates only, so points a millimetre
+    apart both stay."""
+    _, first, group = np.unique(xy_m, axis=0, return_index=True, return_inverse=True)
+    group = group.reshape(-1)
+    rank = np.empty(len(first), dtype=np.int64)
+    order = np.argsort(first)  # the groups in the order of their first point
+    rank[order] = np.arange(len(first))
+    seen = np.zeros((len(first), robots), dtype=bool)
+    seen[rank[group], source] = True
+    return first[order], seen
 
 
 def _reserved_rows(seen_by: np.ndarray, capacity: int) -> np.ndarray:

@@ -4,13 +4,23 @@
   explored; here a point stays while its cell is UNKNOWN and borders a FREE cell.
 - ``unknown_fraction``: the share of UNKNOWN cells in a discretised circle around a point, the
   quantity Ahmed et al. (MFI 2024) compare with PER_UNK within the radius RAD.
+- ``unknown_area_m2`` and ``on_costmap_obstacle``: the two tests of Placed's filter node
+  (``filter.py`` of JulioPlaced/active_graph_slam), which drops a cluster centre with less than
+  0.45 m² of unknown within 1 m of it on the robot's map, or on a cell of the robot's costmap
+  whose value is >= 70.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from acslam_env.world.grid import FREE, UNKNOWN, OccupancyGrid
+from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+
+# The costmap values of ``costmap_value``, as costmap_2d publishes its costs (0-100).
+COSTMAP_LETHAL = 100  # an obstacle cell
+COSTMAP_INSCRIBED = 99  # a cell whose centre lies within the robot's radius of an obstacle
+COSTMAP_FREE = 0  # every other cell, unknown ones too (track_unknown_space: false)
+_RADIUS_EPS_CELLS = 1e-4  # a cell at exactly the robot's radius is inscribed (as planning's)
 
 
 def still_frontier(grid: OccupancyGrid, xy_m: np.ndarray, radius_cells: int = 1) -> np.ndarray:
@@ -43,3 +53,54 @@ def unknown_fraction(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> 
     values = np.full(rc.shape[:2], UNKNOWN, dtype=np.int8)
     values[inside] = grid.cells[rc[..., 0][inside], rc[..., 1][inside]]
     return (values == UNKNOWN).mean(axis=1)
+
+
+def _disc_offsets(radius_cells: float) -> np.ndarray:
+    """(D, 2) (row, col) offsets of the cells whose centres lie within ``radius_cells`` of the
+    centre cell's (inclusive, with a small tolerance for the rounding of radius / resolution)."""
+    g = int(np.floor(radius_cells + _RADIUS_EPS_CELLS))
+    dy, dx = np.mgrid[-g : g + 1, -g : g + 1]
+    disc = dx**2 + dy**2 <= (radius_cells + _RADIUS_EPS_CELLS) ** 2
+    return np.stack([dy[disc], dx[disc]], axis=1)
+
+
+def unknown_area_m2(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """(K,) area [m²] of the UNKNOWN cells whose centres lie within ``radius_m`` of each point's
+    cell centre: their count times the cell area, as the information gain of rrt_exploration
+    and of Placed's filter (``informationGain``), a disc of radius r inside a square loop.
+    Cells outside the grid are not counted (a ROS map has no cells there)."""
+    xy_m = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+    offsets = _disc_offsets(radius_m / grid.resolution_m)
+    rc = grid.world_to_cell(xy_m).reshape(-1, 1, 2) + offsets
+    inside = grid.contains(rc)
+    unknown = np.zeros(rc.shape[:2], dtype=bool)
+    unknown[inside] = grid.cells[rc[..., 0][inside], rc[..., 1][inside]] == UNKNOWN
+    return unknown.sum(axis=1) * grid.resolution_m**2
+
+
+def costmap_value(grid: OccupancyGrid, xy_m: np.ndarray, robot_radius_m: float) -> np.ndarray:
+    """(K,) int the robot's costmap at each point, on costmap_2d's published scale (0-100):
+    ``COSTMAP_LETHAL`` (100) on an obstacle cell of ``grid`` (or off the grid, as Placed's
+    ``gridValue`` reads 100 past the map's end), ``COSTMAP_INSCRIBED`` (99) on a cell whose centre
+    lies within ``robot_radius_m`` of an obstacle cell's centre (the cells this env's planner
+    inflates to impassable), ``COSTMAP_FREE`` (0) elsewhere, unknown cells included.
+
+    ROS's inflation layer adds an exponential fall-off beyond the inscribed radius; with
+    Placed's ``cost_scaling_factor`` of 10 a published 70 lies about 3 cm beyond it, so the
+    cells at >= 70 are, to within a cell, the obstacles and their inscribed disc: what
+    ``costmap_value(...) >= 70`` selects here. Any threshold in [1, 99] selects the same cells.
+    """
+    xy_m = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+    offsets = _disc_offsets(robot_radius_m / grid.resolution_m)
+    cell = grid.world_to_cell(xy_m)
+    rc = cell.reshape(-1, 1, 2) + offsets
+    inside = grid.contains(rc)
+    obstacle = np.zeros(rc.shape[:2], dtype=bool)
+    values = grid.cells[rc[..., 0][inside], rc[..., 1][inside]]
+    obstacle[inside] = (values != FREE) & (values != UNKNOWN)
+    value = np.where(obstacle.any(axis=1), COSTMAP_INSCRIBED, COSTMAP_FREE)
+    on_grid = grid.contains(cell)
+    centre = np.full(len(cell), OCCUPIED, dtype=grid.cells.dtype)
+    centre[on_grid] = grid.cells[cell[on_grid, 0], cell[on_grid, 1]]
+    lethal = ~on_grid | ((centre != FREE) & (centre != UNKNOWN))
+    return np.where(lethal, COSTMAP_LETHAL, value).astype(np.int64)
