@@ -15,11 +15,12 @@ every profile as {name: {setting: (value, source)}}; printed, it is a table.
   lidar. Every value cites the line of ``reference/ahmed2024-real-system.md`` (which names the
   file of the public code) or the section of the paper it comes from.
 
-Placed's candidate pipeline is in ``ahmed2024`` as its filter node and server run it: each
-robot's points clustered by mean shift (1.5 m), centres with less than 0.45 m² of unknown
-within 1 m or on costmap cells >= 70 dropped, the lists concatenated with exact duplicates
-removed. Not (yet) in ``ahmed2024``, though the reference describes them: Karto's sequential
-scan matcher, the paper's start poses; their settings keep the default values.
+Placed's candidate pipeline is in ``ahmed2024`` as his launch file, filter node and server run
+it: the OpenCV and the global and local RRT detectors, each robot's points clustered by mean
+shift (1.5 m), centres with less than 0.45 m² of unknown within 1 m or on costmap cells >= 70
+dropped, the lists concatenated with exact duplicates removed. Not (yet) in ``ahmed2024``,
+though the reference describes them: Karto's sequential scan matcher, the paper's start
+poses; their settings keep the default values.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         "frontier_costmap_threshold": (0, "acslam_env default: no costmap filter"),
         "candidate_merge": ("radius", "acslam_env default: points within "
                             "candidate_merge_radius_m (0.5 m) become one"),
+        "frontier_detectors": (("opencv",), "acslam_env default: the OpenCV detector only"),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
@@ -103,14 +105,19 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             0.45, f"{_REF}, Frontier candidates: the filter drops points with less than "
             "0.45 m² of unknown within 1 m"),
         "frontier_unknown_radius_m": (
-            1.0, f"{_REF}, Frontier candidates: the same line's 'within 1 m', a disc (the "
-            "square window that line's neighbour names is PER_UNK's, in server_merge.py)"),
+            1.0, f"{_REF}, Frontier candidates: the same line's 'within 1 m', read as a disc "
+            "(the square window the reference names is PER_UNK's, in server_merge.py)"),
         "frontier_costmap_threshold": (
             70, f"{_REF}, Frontier candidates: the filter drops points on costmap cells >= 70 "
             "(here: obstacle cells and cells within robot_radius_m of one)"),
         "candidate_merge": (
             "exact", f"{_REF}, Frontier candidates: the server concatenates every robot's "
             "list and removes exact duplicates only"),
+        "frontier_detectors": (
+            ("opencv", "rrt_global", "rrt_local"), f"{_REF}, Frontier candidates: OpenCV "
+            "detector plus global and local RRT detectors (graph_dopt.launch); measured here "
+            "they make an episode 1.5-2x as long in wall time (Willow Garage, 3 robots, async, "
+            "1200 s: acslam 56 s against 30 s, explore_lite 57 s against 33 s)"),
     },
 }
 

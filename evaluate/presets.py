@@ -11,11 +11,13 @@
   sync and async, ``frontier``, ``explore_lite`` (the paper's Frontier baseline as it ran),
   ``mags`` and ``acslam`` with the paper's PER_UNK = 60 %,
   RAD = 1 m, MIN_PTS = 0, MAX_PTS = 10 (the coordinator's defaults,
-  ``policies.management.PAPER_MANAGEMENT``), 15 seeds of 1200 s, with the env's default
-  frontier detection (the OpenCV detector). Placed's system adds the global
-  and local RRT detectors (``frontier_detectors=("opencv", "rrt_global", "rrt_local")``); they
-  triple the wall time of a Willow Garage episode here (210 s against 65 s, measured), so the
-  preset leaves them out; a preset of its own (``SweepPreset.env``) can add them.
+  ``policies.management.PAPER_MANAGEMENT``), 15 seeds of 1200 s, with Placed's candidate
+  pipeline as the profile sets it: the OpenCV and the global and local RRT detectors, mean
+  shift clustering, the filter node's tests, exact-duplicates merging. Under the profile the
+  RRT detectors about double an episode's wall time (Willow Garage, 3 robots, async, 1200 s:
+  acslam 56 s against 30 s, explore_lite 57 s against 33 s, measured); under the default
+  profile they tripled it (210 s against 65 s). ``--env 'frontier_detectors=["opencv"]'``
+  leaves them out.
 
 Every field can be overridden from the command line.
 """
