@@ -79,7 +79,6 @@ from acslam_env.world import FREE, OCCUPIED, load_world
 
 CANDIDATE_FEATURES = len(CandidateColumn)
 SELF_FEATURES = 8
-STATE_ROBOT_FEATURES = 8
 
 
 class ACSlamEnv(ParallelEnv):
