@@ -18,12 +18,15 @@ here follow scikit-learn's implementation (no bin seeding):
    are kept unless within h of a centre already kept: the cluster centres.
 4. Each data point's label is its nearest centre.
 
-Written in NumPy (scikit-learn is not a dependency); all seeds move at once.
+Written without scikit-learn (not a dependency): the seeds' shifts in one compiled loop (each
+seed's sum over the data points in their order, so the result does not depend on BLAS or on the
+thread count), the centre selection in NumPy.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from acslam_env.errors import ConfigError
 
@@ -54,29 +57,80 @@ def mean_shift(points: np.ndarray, bandwidth: float,
     if len(x) == 0:
         return np.empty((0, x.shape[1])), np.empty(0, dtype=np.int64)
     h2 = bandwidth * bandwidth
-    seeds = x.copy()
-    active = np.ones(len(seeds), dtype=bool)
-    for _ in range(max_iter):
-        if not active.any():
-            break
-        y = seeds[active]
-        within = ((y[:, None, :] - x[None]) ** 2).sum(axis=-1) <= h2  # (S, N)
-        # A seed always has its own data point within h at the start; a seed could in principle
-        # drift away from every point (not with the flat kernel's means), so it stays then.
-        count = within.sum(axis=1)
-        moved = np.where(count[:, None] > 0, (within @ x) / np.maximum(count, 1)[:, None], y)
-        shift = np.sqrt(((moved - y) ** 2).sum(axis=1))
-        seeds[active] = moved
-        still = shift > _STOP_SHIFT * bandwidth
-        active[np.flatnonzero(active)[~still]] = False
-    intensity = (((seeds[:, None, :] - x[None]) ** 2).sum(axis=-1) <= h2).sum(axis=1)
+    seeds = _shift_seeds(np.ascontiguousarray(x), h2, _STOP_SHIFT * bandwidth, int(max_iter))
+    intensity = _counts_within(seeds, x, h2)
     # Largest intensity first, ties by the coordinates, largest first (scikit-learn's order).
     order = np.lexsort((*(-seeds[:, d] for d in range(seeds.shape[1] - 1, -1, -1)), -intensity))
-    centres: list[np.ndarray] = []
-    for k in order:
-        if centres and (((np.asarray(centres) - seeds[k]) ** 2).sum(axis=1) <= h2).any():
-            continue
-        centres.append(seeds[k])
-    c = np.asarray(centres)
+    c = seeds[_first_apart(seeds, order, h2)]
     labels = ((x[:, None, :] - c[None]) ** 2).sum(axis=-1).argmin(axis=1)
     return c, labels.astype(np.int64)
+
+
+@njit(cache=True)
+def _shift_seeds(x, h2, stop, max_iter):  # pragma: no cover - compiled
+    """Every data point as a seed, each shifted to the mean of the points within sqrt(h2) of it
+    until it moves by no more than ``stop`` or after ``max_iter`` steps. A seed with no point
+    within reach (not possible with the flat kernel's means, which stay near their points)
+    stays where it is."""
+    n, dims = x.shape
+    seeds = x.copy()
+    total = np.empty(dims)
+    for s in range(n):
+        y = seeds[s]
+        for _ in range(max_iter):
+            total[:] = 0.0
+            count = 0
+            for i in range(n):
+                d2 = 0.0
+                for d in range(dims):
+                    diff = y[d] - x[i, d]
+                    d2 += diff * diff
+                if d2 <= h2:
+                    count += 1
+                    for d in range(dims):
+                        total[d] += x[i, d]
+            if count == 0:
+                break
+            shift2 = 0.0
+            for d in range(dims):
+                moved = total[d] / count
+                shift2 += (moved - y[d]) ** 2
+                y[d] = moved
+            if np.sqrt(shift2) <= stop:
+                break
+    return seeds
+
+
+@njit(cache=True)
+def _counts_within(y, x, h2):  # pragma: no cover - compiled
+    """(S,) the number of points of ``x`` within sqrt(h2) of each point of ``y``."""
+    counts = np.zeros(len(y), dtype=np.int64)
+    for s in range(len(y)):
+        for i in range(len(x)):
+            d2 = 0.0
+            for d in range(x.shape[1]):
+                d2 += (y[s, d] - x[i, d]) ** 2
+            if d2 <= h2:
+                counts[s] += 1
+    return counts
+
+
+@njit(cache=True)
+def _first_apart(seeds, order, h2):  # pragma: no cover - compiled
+    """The seeds, taken in ``order``, that lie farther than sqrt(h2) from every one kept
+    before them: indices into ``seeds``."""
+    kept = np.empty(len(order), dtype=np.int64)
+    n = 0
+    for k in order:
+        near = False
+        for j in range(n):
+            d2 = 0.0
+            for d in range(seeds.shape[1]):
+                d2 += (seeds[k, d] - seeds[kept[j], d]) ** 2
+            if d2 <= h2:
+                near = True
+                break
+        if not near:
+            kept[n] = k
+            n += 1
+    return kept[:n]
