@@ -70,11 +70,24 @@ class Navigator:
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
         start_rc = grid.world_to_cell(robot.est_pose[:2])
         start = tuple(int(v) for v in np.clip(start_rc, 0, np.array(grid.cells.shape) - 1))
-        cost = planning.escape_start(cost, grid.cells, start,
-                                     self.inflation_m / lmap.resolution_m + 1.0,
-                                     1.0 + PLAN_CLEARANCE_COST)
-        lengths, reached, _, parent = planning.path_lengths_m(
-            cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
+        if len(goals_rc) < 2:  # one goal: an A* search that stops there
+            cost = planning.escape_start(cost, grid.cells, start,
+                                         self.inflation_m / lmap.resolution_m + 1.0,
+                                         1.0 + PLAN_CLEARANCE_COST)
+            lengths, reached, _, parent = planning.path_lengths_m(
+                cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
+            return Plan((box[0], box[1]), start, parent, lengths, reached)
+        # Several goals: the whole search from this cell on this map, kept for the next decision
+        # points (a robot waiting for the server asks again from where it stands), costs about
+        # what an early exit does, as candidates lie all over the map.
+        key = (lmap.version, box, start)
+        if robot.search_cache is None or robot.search_cache[0] != key:
+            cost = planning.escape_start(cost, grid.cells, start,
+                                         self.inflation_m / lmap.resolution_m + 1.0,
+                                         1.0 + PLAN_CLEARANCE_COST)
+            robot.search_cache = (key, planning.search_tree(cost, start))
+        lengths, reached, _, parent = planning.path_lengths_from_tree(
+            robot.search_cache[1], goals_rc, lmap.resolution_m, self.goal_radius_cells)
         return Plan((box[0], box[1]), start, parent, lengths, reached)
 
     def plan_grid(self, robot: Robot) -> OccupancyGrid:

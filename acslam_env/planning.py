@@ -35,14 +35,17 @@ from acslam_env.world.grid import FREE, UNKNOWN, cell_to_world
 
 __all__ = [
     "PathLengths",
+    "SearchTree",
     "dijkstra",
     "escape_start",
     "extract_path",
     "inflation_offsets",
     "path_is_blocked",
+    "path_lengths_from_tree",
     "path_lengths_m",
     "path_meets_inflation",
     "path_to_waypoints_m",
+    "search_tree",
     "traversal_cost",
     "traversal_influence_cells",
     "updated_traversal_cost",
@@ -441,7 +444,7 @@ def _dijkstra_kernel(
     operations are the same, in the same order, as on the unframed grid: ties are broken alike.
 
     Returns (dist float32 (N,), parent int32 (N,), reached int64 (n_goals,) flat cell per group
-    or -1).
+    or -1, settled int32 (N,) the rank in which each cell was settled, -1 if it was not).
     """
     H, W = cost.shape
     N = H * W
@@ -461,6 +464,8 @@ def _dijkstra_kernel(
 
     dist = np.full(N, inf, np.float32)
     parent = np.full(N, -1, np.int32)
+    settled = np.full(N, -1, np.int32)
+    rank = 0
     pos = np.full(framed.shape[0], UNSEEN, np.int32)
     came_from = np.empty(framed.shape[0], np.int8)
     heap_keys = np.empty(framed.shape[0] + 1, np.float64)
@@ -502,6 +507,8 @@ def _dijkstra_kernel(
         size -= 1
         pos[u] = SETTLED
         dist[out] = du
+        settled[out] = rank
+        rank += 1
         if u != start_f:
             parent[out] = out - step_out[came_from[u]]
         if size > 0:
@@ -554,7 +561,7 @@ def _dijkstra_kernel(
                 came_from[v] = n
                 heap_keys[pv] = nd
                 _heap_sift_up(heap_keys, heap_nodes, pos, np.int64(pv))
-    return dist, parent, reached
+    return dist, parent, reached, settled
 
 
 @njit(cache=True)
@@ -602,11 +609,11 @@ def _run(
     early_exit: bool,
     toward_rc: tuple[float, float] = (0.0, 0.0),
     slack_cells: float = -1.0,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The kernel; A* towards ``toward_rc`` when ``slack_cells >= 0`` (see the kernel)."""
     start = _check_start(cost, start_rc)
     order = np.argsort(goal_cells, kind="stable")
-    dist, parent, reached = _dijkstra_kernel(
+    dist, parent, reached, settled = _dijkstra_kernel(
         cost,
         np.int64(start),
         np.ascontiguousarray(goal_cells[order], dtype=np.int64),
@@ -618,7 +625,7 @@ def _run(
         float(slack_cells),
         float(min(1.0, cost.min())) if slack_cells >= 0 else 0.0,
     )
-    return dist.reshape(cost.shape), parent.reshape(cost.shape), reached
+    return dist.reshape(cost.shape), parent.reshape(cost.shape), reached, settled
 
 
 def dijkstra(
@@ -649,7 +656,7 @@ def dijkstra(
     cost = _check_cost(cost)
     if targets_rc is None:
         empty = np.zeros(0, np.int64)
-        dist, parent, _ = _run(cost, start_rc, empty, empty, 0, False)
+        dist, parent, _, _ = _run(cost, start_rc, empty, empty, 0, False)
         return dist, parent
     targets = np.asarray(targets_rc).reshape(-1, 2).astype(np.int64)
     H, W = cost.shape
@@ -658,7 +665,7 @@ def dijkstra(
         raise ValueError(f"targets_rc outside the grid of shape {cost.shape}: {targets[~inside]}")
     flat_targets = targets[:, 0] * W + targets[:, 1]
     ids = np.arange(len(flat_targets), dtype=np.int64)
-    dist, parent, _ = _run(cost, start_rc, flat_targets, ids, len(flat_targets), True)
+    dist, parent, _, _ = _run(cost, start_rc, flat_targets, ids, len(flat_targets), True)
     return dist, parent
 
 
@@ -755,6 +762,40 @@ def _disc_offsets(radius_cells: int) -> np.ndarray:
     return np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
 
 
+def _goal_discs(goals_rc: np.ndarray, shape: tuple[int, int], resolution_m: float,
+                goal_radius_cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The goals rounded to cells, and the flat cells of their discs inside the grid with the
+    goal each belongs to: ``(goals_i (K, 2), flat_cells (M,), goal_ids (M,))``."""
+    if not resolution_m > 0:
+        raise ConfigError(f"resolution_m must be > 0, got {resolution_m}")
+    if int(goal_radius_cells) != goal_radius_cells or goal_radius_cells < 0:
+        raise ConfigError(f"goal_radius_cells must be an integer >= 0, got {goal_radius_cells}")
+    H, W = shape
+    goals = np.asarray(goals_rc, dtype=np.float64).reshape(-1, 2)
+    if not np.isfinite(goals).all():
+        raise ValueError("goals_rc must be finite")
+    goals_i = np.rint(goals).astype(np.int64)
+    offsets = _disc_offsets(int(goal_radius_cells))
+    window = goals_i[:, None, :] + offsets[None, :, :]  # (K, P, 2)
+    ids = np.broadcast_to(np.arange(len(goals_i), dtype=np.int64)[:, None], window.shape[:2])
+    inside = (
+        (window[..., 0] >= 0) & (window[..., 0] < H) & (window[..., 1] >= 0) & (window[..., 1] < W)
+    )
+    return goals_i, window[..., 0][inside] * W + window[..., 1][inside], ids[inside]
+
+
+def _lengths(reached: np.ndarray, parent: np.ndarray, dist: np.ndarray,
+             resolution_m: float) -> PathLengths:
+    W = parent.shape[1]
+    ok = reached >= 0
+    reached_rc = np.full((len(reached), 2), -1, np.int64)
+    reached_rc[ok, 0] = reached[ok] // W
+    reached_rc[ok, 1] = reached[ok] % W
+    length_m = np.full(len(reached), np.inf)
+    length_m[ok] = _path_lengths_cells(parent.ravel(), np.int64(W), reached[ok]) * resolution_m
+    return PathLengths(length_m, reached_rc, dist, parent)
+
+
 def path_lengths_m(
     cost: np.ndarray,
     start_rc: tuple[int, int],
@@ -783,26 +824,10 @@ def path_lengths_m(
         :class:`PathLengths` ``(length_m, reached_rc, dist, parent)``; its ``cost_cells`` property
         gives the weighted cost to each goal (for choosing; ``length_m`` is for reporting).
     """
-    if not resolution_m > 0:
-        raise ConfigError(f"resolution_m must be > 0, got {resolution_m}")
-    if int(goal_radius_cells) != goal_radius_cells or goal_radius_cells < 0:
-        raise ConfigError(f"goal_radius_cells must be an integer >= 0, got {goal_radius_cells}")
     cost = _check_cost(cost)
-    H, W = cost.shape
-    goals = np.asarray(goals_rc, dtype=np.float64).reshape(-1, 2)
-    if not np.isfinite(goals).all():
-        raise ValueError("goals_rc must be finite")
-    goals_i = np.rint(goals).astype(np.int64)
+    goals_i, flat_cells, goal_ids = _goal_discs(goals_rc, cost.shape, resolution_m,
+                                                goal_radius_cells)
     K = len(goals_i)
-
-    offsets = _disc_offsets(int(goal_radius_cells))
-    window = goals_i[:, None, :] + offsets[None, :, :]  # (K, P, 2)
-    ids = np.broadcast_to(np.arange(K, dtype=np.int64)[:, None], window.shape[:2])
-    inside = (
-        (window[..., 0] >= 0) & (window[..., 0] < H) & (window[..., 1] >= 0) & (window[..., 1] < W)
-    )
-    flat_cells = window[..., 0][inside] * W + window[..., 1][inside]
-    goal_ids = ids[inside]
     # A goal whose disc lies in another connected region would defeat the early exit (the search
     # would exhaust the whole reachable space first): drop those cells. 8-connected regions are
     # a superset of what the search can reach, so no reachable cell is dropped.
@@ -814,16 +839,56 @@ def path_lengths_m(
     # 1.0824 (the largest octile / Euclidean ratio) times the radius from the centre in octile.
     slack = 1.0824 * goal_radius_cells + 1e-6 if K == 1 else -1.0
     toward = (float(goals_i[0, 0]), float(goals_i[0, 1])) if K == 1 else (0.0, 0.0)
-    dist, parent, reached = _run(cost, start_rc, flat_cells[same_region],
-                                 goal_ids[same_region], K, True, toward, slack)
+    dist, parent, reached, _ = _run(cost, start_rc, flat_cells[same_region],
+                                    goal_ids[same_region], K, True, toward, slack)
+    return _lengths(reached, parent, dist, resolution_m)
 
-    ok = reached >= 0
-    reached_rc = np.full((K, 2), -1, np.int64)
-    reached_rc[ok, 0] = reached[ok] // W
-    reached_rc[ok, 1] = reached[ok] % W
-    length_m = np.full(K, np.inf)
-    length_m[ok] = _path_lengths_cells(parent.ravel(), np.int64(W), reached[ok]) * resolution_m
-    return PathLengths(length_m, reached_rc, dist, parent)
+
+class SearchTree(NamedTuple):
+    """A whole Dijkstra search from one start (:func:`search_tree`): every reachable cell's
+    cost, predecessor and the rank in which it was settled.
+
+    Attributes:
+        dist: float32 (H, W) path cost [weighted cells], ``np.inf`` where unreachable.
+        parent: int32 (H, W) predecessors (flat indices), -1 for the start and unreached cells.
+        settled: int32 (H, W) the order in which cells were settled, -1 where unreachable.
+    """
+
+    dist: np.ndarray
+    parent: np.ndarray
+    settled: np.ndarray
+
+
+def search_tree(cost: np.ndarray, start_rc: tuple[int, int]) -> SearchTree:
+    """The Dijkstra search of :func:`dijkstra` run to exhaustion, with each cell's settle rank.
+
+    Until an early-exit search stops, it settles the same cells in the same order with the same
+    costs and predecessors (the heap operations are the same), so :func:`path_lengths_from_tree`
+    answers any set of goals exactly as :func:`path_lengths_m` would with several goals.
+    """
+    cost = _check_cost(cost)
+    empty = np.zeros(0, np.int64)
+    dist, parent, _, settled = _run(cost, start_rc, empty, empty, 0, False)
+    return SearchTree(dist, parent, settled.reshape(cost.shape))
+
+
+def path_lengths_from_tree(tree: SearchTree, goals_rc: np.ndarray, resolution_m: float,
+                           goal_radius_cells: int) -> PathLengths:
+    """:func:`path_lengths_m`'s answer for two goals or more, read from a whole search: each
+    goal is reached at the first-settled cell of its disc (the early exit's rule)."""
+    goals_i, flat_cells, goal_ids = _goal_discs(goals_rc, tree.dist.shape, resolution_m,
+                                                goal_radius_cells)
+    rank = tree.settled.ravel()[flat_cells].astype(np.int64)
+    ok = rank >= 0
+    reached = np.full(len(goals_i), -1, np.int64)
+    if ok.any():
+        cells, ids, rank = flat_cells[ok], goal_ids[ok], rank[ok]
+        first = np.lexsort((rank, ids))  # by goal, then by settle rank
+        ids_sorted = ids[first]
+        lead = np.ones(len(first), dtype=bool)
+        lead[1:] = ids_sorted[1:] != ids_sorted[:-1]
+        reached[ids_sorted[lead]] = cells[first][lead]
+    return _lengths(reached, tree.parent, tree.dist, resolution_m)
 
 
 def path_to_waypoints_m(

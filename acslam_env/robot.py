@@ -146,6 +146,9 @@ class Robot:
         path_checked_version: map version its path was last checked on (-1: not yet).
         traversal_cache: ((map version, crop box), cells, cost) of its last plan, or None; the
             next plan on a newer version updates that cost where the cells changed.
+        search_cache: ((map version, crop box, start cell), ``planning.SearchTree``) of its last
+            search to several goals, or None: the next one from the same cell on the same map
+            reads it.
         distance_m: total true distance travelled [m].
     """
 
@@ -171,6 +174,7 @@ class Robot:
         self.last_progress_s = 0.0
         self.path_checked_version = -1
         self.traversal_cache: tuple | None = None
+        self.search_cache: tuple | None = None
         self.distance_m = 0.0
         self.blocked = False  # a wall stopped the last translation
         self.trajectory: list[np.ndarray] = [self.true_pose[:2].copy()]

@@ -333,6 +333,33 @@ def test_early_exit_matches_full_run():
         assert settled[tuple(extract_path(parent, t).T)].all()
 
 
+@pytest.mark.parametrize("uniform", [False, True])
+def test_whole_search_answers_goals_as_the_early_exit_does(uniform):
+    """A whole search read for any goal set gives the early exit's lengths, ending cells and
+    paths, bit for bit; a uniform cost map makes every disc full of ties."""
+    rng = np.random.default_rng(7)
+    cost = _random_cost(rng, (60, 80), p_block=0.12)
+    if uniform:
+        cost[np.isfinite(cost)] = 1.0
+    start = (30, 40)
+    cost[start] = 1.0
+    tree = planning.search_tree(cost, start)
+    full, _ = dijkstra(cost, start)
+    np.testing.assert_array_equal(tree.dist, full)
+    assert ((tree.settled >= 0) == np.isfinite(full)).all()
+    assert len(np.unique(tree.settled[tree.settled >= 0])) == np.isfinite(full).sum()
+    for trial in range(6):
+        goals = rng.uniform(-3, [63, 83], size=(2 + 3 * trial, 2))  # some off the grid
+        early = path_lengths_m(cost, start, goals, RES, 3)
+        read = planning.path_lengths_from_tree(tree, goals, RES, 3)
+        np.testing.assert_array_equal(read.length_m, early.length_m)
+        np.testing.assert_array_equal(read.reached_rc, early.reached_rc)
+        np.testing.assert_array_equal(read.cost_cells, early.cost_cells)
+        for cell in early.reached_rc[early.reached_rc[:, 0] >= 0]:
+            np.testing.assert_array_equal(extract_path(read.parent, cell, start),
+                                          extract_path(early.parent, cell, start))
+
+
 def test_path_lengths_share_one_search_and_early_exit():
     rng = np.random.default_rng(2)
     cost = _random_cost(rng, (50, 70), p_block=0.1)
