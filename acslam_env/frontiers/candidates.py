@@ -54,6 +54,9 @@ class FrontierList:
                     for d in config.frontier_detectors if d.startswith("rrt")]
         self.rrt_points = np.empty((0, 2))  # the RRT points that are still frontiers
         self._version = -1  # the map version the list was detected on
+        self._grid: OccupancyGrid | None = None  # that version's crop, and its OpenCV points
+        self._opencv = (np.empty((0, 2)), np.empty(0))
+        self._raw: np.ndarray | None = None  # the points the filter took last, and what it gave
         self._xy_m = np.empty((0, 2))
         self._radius_px = np.empty(0)
 
@@ -62,17 +65,21 @@ class FrontierList:
         """The list on the seen part of ``lmap`` (the robot's map), ``robot_xy_m`` its position
         in its frame: (K, 2) points in the robot's frame and each point's enclosing radius
         (K,) [px]; RRT points have no contour and get 0, so they rank after the OpenCV
-        detector's. Without RRT detectors the list of an unchanged map is the last one."""
+        detector's. The OpenCV detector runs once per map version; the RRT trees grow at every
+        call, and the filter runs again only when the points it takes changed."""
         cfg = self.config
-        if not self.rrt and self._version == lmap.version:
+        if self._version != lmap.version:
+            self._version = lmap.version
+            self._grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
+            self._raw = None  # the filter reads the map too
+            if "opencv" in cfg.frontier_detectors:
+                rc, rad = detect_frontiers(self._grid.cells, cfg.frontier_min_radius_px,
+                                           canny_thresholds=(0.0, cfg.frontier_canny_high))
+                self._opencv = (self._grid.cell_to_world(rc).reshape(-1, 2), rad)
+        elif not self.rrt:
             return self._xy_m, self._radius_px
-        grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
-        points, radius = [np.empty((0, 2))], [np.empty(0)]
-        if "opencv" in cfg.frontier_detectors:
-            rc, rad = detect_frontiers(grid.cells, cfg.frontier_min_radius_px,
-                                       canny_thresholds=(0.0, cfg.frontier_canny_high))
-            points.append(grid.cell_to_world(rc).reshape(-1, 2))
-            radius.append(rad)
+        grid = self._grid
+        points, radius = [self._opencv[0]], [self._opencv[1]]
         if self.rrt:
             found = [d.step(grid, robot_xy_m, rrt_iterations) for d in self.rrt]
             stored = np.concatenate([self.rrt_points, *found])
@@ -84,9 +91,11 @@ class FrontierList:
             self.rrt_points = stored[np.sort(first)]
             points.append(self.rrt_points)
             radius.append(np.zeros(len(self.rrt_points)))
-        self._version = lmap.version
-        self._xy_m, self._radius_px = filter_list(grid, np.concatenate(points),
-                                                  np.concatenate(radius), cfg)
+        raw = np.concatenate(points)
+        if self._raw is not None and np.array_equal(raw, self._raw):
+            return self._xy_m, self._radius_px
+        self._raw = raw
+        self._xy_m, self._radius_px = filter_list(grid, raw, np.concatenate(radius), cfg)
         return self._xy_m, self._radius_px
 
 
