@@ -50,9 +50,12 @@ from evaluate import probes
 
 SAMPLE_PERIOD_S = 10.0  # simulated seconds between coverage samples
 COVERAGE_LEVELS = (0.5, 0.9)  # for T50 and T90
+COVERAGE_AT_S = 600.0  # the paper reports coverage at 600 s beside the end (Fig. 4)
 
 FINAL_METRICS = {  # name: meaning [unit]
     "coverage": "share of the reachable free area the merged map marks free",
+    "coverage_600s": ("coverage at 600 s, the last sample at or before it (null: the episode "
+                      "ended earlier)"),
     "explored_m2": "free area of the merged map [m²]",
     "t50_s": "time to 50 % coverage [s] (null: not reached)",
     "t90_s": "time to 90 % coverage [s] (null: not reached)",
@@ -70,6 +73,8 @@ FINAL_METRICS = {  # name: meaning [unit]
     "team_ate_m": "RMS keyframe position error of all robots [m]",
     "loop_closures": "loop closures of all robots",
     "points_evaluated": "frontier points the server evaluated",
+    "requests": "robot requests the server served (timed-out merges included)",
+    "merge_timeouts": "requests whose merge-points call timed out",
     "reward_calls": "reward-matrix computations",
     "points_reduction": "share of merged points removed by frontier management",
     "decisions": "env steps (decision points)",
@@ -226,6 +231,7 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
     final = {
         "coverage": metrics.coverage(merged.cells, sim.reachable),
         "explored_m2": metrics.explored_area_m2(merged.cells, merged.resolution_m),
+        "coverage_600s": _coverage_at(t, c, COVERAGE_AT_S),
         "t50_s": metrics.time_to_coverage_s(t, c, COVERAGE_LEVELS[0]),
         "t90_s": metrics.time_to_coverage_s(t, c, COVERAGE_LEVELS[1]),
         "distance_m": float(sum(distances)),
@@ -236,6 +242,8 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
         "loop_closures": int(sum(closures)),
         "points_evaluated": server.points_evaluated,
         "reward_calls": server.reward_calls,
+        "requests": server.requests,
+        "merge_timeouts": server.merge_timeouts,
         "points_reduction": (metrics.points_reduction(management["points_before"],
                                                       management["points_after"])
                              if management else None),
@@ -252,6 +260,13 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
         "robots": {"distance_m": distances, "ate_m": ate, "loop_closures": closures},
     }
     return body, merged.cells
+
+
+def _coverage_at(time_s: np.ndarray, coverage: np.ndarray, at_s: float) -> float | None:
+    """The coverage sampled last at or before ``at_s``; None when the samples end before it."""
+    if len(time_s) == 0 or time_s[-1] < at_s - 1e-9:
+        return None
+    return float(coverage[np.searchsorted(time_s, at_s + 1e-9) - 1])
 
 
 def _parameters(coordinator: Any) -> dict[str, Any]:

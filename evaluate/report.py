@@ -52,8 +52,8 @@ BOOTSTRAP_SEED = 0  # the bootstrap's generator: a rebuilt report gives the same
 PAPER_REDUCTION = (0.65, 0.85)  # the paper's reported cut of frontier points
 PAPER_ORDER = ("acslam", "mags", "frontier")
 # The range of each measure (the others are >= 0): bootstrap intervals stay inside it.
-RANGES = {"coverage": (0.0, 1.0), "overlap_share": (0.0, 1.0), "ssim": (-1.0, 1.0),
-          "acceptance_index": (0.0, 1.0), "ssim_paper_compat": (-1.0, 1.0),
+RANGES = {"coverage": (0.0, 1.0), "coverage_600s": (0.0, 1.0), "overlap_share": (0.0, 1.0),
+          "ssim": (-1.0, 1.0), "acceptance_index": (0.0, 1.0), "ssim_paper_compat": (-1.0, 1.0),
           "points_reduction": (0.0, 1.0)}
 # Settings that are axes of every table, not variants.
 AXES = ("map", "num_robots", "coordination", "max_time_s")
@@ -304,9 +304,11 @@ def _cells(records: Sequence[dict], columns: Sequence[tuple]) -> list[str]:
             for name, scale, digits, ci in columns]
 
 
-COVERAGE_COLUMNS = (("coverage", 100, 1, True), ("t50_s", 1, 0, False), ("t90_s", 1, 0, False),
+COVERAGE_COLUMNS = (("coverage_600s", 100, 1, False), ("coverage", 100, 1, True),
+                    ("t50_s", 1, 0, False), ("t90_s", 1, 0, False),
                     ("distance_m", 1, 0, False), ("overlap_share", 100, 1, False),
                     ("team_ate_m", 1, 3, False), ("loop_closures", 1, 1, False),
+                    ("requests", 1, 1, False), ("merge_timeouts", 1, 1, False),
                     ("points_evaluated", 1, 0, False))
 QUALITY_COLUMNS = (("ssim", 1, 3, True), ("rmse", 1, 3, True), ("alignment_error_m", 1, 3, True),
                    ("acceptance_index", 1, 3, False), ("ssim_paper_compat", 1, 2, False),
@@ -315,9 +317,10 @@ QUALITY_COLUMNS = (("ssim", 1, 3, True), ("rmse", 1, 3, True), ("alignment_error
 
 
 def coverage_table(groups: dict[Key, list[dict]]) -> list[str]:
-    header = [*_head(groups), "n [seeds]", "coverage [%]", "T50 [s]", "T90 [s]",
-              "distance [m]", "overlap [%]", "team ATE [m]", "loop closures [count]",
-              "points evaluated [count]", "T90 reached [seeds]"]
+    header = [*_head(groups), "n [seeds]", "coverage at 600 s [%]", "coverage [%]", "T50 [s]",
+              "T90 [s]", "distance [m]", "overlap [%]", "team ATE [m]", "loop closures [count]",
+              "requests [count]", "merge timeouts [count]", "points evaluated [count]",
+              "T90 reached [seeds]"]
     rows = []
     for key, records in groups.items():
         reached = sum(v is not None for v in _values(records, "t90_s"))

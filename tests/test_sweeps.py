@@ -347,3 +347,15 @@ def test_tables_i_and_ii_leave_out_timed_out_requests_when_asked():
     old = [{"per_unk": [60.0, 50.0], "rad_m": [1.0, 1.0]}]
     assert _pooled(old, "per_unk", answered_only=True) == [60.0, 50.0]
     assert _timed_out(old) == 0
+
+
+def test_coverage_at_600_s_is_the_last_sample_at_or_before_it():
+    import numpy as np
+
+    from evaluate.episode import _coverage_at
+
+    t = np.array([0.0, 10.0, 590.0, 600.0, 610.0])
+    c = np.array([0.0, 0.1, 0.4, 0.5, 0.6])
+    assert _coverage_at(t, c, 600.0) == 0.5
+    assert _coverage_at(t[:3], c[:3], 600.0) is None  # ended at 590 s
+    assert _coverage_at(t, c, 595.0) == 0.4
