@@ -169,8 +169,14 @@ class EnvConfig:
         0.99, "terminate once this share of the reachable free area is explored", lo=0.0,
         hi=1.0)
     start_poses: tuple | None = _setting(
-        None, "explicit start poses ((x, y, yaw), ...) in the world frame; None: seeded",
-        "m, m, rad", optional=True)
+        None, "explicit start poses ((x, y, yaw), ...) in the world frame; None: by "
+        "start_layout", "m, m, rad", optional=True)
+    start_layout: str = _setting(
+        "seeded", "start poses when start_poses is None: seeded (drawn close together from the "
+        "reset seed) or paper (the paper's start poses on willow_garage and aws_hospital, from "
+        "its launch files: acslam_env.world.PAPER_START_POSES, up to 3 robots; seeded on any "
+        "other map or for more robots)",
+        choices=("seeded", "paper"))
     start_spread_m: float = _setting(1.0, "seeded start poses lie within this of each other",
                                      "m", lo=0.0, hi=50.0)
     reward_travel_weight: float = _setting(

@@ -18,9 +18,13 @@ every profile as {name: {setting: (value, source)}}; printed, it is a table.
 Placed's candidate pipeline is in ``ahmed2024`` as his launch file, filter node and server run
 it: the OpenCV and the global and local RRT detectors, each robot's points clustered by mean
 shift (1.5 m), centres with less than 0.45 m² of unknown within 1 m or on costmap cells >= 70
-dropped, the lists concatenated with exact duplicates removed. Not (yet) in ``ahmed2024``,
-though the reference describes them: Karto's sequential scan matcher, the paper's start
-poses; their settings keep the default values.
+dropped, the lists concatenated with exact duplicates removed. So are the paper's start poses
+(``start_layout="paper"``): on ``willow_garage`` and ``aws_hospital`` robot i starts at the
+i-th pose of the launch files (``acslam_env.world.PAPER_START_POSES``, Gazebo world frame, yaw
+0; the hospital's third is moved off furniture, see there), for up to three robots; on any
+other map, or with more robots, the poses are drawn from the seed as by default. An explicit
+``start_poses`` overrides it. Not (yet) in ``ahmed2024``, though the reference describes it:
+Karto's sequential scan matcher; its settings keep the default values.
 """
 
 from __future__ import annotations
@@ -57,6 +61,8 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         "candidate_merge": ("radius", "acslam_env default: points within "
                             "candidate_merge_radius_m (0.5 m) become one"),
         "frontier_detectors": (("opencv",), "acslam_env default: the OpenCV detector only"),
+        "start_layout": ("seeded", "acslam_env default: start poses drawn close together from "
+                         "the reset seed (start_spread_m)"),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
@@ -118,6 +124,16 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "detector plus global and local RRT detectors (graph_dopt.launch); measured here "
             "they make an episode 1.5-2x as long in wall time (Willow Garage, 3 robots, async, "
             "1200 s: acslam 56 s against 30 s, explore_lite 57 s against 33 s)"),
+        "start_layout": (
+            "paper", f"{_REF}, Robots and navigation: start poses in the Gazebo world frame, "
+            "hospital (1, 8), (-10, 0 or 2), (10, 0); Willow Garage (-6, 0), (-6, 6), (7, -7); "
+            "yaw 0 (the launch files). Robot i at the i-th (up to 3 robots) on willow_garage and "
+            "aws_hospital, seeded elsewhere. Hospital: (-10, 2), the async launch file's and "
+            "where a 0.2 m disc fits; (10, 0) is inside furniture on this map, so (10, 2) "
+            "(acslam_env.world.PAPER_START_POSES says why). The paper's runs started from these "
+            "same poses: under ahmed2024 the seeds of an episode on those maps differ only "
+            "through the seeded noise (odometry, lidar, scan matching, the RRT detectors' "
+            "draws), not through start poses"),
     },
 }
 

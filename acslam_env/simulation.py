@@ -41,6 +41,7 @@ from acslam_env.slam.occupancy import LogOddsMap, classify
 from acslam_env.world import (
     OccupancyGrid,
     center_free_mask,
+    paper_start_poses,
     reachable_free_mask,
     sample_start_poses,
     validate_start_poses,
@@ -114,12 +115,7 @@ class Simulation:
     def reset(self, rng: np.random.Generator) -> None:
         self.rng = rng
         cfg = self.config
-        if cfg.start_poses is not None:
-            starts = np.asarray(cfg.start_poses, dtype=np.float64)
-            validate_start_poses(self.world, starts, cfg.robot_radius_m)
-        else:
-            starts = sample_start_poses(self.world, cfg.num_robots, rng, cfg.robot_radius_m,
-                                        spread_m=cfg.start_spread_m)
+        starts = self._start_poses(rng)
         self.reachable = reachable_free_mask(self.world, starts[:, :2], cfg.robot_radius_m)
         self.robots = [
             Robot(i, pose, self.robot_spec, GraphSLAM(self.slam_spec, pose),
@@ -133,6 +129,23 @@ class Simulation:
         self._rrt_time_s = 0.0
         self._next_replan_check_s = REPLAN_CHECK_PERIOD_S
         self._sense()
+
+    def _start_poses(self, rng: np.random.Generator) -> np.ndarray:
+        """(N, 3) start poses in the world frame: ``start_poses`` when given; else, with
+        ``start_layout="paper"``, the paper's on its maps (``paper_start_poses``, by the ``map``
+        setting's name); else drawn from ``rng``. Given and paper poses are checked
+        (``validate_start_poses``), never moved: one that does not fit is a ``ConfigError``."""
+        cfg = self.config
+        starts = None
+        if cfg.start_poses is not None:
+            starts = np.asarray(cfg.start_poses, dtype=np.float64)
+        elif cfg.start_layout == "paper":
+            starts = paper_start_poses(cfg.map, cfg.num_robots)
+        if starts is None:
+            return sample_start_poses(self.world, cfg.num_robots, rng, cfg.robot_radius_m,
+                                      spread_m=cfg.start_spread_m)
+        validate_start_poses(self.world, starts, cfg.robot_radius_m)
+        return starts
 
     def _new_local_map(self, start_pose: np.ndarray) -> LogOddsMap:
         """A map in the robot's frame, large enough for the whole building seen from its start."""

@@ -6,7 +6,8 @@
   coverage on this small map).
 - ``paper``: the protocol of Ahmed et al. (MFI 2024, Sec. IV) on the paper's ROS system as its
   code runs (``profile="ahmed2024"``: the server's cost per request and per point, one request
-  at a time, the merge timeout, 0.35 m/s robots; ``acslam_env.profiles()``): Willow Garage and
+  at a time, the merge timeout, 0.35 m/s robots, the launch files' start poses;
+  ``acslam_env.profiles()``): Willow Garage and
   the AWS hospital (the shipped ``willow_garage`` and ``aws_hospital`` maps), 2 and 3 robots,
   sync and async, ``frontier``, ``explore_lite`` (the paper's Frontier baseline as it ran),
   ``mags`` and ``acslam`` with the paper's PER_UNK = 60 %,

@@ -2,6 +2,7 @@
 
 from dataclasses import fields
 
+import numpy as np
 import pytest
 
 import acslam_env
@@ -19,7 +20,7 @@ AHMED2024 = {
     "lidar_range_m": 12.0, "lidar_beams": 720, "frontier_cluster_bandwidth_m": 1.5,
     "frontier_min_unknown_m2": 0.45, "frontier_unknown_radius_m": 1.0,
     "frontier_costmap_threshold": 70, "candidate_merge": "exact",
-    "frontier_detectors": ("opencv", "rrt_global", "rrt_local"),
+    "frontier_detectors": ("opencv", "rrt_global", "rrt_local"), "start_layout": "paper",
 }
 
 
@@ -73,3 +74,49 @@ def test_the_env_runs_under_the_ahmed2024_profile():
     obs, _ = env.reset(seed=0)
     assert env.unwrapped.config.lidar_beams == 720
     assert obs["robot_0"]["action_mask"].shape == (129,)
+
+
+def _true_starts(**settings) -> np.ndarray:
+    env = acslam_env.parallel_env(max_time_s=30.0, **settings)
+    env.reset(seed=0)
+    return np.array([robot.true_pose for robot in env.unwrapped.sim.robots])
+
+
+@pytest.mark.parametrize(("map_name", "robots", "expected"), [
+    # The launch files' poses in the Gazebo world frame, yaw 0 (reference, Robots and navigation).
+    ("willow_garage", 3, [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0), (7.0, -7.0, 0.0)]),
+    ("willow_garage", 2, [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0)]),
+    # The hospital's second: (-10, 2), the async launch file's; its third (10, 0) is inside
+    # furniture on this map, so 2 m up (acslam_env.world.PAPER_START_POSES).
+    ("aws_hospital", 3, [(1.0, 8.0, 0.0), (-10.0, 2.0, 0.0), (10.0, 2.0, 0.0)]),
+    ("aws_hospital", 2, [(1.0, 8.0, 0.0), (-10.0, 2.0, 0.0)]),
+])
+def test_ahmed2024_starts_the_robots_where_the_papers_launch_files_do(map_name, robots,
+                                                                       expected):
+    starts = _true_starts(map=map_name, num_robots=robots, profile="ahmed2024",
+                          frontier_detectors=("opencv",))
+    np.testing.assert_array_equal(starts, np.array(expected))
+    # The same for every seed: only the noise differs between the paper's runs.
+    env = acslam_env.parallel_env(map=map_name, num_robots=robots, profile="ahmed2024",
+                                  frontier_detectors=("opencv",))
+    env.reset(seed=7)
+    np.testing.assert_array_equal([r.true_pose for r in env.unwrapped.sim.robots], expected)
+
+
+def test_explicit_start_poses_and_layout_override_the_profiles_paper_poses():
+    given = ((-6.0, 1.0, 0.5), (-5.0, 0.0, 0.0))
+    starts = _true_starts(map="willow_garage", num_robots=2, profile="ahmed2024",
+                          start_poses=given, frontier_detectors=("opencv",))
+    np.testing.assert_array_equal(starts, np.array(given))
+    seeded = _true_starts(map="willow_garage", num_robots=2, profile="ahmed2024",
+                          start_layout="seeded", frontier_detectors=("opencv",))
+    default = _true_starts(map="willow_garage", num_robots=2)
+    np.testing.assert_array_equal(seeded, default)  # drawn from the seed, as by default
+
+
+def test_the_paper_layout_falls_back_to_seeded_starts_elsewhere():
+    # A map the paper did not run on, and more robots than its launch files start.
+    for settings in ({"map": "small", "num_robots": 2}, {"map": "willow_garage", "num_robots": 4}):
+        paper = _true_starts(start_layout="paper", **settings)
+        seeded = _true_starts(start_layout="seeded", **settings)
+        np.testing.assert_array_equal(paper, seeded)

@@ -23,6 +23,7 @@ from acslam_env.world import (
     load_map,
     load_world,
     make_preset,
+    paper_start_poses,
     presets,
     procedural_presets,
     reachable_free_mask,
@@ -510,3 +511,25 @@ def test_the_shipped_maps_frames_match_the_papers_gazebo_worlds():
         assert hospital.cells[r, c] == FREE, xy
         nearest_m = np.hypot(rows - r, cols - c).min() * hospital.resolution_m
         assert nearest_m <= 1.0, (xy, nearest_m)
+
+
+def test_the_papers_start_poses_fit_the_shipped_maps_and_the_replaced_ones_do_not():
+    """``PAPER_START_POSES`` pass ``validate_start_poses`` with the default 0.2 m disc. The two
+    hospital launch-file poses it does not use are rejected there: (-10, 0) (the sync and MAGS
+    launch files; the async one has (-10, 2)) and (10, 0) (replaced by (10, 2))."""
+    for name in ("willow_garage", "aws_hospital"):
+        grid = acslam_env.load_map(shipped_map_path(name))
+        poses = paper_start_poses(name, 3)
+        assert poses.shape == (3, 3) and (poses[:, 2] == 0.0).all()
+        validate_start_poses(grid, poses, 0.2)
+        np.testing.assert_array_equal(paper_start_poses(name, 2), poses[:2])
+        assert paper_start_poses(name, 4) is None  # the launch files start three
+    np.testing.assert_array_equal(paper_start_poses("willow_garage", 3),
+                                  [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0), (7.0, -7.0, 0.0)])
+    hospital = acslam_env.load_map(shipped_map_path("aws_hospital"))
+    for i, launch_xy in ((1, (-10.0, 0.0)), (2, (10.0, 0.0))):
+        poses = paper_start_poses("aws_hospital", 3).copy()
+        poses[i, :2] = launch_xy
+        with pytest.raises(ConfigError, match=f"robot {i}: .*touches a wall"):
+            validate_start_poses(hospital, poses, 0.2)
+    assert paper_start_poses("hospital", 3) is None and paper_start_poses("small", 1) is None

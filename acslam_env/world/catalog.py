@@ -22,6 +22,15 @@ a path                 a ROS map_server yaml (``str`` or any ``os.PathLike``)
 The shipped maps are package data in ``acslam_env/maps/`` (a yaml and a lossless PNG each);
 ``acslam_env/maps/SOURCES.md`` holds their sources, licences and attribution. Loading one reads
 its PNG (Willow Garage, 1123 x 911 px: about 25 ms), so nothing is cached.
+
+Facts of the paper's experiments (Ahmed et al., MFI 2024) on the two shipped maps it ran on,
+keyed by their names (``willow_garage``, ``aws_hospital``); other maps have none:
+
+- ``paper_area_m2(name)``: the fixed area [m²] the paper's plot script divides the merged map's
+  known area by (``metrics.coverage_paper``); None for other maps.
+- ``paper_start_poses(name, num_robots)``: the start poses of the paper's launch files, in the
+  Gazebo world frame, which is the shipped maps' frame (tests/test_world.py checks it); None
+  for other maps and for more robots than the launch files start.
 """
 
 from __future__ import annotations
@@ -30,12 +39,15 @@ import difflib
 import os
 from pathlib import Path
 
+import numpy as np
+
 from acslam_env.errors import ConfigError, MapFileError
 from acslam_env.world.floorplan import make_preset, procedural_presets
 from acslam_env.world.grid import OccupancyGrid
 from acslam_env.world.map_loader import load_map
 
-__all__ = ["MAPS_DIR", "load_world", "presets", "shipped_map_path", "shipped_maps"]
+__all__ = ["MAPS_DIR", "PAPER_AREAS_M2", "PAPER_START_POSES", "load_world", "paper_area_m2",
+           "paper_start_poses", "presets", "shipped_map_path", "shipped_maps"]
 
 MAPS_DIR = Path(__file__).resolve().parent.parent / "maps"
 """The folder of the shipped maps (package data)."""
@@ -45,6 +57,53 @@ _YAML_SUFFIXES = (".yaml", ".yml")
 # Images map_server (and OpenCV) read: what a user may pass by mistake instead of the yaml.
 _IMAGE_SUFFIXES = (".pgm", ".png", ".ppm", ".pbm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff",
                    ".webp")
+
+
+PAPER_AREAS_M2: dict[str, float] = {
+    # reference/ahmed2024-real-system.md, "Metrics as the paper's scripts compute them": the
+    # public plot script (MF-Ahmed/ACSLAM_Karto, src/plotting/scripts/plot.py, map_area) divides
+    # the merged map's free + occupied area by a fixed area per world (config/filename_area.txt).
+    # They include the walls' thickness; this package's own free areas are 2002 m² and 1180 m².
+    "willow_garage": 2071.95,
+    "aws_hospital": 1243.37,
+}
+"""Map name -> the paper's fixed area [m²] of that world (source in the comment above)."""
+
+PAPER_START_POSES: dict[str, tuple[tuple[float, float, float], ...]] = {
+    # reference/ahmed2024-real-system.md, "Robots and navigation": start poses in the Gazebo
+    # world frame (the launch files' robotN_x / robotN_y; every robotN_Y, the yaw, is 0).
+    "willow_garage": ((-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0), (7.0, -7.0, 0.0)),
+    # Robot 1: (-10, 2), as the async branch's launch file has it (no_coordination file.launch,
+    # the paper's method, 2 robots). The sync and MAGS launch files have (-10, 0), which on this
+    # map lies inside the furniture the map draws there: a 0.2 m disc does not fit (it does at
+    # (-10, 2)). Robot 2: the launch files' (10, 0) (MAGS file_hos.launch, 3 robots) lies inside
+    # the furniture drawn across the building (about the mirror image of the first): no 0.2 m
+    # disc fits (validate_start_poses rejects it; the nearest place one fits is 0.8 m away), so
+    # it is placed at (10, 2), the 2 m up that the authors' async launch file moved robot 1 by.
+    # (10, 2) is this package's choice, not a launch-file pose.
+    "aws_hospital": ((1.0, 8.0, 0.0), (-10.0, 2.0, 0.0), (10.0, 2.0, 0.0)),
+}
+"""Map name -> the paper's start poses (x [m], y [m], yaw [rad]) by robot index."""
+
+
+def paper_area_m2(name: str | os.PathLike) -> float | None:
+    """The paper's fixed area [m²] of map ``name`` (``PAPER_AREAS_M2``); None for any other map
+    (a procedural preset, another shipped map, a yaml path)."""
+    return PAPER_AREAS_M2.get(name) if isinstance(name, str) else None
+
+
+def paper_start_poses(name: str | os.PathLike, num_robots: int) -> np.ndarray | None:
+    """The paper's start poses of the first ``num_robots`` robots on map ``name``.
+
+    Returns:
+        float64 (num_robots, 3) of (x [m], y [m], yaw [rad]) in the map's frame, robot i at the
+        i-th listed pose (``PAPER_START_POSES``); None for a map the paper did not run on, or
+        for more robots than its launch files start (three).
+    """
+    poses = PAPER_START_POSES.get(name) if isinstance(name, str) else None
+    if poses is None or not 1 <= num_robots <= len(poses):
+        return None
+    return np.array(poses[:num_robots], dtype=np.float64)
 
 
 def shipped_maps() -> tuple[str, ...]:
