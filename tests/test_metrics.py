@@ -33,6 +33,29 @@ def test_coverage_counts_free_cells_inside_the_reachable_area_only():
     assert metrics.coverage(merged, np.zeros((4, 4), dtype=bool)) == 0.0
 
 
+def test_paper_coverage_counts_free_and_occupied_cells_over_the_fixed_area():
+    merged = np.full((4, 5), UNKNOWN, dtype=np.int8)
+    merged[0, :] = FREE  # 5 free
+    merged[1, :2] = FREE  # 2 free
+    merged[2, 1:4] = OCCUPIED  # 3 walls: the script counts them too
+    # (7 + 3) cells x 0.5² m = 2.5 m² known; over 10 m²: 0.25; over 2 m²: 1.25, not clipped.
+    assert metrics.coverage_paper(merged, 0.5, 10.0) == pytest.approx(0.25)
+    assert metrics.coverage_paper(merged, 0.5, 2.0) == pytest.approx(1.25)
+    assert math.isnan(metrics.coverage_paper(merged, 0.5, None))  # a map without a fixed area
+    for bad in (0.0, -1.0, math.inf, "10"):
+        with pytest.raises(ValueError, match="area_m2"):
+            metrics.coverage_paper(merged, 0.5, bad)
+
+
+def test_the_paper_areas_are_the_plot_scripts_on_the_shipped_paper_maps():
+    from acslam_env.world import paper_area_m2
+
+    assert paper_area_m2("willow_garage") == 2071.95
+    assert paper_area_m2("aws_hospital") == 1243.37
+    for other in ("hospital", "office", "aws_small_house", "maps/willow_garage.yaml"):
+        assert paper_area_m2(other) is None
+
+
 def test_time_to_coverage_interpolates_between_samples():
     t = np.array([0.0, 10.0, 20.0, 30.0])
     c = np.array([0.2, 0.4, 0.8, 0.85])
@@ -142,6 +165,38 @@ def test_paper_compat_resizes_without_registration():
     half = metrics.map_saver_image(np.full((70, 70), FREE, dtype=np.int8))
     scores = metrics.paper_compat_scores(half, truth)
     assert scores["ssim_paper_compat"] == pytest.approx(1.0)
+
+
+def test_paper_compat_crops_a_growing_map_to_its_known_box_before_resizing():
+    truth = room(130, 130)
+    truth[64, 20:110] = OCCUPIED
+    # The saved merged map: the truth inside a margin of unknown (its extent is what the robots
+    # know, plus the rest of map_merge's canvas). Cropped to the known box it is the truth.
+    padded = np.full((160, 150), UNKNOWN, dtype=np.int8)
+    padded[20:150, 15:145] = truth
+    image, truth_image = metrics.map_saver_image(padded), metrics.map_saver_image(truth)
+    np.testing.assert_array_equal(metrics.known_bounding_box(image), truth_image)
+    cropped = metrics.paper_compat_scores(image, truth_image, crop_known=True)
+    assert cropped == {"ssim_paper_compat": pytest.approx(1.0), "rmse_paper_compat": 0.0,
+                       "alignment_error_paper_compat": 0.0}
+    # Resized whole, the margin squeezes the walls off their places.
+    assert metrics.paper_compat_scores(image, truth_image)["ssim_paper_compat"] < 0.5
+    # A map known in its left half only (world frame, the truth's shape): cropped to 130 x 65,
+    # stretched back to 130 x 130 (bilinear, source x = (x + 0.5) / 2 - 0.5). The left wall
+    # gets a second column (x = 1 is 0.75 wall + 0.25 free = 63.5 <= 100: wall) on the 128
+    # rows between the top and bottom walls, and the right wall is missing on those rows:
+    # AE = 128 x 255 (extra) + 128 x 1 (missed, wrapped).
+    walls_only = np.full((130, 130), FREE, dtype=np.int8)
+    walls_only[[0, -1], :] = OCCUPIED
+    walls_only[:, [0, -1]] = OCCUPIED
+    half = np.full_like(walls_only, UNKNOWN)
+    half[:, :65] = walls_only[:, :65]
+    scores = metrics.paper_compat_scores(metrics.map_saver_image(half),
+                                         metrics.map_saver_image(walls_only), crop_known=True)
+    assert scores["alignment_error_paper_compat"] == 128 * 255 + 128 * 1
+    # An all-unknown map has no known box: it is compared whole.
+    blank = metrics.map_saver_image(np.full_like(truth, UNKNOWN))
+    assert metrics.known_bounding_box(blank).shape == blank.shape
 
 
 def test_management_usage_and_reduction():

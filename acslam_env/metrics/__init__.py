@@ -1,7 +1,8 @@
 """Measures of an exploration run: pure functions on numpy arrays, each documented with its
 formula in its module.
 
-- ``coverage``: coverage, explored area, time to a coverage level, overlap between robots.
+- ``coverage``: coverage, explored area, time to a coverage level, overlap between robots, and
+  the paper script's coverage (``coverage_paper``).
 - ``map_quality``: SSIM, RMSE, alignment error and acceptance index of a map against the ground
   truth, and the paper script's ``*_paper_compat`` variants.
 - ``management``: frontier points removed, PER_UNK and RAD usage (the paper's Tables I, II).
@@ -10,6 +11,7 @@ formula in its module.
 
 from acslam_env.metrics.coverage import (
     coverage,
+    coverage_paper,
     explored_area_m2,
     overlap_area_m2,
     overlap_share,
@@ -21,6 +23,7 @@ from acslam_env.metrics.map_quality import (
     alignment_error_m,
     bounding_walls,
     evaluation_region,
+    known_bounding_box,
     map_quality_scores,
     map_saver_image,
     occupancy_rmse,
@@ -36,8 +39,10 @@ __all__ = [
     "alignment_error_m",
     "bounding_walls",
     "coverage",
+    "coverage_paper",
     "evaluation_region",
     "explored_area_m2",
+    "known_bounding_box",
     "map_quality_scores",
     "map_saver_image",
     "occupancy_rmse",

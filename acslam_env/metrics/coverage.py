@@ -8,13 +8,18 @@
   interpolated between the two samples around the crossing (NaN when it never does).
 - overlap [m²] = |{cells known (free or occupied) in at least two robots' maps}| · res², the
   maps placed in the world frame; overlap share = that count / |{cells known to any robot}|.
+- paper coverage = (|F| + |O|) · res² / A, O the OCCUPIED cells of the merged map and A a fixed
+  area of the world [m²]: the measure of the paper's plot script (Ahmed et al., MFI 2024;
+  ``acslam_env.world.PAPER_AREAS_M2`` holds A of the two maps it ran on). It needs no ground
+  truth, and it is not a share: walls count, the merged map may know cells (behind windows,
+  outside the building, walls drawn thick by drift) that A leaves out, so it can exceed 1.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from acslam_env.world.grid import FREE
+from acslam_env.world.grid import FREE, OCCUPIED
 
 
 def coverage(merged_cells: np.ndarray, reachable: np.ndarray) -> float:
@@ -23,6 +28,30 @@ def coverage(merged_cells: np.ndarray, reachable: np.ndarray) -> float:
     if total == 0:
         return 0.0
     return np.count_nonzero((merged_cells == FREE) & reachable) / total
+
+
+def coverage_paper(merged_cells: np.ndarray, resolution_m: float,
+                   area_m2: float | None) -> float:
+    """The paper script's coverage: known (free + occupied) area of the merged map / ``area_m2``.
+
+    Not clipped: it can exceed 1 (see the module).
+
+    Args:
+        merged_cells: int8 (H, W) merged map.
+        resolution_m: cell side [m].
+        area_m2: the world's fixed area [m²] (``acslam_env.world.paper_area_m2(map)``); None
+            for a map without one, where the measure is undefined: the result is NaN.
+
+    Raises:
+        ValueError: ``area_m2`` is not a positive finite number.
+    """
+    if area_m2 is None:
+        return float("nan")
+    if not (isinstance(area_m2, (int, float, np.floating, np.integer)) and np.isfinite(area_m2)
+            and area_m2 > 0):
+        raise ValueError(f"area_m2 must be a positive area [m²], got {area_m2!r}")
+    known = np.count_nonzero((merged_cells == FREE) | (merged_cells == OCCUPIED))
+    return float(known) * resolution_m**2 / float(area_m2)
 
 
 def explored_area_m2(merged_cells: np.ndarray, resolution_m: float) -> float:

@@ -26,7 +26,10 @@ al., MFI 2024, Table III) on map_saver images (``map_saver_image``: free 254, un
 occupied 0, uint8), for comparison with its numbers only; they are not measures to rely on:
 
 1. the map image is resized (``cv2.resize``, bilinear) to the truth's shape, without
-   registration;
+   registration. The script's map is the saved merged map, whose extent grows with exploration
+   (it spans what the robots know); ``crop_known=True`` repeats that on a map in the world
+   frame by first cropping it to the bounding box of its known (not unknown) pixels. Without
+   the crop, a map in the world frame has the truth's shape and is not resized;
 2. both are binarised at 100 (``cv2.threshold(img, 100, 255, THRESH_BINARY)``): on map_saver
    grey levels this makes walls 0 and both free *and unknown* 255, so only walls are compared;
 3. SSIM: ``structural_similarity(b_truth, b_map, win_size=125)`` on the uint8 images
@@ -170,8 +173,25 @@ def map_saver_image(cells: np.ndarray) -> np.ndarray:
     return image
 
 
-def paper_compat_scores(map_image: np.ndarray, truth_image: np.ndarray) -> dict[str, float]:
+def known_bounding_box(map_image: np.ndarray) -> np.ndarray:
+    """``map_image`` cut to the bounding box of its known pixels (not ``MAP_SAVER_UNKNOWN``):
+    the extent of a merged map as map_merge publishes and map_saver saves it. The whole image
+    when no pixel is known."""
+    image = np.asarray(map_image)
+    rows, cols = np.nonzero(image != MAP_SAVER_UNKNOWN)
+    if rows.size == 0:
+        return image
+    return image[rows.min():rows.max() + 1, cols.min():cols.max() + 1]
+
+
+def paper_compat_scores(map_image: np.ndarray, truth_image: np.ndarray,
+                        crop_known: bool = False) -> dict[str, float]:
     """The paper's published SSIM, "RMSE" and AE on uint8 map_saver images (see the module).
+
+    Args:
+        map_image, truth_image: uint8 map_saver images (``map_saver_image``), any shapes.
+        crop_known: crop the map image to its known bounding box (``known_bounding_box``)
+            before resizing it onto the truth, as the script's growing saved map is (step 1).
 
     Returns:
         ``ssim_paper_compat``, ``rmse_paper_compat`` (the script's per-map value; Table III
@@ -181,6 +201,8 @@ def paper_compat_scores(map_image: np.ndarray, truth_image: np.ndarray) -> dict[
 
     truth = np.asarray(truth_image, dtype=np.uint8)
     image = np.asarray(map_image, dtype=np.uint8)
+    if crop_known:
+        image = np.ascontiguousarray(known_bounding_box(image))
     if image.shape != truth.shape:
         image = cv2.resize(image, (truth.shape[1], truth.shape[0]))
     _, b_truth = cv2.threshold(truth, PAPER_THRESHOLD, 255, cv2.THRESH_BINARY)
