@@ -10,9 +10,13 @@ The record (one line of ``episodes.jsonl``):
   --always --dirty`` of the checkout, else the installed package's version). The code version
   is recorded, not part of the key: a harmless commit does not make a sweep run its episodes
   again. A failed record carries ``time_s`` and ``code_version`` only.
-- ``metrics``: final values (see ``FINAL_METRICS`` below for names and units).
+- ``metrics``: final values (see ``FINAL_METRICS`` below for names and units). On the maps the
+  paper ran on (``willow_garage`` and ``aws_hospital``, the maps with a fixed area in
+  ``acslam_env.world.PAPER_AREAS_M2``) also the measures of the paper's scripts that need
+  them (``PAPER_MAP_METRICS``); on other maps those keys are absent (coverage_paper is
+  undefined there), so the records of other maps are as before.
 - ``series``: ``time_s``, ``coverage``, ``explored_m2`` sampled every ``SAMPLE_PERIOD_S``
-  simulated seconds from 0, and at the end.
+  simulated seconds from 0, and at the end; on the paper's maps also ``coverage_paper``.
 - ``management``: per request of a coordinator that records them (``acslam``):
   ``points_before``, ``points_after``, ``per_unk``, ``rad_m``, ``merge_timeout`` (the
   request's merge-points call timed out: ``merge_timeout_share``); else None.
@@ -46,10 +50,24 @@ import acslam_env
 import policies
 from acslam_env import metrics
 from acslam_env.errors import ConfigError
+from acslam_env.world import paper_area_m2
 from evaluate import probes
 
 SAMPLE_PERIOD_S = 10.0  # simulated seconds between coverage samples
 COVERAGE_LEVELS = (0.5, 0.9)  # for T50 and T90
+
+# The paper scripts' measures recorded on its maps only (the maps with a fixed area).
+PAPER_MAP_METRICS = {  # name: meaning [unit]
+    "coverage_paper": ("the paper script's coverage: free + occupied area of the merged map / "
+                       "the map's fixed area (2071.95 m² Willow Garage, 1243.37 m² hospital); "
+                       "not clipped, can exceed 1 [share]"),
+    "ssim_paper_compat_cropped": ("the paper script's SSIM, the merged map cropped to its known "
+                                  "bounding box before the resize, as the script's saved map "
+                                  "[no unit]"),
+    "rmse_paper_compat_cropped": "the paper script's 'RMSE', so cropped [grey levels, 0-255]",
+    "alignment_error_paper_compat_cropped": ("the paper script's AE, so cropped [paper script "
+                                             "units]"),
+}
 
 FINAL_METRICS = {  # name: meaning [unit]
     "coverage": "share of the reachable free area the merged map marks free",
@@ -67,6 +85,8 @@ FINAL_METRICS = {  # name: meaning [unit]
     "rmse_paper_compat": "the paper script's 'RMSE' [grey levels, 0-255]",
     "alignment_error_paper_compat": ("the paper script's AE [sum over pixels of uint8 grey-level "
                                      "differences: paper script units]"),
+    **{name: f"{meaning} (only on willow_garage and aws_hospital)"
+       for name, meaning in PAPER_MAP_METRICS.items()},
     "team_ate_m": "RMS keyframe position error of all robots [m]",
     "loop_closures": "loop closures of all robots",
     "points_evaluated": "frontier points the server evaluated",
@@ -148,11 +168,13 @@ class _CoverageProbe:
     simulation, which holds it: a cycle would keep the finished episode's maps alive.
     """
 
-    def __init__(self, sim: Any, period_s: float) -> None:
+    def __init__(self, sim: Any, period_s: float, area_m2: float | None = None) -> None:
         self.period_s = period_s
+        self.area_m2 = area_m2
         self.time_s: list[float] = []
         self.coverage: list[float] = []
         self.explored_m2: list[float] = []
+        self.coverage_paper: list[float] = []  # with area_m2 only
         self._next_s = 0.0
         sim.tick_listeners.append(self._after_tick)
 
@@ -161,10 +183,14 @@ class _CoverageProbe:
             self.sample(sim)
 
     def sample(self, sim: Any) -> None:
-        time_s, coverage, explored_m2 = probes.coverage_sample(sim)
+        cells = probes.merged_cells(sim)
+        time_s, coverage, explored_m2 = probes.coverage_sample(sim, cells)
         self.time_s.append(time_s)
         self.coverage.append(coverage)
         self.explored_m2.append(explored_m2)
+        if self.area_m2 is not None:
+            self.coverage_paper.append(
+                metrics.coverage_paper(cells, sim.world.resolution_m, self.area_m2))
         self._next_s = (math.floor(time_s / self.period_s + 1e-9) + 1) * self.period_s
 
 
@@ -198,7 +224,8 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
                                   **job.env)
     coordinator = make_coordinator(job.method, job.seed)
     sim = env.unwrapped.sim
-    probe = _CoverageProbe(sim, SAMPLE_PERIOD_S)
+    area_m2 = paper_area_m2(env.unwrapped.config.map)
+    probe = _CoverageProbe(sim, SAMPLE_PERIOD_S, area_m2)
 
     def first_sample(transition: policies.Transition) -> None:
         if transition.after_reset:
@@ -242,12 +269,21 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
         "decisions": decisions,
         "time_s": float(sim.time_s),
     }
+    series = {"time_s": probe.time_s, "coverage": probe.coverage,
+              "explored_m2": probe.explored_m2}
+    if area_m2 is not None:  # the paper's maps: its scripts' measures
+        final["coverage_paper"] = metrics.coverage_paper(merged.cells, merged.resolution_m,
+                                                         area_m2)
+        cropped = metrics.paper_compat_scores(metrics.map_saver_image(merged.cells),
+                                              metrics.map_saver_image(world.cells),
+                                              crop_known=True)
+        final.update({f"{name}_cropped": value for name, value in cropped.items()})
+        series["coverage_paper"] = probe.coverage_paper
     body = {
         "settings": {"env": dataclasses.asdict(env.unwrapped.config),
                      "method": _parameters(coordinator)},
         "metrics": final,
-        "series": {"time_s": probe.time_s, "coverage": probe.coverage,
-                   "explored_m2": probe.explored_m2},
+        "series": series,
         "management": management,
         "robots": {"distance_m": distances, "ate_m": ate, "loop_closures": closures},
     }

@@ -8,8 +8,8 @@ Two parts:
   the loop-closure frames hook these names, through ``wrapped``, and nothing else. Public
   module-level functions are preferred, then public methods; a private name is there only where
   the simulator has no public one yet, and is marked so.
-- The read-only probes of the sweep's episodes (``coverage_sample``, ``known_in_world``): the
-  simulation's public state they read is listed in each docstring.
+- The read-only probes of the sweep's episodes (``merged_cells``, ``coverage_sample``,
+  ``known_in_world``): the simulation's public state they read is listed in each docstring.
 """
 
 from __future__ import annotations
@@ -126,14 +126,21 @@ def wrapped(stages: Iterable[str], wrap: Callable[[str, Callable], Callable],
 
 
 # --------------------------------------------------------------------- read-only probes
-def coverage_sample(sim: Any) -> tuple[float, float, float]:
+def merged_cells(sim: Any) -> np.ndarray:
+    """int8 (H, W): the merged map's cells with the frames as they stand (no feature-matching
+    update: the episode is not changed). Reads ``sim.merged_logodds_as_placed()``."""
+    return classify(sim.merged_logodds_as_placed())
+
+
+def coverage_sample(sim: Any, cells: np.ndarray | None = None) -> tuple[float, float, float]:
     """(simulated time [s], coverage in [0, 1], explored area [m²]) of the merged map with the
-    frames as they stand (no feature-matching update: the episode is not changed).
+    frames as they stand (``merged_cells``; pass ``cells`` when it is already taken).
 
     Reads ``sim.time_s``, ``sim.merged_logodds_as_placed()``, ``sim.reachable`` and
     ``sim.world.resolution_m``.
     """
-    cells = classify(sim.merged_logodds_as_placed())
+    if cells is None:
+        cells = merged_cells(sim)
     return (float(sim.time_s), metrics.coverage(cells, sim.reachable),
             metrics.explored_area_m2(cells, sim.world.resolution_m))
 

@@ -52,9 +52,12 @@ BOOTSTRAP_SEED = 0  # the bootstrap's generator: a rebuilt report gives the same
 PAPER_REDUCTION = (0.65, 0.85)  # the paper's reported cut of frontier points
 PAPER_ORDER = ("acslam", "mags", "frontier")
 # The range of each measure (the others are >= 0): bootstrap intervals stay inside it.
+# coverage_paper has none above: it can exceed 1 (acslam_env.metrics.coverage_paper).
 RANGES = {"coverage": (0.0, 1.0), "overlap_share": (0.0, 1.0), "ssim": (-1.0, 1.0),
           "acceptance_index": (0.0, 1.0), "ssim_paper_compat": (-1.0, 1.0),
-          "points_reduction": (0.0, 1.0)}
+          "ssim_paper_compat_cropped": (-1.0, 1.0), "points_reduction": (0.0, 1.0)}
+# Simulated times [s] of the paper-coverage table: the paper's 20 minutes, and half of them.
+PAPER_COVERAGE_TIMES_S = (600.0, 1200.0)
 # Settings that are axes of every table, not variants.
 AXES = ("map", "num_robots", "coordination", "max_time_s")
 
@@ -311,7 +314,9 @@ COVERAGE_COLUMNS = (("coverage", 100, 1, True), ("t50_s", 1, 0, False), ("t90_s"
 QUALITY_COLUMNS = (("ssim", 1, 3, True), ("rmse", 1, 3, True), ("alignment_error_m", 1, 3, True),
                    ("acceptance_index", 1, 3, False), ("ssim_paper_compat", 1, 2, False),
                    ("rmse_paper_compat", 0.1, 2, False),  # / 10, as the script prints it
-                   ("alignment_error_paper_compat", 1, 0, False))
+                   ("alignment_error_paper_compat", 1, 0, False),
+                   ("ssim_paper_compat_cropped", 1, 2, False),
+                   ("rmse_paper_compat_cropped", 0.1, 2, False))
 
 
 def coverage_table(groups: dict[Key, list[dict]]) -> list[str]:
@@ -326,11 +331,56 @@ def coverage_table(groups: dict[Key, list[dict]]) -> list[str]:
     return _table(header, rows)
 
 
+def series_at(record: dict, name: str, time_s: float) -> float | None:
+    """Series ``name`` of an episode at ``time_s`` [s], linearly interpolated between its
+    samples (every 10 s); its last value when the episode ended sooner (terminated: its map
+    stays as it is). None when the episode's time limit is below ``time_s``, or it has no such
+    series (``coverage_paper`` is only on the paper's maps)."""
+    series = record.get("series") or {}
+    if record["job"]["time_s"] < time_s - 1e-9 or not series.get(name):
+        return None
+    values = [math.nan if v is None else v for v in series[name]]
+    return float(np.interp(time_s, series["time_s"], values))
+
+
+def paper_coverage_table(groups: dict[Key, list[dict]]) -> list[str]:
+    """This package's coverage beside the paper script's (``coverage_paper``) at
+    ``PAPER_COVERAGE_TIMES_S`` and at the end, for the settings whose episodes record it (on
+    ``willow_garage`` and ``aws_hospital``); [] when none do."""
+    rows = []
+    for key, records in groups.items():
+        if not any("coverage_paper" in (r.get("metrics") or {}) for r in records):
+            continue
+        cells = [*_setting_cells(key, groups), str(len(records))]
+        for time_s in PAPER_COVERAGE_TIMES_S:
+            for name in ("coverage", "coverage_paper"):
+                values = [series_at(r, name, time_s) for r in records]
+                cells.append(_fmt(summary(values, value_range(name), ci=False), 100, 1, False))
+        cells += _cells(records, (("coverage", 100, 1, False), ("coverage_paper", 100, 1, False)))
+        rows.append(cells)
+    if not rows:
+        return []
+    header = [*_head(groups), "n [seeds]"]
+    for time_s in PAPER_COVERAGE_TIMES_S:
+        header += [f"coverage at {time_s:g} s [%]", f"paper coverage at {time_s:g} s [%]"]
+    header += ["coverage at the end [%]", "paper coverage at the end [%]"]
+    return ["Coverage as the paper's plot script computes it (`coverage_paper`: the free and "
+            "occupied area of the merged map over a fixed area of the world, 2071.95 m² for "
+            "Willow Garage and 1243.37 m² for the hospital; "
+            "`acslam_env.world.PAPER_AREAS_M2`), beside this package's (the share of the "
+            "reachable free area the merged map marks free), mean ± std over seeds; '–' where "
+            "the episodes ran shorter. The paper's counts walls and any cell the merged map "
+            "knows beyond the fixed area, so it is not clipped and can exceed 100 %.", "",
+            *_table(header, rows)]
+
+
 def map_quality_table(groups: dict[Key, list[dict]]) -> list[str]:
     header = [*_head(groups), "SSIM [–]", "RMSE [occupancy, 0-1]", "AE [m]",
               "acceptance index [–]", "SSIM (paper_compat) [–]",
               "RMSE (paper_compat) / 10 [grey levels / 10]",
-              "AE (paper_compat) [grey-level sum, paper script units]"]
+              "AE (paper_compat) [grey-level sum, paper script units]",
+              "SSIM (paper_compat, cropped) [–]",
+              "RMSE (paper_compat, cropped) / 10 [grey levels / 10]"]
     rows = [[*_setting_cells(key, groups), *_cells(records, QUALITY_COLUMNS)]
             for key, records in groups.items()]
     return _table(header, rows)
@@ -586,6 +636,16 @@ def _paper_rows(groups: dict[Key, list[dict]], label: str, variant: str,
         rows.append([name, "acslam coverage - mean of mags and frontier, mean over "
                      f"{len(gains)} settings [pp]", f"{paper['coverage_gain_pp']:+.1f}",
                      f"{np.mean(gains):+.1f}"])
+    paper_gains = [100 * (_mean(groups, (*s, "acslam"), "coverage_paper")
+                          - np.mean([_mean(groups, (*s, m), "coverage_paper")
+                                     for m in ("mags", "frontier")]))
+                   for s in settings
+                   if all((*s, m) in groups for m in ("acslam", "mags", "frontier"))]
+    paper_gains = [g for g in paper_gains if math.isfinite(g)]
+    if paper_gains:
+        rows.append([name, "the same, by the paper script's coverage (coverage_paper), mean "
+                     f"over {len(paper_gains)} settings [pp]",
+                     f"{paper['coverage_gain_pp']:+.1f}", f"{np.mean(paper_gains):+.1f}"])
     for other, gain in paper.get("gain_3r_pp", {}).items():
         a, b = (label, 3, "async", variant, "acslam"), (label, 3, "async", variant, other)
         if a in groups and b in groups:
@@ -616,6 +676,12 @@ def _paper_rows(groups: dict[Key, list[dict]], label: str, variant: str,
                      "(Table III)", f"{ssim_value:.2f} / {rmse_value:.2f}",
                      f"{_mean(groups, key, 'ssim_paper_compat'):.2f} / "
                      f"{_mean(groups, key, 'rmse_paper_compat') / 10:.2f}"])
+        if math.isfinite(_mean(groups, key, "ssim_paper_compat_cropped")):
+            rows.append([name, f"{method} SSIM / RMSE (paper_compat, cropped to the known "
+                         "box, / 10), 3R async (Table III)",
+                         f"{ssim_value:.2f} / {rmse_value:.2f}",
+                         f"{_mean(groups, key, 'ssim_paper_compat_cropped'):.2f} / "
+                         f"{_mean(groups, key, 'rmse_paper_compat_cropped') / 10:.2f}"])
     return rows
 
 
@@ -686,6 +752,7 @@ def build_report(out_dir: Path) -> Path:
                   "reached it; overlap the share of the known area that more than one robot "
                   "mapped.", ""]
         lines += coverage_table(groups)
+        lines += paper_coverage_table(groups)
         lines += ["Mann-Whitney U tests of final coverage, each pair of methods per setting:",
                   "", *mann_whitney_table(groups)]
         lines += ["## Frontier management", "", *management_tables(groups)]
@@ -704,7 +771,10 @@ def build_report(out_dir: Path) -> Path:
                   "none, 'RMSE' grey levels (0-255), AE a sum of uint8 grey-level differences "
                   "over the image's pixels (255 for each wall pixel the map has and the truth "
                   "lacks, 1 for each it misses), which the paper prints on another, unstated "
-                  "scale. [–]: no unit.", ""]
+                  "scale. The `cropped` columns (on the paper's maps only) crop the merged map "
+                  "to the bounding box of its known cells before the resize, as the script's "
+                  "saved map, whose extent grows with exploration, is; the others compare the "
+                  "whole world-frame map. [–]: no unit.", ""]
         lines += map_quality_table(groups)
         lines += _map_figures(out_dir, groups, methods)
     if failed:

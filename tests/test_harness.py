@@ -7,11 +7,13 @@ import os
 import sys
 import types
 
+import numpy as np
 import pytest
 
 import policies
 from acslam_env import make_preset
 from acslam_env.errors import ConfigError
+from acslam_env.world import FREE, OCCUPIED
 from evaluate import cli
 from evaluate.episode import Job, parse_method, run_job
 from evaluate.report import (
@@ -20,6 +22,8 @@ from evaluate.report import (
     compute_line,
     mann_whitney,
     paper_comparison,
+    paper_coverage_table,
+    series_at,
     summary,
 )
 from evaluate.sweep import EpisodeLog, OutputError, build_jobs, run_sweep
@@ -54,6 +58,20 @@ def test_a_record_holds_the_settings_metrics_and_series():
     assert len(record["robots"]["distance_m"]) == 2
     assert cells is not None and cells.shape == make_preset("small").shape
     json.dumps(record, allow_nan=False)  # plain JSON
+    # The paper scripts' coverage needs a map's fixed area: not recorded on other maps.
+    assert "coverage_paper" not in m and "coverage_paper" not in record["series"]
+
+
+def test_a_record_on_a_paper_map_holds_the_paper_scripts_measures():
+    record, cells = run_job(Job("willow_garage", "willow_garage", 2, "async", "frontier", 0,
+                                TIME_S, env={"start_layout": "paper"}, save_map=True))
+    assert record["status"] == "ok", record.get("traceback")
+    m, series = record["metrics"], record["series"]
+    known = np.count_nonzero((cells == FREE) | (cells == OCCUPIED))
+    assert m["coverage_paper"] == pytest.approx(known * 0.05**2 / 2071.95)
+    assert len(series["coverage_paper"]) == len(series["time_s"]) == 3
+    assert series["coverage_paper"][-1] == pytest.approx(m["coverage_paper"])
+    assert -1 <= m["ssim_paper_compat_cropped"] <= 1 and m["rmse_paper_compat_cropped"] >= 0
 
 
 def test_sweep_resumes_after_an_interruption_and_a_torn_write(tmp_path):
@@ -276,6 +294,59 @@ def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
     fig4 = [line for line in paper_comparison(willow) if "Fig. 4" in line]
     assert fig4[0].endswith("- frontier, 3R async (Fig. 4) [pp] | +6.7 | +20.0 |")
     assert fig4[1].endswith("- mags, 3R async (Fig. 4) [pp] | +13.0 | +10.0 |")
+
+
+def test_the_paper_coverage_table_reads_the_series_at_600_and_1200_s():
+    def record(time_s, series_time, coverage, paper):
+        return {"job": {"time_s": time_s},
+                "metrics": {"coverage": coverage[-1], "coverage_paper": paper[-1]},
+                "series": {"time_s": series_time, "coverage": coverage,
+                           "coverage_paper": paper}}
+
+    full = record(1200.0, [0.0, 590.0, 610.0, 1200.0], [0.1, 0.5, 0.7, 0.9],
+                  [0.2, 0.6, 0.8, 1.05])
+    # Interpolated between the samples around 600 s; at 1200 s the last sample.
+    assert series_at(full, "coverage", 600.0) == pytest.approx(0.6)
+    assert series_at(full, "coverage_paper", 600.0) == pytest.approx(0.7)
+    assert series_at(full, "coverage_paper", 1200.0) == pytest.approx(1.05)  # not clipped
+    # Terminated at 800 s of a 1200 s episode: its map stays, its last value holds.
+    ended = record(1200.0, [0.0, 800.0], [0.1, 0.95], [0.2, 1.0])
+    assert series_at(ended, "coverage", 1200.0) == pytest.approx(0.95)
+    short = record(300.0, [0.0, 300.0], [0.1, 0.4], [0.2, 0.5])
+    assert series_at(short, "coverage", 600.0) is None  # it never ran that long
+    assert series_at({"job": {"time_s": 1200.0}, "series": {"time_s": [0.0]}}, "coverage_paper",
+                     600.0) is None
+
+    groups = {("willow_garage", 3, "async", "", "acslam"): [full, ended]}
+    rows = [line for line in paper_coverage_table(groups) if line.startswith("| willow")]
+    # Means over the two seeds (ended: 600 s interpolated between 0 and 800 s).
+    at_600 = (0.6 + (0.1 + 0.85 * 600 / 800)) / 2, (0.7 + (0.2 + 0.8 * 600 / 800)) / 2
+    assert rows[0].startswith(f"| willow_garage | 3 | async | acslam | 2 | "
+                              f"{100 * at_600[0]:.1f} ± ")
+    assert f"| {100 * at_600[1]:.1f} ± " in rows[0]
+    assert rows[0].endswith("| 92.5 ± 3.5 | 102.5 ± 3.5 |")  # at the end: 90, 95 and 105, 100
+    assert paper_coverage_table({("small", 2, "async", "", "frontier"): [
+        {"job": {"time_s": 20.0}, "metrics": {"coverage": 0.5}}]}) == []
+
+
+def test_the_paper_comparison_gives_the_coverage_gain_by_the_papers_measure_too():
+    def record(coverage, paper, ssim_cropped):
+        return {"metrics": {"coverage": coverage, "coverage_paper": paper,
+                            "ssim_paper_compat": 0.5, "rmse_paper_compat": 40.0,
+                            "ssim_paper_compat_cropped": ssim_cropped,
+                            "rmse_paper_compat_cropped": 50.0}}
+
+    groups = {("aws_hospital", 3, "async", "", "acslam"): [record(0.9, 1.02, 0.6)],
+              ("aws_hospital", 3, "async", "", "mags"): [record(0.8, 0.9, 0.7)],
+              ("aws_hospital", 3, "async", "", "frontier"): [record(0.7, 0.7, 0.3)]}
+    rows = [line for line in paper_comparison(groups) if line.startswith("| aws")]
+    assert rows[0].endswith("| +7.5 | +15.0 |")  # ours: 90 - (80 + 70) / 2
+    assert "by the paper script's coverage" in rows[1]
+    assert rows[1].endswith("| +7.5 | +22.0 |")  # 102 - (90 + 70) / 2
+    cropped = [line for line in rows if "cropped" in line]
+    assert cropped[0].startswith("| aws_hospital (HOS) | acslam SSIM / RMSE (paper_compat, "
+                                 "cropped")
+    assert cropped[0].endswith("| 0.74 / 4.89 | 0.60 / 5.00 |")
 
 
 def test_the_map_quality_claim_counts_settings_and_significance():
