@@ -4,7 +4,9 @@ The fixture was recorded before the architecture change (the server over the sim
 guards every behaviour-neutral change since: the metrics, the coverage series, the per-robot
 figures and the management records of each episode must equal the recorded ones exactly.
 
-A change that is meant to alter behaviour re-records the fixture, and says why in its commit:
+A metric or series added since the recording is not compared (it is new, not changed); every
+recorded one must be there, equal. A change that is meant to alter behaviour re-records the
+fixture, and says why in its commit:
 
     GOLDEN_RECORD=1 python -m pytest tests/test_golden.py
 """
@@ -51,4 +53,7 @@ if os.environ.get("GOLDEN_RECORD") == "1":
 @pytest.mark.parametrize("job", JOBS, ids=lambda j: f"{j.map}-{j.coordination}-{j.method}-{j.seed}")
 def test_episode_replays_the_recorded_one(job: Job) -> None:
     expected = json.loads(FIXTURE.read_text())[job.key]
-    assert _replay(job) == expected
+    replayed = _replay(job)
+    for name in ("metrics", "series"):  # names added since the recording are left out
+        replayed[name] = {k: v for k, v in replayed[name].items() if k in expected[name]}
+    assert replayed == expected
