@@ -101,6 +101,7 @@ class MapMerger:
         self.merge_from_local: list[np.ndarray | None] = [
             pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(start_poses)]
         self._next_estimate_s = 0.0
+        self._warped: dict[int, tuple] = {}  # robot -> ((map, version, frame), its warp)
 
     def merged_logodds(self, maps: list[LogOddsMap], time_s: float) -> np.ndarray:
         """The merged evidence at ``time_s``, after re-estimating the frames when that is due."""
@@ -110,10 +111,22 @@ class MapMerger:
         return self.merged_logodds_as_placed(maps)
 
     def merged_logodds_as_placed(self, maps: list[LogOddsMap]) -> np.ndarray:
-        """The merged evidence with the frames as they stand (changes no state)."""
-        placed = [i for i, pose in enumerate(self.merge_from_local) if pose is not None]
-        return merge_logodds([maps[i] for i in placed], [self.merge_from_local[i] for i in placed],
-                             self.world.shape, self.world.resolution_m, self.world.origin_xy_m)
+        """The merged evidence with the frames as they stand (``merge_logodds`` of the placed
+        maps; changes nothing but a cache). Each map is warped again only when it or its frame
+        changed since its last warp: the sum of exact integers is the same whatever was kept."""
+        world = self.world
+        merged = np.zeros(world.shape, dtype=np.float32)
+        for i, pose in enumerate(self.merge_from_local):
+            if pose is None:
+                continue
+            key = (id(maps[i]), maps[i].version, pose.tobytes())
+            cached = self._warped.get(i)
+            if cached is None or cached[0] != key:
+                cached = (key, warp_to_world(maps[i], pose, world.shape, world.resolution_m,
+                                             world.origin_xy_m))
+                self._warped[i] = cached
+            merged += cached[1]
+        return merged
 
     def _estimate_frames(self, maps: list[LogOddsMap]) -> None:
         """Place every other robot's map on robot_0's by feature matching; a map whose match
