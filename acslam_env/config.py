@@ -27,11 +27,11 @@ DEFAULT_ODOMETRY_ALPHAS = (0.001, 0.0001, 0.002, 0.0001)
 
 def _setting(default: Any, doc: str, unit: str = "", lo: float | None = None,
              hi: float | None = None, choices: tuple | None = None, optional: bool = False,
-             choices_each: tuple | None = None):
+             choices_each: tuple | None = None, inf_ok: bool = False):
     return field(
         default=default,
         metadata={"doc": doc, "unit": unit, "lo": lo, "hi": hi, "choices": choices,
-                  "optional": optional, "choices_each": choices_each},
+                  "optional": optional, "choices_each": choices_each, "inf_ok": inf_ok},
     )
 
 
@@ -120,8 +120,24 @@ class EnvConfig:
                                      lo=1.0)
     stuck_timeout_s: float = _setting(
         15.0, "a goal is aborted after this long without moving 0.1 m", "s", lo=1.0)
-    unknown_cost: float = _setting(2.0, "path cost of an unknown cell relative to a free one",
-                                   lo=1.0, hi=1000.0)
+    unknown_cost: float = _setting(
+        2.0, "path cost of an unknown cell relative to a free one; inf: unknown space is "
+        "impassable, as navfn with allow_unknown false (goals are still reached at a free cell "
+        "within goal_tolerance_m plus robot_radius_m of them)", lo=1.0, hi=1000.0, inf_ok=True)
+    planner_window_m: float | None = _setting(
+        None, "side of the square window, centred on the robot and aligned with its map, that "
+        "its planner sees, as move_base's rolling global costmap: paths stay inside it and "
+        "points outside it are unreachable (for goals and rewards alike); None: no window",
+        "m", lo=1.0, hi=10000.0, optional=True)
+    hallucination_node_spacing_m: float | None = _setting(
+        None, "the D-optimality reward hallucinates one pose-graph node per this much of the "
+        "planned path (ceil(length / spacing) nodes, plus one at its end); None: one per 100 "
+        "path points of the map's grid, Placed's PLAN_POINT_TH_ counted on this grid (5 m at "
+        "0.05 m)", "m", lo=0.01, hi=1000.0, optional=True)
+    hallucination_loop_closures: bool = _setting(
+        False, "the D-optimality reward also hallucinates loop closures from each new node to "
+        "the old nodes it overlaps where the map around it is more than 3 % occupied, as "
+        "Placed's controller (acslam_env.slam.hallucination); False: the chain alone")
     frontier_min_radius_px: float = _setting(
         5.0, "frontier contours whose enclosing radius is not above this are dropped", "px", lo=0.0)
     frontier_detectors: tuple[str, ...] = _setting(
@@ -259,6 +275,12 @@ def _check(name: str, value: Any, default: Any, meta: dict) -> None:
                 raise ConfigError(f"start_poses[{i}] must be (x, y, yaw) of finite numbers, "
                                   f"got {_short(pose)}")
         return
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"setting {name!r} must be True or False, got {_short(value)}")
+        return
+    if meta["inf_ok"] and _is_number(value) and value == math.inf:
+        return  # +inf: allowed beyond the finite range (the message below says so)
     values = value if isinstance(default, tuple) else (value,)
     if isinstance(default, tuple) and (not isinstance(values, (tuple, list))
                                        or len(values) != len(default)):
@@ -270,11 +292,13 @@ def _check(name: str, value: Any, default: Any, meta: dict) -> None:
         # An integer setting takes any int; a real one a number that is finite as a float
         # (an int beyond the float range would overflow in the simulation's arithmetic).
         if not wants_int and not _is_finite_number(v):
-            raise ConfigError(f"setting {name!r} must be a finite number, got {_short(v)}")
+            kind = "a finite number or inf" if meta["inf_ok"] else "a finite number"
+            raise ConfigError(f"setting {name!r} must be {kind}, got {_short(v)}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             raise ConfigError(
                 f"setting {name!r} is {_short(v)}; allowed range: "
                 f"[{lo}, {'inf' if hi is None else hi}]"
+                + (" or inf" if meta["inf_ok"] and hi is not None else "")
             )
 
 

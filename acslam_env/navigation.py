@@ -27,6 +27,7 @@ PLAN_MARGIN_M = 0.05  # hard inflation beyond the robot's radius, for tracking e
 PLAN_CLEARANCE_M = 0.3  # soft band beyond that where paths cost more (keeps off walls)
 PLAN_CLEARANCE_COST = 4.0
 PLAN_CROP_MARGIN_CELLS = 20  # unknown room around the seen box that paths may cross
+_FAR_CELLS = 1 << 40  # a goal this far off the grid has no cell of its disc on it
 
 
 @dataclass
@@ -70,12 +71,50 @@ class Navigator:
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
         start_rc = grid.world_to_cell(robot.est_pose[:2])
         start = tuple(int(v) for v in np.clip(start_rc, 0, np.array(grid.cells.shape) - 1))
-        cost = planning.escape_start(cost, grid.cells, start,
+        cells = grid.cells
+        offset = (box[0], box[1])
+        if self.config.planner_window_m is not None:
+            cost, cells, offset, start, goals_rc = self._window(
+                robot, grid, cost, offset, start, local_xy, goals_rc)
+            if len(goals_rc) and (goals_rc == -_FAR_CELLS).all():  # every goal outside
+                return Plan(offset, start, np.full(cost.shape, -1, np.int32),
+                            np.full(len(goals_rc), np.inf), np.full((len(goals_rc), 2), -1))
+        cost = planning.escape_start(cost, cells, start,
                                      self.inflation_m / lmap.resolution_m + 1.0,
                                      1.0 + PLAN_CLEARANCE_COST)
         lengths, reached, _, parent = planning.path_lengths_m(
             cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
-        return Plan((box[0], box[1]), start, parent, lengths, reached)
+        return Plan(offset, start, parent, lengths, reached)
+
+    def _window(self, robot: Robot, grid: OccupancyGrid, cost: np.ndarray,
+                offset: tuple[int, int], start: tuple[int, int], local_xy: np.ndarray,
+                goals_rc: np.ndarray) -> tuple:
+        """The crop's costs cut to the planner's window (``planner_window_m``): the cells whose
+        centres lie within half its side of the robot's estimated position along x and along y
+        (the crop's axes, its map's), as move_base's rolling window centred on the robot. Goals
+        outside the window are moved far off the grid, so the search reaches none of them.
+
+        Returns (cost, cells, offset, start, goals_rc) of the window, the offset and cells in
+        the robot's full map and the window."""
+        res = grid.resolution_m
+        half_cells = 0.5 * self.config.planner_window_m / res
+        # The robot's position in the crop's cell units; cell (r, c) has its centre at
+        # (c + 0.5, r + 0.5).
+        p = (np.asarray(robot.est_pose[:2], dtype=np.float64) - grid.origin_xy_m) / res
+        rows, cols = grid.cells.shape
+        c0 = max(int(np.ceil(p[0] - 0.5 - half_cells)), 0)
+        c1 = min(int(np.floor(p[0] - 0.5 + half_cells)) + 1, cols)
+        r0 = max(int(np.ceil(p[1] - 0.5 - half_cells)), 0)
+        r1 = min(int(np.floor(p[1] - 0.5 + half_cells)) + 1, rows)
+        # The start stays in the window (it is, unless the pose lies off its own crop).
+        r0, c0 = min(r0, start[0]), min(c0, start[1])
+        r1, c1 = max(r1, start[0] + 1), max(c1, start[1] + 1)
+        outside = np.any(np.abs(local_xy.reshape(-1, 2) - robot.est_pose[:2])
+                         > 0.5 * self.config.planner_window_m, axis=1)
+        goals = goals_rc - (r0, c0)
+        goals[outside] = -_FAR_CELLS
+        return (cost[r0:r1, c0:c1], grid.cells[r0:r1, c0:c1], (offset[0] + r0, offset[1] + c0),
+                (start[0] - r0, start[1] - c0), goals)
 
     def plan_grid(self, robot: Robot) -> OccupancyGrid:
         """The classified crop of ``robot``'s map that ``plan`` searches now: the one cached with

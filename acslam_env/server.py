@@ -30,17 +30,20 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from acslam_env.errors import ActionError, ConfigError
-from acslam_env.frontiers import unknown_fraction
+from acslam_env.frontiers import unknown_and_occupied_fractions, unknown_fraction
 from acslam_env.geometry import inverse, transform_points
 from acslam_env.navigation import Plan
 from acslam_env.simulation import Decision, Event, Simulation
 from acslam_env.slam.d_optimality import edge_weight, log_spanning_tree_count
 from acslam_env.slam.hallucination import (
     INFO_RADIUS_M,
+    NODES_PER_CELLS,
+    ODOM_COV,
     entropy_variant_reward,
-    hallucinated_d_optimality,
-    hallucinated_node_indices,
+    first_edge_information,
+    hallucinated_reward,
     mean_ray_entropy,
+    path_node_indices,
 )
 from acslam_env.world import OccupancyGrid, cell_to_world
 
@@ -70,6 +73,8 @@ class Server:
             that the timeout rule counted; ``merge_timeouts`` those that timed out.
         reward_calls: ``reward_matrix`` calls this episode.
         hallucinated_nodes: pose-graph nodes hallucinated by those calls, in all.
+        hallucinated_closures: loop closures hallucinated by them, in all
+            (``hallucination_loop_closures``).
         reward_wall_s: wall-clock time spent in them [s] (real time, not simulated).
     """
 
@@ -94,6 +99,7 @@ class Server:
         self.calls = 0
         self.reward_calls = 0
         self.hallucinated_nodes = 0
+        self.hallucinated_closures = 0
         self.reward_wall_s = 0.0
         self.requests = 0
         self.merge_requests = 0
@@ -284,10 +290,14 @@ class Server:
         """R = [reward, x, y]: the robot's reward of each world point, Placed's method.
 
         On the robot's own map and pose graph: one Dijkstra search from its estimated pose to
-        all K points (``Navigator.plan``); the cell path to each reached point, in the robot's
-        frame; ceil(P / 100) + 1 hallucinated nodes along it, each edge's information scaled by
+        all K points (``Navigator.plan``, within ``planner_window_m`` and with
+        ``unknown_cost``, the robot's own planner); the cell path to each reached point, in the
+        robot's frame; ceil(P / 100) + 1 hallucinated nodes along it (or one per
+        ``hallucination_node_spacing_m`` of path, plus one), each edge's information scaled by
         1 + u, u the unknown fraction of the robot's map within ``info_radius_m`` of the node;
-        the reward is the D-optimality of the grown graph (``hallucinated_d_optimality``).
+        with ``hallucination_loop_closures``, Placed's hallucinated loop closures where more
+        than 3 % of that disc is occupied; the reward is the D-optimality of the grown graph
+        (``hallucinated_d_optimality``).
 
         ``variant="entropy"``: the multi-robot code's reward
         spann + (1 - H) · 10^digits(spann) + exp(-0.6 d) (``entropy_variant_reward``), spann the
@@ -339,6 +349,8 @@ class Server:
         """(K,) D-optimality rewards (-inf: unreachable) and the nodes hallucinated in all."""
         robot = self.sim.robots[index]
         lmap = robot.map
+        spacing_m = self.config.hallucination_node_spacing_m
+        closures = self.config.hallucination_loop_closures
         plan = self._plan(index, xy)
         origin = lmap.crop_origin(*plan.offset_rc)
         paths: list[tuple[int, np.ndarray, np.ndarray]] = []
@@ -347,25 +359,33 @@ class Server:
             if len(path_rc) == 0:
                 continue
             path_xy = cell_to_world(path_rc, lmap.resolution_m, origin)  # the robot's frame
-            paths.append((int(k), path_xy, path_xy[hallucinated_node_indices(len(path_xy))]))
+            nodes_xy = path_xy[path_node_indices(path_xy, node_spacing_m=spacing_m)]
+            paths.append((int(k), path_xy, nodes_xy))
         rewards = np.full(len(xy), -np.inf)
         if not paths:
             return rewards, 0
         # The unknown fraction on the seen crop of the robot's map is the one on its whole map
         # (``to_grid()``): every cell outside the seen box has log-odds 0, UNKNOWN, and
-        # ``unknown_fraction`` counts cells off the grid as UNKNOWN too.
+        # ``unknown_fraction`` counts cells off the grid as UNKNOWN too (so not as occupied).
         grid = self.sim.navigator.plan_grid(robot)  # the plan's crop
         nodes = np.concatenate([nodes_xy for _, _, nodes_xy in paths])
-        u_all = unknown_fraction(grid, nodes, info_radius_m)
+        if closures:
+            u_all, occ_all = unknown_and_occupied_fractions(grid, nodes, info_radius_m)
+        else:
+            u_all, occ_all = unknown_fraction(grid, nodes, info_radius_m), None
         graph = robot.slam.graph
         weights = edge_weight(graph.edge_info) if graph.num_edges else np.zeros(0)
         log_tree = log_spanning_tree_count(graph.num_nodes, graph.edge_i, graph.edge_j, weights)
+        first = first_edge_information(graph) if closures else None
         start = 0
         for k, path_xy, nodes_xy in paths:
             u = u_all[start: start + len(nodes_xy)]
+            occ = None if occ_all is None else occ_all[start: start + len(nodes_xy)]
             start += len(nodes_xy)
-            rewards[k] = hallucinated_d_optimality(graph, path_xy, u, edge_weights=weights,
-                                                   log_tree_count=log_tree)
+            rewards[k], num_closures = hallucinated_reward(
+                graph, path_xy, u, ODOM_COV, NODES_PER_CELLS, weights, log_tree,
+                node_spacing_m=spacing_m, occupied_fractions=occ, first_edge_info=first)
+            self.hallucinated_closures += num_closures
         return rewards, len(nodes)
 
     def _add_entropy_terms(self, index: int, xy: np.ndarray, out: np.ndarray) -> None:

@@ -305,13 +305,14 @@ def test_any_value_of_any_setting_is_a_config_or_a_config_error(name, value):
         assert repr(name) in str(err) or f"{name}[" in str(err) or f"{name} has" in str(err)
     else:
         stored = getattr(config, name)
-        if name in REAL:
-            assert math.isfinite(float(stored))
+        if name in REAL:  # finite, or +inf where the setting allows it (unknown_cost)
+            assert math.isfinite(float(stored)) or (stored == math.inf and name in INF_OK)
         assert stored == value or np.array_equal(np.asarray(stored, dtype=object),
                                                  np.asarray(value, dtype=object))
 
 
 REAL = [f.name for f in NUMERIC if f.name not in INTEGER and not isinstance(f.default, tuple)]
+INF_OK = {f.name for f in fields(EnvConfig) if f.metadata["inf_ok"]}
 
 
 @FAST

@@ -6,7 +6,8 @@
   (Umari & Mukhopadhyay, IROS 2017).
 
 - :func:`still_frontier`: whether stored points are still frontiers of the current map;
-  :func:`unknown_fraction`: the unknown share of a disc around points (PER_UNK within RAD).
+  :func:`unknown_fraction`: the unknown share of a disc around points (PER_UNK within RAD);
+  :func:`occupied_fraction`: its occupied share.
 - Placed's filter node: :func:`mean_shift` (flat-kernel mean shift, Comaniciu & Meer 2002),
   :func:`unknown_area_m2` (unknown area within a radius) and :func:`costmap_value` (the
   robot's costmap on costmap_2d's 0-100 scale).
@@ -14,7 +15,9 @@
 
 from acslam_env.frontiers.filter import (
     costmap_value,
+    occupied_fraction,
     still_frontier,
+    unknown_and_occupied_fractions,
     unknown_area_m2,
     unknown_fraction,
 )
@@ -27,7 +30,9 @@ __all__ = [
     "costmap_value",
     "detect_frontiers",
     "mean_shift",
+    "occupied_fraction",
     "still_frontier",
+    "unknown_and_occupied_fractions",
     "unknown_area_m2",
     "unknown_fraction",
 ]

@@ -3,7 +3,9 @@
 - ``still_frontier``: rrt_exploration's filter node drops points that later maps show to be
   explored; here a point stays while its cell is UNKNOWN and borders a FREE cell.
 - ``unknown_fraction``: the share of UNKNOWN cells in a discretised circle around a point, the
-  quantity Ahmed et al. (MFI 2024) compare with PER_UNK within the radius RAD.
+  quantity Ahmed et al. (MFI 2024) compare with PER_UNK within the radius RAD;
+  ``occupied_fraction``, the OCCUPIED share of the same disc (Placed's hallucinated loop
+  closures need more than 3 % of it).
 - ``unknown_area_m2`` and ``on_costmap_obstacle``: the two tests of Placed's filter node
   (``filter.py`` of JulioPlaced/active_graph_slam), which drops a cluster centre with less than
   0.45 m² of unknown within 1 m of it on the robot's map, or on a cell of the robot's costmap
@@ -44,6 +46,26 @@ def still_frontier(grid: OccupancyGrid, xy_m: np.ndarray, radius_cells: int = 1)
 def unknown_fraction(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:
     """(K,) share of UNKNOWN cells among the cells whose centres lie within ``radius_m`` of each
     point's cell centre (cells outside the grid count as UNKNOWN)."""
+    return (_disc_values(grid, xy_m, radius_m) == UNKNOWN).mean(axis=1)
+
+
+def occupied_fraction(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """(K,) share of OCCUPIED cells in the disc of ``unknown_fraction`` (cells outside the grid
+    count as UNKNOWN, so not as occupied): the ``LC_gain`` of Placed's ``cellInformation``,
+    the share of cells at 100 within the radius (a disc of cells counted the same way)."""
+    return (_disc_values(grid, xy_m, radius_m) == OCCUPIED).mean(axis=1)
+
+
+def unknown_and_occupied_fractions(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float
+                                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(``unknown_fraction``, ``occupied_fraction``) of the points, from one pass over their
+    discs (what Placed's ``cellInformation`` returns)."""
+    values = _disc_values(grid, xy_m, radius_m)
+    return (values == UNKNOWN).mean(axis=1), (values == OCCUPIED).mean(axis=1)
+
+
+def _disc_values(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """(K, D) the cells of the disc around each point (UNKNOWN off the grid)."""
     r = int(np.ceil(radius_m / grid.resolution_m))
     dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
     disc = (dx**2 + dy**2) * grid.resolution_m**2 <= radius_m**2
@@ -52,7 +74,7 @@ def unknown_fraction(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> 
     inside = grid.contains(rc)
     values = np.full(rc.shape[:2], UNKNOWN, dtype=np.int8)
     values[inside] = grid.cells[rc[..., 0][inside], rc[..., 1][inside]]
-    return (values == UNKNOWN).mean(axis=1)
+    return values
 
 
 def _disc_offsets(radius_cells: float) -> np.ndarray:

@@ -14,6 +14,7 @@ from acslam_env.slam.hallucination import (
     entropy_variant_reward,
     hallucinated_d_optimality,
     hallucinated_graph,
+    hallucinated_loop_closures,
     mean_ray_entropy,
 )
 from acslam_env.slam.merge import merge_logodds, warp_to_world
@@ -34,6 +35,7 @@ __all__ = [
     "graph_d_optimality",
     "hallucinated_d_optimality",
     "hallucinated_graph",
+    "hallucinated_loop_closures",
     "log_spanning_tree_count",
     "mean_ray_entropy",
     "merge_logodds",
