@@ -18,13 +18,17 @@ every profile as {name: {setting: (value, source)}}; printed, it is a table.
 Placed's candidate pipeline is in ``ahmed2024`` as his launch file, filter node and server run
 it: the OpenCV and the global and local RRT detectors, each robot's points clustered by mean
 shift (1.5 m), centres with less than 0.45 m² of unknown within 1 m or on costmap cells >= 70
-dropped, the lists concatenated with exact duplicates removed. Not (yet) in ``ahmed2024``,
-though the reference describes them: Karto's sequential scan matcher, the paper's start
-poses; their settings keep the default values.
+dropped, the lists concatenated with exact duplicates removed. So is his controller's reward
+and planner: move_base's navfn refusing unknown space within a 45 m rolling window, for the
+robots' goals and for the reward's paths alike, one hallucinated node per 0.5 m of path (100
+navfn points) and the hallucinated loop closures (``acslam_env.slam.hallucination``). Not
+(yet) in ``ahmed2024``, though the reference describes them: Karto's sequential scan matcher,
+the paper's start poses; their settings keep the default values.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -57,6 +61,14 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         "candidate_merge": ("radius", "acslam_env default: points within "
                             "candidate_merge_radius_m (0.5 m) become one"),
         "frontier_detectors": (("opencv",), "acslam_env default: the OpenCV detector only"),
+        "unknown_cost": (2.0, "acslam_env default: unknown cells passable at twice the cost"),
+        "planner_window_m": (None, "acslam_env default: the planner sees the robot's whole "
+                             "map"),
+        "hallucination_node_spacing_m": (
+            None, "acslam_env default: one hallucinated node per 100 path points of the map's "
+            "grid (PLAN_POINT_TH_ counted on this grid)"),
+        "hallucination_loop_closures": (
+            False, "acslam_env default: the hallucinated chain alone, no closures"),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
@@ -118,6 +130,24 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "detector plus global and local RRT detectors (graph_dopt.launch); measured here "
             "they make an episode 1.5-2x as long in wall time (Willow Garage, 3 robots, async, "
             "1200 s: acslam 56 s against 30 s, explore_lite 57 s against 33 s)"),
+        "unknown_cost": (
+            math.inf, f"{_REF}, Robots and navigation: global planner navfn, unknown space not "
+            "allowed (NavfnROS allow_unknown: false, base_global_planner_params.yaml); the "
+            "controller's makePlan is the same planner, so the reward's paths avoid it too; "
+            "frontier goals are still reached at a free cell within the goal tolerance"),
+        "planner_window_m": (
+            45.0, f"{_REF}, Robots and navigation: a 45 m rolling window (Server and timing: "
+            "make_plan on a 45 x 45 m global costmap); points more than 22.5 m from the robot "
+            "along x or y are unreachable, for goals and for the reward (-inf)"),
+        "hallucination_node_spacing_m": (
+            0.5, f"{_REF}, Reward: one node per 100 plan points (PLAN_POINT_TH_) of navfn's "
+            "plan on the 0.01 m costmap; navfn's calcPath steps half a cell along the "
+            "gradient (pathStep = 0.5 in navfn.cpp), so 100 points are 0.5 m of path (the "
+            "reference's 'about 1 m' counts one point per cell)"),
+        "hallucination_loop_closures": (
+            True, f"{_REF}, Reward: loop-closure edges where the share of occupied cells "
+            "around the path exceeds 3 % (hallucinateGraph, controller_graphD.py: "
+            "find_overlapping_neighbors(id_new, 2.0), LC_info_i > 0.03)"),
     },
 }
 

@@ -20,6 +20,8 @@ AHMED2024 = {
     "frontier_min_unknown_m2": 0.45, "frontier_unknown_radius_m": 1.0,
     "frontier_costmap_threshold": 70, "candidate_merge": "exact",
     "frontier_detectors": ("opencv", "rrt_global", "rrt_local"),
+    "unknown_cost": float("inf"), "planner_window_m": 45.0,
+    "hallucination_node_spacing_m": 0.5, "hallucination_loop_closures": True,
 }
 
 
