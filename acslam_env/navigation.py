@@ -7,6 +7,14 @@ from its estimated pose gives the path to every candidate at once (``plan``). A 
 to one candidate (``assign``). While it travels, its path is checked against its growing map every
 ``REPLAN_CHECK_PERIOD_S``; a path that new walls block is replanned to the same goal, and a goal
 that became unreachable is aborted (``Navigator.blocked``, ``Navigator.replan``).
+
+As move_base's global planner, optionally (the ``ahmed2024`` profile): the search sees only a
+square window of ``planner_window_m`` centred on the robot (its rolling global costmap), and
+``unknown_cost=inf`` makes unknown cells impassable (navfn's ``allow_unknown: false``); the
+robots' goals and the server's rewards use the same plans, so a point the planner cannot reach
+is neither assignable nor rewarded. Frontier goals stay reachable: a goal is reached at the
+cheapest cell within ``goal_tolerance_m`` plus ``robot_radius_m`` of it, which for a point on
+the edge of the known space is a free cell.
 """
 
 from __future__ import annotations
