@@ -18,17 +18,21 @@ every profile as {name: {setting: (value, source)}}; printed, it is a table.
 Placed's candidate pipeline is in ``ahmed2024`` as his launch file, filter node and server run
 it: the OpenCV and the global and local RRT detectors, each robot's points clustered by mean
 shift (1.5 m), centres with less than 0.45 m² of unknown within 1 m or on costmap cells >= 70
-dropped, the lists concatenated with exact duplicates removed. So are the paper's start poses
-(``start_layout="paper"``): on ``willow_garage`` and ``aws_hospital`` robot i starts at the
-i-th pose of the launch files (``acslam_env.world.PAPER_START_POSES``, Gazebo world frame, yaw
-0; the hospital's third is moved off furniture, see there), for up to three robots; on any
-other map, or with more robots, the poses are drawn from the seed as by default. An explicit
-``start_poses`` overrides it. Not (yet) in ``ahmed2024``, though the reference describes it:
-Karto's sequential scan matcher; its settings keep the default values.
+dropped, the lists concatenated with exact duplicates removed. So is his controller's reward
+and planner: move_base's navfn refusing unknown space within a 45 m rolling window, for the
+robots' goals and for the reward's paths alike, one hallucinated node per 0.5 m of path (100
+navfn points) and the hallucinated loop closures (``acslam_env.slam.hallucination``). So are
+the paper's start poses (``start_layout="paper"``): on ``willow_garage`` and ``aws_hospital``
+robot i starts at the i-th pose of the launch files (``acslam_env.world.PAPER_START_POSES``,
+Gazebo world frame, yaw 0; the hospital's third is moved off furniture, see there), for up to
+three robots; on any other map, or with more robots, the poses are drawn from the seed as by
+default. An explicit ``start_poses`` overrides it. Not (yet) in ``ahmed2024``, though the
+reference describes it: Karto's sequential scan matcher; its settings keep the default values.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -63,6 +67,14 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         "frontier_detectors": (("opencv",), "acslam_env default: the OpenCV detector only"),
         "start_layout": ("seeded", "acslam_env default: start poses drawn close together from "
                          "the reset seed (start_spread_m)"),
+        "unknown_cost": (2.0, "acslam_env default: unknown cells passable at twice the cost"),
+        "planner_window_m": (None, "acslam_env default: the planner sees the robot's whole "
+                             "map"),
+        "hallucination_node_spacing_m": (
+            None, "acslam_env default: one hallucinated node per 100 path points of the map's "
+            "grid (PLAN_POINT_TH_ counted on this grid)"),
+        "hallucination_loop_closures": (
+            False, "acslam_env default: the hallucinated chain alone, no closures"),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
@@ -134,6 +146,24 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "same poses: under ahmed2024 the seeds of an episode on those maps differ only "
             "through the seeded noise (odometry, lidar, scan matching, the RRT detectors' "
             "draws), not through start poses"),
+        "unknown_cost": (
+            math.inf, f"{_REF}, Robots and navigation: global planner navfn, unknown space not "
+            "allowed (NavfnROS allow_unknown: false, base_global_planner_params.yaml); the "
+            "controller's makePlan is the same planner, so the reward's paths avoid it too; "
+            "frontier goals are still reached at a free cell within the goal tolerance"),
+        "planner_window_m": (
+            45.0, f"{_REF}, Robots and navigation: a 45 m rolling window (Server and timing: "
+            "make_plan on a 45 x 45 m global costmap); points more than 22.5 m from the robot "
+            "along x or y are unreachable, for goals and for the reward (-inf)"),
+        "hallucination_node_spacing_m": (
+            0.5, f"{_REF}, Reward: one node per 100 plan points (PLAN_POINT_TH_) of navfn's "
+            "plan on the 0.01 m costmap; navfn's calcPath steps half a cell along the "
+            "gradient (pathStep = 0.5 in navfn.cpp), so 100 points are 0.5 m of path (the "
+            "reference's 'about 1 m' counts one point per cell)"),
+        "hallucination_loop_closures": (
+            True, f"{_REF}, Reward: loop-closure edges where the share of occupied cells "
+            "around the path exceeds 3 % (hallucinateGraph, controller_graphD.py: "
+            "find_overlapping_neighbors(id_new, 2.0), LC_info_i > 0.03)"),
     },
 }
 
