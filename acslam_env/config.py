@@ -101,6 +101,12 @@ class EnvConfig:
         0.5, "a keyframe is added after this much travel", "m", lo=0.01, hi=10.0)
     keyframe_rotation_rad: float = _setting(
         0.5, "... or after this much rotation", "rad", lo=0.01, hi=2 * math.pi)
+    keyframe_edges: str = _setting(
+        "odometry", "measurement of the edge between consecutive keyframes: odometry (dead "
+        "reckoning, the odometry since the last keyframe and its covariance) or scan_match (Open "
+        "Karto's sequential scan matcher: the true relative pose plus noise whose information "
+        "is the odometry's plus the scan's point-to-line ICP information, so a corridor leaves "
+        "its axis to the odometry)", choices=("odometry", "scan_match"))
     loop_closure_radius_m: float = _setting(
         2.0, "loop closures are sought among keyframes this close (estimated)", "m", lo=0.0,
         hi=50.0)

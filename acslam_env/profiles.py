@@ -18,9 +18,12 @@ every profile as {name: {setting: (value, source)}}; printed, it is a table.
 Placed's candidate pipeline is in ``ahmed2024`` as his launch file, filter node and server run
 it: the OpenCV and the global and local RRT detectors, each robot's points clustered by mean
 shift (1.5 m), centres with less than 0.45 m² of unknown within 1 m or on costmap cells >= 70
-dropped, the lists concatenated with exact duplicates removed. Not (yet) in ``ahmed2024``,
-though the reference describes them: Karto's sequential scan matcher, the paper's start
-poses; their settings keep the default values.
+dropped, the lists concatenated with exact duplicates removed. Open Karto's sequential scan
+matcher is in ``ahmed2024`` as ``keyframe_edges="scan_match"``: each keyframe edge is a scan
+match whose error follows the scan's geometry (``acslam_env.slam.scan_matching``). Not (yet) in
+``ahmed2024``, though the reference describes them: Karto's loop matcher (loop closures stay
+the simulated ones of ``acslam_env.slam.graph_slam``) and its keyframe spacing, the paper's
+start poses; their settings keep the default values.
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         "candidate_merge": ("radius", "acslam_env default: points within "
                             "candidate_merge_radius_m (0.5 m) become one"),
         "frontier_detectors": (("opencv",), "acslam_env default: the OpenCV detector only"),
+        "keyframe_edges": ("odometry", "acslam_env default: dead reckoning between keyframes"),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
@@ -118,6 +122,11 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "detector plus global and local RRT detectors (graph_dopt.launch); measured here "
             "they make an episode 1.5-2x as long in wall time (Willow Garage, 3 robots, async, "
             "1200 s: acslam 56 s against 30 s, explore_lite 57 s against 33 s)"),
+        "keyframe_edges": (
+            "scan_match", f"{_REF}, SLAM: Open Karto matches every scan against the recent ones "
+            "(sequential scan matcher), so a keyframe edge is a scan match, not dead reckoning "
+            "(acslam_env.slam.scan_matching: Open Karto's fine search steps, 0.01 m and 0.2°, "
+            "from its Mapper.cpp defaults)"),
     },
 }
 

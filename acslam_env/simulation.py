@@ -178,17 +178,20 @@ class Simulation:
         due = [robot for robot in self.robots if robot.slam.keyframe_due]
         if not due:
             return
-        ranges, hits = self.lidar.scan(np.array([robot.true_pose for robot in due]), self.rng)
+        ranges, hits, true_ranges = self.lidar.scan_with_truth(
+            np.array([robot.true_pose for robot in due]), self.rng)
         for j, robot in enumerate(due):
-            pose = robot.est_pose.copy()  # the keyframe's pose before any correction
-            optimised = robot.slam.add_scan(ranges[j], hits[j], self.rng, robot.scan_overlap)
+            optimised = robot.slam.add_scan(ranges[j], hits[j], self.rng, robot.scan_overlap,
+                                            true_ranges[j])
+            pose = robot.slam.keyframe_pose.copy()  # the keyframe's pose before any correction
             # The stored scan (float32 ranges), so that moving it later takes out exactly the
             # cells put in now.
             robot.map.integrate(pose, self.lidar.angles_rad, *robot.slam.keyframe_scans[-1])
             robot.scan_poses.append(pose)
             if optimised:
                 self.correct_map(robot)
-                robot.est_pose = robot.slam.pose
+            # A scan-matched keyframe, or an optimisation, moves the estimate.
+            robot.est_pose = robot.slam.pose
 
     def correct_map(self, robot: Robot) -> None:
         """Move ``robot``'s keyframe scans to their optimised poses (those that moved by more

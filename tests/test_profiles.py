@@ -19,7 +19,7 @@ AHMED2024 = {
     "lidar_range_m": 12.0, "lidar_beams": 720, "frontier_cluster_bandwidth_m": 1.5,
     "frontier_min_unknown_m2": 0.45, "frontier_unknown_radius_m": 1.0,
     "frontier_costmap_threshold": 70, "candidate_merge": "exact",
-    "frontier_detectors": ("opencv", "rrt_global", "rrt_local"),
+    "frontier_detectors": ("opencv", "rrt_global", "rrt_local"), "keyframe_edges": "scan_match",
 }
 
 

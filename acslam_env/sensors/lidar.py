@@ -122,7 +122,15 @@ class Lidar:
         self, true_poses: np.ndarray, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:
         """Noisy ranges (R, B) [m] and hit flags (R, B) for robots at ``true_poses`` (R, 3)."""
-        ranges, hits = cast_rays(
+        ranges, hits, _ = self.scan_with_truth(true_poses, rng)
+        return ranges, hits
+
+    def scan_with_truth(
+        self, true_poses: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``scan`` (the same draws from ``rng``) and the noise-free ranges (R, B) [m] of the
+        same beams: the scan's true geometry."""
+        true_ranges, hits = cast_rays(
             self._occupied,
             self._resolution_m,
             self._origin_xy_m,
@@ -130,10 +138,11 @@ class Lidar:
             self.angles_rad,
             self.spec.range_m,
         )
+        ranges = true_ranges
         if self.spec.noise_std_m > 0:
             noise = rng.normal(0.0, self.spec.noise_std_m, size=ranges.shape)
             ranges = np.where(hits, np.clip(ranges + noise, 0.0, self.spec.range_m), ranges)
-        return ranges, hits
+        return ranges, hits, true_ranges
 
 
     def line_of_sight(self, a_xy_m: np.ndarray, b_xy_m: np.ndarray) -> bool:

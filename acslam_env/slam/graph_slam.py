@@ -14,6 +14,20 @@ Placed & Castellanos is computed on it) and a keyframe trajectory (for the ATE):
 - ``perfect``: the estimate is the true pose; closures are still added (the graph's structure
   is what the reward measures), but never move the poses.
 
+The edge between consecutive keyframes (``keyframe_edges``) is, in every mode:
+
+- ``odometry``: dead reckoning, the odometry accumulated since the last keyframe with its
+  propagated covariance (below).
+- ``scan_match``: Open Karto's sequential scan matcher (``acslam_env.slam.scan_matching``): the
+  true relative pose of the two keyframes plus noise drawn from the env's generator, of
+  covariance (Ω_odo + H_scan)⁻¹ plus the search grid's rounding, H_scan the point-to-line ICP
+  information of the new scan's true geometry; the edge's information is that covariance's
+  inverse, and the new keyframe's estimate is the previous keyframe's estimate composed with
+  the measurement (in ``perfect`` mode the estimate stays the true pose, and the edge carries
+  the same measurement and information, which is what the reward reads). Under
+  ``slam="odometry"`` this is Karto's matcher without loop closures: the drift is the
+  matcher's. Between keyframes the estimate is still dead reckoning from the last keyframe.
+
 Odometry edge covariance: each tick's odometry covariance follows from the noise model of
 ``acslam_env.robot`` (variances of δrot1, δtrans, δrot2 mapped to x, y, yaw by the Jacobian of
 u = (δtrans cos δrot1, δtrans sin δrot1, δrot1 + δrot2)), and is propagated along the
@@ -30,7 +44,9 @@ import numpy as np
 from numba import njit
 
 from acslam_env.geometry import compose, relative, wrap_angle
+from acslam_env.sensors.lidar import LidarSpec
 from acslam_env.slam.pose_graph import PoseGraph
+from acslam_env.slam.scan_matching import draw_scan_match, scan_information, scan_match_covariance
 
 if TYPE_CHECKING:
     from acslam_env.config import EnvConfig
@@ -49,6 +65,7 @@ class SlamSpec:
     """Parameters of the SLAM front end (see EnvConfig for their meaning, units and defaults)."""
 
     mode: str
+    keyframe_edges: str
     keyframe_distance_m: float
     keyframe_rotation_rad: float
     loop_closure_radius_m: float
@@ -58,6 +75,9 @@ class SlamSpec:
     scan_match_std_xy_m: float
     scan_match_std_yaw_rad: float
     odometry_alphas: tuple[float, float, float, float]
+    lidar_beams: int
+    lidar_fov_rad: float
+    lidar_noise_std_m: float
 
     @classmethod
     def from_config(cls, config: EnvConfig, **overrides) -> SlamSpec:
@@ -135,6 +155,8 @@ class GraphSLAM:
         pose: the current estimated pose (3,) in the robot's frame.
         keyframe_true_poses: (N, 3) true poses of the keyframes in the robot's frame.
         keyframe_scans: per keyframe, (ranges_m, hits) as taken there.
+        keyframe_pose: the estimated pose of the last keyframe as it was added, before any
+            optimisation (where its scan goes into the map).
         optimizations: how many times the graph was optimised.
         last_correction_m: the largest keyframe displacement of the last optimisation [m].
     """
@@ -151,6 +173,9 @@ class GraphSLAM:
         self._since_cov = np.zeros((3, 3))
         self._true_kf: list[np.ndarray] = [np.zeros(3)]
         self.keyframe_scans: list[tuple[np.ndarray, np.ndarray]] = []
+        self.keyframe_pose = np.zeros(3)
+        # Beam angles [rad] of the scans, for the scan matcher's geometry.
+        self._beam_angles = LidarSpec(spec.lidar_beams, spec.lidar_fov_rad).beam_angles_rad()
         self._last_closure_node = -np.inf
         self._keyframe_requested = False
         self.optimizations = 0
@@ -191,12 +216,16 @@ class GraphSLAM:
         hits: np.ndarray,
         rng: np.random.Generator,
         footprints_overlap: Callable[[np.ndarray, np.ndarray], bool],
+        true_ranges_m: np.ndarray | None = None,
     ) -> bool:
         """Offer the scan just taken; keeps it when the robot moved enough for a keyframe.
 
         Args:
+            ranges_m, hits: (B,) the scan's ranges [m] and hit flags, beams as ``LidarSpec``'s.
             footprints_overlap: whether two true poses (robot frame) see a common area (the
                 simulated scan matcher converges only then).
+            true_ranges_m: (B,) the scan's noise-free ranges [m], its true geometry, from which
+                ``keyframe_edges="scan_match"`` takes the walls' normals; None: ``ranges_m``.
 
         Returns:
             True when the graph was optimised, so the keyframe scans must move in the map.
@@ -208,11 +237,19 @@ class GraphSLAM:
         scan = (np.asarray(ranges_m, dtype=np.float32).copy(), np.asarray(hits).copy())
         if first:  # node 0, the start, gets the first scan
             self.keyframe_scans.append(scan)
+            self.keyframe_pose = self.pose.copy()
             return False
         prev = self.graph.num_nodes - 1
+        if self.spec.keyframe_edges == "scan_match":
+            z, info = self._scan_match(ranges_m if true_ranges_m is None else true_ranges_m,
+                                       hits, rng)
+            if self.spec.mode != "perfect":
+                self.pose = compose(self.graph.poses[prev], z)
+        else:
+            z, info = self._since.copy(), np.linalg.inv(self._since_cov + COVARIANCE_FLOOR)
         node = self.graph.add_node(self.pose)
-        self.graph.add_edge(prev, node, self._since.copy(),
-                            np.linalg.inv(self._since_cov + COVARIANCE_FLOOR), "odometry")
+        self.graph.add_edge(prev, node, z, info, "odometry")
+        self.keyframe_pose = self.pose.copy()
         self._true_kf.append(self._true_pose.copy())
         self.keyframe_scans.append(scan)
         self._since = np.zeros(3)
@@ -220,6 +257,15 @@ class GraphSLAM:
         if self.spec.mode == "odometry":
             return False
         return self._close_loop(node, rng, footprints_overlap)
+
+    def _scan_match(self, ranges_m: np.ndarray, hits: np.ndarray,
+                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """The sequential scan match of the new keyframe against the last: (z, Ω)."""
+        true_z = relative(self._true_kf[-1], self._true_pose)
+        scan_info = scan_information(self._beam_angles, ranges_m, hits,
+                                     self.spec.lidar_noise_std_m)
+        cov = scan_match_covariance(scan_info, self._since_cov + COVARIANCE_FLOOR, true_z[2])
+        return draw_scan_match(true_z, cov, rng), np.linalg.inv(cov)
 
     def _close_loop(self, node: int, rng: np.random.Generator,
                     footprints_overlap: Callable[[np.ndarray, np.ndarray], bool]) -> bool:
