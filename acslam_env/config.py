@@ -52,8 +52,9 @@ class EnvConfig:
         "async", "async: decide when any robot is idle; sync: when all are",
         choices=("async", "sync"))
     slam: str = _setting(
-        "pose_graph", "localization: pose_graph (with loop closures), odometry (dead "
-        "reckoning) or perfect (the true pose)", choices=("pose_graph", "odometry", "perfect"))
+        "pose_graph", "localization: pose_graph (with loop closures), odometry (no loop "
+        "closures: dead reckoning, or the scan matcher's drift with keyframe_edges=scan_match) "
+        "or perfect (the true pose)", choices=("pose_graph", "odometry", "perfect"))
     map_merge: str = _setting(
         "known", "frames of the merged map: known (from the start poses) or estimated (feature "
         "matching of the maps, as multirobot_map_merge without initial poses)",

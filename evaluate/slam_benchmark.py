@@ -1,8 +1,18 @@
-"""SLAM figures: ATE with and without loop closures on real episodes, and the cost of the
-pose-graph optimisation and of the D-optimality criterion on a 2000-node graph.
+"""SLAM figures: ATE with and without loop closures on real episodes, with dead-reckoned or
+scan-matched keyframe edges, and the cost of the pose-graph optimisation and of the
+D-optimality criterion on a 2000-node graph.
 
     python -m evaluate slam_benchmark [--maps hospital willow_garage]
                                       [--time 1200] [--seeds 2] [--robots 3]
+                                      [--method nearest] [--slam odometry pose_graph]
+                                      [--keyframe-edges odometry] [--profile default]
+                                      [--no-timings]
+
+Dead reckoning against Open Karto's sequential scan matcher, 3 robots of ``frontier`` on the
+AWS hospital for 600 s (issue 15)::
+
+    python -m evaluate slam_benchmark --maps aws_hospital --robots 3 --time 600 --seeds 3 \
+        --method frontier --slam pose_graph --keyframe-edges odometry scan_match --no-timings
 """
 
 from __future__ import annotations
@@ -20,13 +30,18 @@ from acslam_env.geometry import compose, relative, wrap_angle
 from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.slam.pose_graph import PoseGraph
 from evaluate.demo import NearestCandidate
+from evaluate.episode import make_coordinator
 
 
-def episode(map_name: str, slam: str, robots: int, time_s: float, seed: int) -> dict:
+def episode(map_name: str, slam: str, robots: int, time_s: float, seed: int,
+            method: str = "nearest", **settings) -> dict:
+    """One episode's SLAM figures; ``method`` "nearest" is ``evaluate.demo.NearestCandidate``,
+    any other a method spec of the sweeps (``frontier``, ...); ``settings`` go to the env."""
     env = acslam_env.parallel_env(map=map_name, num_robots=robots, max_time_s=time_s, slam=slam,
-                                  done_coverage=1.0)
+                                  done_coverage=1.0, **settings)
+    coordinator = NearestCandidate() if method == "nearest" else make_coordinator(method, seed)
     start = time.perf_counter()
-    outcome = policies.run_episode(env, NearestCandidate(), seed)
+    outcome = policies.run_episode(env, coordinator, seed)
     info = next(iter(outcome.infos.values()))
     return {
         "ate_m": info["team_ate_m"],
@@ -86,22 +101,48 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--time", type=float, default=1200.0)
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--robots", type=int, default=3)
+    parser.add_argument("--method", default="nearest",
+                        help="coordinator: nearest (the nearest candidate) or a method spec "
+                        "(frontier, acslam, ...)")
+    parser.add_argument("--slam", nargs="+", default=["odometry", "pose_graph"],
+                        choices=["odometry", "pose_graph", "perfect"])
+    parser.add_argument("--keyframe-edges", nargs="+", default=["odometry"],
+                        choices=["odometry", "scan_match"],
+                        help="keyframe edge measurements to compare: odometry (dead reckoning) "
+                        "and/or scan_match (Open Karto's sequential scan matcher)")
+    parser.add_argument("--profile", default="default", help="env profile (default, ahmed2024)")
+    parser.add_argument("--no-timings", action="store_true",
+                        help="skip the optimiser and D-optimality timings")
     args = parser.parse_args(argv)
 
-    print("| map | slam | seed | team ATE [m] | loop closures | keyframes | coverage | wall [s] |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"{args.robots} robots, {args.method}, {args.time:g} s, profile {args.profile}, "
+          f"seeds 0-{args.seeds - 1}\n")
+    print("| map | slam | keyframe edges | seed | team ATE [m] | loop closures | keyframes | "
+          "coverage | wall [s] |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for map_name in args.maps:
         ate = {}
-        for slam in ("odometry", "pose_graph"):
-            ate[slam] = []
-            for seed in range(args.seeds):
-                r = episode(map_name, slam, args.robots, args.time, seed)
-                ate[slam].append(r["ate_m"])
-                print(f"| {Path(map_name).stem} | {slam} | {seed} | {r['ate_m']:.3f} | "
-                      f"{r['closures']} | {r['keyframes']} | {r['coverage']:.1%} | "
-                      f"{r['wall_s']:.1f} |", flush=True)
-        cut = 1 - np.mean(ate["pose_graph"]) / np.mean(ate["odometry"])
-        print(f"| {Path(map_name).stem} | mean ATE cut by the pose graph: {cut:.0%} | | | | | | |")
+        for edges in args.keyframe_edges:
+            for slam in args.slam:
+                runs = ate[slam, edges] = []
+                for seed in range(args.seeds):
+                    r = episode(map_name, slam, args.robots, args.time, seed, args.method,
+                                profile=args.profile, keyframe_edges=edges)
+                    runs.append(r["ate_m"])
+                    print(f"| {Path(map_name).stem} | {slam} | {edges} | {seed} | "
+                          f"{r['ate_m']:.3f} | {r['closures']} | {r['keyframes']} | "
+                          f"{r['coverage']:.1%} | {r['wall_s']:.1f} |", flush=True)
+        for (slam, edges), runs in ate.items():
+            print(f"| {Path(map_name).stem} | {slam} | {edges} | mean | {np.mean(runs):.3f} "
+                  f"| | | | |")
+        for edges in args.keyframe_edges:
+            if {("odometry", edges), ("pose_graph", edges)} <= set(ate):
+                cut = 1 - np.mean(ate["pose_graph", edges]) / np.mean(ate["odometry", edges])
+                print(f"| {Path(map_name).stem} | {edges} edges: mean ATE cut by the pose "
+                      f"graph: {cut:.0%} | | | | | | | |")
+
+    if args.no_timings:
+        return
 
     graphs = [synthetic_graph(seed=seed) for seed in range(5)]
     optimise = []

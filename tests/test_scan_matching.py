@@ -259,3 +259,16 @@ def test_keyframe_edges_leave_the_covariance_floor_for_a_standing_robot():
     cov = scan_match_covariance(scan_information(ANGLES, ranges, hits, SIGMA_R),
                                 COVARIANCE_FLOOR)
     assert (np.diag(cov) <= np.diag(COVARIANCE_FLOOR + SEARCH_QUANTISATION_COV)).all()
+
+
+def test_the_slam_benchmark_sets_dead_reckoning_beside_the_scan_matcher(capsys):
+    from evaluate import slam_benchmark
+
+    slam_benchmark.main(["--maps", "small", "--robots", "2", "--time", "30", "--seeds", "1",
+                         "--method", "frontier", "--slam", "odometry", "pose_graph",
+                         "--keyframe-edges", "odometry", "scan_match", "--no-timings"])
+    rows = [line.split("|")[1:-1] for line in capsys.readouterr().out.splitlines()
+            if line.startswith("| small |")]
+    runs = {(r[1].strip(), r[2].strip()) for r in rows if r[3].strip() == "0"}
+    assert runs == {(s, e) for s in ("odometry", "pose_graph") for e in ("odometry", "scan_match")}
+    assert sum("cut by the pose graph" in r[1] for r in rows) == 2

@@ -248,7 +248,7 @@ class GraphSLAM:
         else:
             z, info = self._since.copy(), np.linalg.inv(self._since_cov + COVARIANCE_FLOOR)
         node = self.graph.add_node(self.pose)
-        self.graph.add_edge(prev, node, z, info, "odometry")
+        self.graph.add_edge(prev, node, z, info, "odometry")  # the sequential edge
         self.keyframe_pose = self.pose.copy()
         self._true_kf.append(self._true_pose.copy())
         self.keyframe_scans.append(scan)
