@@ -88,16 +88,17 @@ def scan_normals(
     index = np.arange(beams)[:, None] + offsets[None, :]
     inside = (index >= 0) & (index < beams)
     index = np.clip(index, 0, beams - 1)
-    near = points[index] - points[:, None, :]  # (B, W, 2), relative to the point itself
-    member = (inside & hits[index] & hits[:, None]
-              & (np.einsum("bwk,bwk->bw", near, near) <= NORMAL_RADIUS_M**2))
+    # (B, W) neighbours relative to the point itself.
+    dx = points[index, 0] - points[:, 0, None]
+    dy = points[index, 1] - points[:, 1, None]
+    member = inside & hits[index] & hits[:, None] & (dx * dx + dy * dy <= NORMAL_RADIUS_M**2)
     count = member.sum(axis=1)
     weight = member / np.maximum(count, 1)[:, None]
-    mean = np.einsum("bw,bwk->bk", weight, near)
-    d = near - mean[:, None, :]
-    sxx = np.einsum("bw,bw->b", weight, d[..., 0] ** 2)
-    syy = np.einsum("bw,bw->b", weight, d[..., 1] ** 2)
-    sxy = np.einsum("bw,bw->b", weight, d[..., 0] * d[..., 1])
+    dx -= (weight * dx).sum(axis=1)[:, None]
+    dy -= (weight * dy).sum(axis=1)[:, None]
+    sxx = (weight * dx * dx).sum(axis=1)
+    syy = (weight * dy * dy).sum(axis=1)
+    sxy = (weight * dx * dy).sum(axis=1)
     # The principal axis of the 2x2 scatter is at ½ atan2(2 sxy, sxx - syy); the normal is
     # perpendicular to it, and the smaller eigenvalue is the spread across the wall.
     axis = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
