@@ -21,7 +21,10 @@ respect to (t_x, t_y, θ), where p × n = p_x n_y - p_y n_x is the lever arm of 
 singular along any motion that slides every wall along itself (all normals parallel: the corridor
 axis). σ_r is the lidar's range noise (``lidar_noise_std_m``), at least ``MIN_RANGE_STD_M``.
 Normals are fitted to the scan itself (``scan_normals``): the principal axis of the hit points
-within ``NORMAL_RADIUS_M`` among the ``NORMAL_MAX_OFFSET`` beams on either side.
+within ``NORMAL_RADIUS_M`` among the ``NORMAL_MAX_OFFSET`` beams on either side. The simulation
+gives the scan's noise-free ranges for this (its true geometry), so a straight wall's normals
+are exact and a corridor exactly degenerate; normals fitted to noisy ranges would scatter and
+make up information along the corridor.
 
 Fusion with odometry (``scan_match_covariance``): Karto's matcher searches around the odometry's
 guess and penalises distance from it (``DistanceVariancePenalty``, ``AngleVariancePenalty`` in
@@ -34,8 +37,8 @@ in angle), so the uniform rounding of a step adds step²/12 to each variance:
     Σ = (Ω_odo + H)⁻¹ + diag(0.01², 0.01², (0.2°)²) / 12.
 
 Karto matches against a buffer of recent scans, not the last keyframe's alone; here each
-keyframe edge's error is drawn independently, from the new scan's geometry, which is the part
-of its error the matcher cannot fix.
+keyframe edge's error is drawn independently, from the new scan's geometry alone (a buffer would
+see more walls, and correlate consecutive errors).
 """
 
 from __future__ import annotations
