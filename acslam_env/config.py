@@ -52,8 +52,9 @@ class EnvConfig:
         "async", "async: decide when any robot is idle; sync: when all are",
         choices=("async", "sync"))
     slam: str = _setting(
-        "pose_graph", "localization: pose_graph (with loop closures), odometry (dead "
-        "reckoning) or perfect (the true pose)", choices=("pose_graph", "odometry", "perfect"))
+        "pose_graph", "localization: pose_graph (with loop closures), odometry (no loop "
+        "closures: dead reckoning, or the scan matcher's drift with keyframe_edges=scan_match) "
+        "or perfect (the true pose)", choices=("pose_graph", "odometry", "perfect"))
     map_merge: str = _setting(
         "known", "frames of the merged map: known (from the start poses) or estimated (feature "
         "matching of the maps, as multirobot_map_merge without initial poses)",
@@ -101,6 +102,12 @@ class EnvConfig:
         0.5, "a keyframe is added after this much travel", "m", lo=0.01, hi=10.0)
     keyframe_rotation_rad: float = _setting(
         0.5, "... or after this much rotation", "rad", lo=0.01, hi=2 * math.pi)
+    keyframe_edges: str = _setting(
+        "odometry", "measurement of the edge between consecutive keyframes: odometry (dead "
+        "reckoning, the odometry since the last keyframe and its covariance) or scan_match (Open "
+        "Karto's sequential scan matcher: the true relative pose plus noise whose information "
+        "is the odometry's plus the scan's point-to-line ICP information, so a corridor leaves "
+        "its axis to the odometry)", choices=("odometry", "scan_match"))
     loop_closure_radius_m: float = _setting(
         2.0, "loop closures are sought among keyframes this close (estimated)", "m", lo=0.0,
         hi=50.0)

@@ -26,8 +26,12 @@ the paper's start poses (``start_layout="paper"``): on ``willow_garage`` and ``a
 robot i starts at the i-th pose of the launch files (``acslam_env.world.PAPER_START_POSES``,
 Gazebo world frame, yaw 0; the hospital's third is moved off furniture, see there), for up to
 three robots; on any other map, or with more robots, the poses are drawn from the seed as by
-default. An explicit ``start_poses`` overrides it. Not (yet) in ``ahmed2024``, though the
-reference describes it: Karto's sequential scan matcher; its settings keep the default values.
+default. An explicit ``start_poses`` overrides it. Open Karto's sequential scan matcher is in
+``ahmed2024`` as ``keyframe_edges="scan_match"``: each keyframe edge is a scan match whose error
+follows the scan's geometry (``acslam_env.slam.scan_matching``). Not (yet) in ``ahmed2024``,
+though the reference describes them: Karto's loop matcher (loop closures stay the simulated
+ones of ``acslam_env.slam.graph_slam``) and its keyframe spacing; their settings keep the
+default values.
 """
 
 from __future__ import annotations
@@ -75,6 +79,7 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "grid (PLAN_POINT_TH_ counted on this grid)"),
         "hallucination_loop_closures": (
             False, "acslam_env default: the hallucinated chain alone, no closures"),
+        "keyframe_edges": ("odometry", "acslam_env default: dead reckoning between keyframes"),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
@@ -164,6 +169,11 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             True, f"{_REF}, Reward: loop-closure edges where the share of occupied cells "
             "around the path exceeds 3 % (hallucinateGraph, controller_graphD.py: "
             "find_overlapping_neighbors(id_new, 2.0), LC_info_i > 0.03)"),
+        "keyframe_edges": (
+            "scan_match", f"{_REF}, SLAM: Open Karto matches every scan against the recent ones "
+            "(sequential scan matcher), so a keyframe edge is a scan match, not dead reckoning "
+            "(acslam_env.slam.scan_matching: Open Karto's fine search steps, 0.01 m and 0.2°, "
+            "from its Mapper.cpp defaults)"),
     },
 }
 
