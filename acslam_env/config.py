@@ -68,6 +68,11 @@ class EnvConfig:
     dt_s: float = _setting(0.25, "simulation tick", "s", lo=0.01, hi=1.0)
     max_candidates: int = _setting(32, "size of the candidate table", lo=1, hi=1024)
     server_period_s: float = _setting(1.0, "period of the server cycle", "s", lo=0.01)
+    retarget_period_s: float = _setting(
+        0.0, "busy robots may also be given a new goal at a decision point every this long "
+        "(at the first server cycle at or after each multiple of it from reset at which the "
+        "server is free), as explore_lite's periodic re-planning; 0: never (a decision comes "
+        "only when robots are idle)", "s", lo=0.0)
     server_capacity: int = _setting(
         1, "goal requests served per server cycle in async mode", lo=1, hi=64)
     server_time_per_point_s: float = _setting(

@@ -3,27 +3,45 @@
 Robots explore an unknown building. Each maps it with its own lidar and localization; a central
 server merges their frontiers into one candidate table and assigns goals. A ``step`` is a
 *decision point*, not a tick: the simulation runs ``dt_s`` ticks until a decision is due
-(``coordination="async"``: some robot is idle; ``"sync"``: every robot is) at a server cycle.
+(``coordination="async"``: some robot is idle; ``"sync"``: every robot is) at a server cycle
+at which the server is free. With ``retarget_period_s`` = T > 0 (off by default) a *retarget
+point* comes too, at the first such cycle at or after each multiple of T from reset (exactly
+at T, 2T, ... when T is a multiple of ``server_period_s`` and the server is free), even when
+no robot is idle; ``env.decision.retarget`` says whether a point is one.
 
 Agents: ``robot_0 … robot_{n-1}``; priority follows the index.
 
 Action space: ``Discrete(max_candidates + 1)``: an index into the candidate table, or
 ``max_candidates`` = WAIT (stay idle, ask again at the next server cycle). Actions of robots that
-are not idle are ignored; so is a masked index (recorded as an ``invalid_action`` event). In
-async mode at most ``server_capacity`` goals are served per cycle, in agent-index order; the rest
-wait (``deferred`` events).
+are not idle are ignored, except at a retarget point; a masked index is ignored too (recorded
+as an ``invalid_action`` event). At a retarget point a busy robot is askable: WAIT keeps its
+goal; a candidate index replaces its goal with that one (a ``goal_retargeted`` event with
+``goal_xy_m`` and ``previous_goal_xy_m``): its path is the one from where it stands, and the
+goal's timers (``goal_timeout_s``, ``stuck_timeout_s``) restart as for a new goal; the
+candidate that is its goal point itself is a no-op (it goes on, timers running). The replaced
+goal does not count as ended (no outcome event, not left out of the candidates by
+``blacklist_radius_m``). In sync mode an idle robot waits for the others at a retarget point
+(WAIT only) unless every robot is idle. In async mode at most ``server_capacity`` goals,
+retargets included, are served per cycle, in agent-index order; the rest wait (``deferred``
+events; a deferred busy robot keeps its goal). The server's clock treats a retarget as any
+request: a coordinator that calls no charging service (``explore_lite``) pays nothing and the
+robot goes on at once; one whose services are charged for the robot's request pays as for a
+goal, and the robot holds still from the retarget until the server releases it (plus
+``controller_overhead_s``).
 
 Observation space (``Dict``), K = ``max_candidates``:
 
 - ``candidates`` (K, 8) float32, per candidate: valid (0/1); dx, dy [m] in the robot's
-  heading frame; path length on its own map [m] (-1: robot not idle, or unreachable); unknown
+  heading frame; path length on its own map from where it is [m] (-1: robot busy outside a
+  retarget point, or unreachable); unknown
   fraction of the merged map within ``info_radius_m``; distance to the nearest other robot [m]
   (-1: none); distance to the nearest other robot's goal [m] (-1: none); own (1 when the
   robot's own map has this frontier, 0 when only other robots' maps have it).
 - ``self`` (8,) float32: idle (0/1); x, y [m] and cos, sin of the yaw, estimated, world frame;
   goal dx, dy [m] in the heading frame (0 when idle); elapsed share of ``max_time_s``.
 - ``action_mask`` (K + 1,) int8: 1 where the action is allowed: the reachable candidates of an
-  idle robot, and WAIT (always).
+  askable robot (an idle one; at a retarget point a busy one too, but an idle one in sync mode
+  only when every robot is idle), and WAIT (always).
 - ``map`` (1, P, P) uint8, only when ``obs_map_crop_px`` = P > 0: an egocentric crop of the
   merged map, heading up: free 255, unknown 128, occupied 0.
 
@@ -52,7 +70,8 @@ feature matching placed it).
 
 Arguments: every field of ``acslam_env.config.EnvConfig`` (see the README's settings table).
 
-Version history: v0, first release.
+Version history: v0, first release; ``retarget_period_s`` (off by default) added to v0, as
+it changes nothing unless set.
 """
 
 from __future__ import annotations
@@ -278,7 +297,7 @@ class ACSlamEnv(ParallelEnv):
         mask = np.zeros(self.config.max_candidates + 1, dtype=np.int8)
         mask[-1] = 1
         plan = self.decision.plans.get(index)
-        if plan is not None and self.sim.robots[index].idle:
+        if plan is not None and index in self.decision.askable:
             mask[: len(plan.lengths_m)] = np.isfinite(plan.lengths_m)
         return mask
 

@@ -4,7 +4,9 @@ call, as the paper's server nodes provide them.
 The server owns the whole serving model. It advances the simulation to the next server cycle at
 which robots ask for goals and it is free (``advance``); it serves the goal requests of a cycle
 in priority order (robot_0 first), at most ``server_capacity`` of them in async mode, every
-robot in sync mode, and defers the rest (``serve``). Every service that evaluates frontier
+robot in sync mode, and defers the rest (``serve``). With ``retarget_period_s`` > 0 it also
+stops every that many seconds (at a free server cycle) for a *retarget point*, at which busy
+robots may be given a new goal. Every service that evaluates frontier
 points counts them and charges the robot's request ``server_time_per_point_s`` of simulated
 time per point, plus ``server_time_per_request_s`` once per request; at ``serve`` the decision's
 charges are folded into the clock (``busy_until_s``): in async mode one request at a time (the
@@ -45,6 +47,9 @@ from acslam_env.slam.hallucination import (
 from acslam_env.world import OccupancyGrid, cell_to_world
 
 REWARD_VARIANTS = ("placed", "entropy")
+# A busy robot's request for a point this close to its goal, at a retarget point, is its own
+# goal again: a no-op [m].
+SAME_GOAL_M = 1e-6
 
 if TYPE_CHECKING:
     from acslam_env.slam.pose_graph import PoseGraph
@@ -62,6 +67,8 @@ class Server:
         busy_until_s: simulated time [s] until which the server computes (a property: this
             decision's charges included).
         next_cycle_s: simulated time [s] of the next server cycle.
+        next_retarget_s: simulated time [s] of the next multiple of ``retarget_period_s``
+            (unused when that is 0).
         points_evaluated: frontier points evaluated this episode (path lengths, rewards).
         calls: service calls that evaluated points this episode.
         requests: robot requests that used the server this episode (one per robot and
@@ -90,6 +97,8 @@ class Server:
         self._events: list[Event] = []
         self._merge_outcome: bool | None = None  # sync: the round's one merge
         self.next_cycle_s = self.config.server_period_s  # the decision at reset is cycle 0
+        self.next_retarget_s = self.config.retarget_period_s  # 0: no retarget points
+        self._retarget_due = False
         self.points_evaluated = 0
         self.calls = 0
         self.reward_calls = 0
@@ -161,12 +170,18 @@ class Server:
     def serve(self, requests: Mapping[int, int]) -> list[Event]:
         """Serve this cycle's goal requests {robot index: candidate index} in priority order.
 
-        A request of a busy robot is ignored; one for a candidate the robot cannot reach is an
+        A request of a robot that is not askable here (``Decision.askable``: a busy robot
+        outside retarget points) is ignored; one for a candidate the robot cannot reach is an
         ``invalid_action`` event; past the cycle's capacity a request is ``deferred``. The
         decision's charges are committed first (``busy_until_s``); a served robot is released
         onto its goal when the server is free, ``controller_overhead_s`` later when its request
         used the server (the controller's loop; a coordinator that runs on the robot, calling no
-        service, has none). The events also carry this decision's ``merge_timeout`` events.
+        service, has none). At a retarget point a busy robot's request for a candidate other
+        than its goal replaces the goal (``goal_retargeted``; served like a goal, in the same
+        capacity, and released the same way: a retarget that used no service goes on at once,
+        one that used the server holds the robot until its release); a request for its own
+        goal point is a no-op (it goes on, timers running). The events also carry this
+        decision's ``merge_timeout`` events.
         """
         sim, decision = self.sim, self.decision
         now = sim.time_s
@@ -178,34 +193,55 @@ class Server:
         events, self._events = self._events, []
         for index in sorted(requests):
             k, robot = requests[index], sim.robots[index]
-            if not robot.idle:
+            if index not in decision.askable:
                 continue
             plan = decision.plans.get(index)
             if plan is None or not k < len(plan.lengths_m) or not np.isfinite(plan.lengths_m[k]):
                 events.append(Event(now, index, "invalid_action", {"action": k}))
                 continue
+            goal = decision.candidates.xy_m[k]
+            previous = None if robot.idle else robot.goal_world_xy_m
+            if previous is not None and np.allclose(goal, previous, rtol=0, atol=SAME_GOAL_M):
+                continue  # its own goal again: keep going
             if capacity == 0:
                 events.append(Event(now, index, "deferred", {"action": k}))
                 continue
-            goal = decision.candidates.xy_m[k]
             sim.navigator.assign(robot, plan, k, goal,
                                  release_s + (overhead_s if index in requesting else 0.0))
             capacity -= 1
-            events.append(Event(now, index, "goal_assigned", {"goal_xy_m": goal.tolist()}))
+            if previous is None:
+                events.append(Event(now, index, "goal_assigned", {"goal_xy_m": goal.tolist()}))
+            else:
+                events.append(Event(now, index, "goal_retargeted",
+                                    {"goal_xy_m": goal.tolist(),
+                                     "previous_goal_xy_m": previous.tolist()}))
         return events
 
     def advance(self) -> Decision:
         """Tick the simulation to the next server cycle at which robots ask for goals and the
-        server is free, or to the end of the episode; the decision point there."""
+        server is free, or to the end of the episode; the decision point there.
+
+        With ``retarget_period_s`` > 0 a retarget falls due at every multiple of it from reset;
+        the first server cycle at or after it at which the server is free is a decision point
+        (a *retarget point*) even when no robot asks for a goal, and there the busy robots are
+        askable too (``Simulation.decide``). Multiples passed while the server is busy make
+        one retarget point, when it is free."""
         sim, period = self.sim, self.config.server_period_s
+        retarget_s = self.config.retarget_period_s
         self._fold()
+        retarget = False
         while sim.time_s < self.config.max_time_s - 1e-9:
             sim.tick()
+            if retarget_s > 0 and sim.time_s + 1e-9 >= self.next_retarget_s:
+                self._retarget_due = True
+                self.next_retarget_s = (np.floor(sim.time_s / retarget_s + 1e-9) + 1) * retarget_s
             if sim.time_s + 1e-9 >= self.next_cycle_s:
                 self.next_cycle_s = (np.floor(sim.time_s / period + 1e-9) + 1) * period
-                if sim.time_s + 1e-9 >= self._busy_s and sim.decision_due():
+                if sim.time_s + 1e-9 >= self._busy_s and (sim.decision_due()
+                                                           or self._retarget_due):
+                    retarget, self._retarget_due = self._retarget_due, False
                     break
-        self.decision = sim.decide()
+        self.decision = sim.decide(retarget)
         return self.decision
 
     # -------------------------------------------------------------------- services

@@ -17,7 +17,8 @@ names to robot indices. One tick (``dt_s``):
 4. goals are checked: reached, aborted (no progress, path blocked and unreachable), timed out.
 
 At a decision point (``decide``) the maps are merged in the world frame, the candidate table is
-built from every robot's frontier list, and each idle robot's paths to the candidates are found.
+built from every robot's frontier list, and each idle robot's paths to the candidates are found
+(at a retarget point, ``retarget_period_s``, each busy robot's too, from where it is).
 """
 
 from __future__ import annotations
@@ -69,11 +70,16 @@ class Decision:
 
     merged: OccupancyGrid
     candidates: Candidates
-    plans: dict[int, Plan]  # idle robots only
+    plans: dict[int, Plan]  # idle robots, and at a retarget point busy ones too
     unknown_fraction: np.ndarray  # (K,) of the merged map within ``info_radius_m``
     explored_m2: float
     coverage: float
     time_s: float  # simulated time it was taken at
+    # A retarget point (``retarget_period_s``): busy robots may be given a new goal.
+    retarget: bool = False
+    # The robots whose goal requests count here: the idle ones (at a retarget point in sync
+    # mode only when every robot is), and at a retarget point the busy ones.
+    askable: frozenset[int] = frozenset()
 
 
 class Simulation:
@@ -225,18 +231,27 @@ class Simulation:
         return all(idle) if self.config.coordination == "sync" else any(idle)
 
     # ---------------------------------------------------------------------- decisions
-    def decide(self) -> Decision:
-        """The decision point now: merged map, candidate table, the idle robots' paths."""
+    def decide(self, retarget: bool = False) -> Decision:
+        """The decision point now: merged map, candidate table, the idle robots' paths; at a
+        retarget point (``retarget``) the busy robots' paths from where they are too.
+
+        The askable robots: the idle ones (at a retarget point in sync mode only when every
+        robot is idle: a sync robot waits for the others), and at a retarget point every busy
+        one."""
         merged = OccupancyGrid(classify(self.merged_logodds()), self.world.resolution_m,
                                self.world.origin_xy_m)
         candidates = self.candidates()
         plans = {r.index: self.navigator.plan(r, candidates.xy_m)
-                 for r in self.robots if r.idle}
+                 for r in self.robots if r.idle or retarget}
+        ask_idle = not retarget or self.decision_due()
+        askable = frozenset(r.index for r in self.robots
+                            if (ask_idle if r.idle else retarget))
         return Decision(
             merged=merged, candidates=candidates, plans=plans,
             unknown_fraction=unknown_fraction(merged, candidates.xy_m, self.config.info_radius_m),
             explored_m2=metrics.explored_area_m2(merged.cells, merged.resolution_m),
-            coverage=metrics.coverage(merged.cells, self.reachable), time_s=self.time_s)
+            coverage=metrics.coverage(merged.cells, self.reachable), time_s=self.time_s,
+            retarget=retarget, askable=askable)
 
     def merged_logodds(self) -> np.ndarray:
         """The merged evidence, after re-estimating the frames when that is due."""

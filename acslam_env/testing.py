@@ -20,15 +20,16 @@ and what broke):
   ``max_time_s`` by a tick; the episode ends (terminated or truncated, the same for every
   agent) no later than ``max_time_s``, and within ``max_time_s / dt_s`` steps;
 - a decision is due at every step that does not end the episode (``async``: some robot is
-  idle; ``sync``: every robot is); the action mask always allows WAIT, allows a candidate only
-  to an idle robot and only a valid one with a path, and is not WAIT-only for every robot
+  idle; ``sync``: every robot is; or it is a retarget point, ``retarget_period_s``); the action
+  mask always allows WAIT, allows a candidate only to an idle robot (or, at a retarget point,
+  a busy one) and only a valid one with a path, and is not WAIT-only for every robot
   while all of them are idle after a step (the env ends such an episode: nobody can go
   anywhere; after ``reset`` it ends at the first step);
 - the coordinator's actions are allowed by the mask (no ``invalid_action`` event).
 
 The checks read the env's public state: ``env.unwrapped.config``, ``.sim.world``,
 ``.sim.robots`` (``true_pose``, ``est_pose``, ``idle``, ``index``), ``.sim.time_s``,
-``.agents`` and ``.agent_index``.
+``.decision.retarget``, ``.agents`` and ``.agent_index``.
 """
 
 from __future__ import annotations
@@ -162,6 +163,7 @@ class InvariantChecker:
     # ------------------------------------------------------------------------ helpers
     def _check_obs(self, obs: dict, ended: bool) -> None:
         sim = self.env.sim
+        retarget = self.env.decision.retarget
         idle = []
         any_choice = False
         for agent, o in obs.items():
@@ -180,7 +182,7 @@ class InvariantChecker:
                           f"{robot.idle}")
             if robot.idle:
                 idle.append(agent)
-            elif len(allowed):
+            elif len(allowed) and not retarget:
                 self.fail(f"{agent} is busy but its mask allows candidates {allowed.tolist()}")
             table = o["candidates"]
             if len(allowed) and (np.any(table[allowed, 0] != 1.0)
@@ -190,10 +192,10 @@ class InvariantChecker:
             any_choice |= bool(len(allowed))
         if ended or not obs:
             return
-        if self.sync and len(idle) != len(obs):
+        if self.sync and len(idle) != len(obs) and not retarget:
             self.fail(f"sync decision with busy robots: idle {idle} of {sorted(obs)}")
-        if not idle:
-            self.fail("a decision point at which no robot is idle")
+        if not idle and not retarget:
+            self.fail("a decision point at which no robot is idle (nor a retarget point)")
         # After reset the env cannot end the episode yet (PettingZoo's reset does not
         # terminate): a team that sees no candidate there ends at its first step.
         if len(idle) == len(obs) and not any_choice and self.steps > 0:
