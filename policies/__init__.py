@@ -40,9 +40,11 @@ name              method
                   ``rl`` extra, imported only when a model is loaded)
 ================  ===========================================================================
 
-``make(name, **params)`` builds one; every parameter is a constructor argument with the paper's
-value as its default. An unknown name or parameter is a ``ConfigError`` (a ``ValueError``) that
-lists the valid ones. ``register(name, cls)`` adds a coordinator (a trained-model adapter, say).
+``make(name, **params)`` builds one; ``env_settings(name)`` the env settings it declares it
+needs (``explore_lite``: ``retarget_period_s`` 3 s, its re-planning period); every parameter
+is a constructor argument with the paper's value as its default. An unknown name or parameter
+is a ``ConfigError`` (a ``ValueError``) that lists the valid ones. ``register(name, cls)`` adds a
+coordinator (a trained-model adapter, say).
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ __all__ = [
     "Transition",
     "UtilityCoordinator",
     "available",
+    "env_settings",
     "make",
     "management",
     "register",
@@ -100,6 +103,19 @@ def register(name: str, cls: type) -> None:
 def available() -> tuple[str, ...]:
     """The names ``make`` accepts, sorted."""
     return tuple(sorted(_REGISTRY))
+
+
+def env_settings(name: str) -> dict[str, Any]:
+    """The env settings coordinator ``name`` declares it needs to run as intended (its class's
+    ``env_settings``, e.g. ``{"retarget_period_s": 3.0}`` for ``explore_lite``); {} for one that
+    declares none.
+
+    Raises:
+        ConfigError: an unknown name.
+    """
+    if name not in _REGISTRY:
+        raise ConfigError(f"unknown coordinator {name!r}; available: {', '.join(available())}")
+    return dict(getattr(_REGISTRY[name], "env_settings", {}))
 
 
 def scripted() -> tuple[str, ...]:

@@ -10,9 +10,12 @@ A coordinator is the central server's goal-assignment logic over the env's servi
 ``act`` returns an action for every live agent: an index into the env's candidate table (the
 rows of ``obs[agent]["candidates"]``, the same order as ``env.unwrapped.decision.candidates.xy_m``)
 where ``obs[agent]["action_mask"]`` is 1, or WAIT (the mask's last index). Robots that are not
-idle get WAIT. In async mode the env serves at most ``server_capacity`` goals per cycle: a
-coordinator returns goals only for the robots it serves this cycle (the others WAIT), so the env
-never drops one of its choices.
+idle get WAIT, except at the env's retarget points (``retarget_period_s``) from a coordinator
+that retargets (``retargets``): there WAIT keeps a busy robot's goal and a candidate replaces
+it. A coordinator declares the env settings it needs to run as intended in ``env_settings``
+(a sweep applies them under its explicit settings). In async mode the env serves at most
+``server_capacity`` goals per cycle: a coordinator returns goals only for the robots it serves
+this cycle (the others WAIT), so the env never drops one of its choices.
 """
 
 from __future__ import annotations
@@ -89,12 +92,23 @@ class Coordinator(ABC):
     indices) for some of the idle agents, and calls ``_assign(agent, k)`` for each goal as it
     is chosen, so later choices of the same decision can see it.
 
+    A subclass with ``retargets = True`` is also given the busy robots at the env's retarget
+    points (``env.decision.retarget``), in the same priority-ordered list: a goal for a busy
+    one replaces its goal.
+
     Attributes:
-        assigned_goals_xy_m: every goal this coordinator assigned in the episode, in order.
+        assigned_goals_xy_m: every goal this coordinator assigned in the episode, in order
+            (retargets included).
         current_goals: agent -> world (x, y) [m] of the goal it is travelling to.
+        env_settings: (class) env settings the method needs to run as intended, e.g.
+            ``{"retarget_period_s": 3.0}``; the sweep (``evaluate.episode``) applies them under
+            the job's explicit settings. Empty: the env's own.
+        retargets: (class) whether it chooses for busy robots at retarget points.
     """
 
     name: ClassVar[str] = ""
+    env_settings: ClassVar[dict[str, Any]] = {}
+    retargets: ClassVar[bool] = False
 
     def __init__(self) -> None:
         self._env: ACSlamEnv | None = None
@@ -118,7 +132,9 @@ class Coordinator(ABC):
         for agent, obs in observations.items():
             if is_idle(obs):
                 self.current_goals.pop(agent, None)  # its last goal ended
-        idle = [a for a in self.priority_order(observations) if is_idle(observations[a])]
+        retarget = self.retargets and env.decision.retarget
+        idle = [a for a in self.priority_order(observations)
+                if retarget or is_idle(observations[a])]
         if idle:
             goals = self._choose(idle, observations, infos)
             for agent, k in goals.items():
@@ -136,7 +152,9 @@ class Coordinator(ABC):
     @abstractmethod
     def _choose(self, idle: list[str], observations: Observations,
                 infos: Infos) -> dict[str, int]:
-        """Goals {agent: candidate index} for some of ``idle`` (in priority order)."""
+        """Goals {agent: candidate index} for some of ``idle`` (in priority order; at a
+        retarget point of a coordinator that ``retargets``, every live agent, busy ones
+        included)."""
 
     def _on_reset(self) -> None:
         """Per-episode state of a subclass (its generator, counters, records)."""
@@ -195,7 +213,8 @@ class Coordinator(ABC):
 
 class IndependentCoordinator(Coordinator):
     """Each idle robot decides alone (``_pick``); the server serves them in priority order, as
-    many as its capacity allows; a robot with nothing to choose WAITs and does not use a slot."""
+    many as its capacity allows; a robot with nothing to choose WAITs and does not use a slot.
+    With ``retargets``, at retarget points busy robots pick too (WAIT: keep the goal)."""
 
     def _choose(self, idle: list[str], observations: Observations,
                 infos: Infos) -> dict[str, int]:

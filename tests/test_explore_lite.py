@@ -27,7 +27,7 @@ class FakeEnv:
     def __init__(self, xy, radius_px, own=None):
         self.config = SimpleNamespace(coordination="async", num_robots=1, server_capacity=1)
         self.possible_agents = ["robot_0"]
-        self.decision = SimpleNamespace(candidates=SimpleNamespace(
+        self.decision = SimpleNamespace(retarget=False, candidates=SimpleNamespace(
             xy_m=np.asarray(xy, float), radius_px=np.asarray(radius_px, float)))
         self.sim = SimpleNamespace(world=SimpleNamespace(resolution_m=RES_M))
         self.server = FakeServer(own or {"robot_0": list(range(len(xy)))})
