@@ -6,10 +6,13 @@ The record (one line of ``episodes.jsonl``):
 - ``status``: ``"ok"`` or ``"failed"``; ``error``: the exception (``"Type: message"``) and
   ``traceback`` for a failed one, else None.
 - ``settings``: what the episode ran with: ``env`` every env setting (``EnvConfig``),
-  ``method`` the coordinator's parameters, ``time_s`` [s], and ``code_version`` (``git describe
-  --always --dirty`` of the checkout, else the installed package's version). The code version
-  is recorded, not part of the key: a harmless commit does not make a sweep run its episodes
-  again. A failed record carries ``time_s`` and ``code_version`` only.
+  ``method_env`` the env settings the method declares (``policies.env_settings``) that the job
+  did not set itself, applied under the job's settings (``explore_lite``:
+  ``retarget_period_s``), ``method`` the coordinator's parameters, ``time_s`` [s], and
+  ``code_version`` (``git describe --always --dirty`` of the checkout, else the installed
+  package's version). The code version is recorded, not part of the key: a harmless commit
+  does not make a sweep run its episodes again. A failed record carries ``time_s`` and
+  ``code_version`` only.
 - ``metrics``: final values (see ``FINAL_METRICS`` below for names and units). On the maps the
   paper ran on (``willow_garage`` and ``aws_hospital``, the maps with a fixed area in
   ``acslam_env.world.PAPER_AREAS_M2``) also the measures of the paper's scripts that need
@@ -126,11 +129,24 @@ class Job:
 
     @property
     def key(self) -> str:
-        """Identity of the episode: every field that changes its outcome, as canonical JSON."""
+        """Identity of the episode: every field that changes its outcome, as canonical JSON.
+
+        ``env`` is the env settings the episode runs with beyond the other fields: the
+        method's declared ones (``method_env_settings``) under the job's own. For a method
+        that declares none (every method but ``explore_lite``) that is ``self.env``, so the
+        keys of its earlier records stay as they were; ``explore_lite``'s keys gained
+        ``retarget_period_s`` when it began to retarget, so a resumed sweep runs its episodes
+        again instead of keeping records of the method without retargeting."""
         fields = {"map": self.map_label, "robots": self.robots,
                   "coordination": self.coordination, "method": self.method, "seed": self.seed,
-                  "time_s": self.time_s, "env": jsonable(self.env)}
+                  "time_s": self.time_s, "env": jsonable(self.env_settings)}
         return json.dumps(fields, sort_keys=True, separators=(",", ":"))
+
+    @property
+    def env_settings(self) -> dict[str, Any]:
+        """The env settings the episode runs with beyond the other fields: the method's
+        declared ones, then ``env`` over them (explicit settings win)."""
+        return {**method_env_settings(self.method), **self.env}
 
     @property
     def setting(self) -> tuple[str, int, str]:
@@ -148,6 +164,15 @@ def parse_method(spec: str) -> tuple[str, dict[str, Any]]:
         raise ConfigError(f"method {spec!r}: expected NAME or NAME:PATH, e.g. acslam or "
                           "rl:runs/ppo/model.zip")
     return name, ({"path": arg} if sep else {})
+
+
+def method_env_settings(spec: str) -> dict[str, Any]:
+    """The env settings the method of ``spec`` declares (``policies.env_settings``); {} for a
+    spec or name that is not valid (running the job reports that)."""
+    try:
+        return policies.env_settings(parse_method(spec)[0])
+    except ConfigError:
+        return {}
 
 
 def make_coordinator(spec: str, seed: int) -> Any:
@@ -223,7 +248,7 @@ def run_job(job: Job) -> tuple[dict[str, Any], np.ndarray | None]:
 def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
     env = acslam_env.parallel_env(map=job.map, num_robots=job.robots,
                                   coordination=job.coordination, max_time_s=job.time_s,
-                                  **job.env)
+                                  **job.env_settings)
     coordinator = make_coordinator(job.method, job.seed)
     sim = env.unwrapped.sim
     area_m2 = paper_area_m2(env.unwrapped.config.map)
@@ -285,6 +310,9 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
         series["coverage_paper"] = probe.coverage_paper
     body = {
         "settings": {"env": dataclasses.asdict(env.unwrapped.config),
+                     "method_env": {name: value
+                                    for name, value in method_env_settings(job.method).items()
+                                    if name not in job.env},
                      "method": _parameters(coordinator)},
         "metrics": final,
         "series": series,

@@ -60,6 +60,8 @@ RANGES = {"coverage": (0.0, 1.0), "overlap_share": (0.0, 1.0), "ssim": (-1.0, 1.
 PAPER_COVERAGE_TIMES_S = (600.0, 1200.0)
 # Settings that are axes of every table, not variants.
 AXES = ("map", "num_robots", "coordination", "max_time_s")
+# An env setting the episode's method declared (``settings.method_env``): not a variant.
+DECLARED = "(the method's)"
 
 # (map, robots, coordination, variant, method); the variant names the settings that differ
 # between the folder's episodes ("" when none do), so that no two of them share a row.
@@ -213,11 +215,17 @@ def load(out_dir: Path) -> tuple[list[dict], list[dict], list[str], dict[str, An
 
 def _env_settings(record: dict) -> dict[str, str]:
     """The settings an episode ran with beyond the table's axes, as JSON texts: its time and
-    every env setting (the full config the record holds, else the job's overrides)."""
+    every env setting (the full config the record holds, else the job's overrides), but those
+    its method declared (``settings.method_env``) are ``DECLARED``: they belong to the method,
+    so they do not split its episodes from the other methods' of the same setting
+    (``_varying`` passes them over; ``what_ran`` lists them)."""
     job = record["job"]
-    env = (record.get("settings") or {}).get("env") or job.get("env") or {}
+    settings = record.get("settings") or {}
+    env = settings.get("env") or job.get("env") or {}
+    own = settings.get("method_env") or {}
     return {"time_s": f"{job['time_s']:g}",
-            **{k: json.dumps(v, sort_keys=True) for k, v in env.items() if k not in AXES}}
+            **{k: DECLARED if k in own else json.dumps(v, sort_keys=True)
+               for k, v in env.items() if k not in AXES}}
 
 
 def _method_settings(record: dict) -> dict[str, str]:
@@ -231,7 +239,8 @@ def _varying(records: Sequence[dict], settings_of: Callable[[dict], dict[str, st
     """The names of the settings whose values are not the same in all ``records``."""
     settings = [settings_of(r) for r in records]
     names = set().union(*settings) if settings else set()
-    varying = [n for n in names if len({s.get(n, "?") for s in settings}) > 1]
+    varying = [n for n in names
+               if len({s.get(n, "?") for s in settings} - {DECLARED}) > 1]
     return sorted(varying, key=lambda n: (n != "time_s", n))
 
 
@@ -863,6 +872,14 @@ def what_ran(meta: dict[str, Any], records: Sequence[dict],
     if versions:
         lines.append("- Code: " + "; ".join(f"{v} ({n} episodes)"
                                             for v, n in sorted(versions.items())) + ".")
+    declared = sorted({(r["job"]["method"], name, json.dumps(value))
+                       for r in records
+                       for name, value in ((r.get("settings") or {}).get("method_env")
+                                           or {}).items()})
+    if declared:
+        lines.append("- Env settings the methods declare and ran with (not set by the sweep): "
+                     + "; ".join(f"{method} `{name}={value}`"
+                                 for method, name, value in declared) + ".")
     varies = sorted({k[3] for k in groups if k[3]})
     if varies:
         lines.append("- Settings that differ between the episodes, kept apart in every table: "
