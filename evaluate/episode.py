@@ -52,6 +52,7 @@ import numpy as np
 import acslam_env
 import policies
 from acslam_env import metrics
+from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.world import paper_area_m2
 from evaluate import probes
@@ -158,12 +159,19 @@ class Job:
 
 
 def parse_method(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"name"`` -> (name, {}); ``"name:ARG"`` -> (name, {"path": ARG})."""
+    """``"name"`` -> (name, {}); ``"name:KEY=VALUE,..."`` -> (name, {KEY: VALUE, ...}), each
+    VALUE read as JSON or kept as a string (``mags:candidates=merged``); ``"name:ARG"``
+    otherwise -> (name, {"path": ARG}) (``rl:runs/ppo/model.zip``)."""
     name, sep, arg = spec.partition(":")
     if not name or (sep and not arg):
-        raise ConfigError(f"method {spec!r}: expected NAME or NAME:PATH, e.g. acslam or "
-                          "rl:runs/ppo/model.zip")
-    return name, ({"path": arg} if sep else {})
+        raise ConfigError(f"method {spec!r}: expected NAME, NAME:KEY=VALUE,... or NAME:PATH, "
+                          "e.g. acslam, mags:candidates=merged or rl:runs/ppo/model.zip")
+    if not sep:
+        return name, {}
+    parts = arg.split(",")
+    if all("=" in part for part in parts):
+        return name, parse_env_settings(parts, option=f"method {spec!r}:")
+    return name, {"path": arg}
 
 
 def method_env_settings(spec: str) -> dict[str, Any]:

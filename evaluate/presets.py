@@ -5,20 +5,16 @@
   2-core machine, and at 300 s the methods are still apart (later they all near the same
   coverage on this small map).
 - ``paper``: the protocol of Ahmed et al. (MFI 2024, Sec. IV) on the paper's ROS system as its
-  code runs (``profile="ahmed2024"``: the server's cost per request and per point, one request
-  at a time, the merge timeout, 0.35 m/s robots, the launch files' start poses;
-  ``acslam_env.profiles()``): Willow Garage and
-  the AWS hospital (the shipped ``willow_garage`` and ``aws_hospital`` maps), 2 and 3 robots,
-  sync and async, ``frontier``, ``explore_lite`` (the paper's Frontier baseline as it ran),
-  ``mags`` and ``acslam`` with the paper's PER_UNK = 60 %,
-  RAD = 1 m, MIN_PTS = 0, MAX_PTS = 10 (the coordinator's defaults,
-  ``policies.management.PAPER_MANAGEMENT``), 15 seeds of 1200 s, with Placed's candidate
-  pipeline as the profile sets it: the OpenCV and the global and local RRT detectors, mean
-  shift clustering, the filter node's tests, exact-duplicates merging. Under the profile the
-  RRT detectors about double an episode's wall time (Willow Garage, 3 robots, async, 1200 s:
-  acslam 56 s against 30 s, explore_lite 57 s against 33 s, measured); under the default
-  profile they tripled it (210 s against 65 s). ``--env 'frontier_detectors=["opencv"]'``
-  leaves them out.
+  code runs (``profile="ahmed2024"``, every value with its source in ``acslam_env.profiles()``:
+  the server's cost per request and per point, one request at a time, the merge timeout,
+  0.35 m/s robots, the launch files' start poses, Placed's candidate pipeline and controller,
+  Karto's sequential scan matcher): Willow Garage and the AWS hospital (the shipped
+  ``willow_garage`` and ``aws_hospital`` maps), 2 and 3 robots, sync and async, 15 seeds of
+  1200 s, five methods: ``acslam`` with the paper's PER_UNK = 60 %, RAD = 1 m, MIN_PTS = 0,
+  MAX_PTS = 10 (``policies.management.PAPER_MANAGEMENT``); the paper's baselines as its code
+  ran them, ``mags:candidates=merged`` (MAGS on the merged list of all robots) and
+  ``explore_lite`` (its Frontier, retargeting every 3 s); and this package's own versions of
+  them, ``mags`` (each robot on its own frontiers) and ``frontier`` (Yamauchi's nearest).
 
 Every field can be overridden from the command line.
 """
@@ -63,7 +59,8 @@ PRESETS: dict[str, SweepPreset] = {
                          time_s=300.0),
     "paper": SweepPreset("paper", maps=("willow_garage", "aws_hospital"), robots=(2, 3),
                          coordination=("sync", "async"),
-                         methods=("frontier", "explore_lite", "mags", "acslam"), seeds=15,
+                         methods=("frontier", "explore_lite", "mags", "mags:candidates=merged",
+                                  "acslam"), seeds=15,
                          time_s=1200.0, env={"profile": "ahmed2024"}),
 }
 

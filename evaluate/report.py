@@ -50,7 +50,11 @@ CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 9999
 BOOTSTRAP_SEED = 0  # the bootstrap's generator: a rebuilt report gives the same intervals
 PAPER_REDUCTION = (0.65, 0.85)  # the paper's reported cut of frontier points
-PAPER_ORDER = ("acslam", "mags", "frontier")
+# The paper's two baselines, each as its public code ran it first, then this package's own
+# version (mags on each robot's own frontiers; frontier: Yamauchi's nearest frontier).
+PAPER_BASELINES = {"mags": ("mags:candidates=merged", "mags"),
+                   "frontier": ("explore_lite", "frontier")}
+PAPER_ORDER = ("acslam", *PAPER_BASELINES["mags"], *PAPER_BASELINES["frontier"])
 # The range of each measure (the others are >= 0): bootstrap intervals stay inside it.
 # coverage_paper has none above: it can exceed 1 (acslam_env.metrics.coverage_paper).
 RANGES = {"coverage": (0.0, 1.0), "overlap_share": (0.0, 1.0), "ssim": (-1.0, 1.0),
@@ -276,6 +280,17 @@ def method_order(methods: Sequence[str]) -> list[str]:
     """The paper's methods first, in its order, then the others sorted."""
     present = set(methods)
     return [m for m in PAPER_ORDER if m in present] + sorted(present - set(PAPER_ORDER))
+
+
+def baseline(groups: dict[Key, list[dict]], setting: tuple, paper_name: str) -> str | None:
+    """The method that stands for the paper's baseline ``paper_name`` ("mags" or "frontier")
+    in ``setting``: the first of ``PAPER_BASELINES[paper_name]`` the sweep ran there."""
+    return next((m for m in PAPER_BASELINES[paper_name] if (*setting, m) in groups), None)
+
+
+def _baselines_present(groups: dict[Key, list[dict]]) -> list[str]:
+    present = {k[-1] for k in groups}
+    return [m for names in PAPER_BASELINES.values() for m in names if m in present]
 
 
 def _values(records: Sequence[dict], name: str) -> list[float]:
@@ -566,7 +581,7 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
         lines.append(f"- **{text}**: {verdict}{' here' if pairs else ''}{suffix}."
                      + (f" {detail}." if detail else " (the sweep lacks the methods)"))
 
-    for other in ("mags", "frontier"):
+    for other in _baselines_present(groups):
         claim(f"acslam covers more than {other}",
               [((*s, "acslam"), (*s, other)) for s in settings
                if (*s, "acslam") in groups and (*s, other) in groups], _where)
@@ -591,7 +606,7 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
                  f"{_verdict(in_range, len(cuts))}{' here' if cuts else ''}{beyond}"
                  + (f". {'; '.join(cuts)}." if cuts else " (no acslam episodes)."))
 
-    for other in ("mags", "frontier"):
+    for other in _baselines_present(groups):
         pairs = [((*s, "acslam"), (*s, other)) for s in settings
                  if (*s, "acslam") in groups and (*s, other) in groups]
         if not pairs:
@@ -606,8 +621,10 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
         lines.append(f"- **acslam maps better than {other}** (the paper's Table III text: "
                      f"lower RMSE and AE, higher SSIM): {'; '.join(parts)}.")
 
-    pairs = [((*s, "frontier"), (*s, "mags")) for s in settings
-             if (*s, "frontier") in groups and (*s, "mags") in groups]
+    # The paper's two baselines as it ran them, where the sweep has them.
+    pairs = [((*s, f), (*s, m)) for s in settings
+             if (f := baseline(groups, s, "frontier")) and (m := baseline(groups, s, "mags"))]
+    names = sorted({f"{f[-1]} vs {m[-1]}" for f, m in pairs})
     wins, results, _ = _covers_more(groups, pairs)
     worse = sum(_mean(groups, f, "ssim") < _mean(groups, m, "ssim")
                 and _mean(groups, f, "rmse") > _mean(groups, m, "rmse")
@@ -619,7 +636,8 @@ def claims(groups: dict[Key, list[dict]]) -> list[str]:
         f"{_mean(groups, m, 'ssim'):.3f}, RMSE {_mean(groups, f, 'rmse'):.3f} vs "
         f"{_mean(groups, m, 'rmse'):.3f}, AE {_mean(groups, f, 'alignment_error_m'):.3f} vs "
         f"{_mean(groups, m, 'alignment_error_m'):.3f} m" for f, m in pairs)
-    lines.append(f"- **frontier covers more than mags**: {_verdict(wins, len(pairs))}"
+    lines.append(f"- **frontier covers more than mags** ({', '.join(names) or 'none ran'}): "
+                 f"{_verdict(wins, len(pairs))}"
                  f"{' here' if pairs else ''}"
                  + (f" ({_tally(results)})" if pairs else "")
                  + f"; **with worse map quality** (lower SSIM, higher RMSE and AE): "
@@ -639,31 +657,34 @@ def _paper_rows(groups: dict[Key, list[dict]], label: str, variant: str,
     def share_text(shares: Sequence[float]) -> str:
         return " / ".join(f"{v:.1f}" for v in shares) + " %"
 
-    gains = [100 * (_mean(groups, (*s, "acslam"), "coverage")
-                    - np.mean([_mean(groups, (*s, m), "coverage")
-                               for m in ("mags", "frontier")]))
-             for s in settings
-             if all((*s, m) in groups for m in ("acslam", "mags", "frontier"))]
+    # acslam against the paper's two baselines, each as it ran them where the sweep has it.
+    trios = [(s, (baseline(groups, s, "mags"), baseline(groups, s, "frontier")))
+             for s in settings if (*s, "acslam") in groups]
+    trios = [(s, pair) for s, pair in trios if all(pair)]
+    used = " and ".join(sorted({" and ".join(pair) for _, pair in trios})) or "mags and frontier"
+
+    def gain(s: tuple, pair: tuple[str, str], measure: str) -> float:
+        return 100 * (_mean(groups, (*s, "acslam"), measure)
+                      - np.mean([_mean(groups, (*s, m), measure) for m in pair]))
+
+    gains = [gain(s, pair, "coverage") for s, pair in trios]
     if gains:
-        rows.append([name, "acslam coverage - mean of mags and frontier, mean over "
+        rows.append([name, f"acslam coverage - mean of {used}, mean over "
                      f"{len(gains)} settings [pp]", f"{paper['coverage_gain_pp']:+.1f}",
                      f"{np.mean(gains):+.1f}"])
-    paper_gains = [100 * (_mean(groups, (*s, "acslam"), "coverage_paper")
-                          - np.mean([_mean(groups, (*s, m), "coverage_paper")
-                                     for m in ("mags", "frontier")]))
-                   for s in settings
-                   if all((*s, m) in groups for m in ("acslam", "mags", "frontier"))]
-    paper_gains = [g for g in paper_gains if math.isfinite(g)]
+    paper_gains = [g for s, pair in trios if math.isfinite(g := gain(s, pair, "coverage_paper"))]
     if paper_gains:
         rows.append([name, "the same, by the paper script's coverage (coverage_paper), mean "
                      f"over {len(paper_gains)} settings [pp]",
                      f"{paper['coverage_gain_pp']:+.1f}", f"{np.mean(paper_gains):+.1f}"])
-    for other, gain in paper.get("gain_3r_pp", {}).items():
-        a, b = (label, 3, "async", variant, "acslam"), (label, 3, "async", variant, other)
-        if a in groups and b in groups:
-            here = 100 * (_mean(groups, a, "coverage") - _mean(groups, b, "coverage"))
-            rows.append([name, f"acslam coverage - {other}, 3R async (Fig. 4) [pp]",
-                         f"{gain:+.1f}", f"{here:+.1f}"])
+    for other, paper_gain in paper.get("gain_3r_pp", {}).items():
+        setting = (label, 3, "async", variant)
+        method = baseline(groups, setting, other)
+        if (*setting, "acslam") in groups and method:
+            here = 100 * (_mean(groups, (*setting, "acslam"), "coverage")
+                          - _mean(groups, (*setting, method), "coverage"))
+            rows.append([name, f"acslam coverage - {method}, 3R async (Fig. 4) [pp]",
+                         f"{paper_gain:+.1f}", f"{here:+.1f}"])
     cuts = [100 * cut for s in settings
             if (cut := _points_cut(_managed(groups.get((*s, "acslam"), [])))) is not None]
     if cuts:
@@ -680,8 +701,11 @@ def _paper_rows(groups: dict[Key, list[dict]], label: str, variant: str,
                      share_text([100 * v for v in per_unk])])
         rows.append([name, "RAD usage 1.00 / 1.25 / >= 1.50 m, 3R async (Table II)",
                      share_text(paper["rad_usage"]), share_text([100 * v for v in rad])])
-    for method, (ssim_value, rmse_value) in paper["quality"].items():
-        key = (label, 3, "async", variant, method)
+    for paper_method, (ssim_value, rmse_value) in paper["quality"].items():
+        setting = (label, 3, "async", variant)
+        method = (paper_method if paper_method not in PAPER_BASELINES
+                  else baseline(groups, setting, paper_method))
+        key = (*setting, method)
         if key not in groups:
             continue
         rows.append([name, f"{method} SSIM / RMSE (paper_compat, / 10), 3R async "

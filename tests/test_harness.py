@@ -197,6 +197,9 @@ def test_bad_settings_are_clear_errors(capsys):
         build_jobs(["a/x.yaml", "b/x.yaml"], [2], ["async"], ["frontier"], 1, TIME_S)
     assert parse_method("rl:models/ppo.zip") == ("rl", {"path": "models/ppo.zip"})
     assert parse_method("acslam") == ("acslam", {})
+    assert parse_method("mags:candidates=merged") == ("mags", {"candidates": "merged"})
+    assert parse_method("acslam:max_pts=5,per_unk=0.6") == ("acslam",
+                                                           {"max_pts": 5, "per_unk": 0.6})
     with pytest.raises(ConfigError, match="NAME:PATH"):
         parse_method("rl:")
     assert cli.main(["--methods", "nope", "--no-progress"]) == 2
