@@ -33,14 +33,15 @@ EXPECTED = [
     *(f"scaling.map.{a}" for a in (150, 1200, 2000, 8000)), "scaling.map_ratio",
     "rl.central_decisions_per_s", "rl.central_vec_decisions_per_s", "protocol.paper_wall_s",
 ]
-# The targets: (figure, op, value).
+# The speed issue's targets: (figure, op, value).
 TARGETS = [
-    ("sim.robot_ticks_per_s", ">=", 2000.0),
-    ("willow.wall_s", "<=", 10.0),
-    ("willow.peak_memory_mib", "<=", 1024.0),
+    ("sim.robot_ticks_per_s", ">=", 5000.0),
+    ("sim.episode_robot_ticks_per_s", ">=", 3000.0),
+    ("willow.wall_s", "<=", 5.0),
+    ("willow.peak_memory_mib", "<=", 400.0),
     ("scaling.robots_ratio", ">=", 0.7),
     ("scaling.map_ratio", ">=", 0.7),
-    ("decisions.acslam.latency_median_ms", "<=", 20.0),
+    ("decisions.acslam.latency_median_ms", "<=", 10.0),
     ("rl.central_decisions_per_s", ">=", 100.0),
     ("rl.central_vec_decisions_per_s", ">=", 180.0),
     ("protocol.paper_wall_s", "<=", 1800.0),

@@ -27,14 +27,14 @@ SEED = 0
 SIM_MAP, SIM_ROBOTS = "hospital", 3
 LIDAR_BEAMS, LIDAR_RANGE_M = 360, 8.0
 
-# Targets (issue 6): this 2-core machine, one core, medians.
-TARGET_ROBOT_TICKS_PER_S = 2000.0
-TARGET_WILLOW_WALL_S = 10.0
-TARGET_WILLOW_PEAK_MIB = 1024.0  # 1 GB, read as 1 GiB
+# Targets (issue 16, "Speed"): this 2-core machine, one core, medians.
+TARGET_ROBOT_TICKS_PER_S = 5000.0  # hospital, ticks only
+TARGET_EPISODE_ROBOT_TICKS_PER_S = 3000.0  # hospital, whole episode
+TARGET_WILLOW_WALL_S = 5.0  # Willow Garage, 3 robots, acslam, 1200 s
+TARGET_WILLOW_PEAK_MIB = 400.0
 TARGET_ROBOTS_RATIO = 0.7  # 16 robots against 1
 TARGET_MAP_RATIO = 0.7  # 8000 m² against 1200 m²
-TARGET_ACSLAM_LATENCY_MS = 20.0
-# Targets (issue 16).
+TARGET_ACSLAM_LATENCY_MS = 10.0  # hospital
 TARGET_RL_DECISIONS_PER_S = 100.0  # central wrapper, env only, one process
 TARGET_RL_VEC_DECISIONS_PER_S = 180.0  # the same, SubprocVecEnv over 2 processes
 TARGET_PROTOCOL_WALL_S = 1800.0  # the paper protocol on 2 workers

@@ -7,6 +7,7 @@ from evaluate.bench.common import (
     CHEAP_COORDINATOR,
     SIM_MAP,
     SIM_ROBOTS,
+    TARGET_EPISODE_ROBOT_TICKS_PER_S,
     TARGET_ROBOT_TICKS_PER_S,
     Budget,
     median,
@@ -33,8 +34,8 @@ def bench_sim(budget: Budget, report: Report) -> None:
                       shortened=short))
     report.add(Figure("sim.episode_robot_ticks_per_s",
                       "(b) robot-ticks/s, whole episode incl. decisions",
-                      median([r.episode_robot_ticks_per_s for r in runs]), "rt/s", runs=n,
-                      shortened=short))
+                      median([r.episode_robot_ticks_per_s for r in runs]), "rt/s",
+                      Target(">=", TARGET_EPISODE_ROBOT_TICKS_PER_S), runs=n, shortened=short))
     report.add(Figure("sim.episode_wall_s", f"wall time of one {budget.sim_time_s:g} s episode",
                       median([r.wall_s for r in runs]), "s", runs=n, shortened=short,
                       note=f"{runs[0].ticks} ticks, {runs[0].steps} decisions"))
