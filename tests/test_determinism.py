@@ -50,13 +50,13 @@ if spec["cv2_threads"] is not None:
     cv2.setNumThreads(spec["cv2_threads"])
 from evaluate.episode import Job, run_job
 out = {}
-for label, path in spec["maps"]:
-    job = Job(map=path, map_label=label, robots=3, coordination="async", method="frontier",
-              seed=0, time_s=spec["time_s"])
+for label, path, method, env in spec["jobs"]:
+    job = Job(map=path, map_label=label, robots=3, coordination="async", method=method,
+              seed=0, time_s=spec["time_s"], env=env)
     record, _ = run_job(job)
     if record["status"] != "ok":
         raise SystemExit(record.get("traceback"))
-    out[label] = {name: record[name] for name in spec["compared"]}
+    out[f"{label} {method} {env}"] = {name: record[name] for name in spec["compared"]}
 print(json.dumps(out))
 """
 
@@ -71,9 +71,10 @@ def _slam_style_plan(folder: Path) -> str:
     return str(save_map(grid, folder / "slam_style_hospital.yaml"))
 
 
-def _episodes(maps: list[tuple[str, str]], *, pinned: bool, threads: int | None,
-              hash_seed: int) -> dict:
-    """Records of the episodes on ``maps`` in a fresh process.
+def _episodes(jobs: list[tuple[str, str, str, dict]], *, pinned: bool, threads: int | None,
+               hash_seed: int) -> dict:
+    """Records of the episodes ``jobs`` (map label, map path, method, env settings) in a fresh
+    process.
 
     ``threads``: every library's thread count (None: its default); ``hash_seed``: the process's
     PYTHONHASHSEED, so an order that hangs on string hashing (a set's) shows too.
@@ -84,7 +85,7 @@ def _episodes(maps: list[tuple[str, str]], *, pinned: bool, threads: int | None,
         env.pop(name, None)
         if threads is not None:
             env[name] = str(threads)
-    spec = {"maps": maps, "time_s": TIME_S, "compared": COMPARED, "cv2_threads": threads}
+    spec = {"jobs": jobs, "time_s": TIME_S, "compared": COMPARED, "cv2_threads": threads}
     command = [sys.executable, "-c", _RUNNER, json.dumps(spec)]
     if pinned:
         command = ["taskset", "-c", str(min(os.sched_getaffinity(0))), *command]
@@ -113,18 +114,25 @@ def test_episodes_replay_in_other_processes_pinned_and_threaded(tmp_path: Path) 
     maps = [("aws_hospital", shipped_map("aws_hospital")),
             ("willow_garage", shipped_map("willow_garage")),
             ("slam_style_hospital", _slam_style_plan(tmp_path))]
+    # The paper's system too: its RRT detectors, mean shift, scan matcher, controller reward
+    # and explore_lite's retargeting all draw from or order by the episode's state.
+    jobs = [(label, path, "frontier", {}) for label, path in maps] + [
+        (label, path, method, {"profile": "ahmed2024"}) for label, path in maps[:2]
+        for method in ("acslam", "explore_lite")]
     variants = {"unpinned, 2 threads": {"pinned": False, "threads": 2, "hash_seed": 1},
                 "unpinned, 1 thread": {"pinned": False, "threads": 1, "hash_seed": 2}}
     if shutil.which("taskset"):
         variants["pinned to one CPU"] = {"pinned": True, "threads": None, "hash_seed": 3}
     with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {name: pool.submit(_episodes, maps, **kw) for name, kw in variants.items()}
+        futures = {name: pool.submit(_episodes, jobs, **kw) for name, kw in variants.items()}
         records = {name: f.result() for name, f in futures.items()}
     first, *others = records
     for name in others:
         differences = _differences(records[first], records[name])
         assert not differences, f"{first} vs {name}: " + "; ".join(differences)
-    assert all(records[first][label]["metrics"]["decisions"] > 5 for label, _ in maps)
+    decisions = {label: record["metrics"]["decisions"] for label, record in records[first].items()}
+    # 60 s of the paper's server (6.7 s a request and more) leave acslam only a few decisions.
+    assert all(n > (5 if "frontier" in label else 1) for label, n in decisions.items()), decisions
 
 
 # -------------------------------------------------------------------- one process, any buffer
