@@ -19,6 +19,7 @@ report says in how many settings, in how many of them the difference is signific
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import itertools
 import json
@@ -33,6 +34,7 @@ import numpy as np
 from scipy import stats
 
 from acslam_env import metrics
+from acslam_env.config import EnvConfig
 from evaluate import plots
 from evaluate.episode import FINAL_METRICS
 from evaluate.paper_numbers import PAPER_NUMBERS
@@ -62,6 +64,9 @@ RANGES = {"coverage": (0.0, 1.0), "overlap_share": (0.0, 1.0), "ssim": (-1.0, 1.
           "ssim_paper_compat_cropped": (-1.0, 1.0), "points_reduction": (0.0, 1.0)}
 # Simulated times [s] of the paper-coverage table: the paper's 20 minutes, and half of them.
 PAPER_COVERAGE_TIMES_S = (600.0, 1200.0)
+# Every env setting's default, through JSON as records hold them.
+_SETTING_DEFAULTS = json.loads(json.dumps(
+    {f.name: f.default for f in dataclasses.fields(EnvConfig)}, default=list))
 # Settings that are axes of every table, not variants.
 AXES = ("map", "num_robots", "coordination", "max_time_s")
 # An env setting the episode's method declared (``settings.method_env``): not a variant.
@@ -226,6 +231,10 @@ def _env_settings(record: dict) -> dict[str, str]:
     job = record["job"]
     settings = record.get("settings") or {}
     env = settings.get("env") or job.get("env") or {}
+    if settings.get("env"):
+        # A full config written before a setting existed ran as its default does (each new
+        # setting's default keeps the behaviour it had), so it does not split the rows.
+        env = {**_SETTING_DEFAULTS, **env}
     own = settings.get("method_env") or {}
     return {"time_s": f"{job['time_s']:g}",
             **{k: DECLARED if k in own else json.dumps(v, sort_keys=True)
