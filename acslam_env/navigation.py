@@ -87,24 +87,28 @@ class Navigator:
             if len(goals_rc) and (goals_rc == -_FAR_CELLS).all():  # every goal outside
                 return Plan(offset, start, np.full(cost.shape, -1, np.int32),
                             np.full(len(goals_rc), np.inf), np.full((len(goals_rc), 2), -1))
-        if len(goals_rc) < 2:  # one goal: an A* search that stops there
-            cost = planning.escape_start(cost, cells, start,
-                                         self.inflation_m / lmap.resolution_m + 1.0,
-                                         1.0 + PLAN_CLEARANCE_COST)
-            lengths, reached, _, parent = planning.path_lengths_m(
-                cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
-            return Plan(offset, start, parent, lengths, reached)
-        # Several goals: the whole search from this cell on this map, kept for the next decision
-        # points (a robot waiting for the server asks again from where it stands); it costs
-        # about what an early exit does, as candidates lie all over the map.
         key = (lmap.version, box, offset, cost.shape, start)
-        if robot.search_cache is None or robot.search_cache[0] != key:
-            cost = planning.escape_start(cost, cells, start,
-                                         self.inflation_m / lmap.resolution_m + 1.0,
-                                         1.0 + PLAN_CLEARANCE_COST)
+        cached = robot.search_cache
+        if cached is not None and cached[0] == key and cached[1] is not None:
+            lengths, reached, _, parent = planning.path_lengths_from_tree(
+                cached[1], goals_rc, lmap.resolution_m, self.goal_radius_cells)
+            return Plan(offset, start, parent, lengths, reached)
+        cost = planning.escape_start(cost, cells, start,
+                                     self.inflation_m / lmap.resolution_m + 1.0,
+                                     1.0 + PLAN_CLEARANCE_COST)
+        if len(goals_rc) >= 2 and cached is not None and cached[0] == key:
+            # The robot asks again from where it stood on the same map (it waits for the
+            # server): search the whole map once, and read the next answers from that search.
             robot.search_cache = (key, planning.search_tree(cost, start))
-        lengths, reached, _, parent = planning.path_lengths_from_tree(
-            robot.search_cache[1], goals_rc, lmap.resolution_m, self.goal_radius_cells)
+            lengths, reached, _, parent = planning.path_lengths_from_tree(
+                robot.search_cache[1], goals_rc, lmap.resolution_m, self.goal_radius_cells)
+            return Plan(offset, start, parent, lengths, reached)
+        # One goal (an A* search), or the first ask from here: a search that stops when every
+        # goal is reached.
+        lengths, reached, _, parent = planning.path_lengths_m(
+            cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
+        if len(goals_rc) >= 2:
+            robot.search_cache = (key, None)
         return Plan(offset, start, parent, lengths, reached)
 
     def _window(self, robot: Robot, grid: OccupancyGrid, cost: np.ndarray,
@@ -177,6 +181,7 @@ class Navigator:
         waypoints = planning.path_to_waypoints_m(self.path_rc(plan, k), lmap.resolution_m,
                                                  lmap.crop_origin(*plan.offset_rc))
         robot.set_goal(waypoints[-1], goal_world_xy, waypoints, released_s)
+        robot.search_cache = None  # it leaves the cell the search started from
         return True
 
     def blocked(self, robot: Robot) -> bool:

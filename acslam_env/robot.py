@@ -146,9 +146,9 @@ class Robot:
         path_checked_version: map version its path was last checked on (-1: not yet).
         traversal_cache: ((map version, crop box), cells, cost) of its last plan, or None; the
             next plan on a newer version updates that cost where the cells changed.
-        search_cache: ((map version, crop box, start cell), ``planning.SearchTree``) of its last
-            search to several goals, or None: the next one from the same cell on the same map
-            reads it.
+        search_cache: ((map version, crop box, window, start cell), ``planning.SearchTree`` or
+            None) of its last plan to several goals, or None: a second plan from the same cell on
+            the same map searches the whole map once (the tree), later ones read the tree.
         distance_m: total true distance travelled [m].
     """
 
