@@ -138,9 +138,7 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "list and removes exact duplicates only"),
         "frontier_detectors": (
             ("opencv", "rrt_global", "rrt_local"), f"{_REF}, Frontier candidates: OpenCV "
-            "detector plus global and local RRT detectors (graph_dopt.launch); measured here "
-            "they make an episode 1.5-2x as long in wall time (Willow Garage, 3 robots, async, "
-            "1200 s: acslam 56 s against 30 s, explore_lite 57 s against 33 s)"),
+            "detector plus global and local RRT detectors (graph_dopt.launch)"),
         "start_layout": (
             "paper", f"{_REF}, Robots and navigation: start poses in the Gazebo world frame, "
             "hospital (1, 8), (-10, 0 or 2), (10, 0); Willow Garage (-6, 0), (-6, 6), (7, -7); "
