@@ -41,7 +41,14 @@ from typing import Any
 import numpy as np
 
 from acslam_env.errors import ACSlamError
-from acslam_env.wrappers.central import central_observation_space, served_observation
+from acslam_env.wrappers.central import (
+    central_observation_space,
+    hand_counts,
+    hand_points,
+    served_observation,
+    server_vector,
+    with_hand_keys,
+)
 from policies.base import Coordinator, Infos, Observations, allowed_candidates
 
 __all__ = [
@@ -196,6 +203,12 @@ class RLCoordinator(Coordinator):
         """Whether the model is the server's policy (MaskablePPO over ``CentralEnv``)."""
         return self.metadata["kind"] == "central"
 
+    @property
+    def hand_points(self) -> bool:
+        """Whether the central model also chooses how many points each robot hands the
+        server (``CentralEnv(hand_points=True)``: its observation has ``phase``)."""
+        return "phase" in getattr(self.model.observation_space, "spaces", {})
+
     def _on_reset(self) -> None:
         self._check_spaces()
         import torch
@@ -222,15 +235,31 @@ class RLCoordinator(Coordinator):
         return goals
 
     def _choose_central(self, idle: list[str], observations: Observations) -> dict:
+        """The server's cycle as ``CentralEnv`` steps it: each served robot in turn (with
+        ``hand_points``: its count, the server's answer, then its goal)."""
         env = self.env
         xy = self.candidates_xy_m()
-        served = [a for a in idle if len(allowed_candidates(observations[a]))][: self.capacity]
+        servable = [a for a in idle if len(allowed_candidates(observations[a]))]
+        waiting = len(servable)
         goals: dict[str, int] = {}
         pending: list[np.ndarray] = []
-        for agent in served:
+        for agent in servable[: self.capacity]:
+            reachable = np.asarray(observations[agent]["action_mask"][:-1], dtype=np.int8)
             obs = served_observation(observations[agent], env.agent_index(agent),
-                                     env.config.num_robots, xy, pending)
+                                     env.config.num_robots, xy, pending,
+                                     server_vector(env, waiting))
+            if self.hand_points:
+                counts = hand_counts(env.config.max_candidates)
+                choice = int(self._actions(_stack([with_hand_keys(obs, reachable, None)]))[0])
+                handed = hand_points(env, agent, obs["candidates"], reachable,
+                                     counts[min(choice, len(counts) - 1)])
+                if handed is None:  # nothing to choose from: it waits for the next cycle
+                    waiting -= 1
+                    continue
+                obs["server"] = server_vector(env, waiting)  # the server's work grew
+                obs = with_hand_keys(obs, reachable, handed)
             action = int(self._actions(_stack([obs]))[0])
+            waiting -= 1
             if obs["action_mask"][action]:
                 self._assign(goals, agent, action)
                 pending.append(np.asarray(xy[action], dtype=np.float64))
@@ -258,7 +287,8 @@ class RLCoordinator(Coordinator):
         env = self.env
         cfg = env.config
         if self.central:
-            expected = central_observation_space(cfg.max_candidates, cfg.obs_map_crop_px)
+            expected = central_observation_space(cfg.max_candidates, cfg.obs_map_crop_px,
+                                                 self.hand_points)
             actions = cfg.max_candidates
         else:
             expected = env.observation_space(env.possible_agents[0])

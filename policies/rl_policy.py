@@ -60,21 +60,28 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from acslam_env.frontiers.columns import CandidateColumn
+from acslam_env.wrappers.central import hand_counts as counts_for
 
 __all__ = [
     "CANDIDATE_INPUTS",
+    "HANDED_INPUTS",
     "MASKED_LOGIT",
     "SELF_INPUTS",
+    "SERVER_INPUTS",
     "WAIT_PRIOR_LOGIT",
     "CandidatePolicy",
     "CandidateScorer",
     "MaskableCandidatePolicy",
     "candidate_inputs",
+    "handed_inputs",
     "self_inputs",
+    "server_inputs",
 ]
 
 CANDIDATE_INPUTS = 16
+HANDED_INPUTS = 3
 SELF_INPUTS = 7
+SERVER_INPUTS = 5
 # Logit of a masked action: exp(MASKED_LOGIT - any real logit) is exactly 0 in float32.
 MASKED_LOGIT = -1e8
 # Initial bias of the WAIT head: with ~10 allowed candidates an untrained policy WAITs about 0.5 %
@@ -118,6 +125,28 @@ def candidate_inputs(table: th.Tensor, allowed: th.Tensor) -> th.Tensor:
     return features * valid.unsqueeze(-1)
 
 
+def handed_inputs(reward: th.Tensor, handed: th.Tensor) -> th.Tensor:
+    """Per-candidate inputs of the server's answer (``CentralEnv`` with ``hand_points``):
+    handed (0/1), the reward's place between the smallest (0) and largest (1) handed reward,
+    and whether it is the largest; (B, K) reward and handed -> (B, K, 3), 0 off the handed
+    rows. Scale-free: the D-optimality's magnitude depends on the graph's size."""
+    on = handed > 0.5
+    top = th.where(on, reward, th.full_like(reward, -th.inf)).amax(dim=1, keepdim=True)
+    low = th.where(on, reward, th.full_like(reward, th.inf)).amin(dim=1, keepdim=True)
+    spread = (top - low).nan_to_num(0.0, 0.0, 0.0)
+    place = th.where(on & (spread > 0), (reward - low) / spread.clamp_min(1e-9),
+                     on.float())
+    best = (on & (reward >= top)).float()
+    return th.stack([on.float(), place * on.float(), best], dim=-1)
+
+
+def server_inputs(server: th.Tensor, phase: th.Tensor | None) -> th.Tensor:
+    """Inputs of the ``server`` key (B, 4) (time until free [s], robots waiting, cost per
+    point and per request [s]) as log(1 + x), and the phase (0 without one) -> (B, 5)."""
+    phase = th.zeros_like(server[:, :1]) if phase is None else phase
+    return th.cat([th.log1p(server.clamp_min(0.0)), phase], dim=-1)
+
+
 def self_inputs(own: th.Tensor, table: th.Tensor, allowed: th.Tensor) -> th.Tensor:
     """Robot-level inputs (module docstring): (B, 8) self vector, (B, K, 8) table and (B, K)
     allowed -> (B, 7)."""
@@ -154,16 +183,24 @@ class CandidateScorer(nn.Module):
         has_wait: the action space ends with WAIT (``Discrete(K + 1)``), scored by its own head.
         use_map: the observation has a ``map`` crop, encoded by a small CNN into the context.
         hidden: width of every layer.
+        use_server: the observation has the ``server`` key (``CentralEnv``).
+        hand_counts: the number of counts of ``CentralEnv``'s ``hand_points`` (its phase-0
+            actions, scored by a head on the context); 0: no phase 0.
     """
 
-    def __init__(self, has_wait: bool, use_map: bool, hidden: int = 64) -> None:
+    def __init__(self, has_wait: bool, use_map: bool, hidden: int = 64,
+                 use_server: bool = False, hand_counts: int = 0) -> None:
         super().__init__()
         self.has_wait, self.use_map = has_wait, use_map
-        self.phi = nn.Sequential(nn.Linear(CANDIDATE_INPUTS, hidden), nn.ReLU(),
+        self.use_server, self.hand_counts = use_server, hand_counts
+        inputs = CANDIDATE_INPUTS + (HANDED_INPUTS if hand_counts else 0)
+        self.phi = nn.Sequential(nn.Linear(inputs, hidden), nn.ReLU(),
                                  nn.Linear(hidden, hidden), nn.ReLU())
         self.map_encoder = _MapEncoder(hidden) if use_map else None
-        self.sigma = nn.Sequential(
-            nn.Linear(SELF_INPUTS + (hidden if use_map else 0), hidden), nn.ReLU())
+        robot_inputs = (SELF_INPUTS + (hidden if use_map else 0)
+                        + (SERVER_INPUTS if use_server else 0))
+        self.sigma = nn.Sequential(nn.Linear(robot_inputs, hidden), nn.ReLU())
+        self.hand_head = nn.Linear(hidden, hand_counts) if hand_counts else None
         self.rho = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.ReLU())
         self.psi = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
         self.wait_head = nn.Linear(hidden, 1) if has_wait else None
@@ -171,7 +208,7 @@ class CandidateScorer(nn.Module):
                                         nn.Linear(hidden, 1))
         # Near-uniform first policy over the candidates (small last layers, as SB3's orthogonal
         # init with gain 0.01), WAIT unlikely (WAIT_PRIOR_LOGIT).
-        for head in (self.psi[-1], self.wait_head):
+        for head in (self.psi[-1], self.wait_head, self.hand_head):
             if head is not None:
                 nn.init.orthogonal_(head.weight, gain=0.01)
                 nn.init.zeros_(head.bias)
@@ -185,18 +222,28 @@ class CandidateScorer(nn.Module):
         k = table.shape[1]
         allowed = mask[:, :k] > 0.5
         valid = (table[..., CandidateColumn.VALID] > 0.5).unsqueeze(-1)
-        h = self.phi(candidate_inputs(table, allowed))                        # (B, K, H)
+        phase = obs.get("phase")
+        inputs = candidate_inputs(table, allowed)
+        if self.hand_head is not None:
+            inputs = th.cat([inputs, handed_inputs(obs["reward"], obs["handed"])], dim=-1)
+        h = self.phi(inputs)                                                  # (B, K, H)
         count = valid.float().sum(dim=1).clamp_min(1.0)
         mean = (h * valid).sum(dim=1) / count
         top = th.where(valid, h, th.zeros_like(h)).amax(dim=1)               # h >= 0 (ReLU)
         robot = self_inputs(own, table, allowed)
         if self.map_encoder is not None:
             robot = th.cat([robot, self.map_encoder(obs["map"])], dim=-1)
+        if self.use_server:
+            robot = th.cat([robot, server_inputs(obs["server"], phase)], dim=-1)
         context = self.rho(th.cat([mean, top, self.sigma(robot)], dim=-1))   # (B, H)
         scores = self.psi(th.cat([h, context.unsqueeze(1).expand(-1, k, -1)], dim=-1))
         logits = scores.squeeze(-1)                                          # (B, K)
         if self.wait_head is not None:
             logits = th.cat([logits, self.wait_head(context)], dim=-1)       # (B, K + 1)
+        if self.hand_head is not None:  # phase 0 scores the counts
+            counts = th.full_like(logits, MASKED_LOGIT)
+            counts[:, : self.hand_counts] = self.hand_head(context)
+            logits = th.where(phase > 0.5, logits, counts)
         permitted = mask[:, : logits.shape[1]] > 0.5
         # A row with nothing allowed (only a terminal observation can have one) stays
         # unmasked: uniform-ish rather than NaN.
@@ -239,8 +286,12 @@ class _CandidateMixin:
 
     def _build(self, lr_schedule) -> None:  # replaces SB3's mlp_extractor / action_net
         has_wait = _check_spaces(self.observation_space, self.action_space)
-        self.scorer = CandidateScorer(has_wait, "map" in self.observation_space.spaces,
-                                      self.hidden)
+        keys = self.observation_space.spaces
+        hand_counts = 0
+        if "phase" in keys:
+            hand_counts = len(counts_for(keys["candidates"].shape[0]))
+        self.scorer = CandidateScorer(has_wait, "map" in keys, self.hidden,
+                                      use_server="server" in keys, hand_counts=hand_counts)
         self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1),
                                               **self.optimizer_kwargs)
 

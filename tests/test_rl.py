@@ -125,6 +125,52 @@ def test_central_env_passes_check_env_and_always_has_an_action(coordination):
         env.step(0)
 
 
+def test_handed_rows_take_the_most_unknown_reachable_points_ties_by_path():
+    from acslam_env.wrappers.central import hand_mask, handed_rows
+
+    table = np.zeros((6, 8), np.float32)
+    table[:4, Col.UNKNOWN] = [0.2, 0.9, 0.9, 0.95]
+    table[:4, Col.PATH_M] = [5.0, 7.0, 3.0, 1.0]
+    allowed = np.array([1, 1, 1, 0, 0, 0], np.int8)  # row 3 is unreachable
+    np.testing.assert_array_equal(handed_rows(table, allowed, 2), [2, 1])
+    np.testing.assert_array_equal(handed_rows(table, allowed, 8), [2, 1, 0])
+    # Counts (0, 1, 2, 4, 8, 16, 32) for K = 32: up to the first that covers the reachable.
+    for reachable, allowed_counts in ((0, 1), (1, 2), (3, 4), (4, 4), (5, 5), (32, 7)):
+        mask = hand_mask(np.arange(32) < reachable, 32)
+        np.testing.assert_array_equal(mask, np.arange(32) < allowed_counts)
+
+
+def test_handing_points_charges_the_server_per_point_and_waits_for_its_answer():
+    env = CentralEnv(hand_points=True, map="small", num_robots=2, max_time_s=120.0,
+                     profile="ahmed2024", slam="perfect", lidar_beams=90)
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    server, now = env.env.unwrapped.server, env.env.unwrapped.sim.time_s
+    assert obs["phase"][0] == 0 and obs["server"][2:].tolist() == pytest.approx([2.4, 6.7])
+    assert obs["server"][0] == 0.0  # free at the first decision
+    table = obs["candidates"]
+    reachable = int(((table[:, Col.VALID] > 0) & (table[:, Col.PATH_M] >= 0)).sum())
+    assert reachable >= 2
+    obs, reward, *_ = env.step(2)  # HAND_COUNTS[2] = 2 points
+    assert reward == 0.0 and obs["phase"][0] == 1 and obs["handed"].sum() == 2
+    assert server.points_evaluated == 2
+    # The answer takes the fixed cost and 2.4 s per point: 6.7 + 2 x 2.4 = 11.5 s.
+    assert obs["server"][0] == pytest.approx(11.5)
+    handed = np.flatnonzero(obs["handed"])
+    np.testing.assert_array_equal(np.flatnonzero(obs["action_mask"]), handed)
+    assert (obs["reward"][handed] != 0).all() and (np.delete(obs["reward"], handed) == 0).all()
+    goal = int(handed[np.argmax(obs["reward"][handed])])
+    robot = env.env.unwrapped.sim.robots[0]
+    env.step(goal)
+    # Released when the server has answered, plus the controller's 1.5 s.
+    assert not robot.idle and robot.released_s == pytest.approx(now + 11.5 + 1.5)
+    # Count 0: no service, no charge; the robot chooses among all it can reach.
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(0)
+    assert server.points_evaluated == 0 and obs["phase"][0] == 1
+    assert obs["handed"].sum() == 0 and obs["action_mask"].sum() == reachable
+
+
 def test_central_observation_counts_goals_given_earlier_in_the_cycle():
     env = acslam_env.parallel_env(map="small", coordination="sync", **FAST)
     obs, _ = env.reset(seed=0)
@@ -158,6 +204,42 @@ def make_policy(th, k=12, wait=True, crop=0, maskable=False):
     cls = MaskableCandidatePolicy if maskable else CandidatePolicy
     th.manual_seed(0)
     return cls(spaces.Dict(obs), spaces.Discrete(k + wait), lambda _: 3e-4)
+
+
+@pytest.mark.parametrize("coordination", ["sync", "async"])
+def test_a_hand_points_model_runs_the_same_as_coordinator_and_in_training(th, coordination):
+    """The coordinator replays CentralEnv's two steps per robot: the same episode."""
+    from sb3_contrib import MaskablePPO
+
+    from policies.rl import RLCoordinator
+    from policies.rl_policy import MaskableCandidatePolicy
+
+    settings = dict(map="small", num_robots=2, max_time_s=90.0, profile="ahmed2024",
+                    slam="perfect", lidar_beams=90, max_candidates=16,
+                    coordination=coordination)
+    central = CentralEnv(hand_points=True, **settings)
+    th.manual_seed(3)
+    model = MaskablePPO(MaskableCandidatePolicy, central, n_steps=16, seed=3, device="cpu")
+    obs, _ = central.reset(seed=5)
+    done, counts = False, []
+    while not done:
+        action, _ = model.predict(obs, action_masks=central.action_masks(), deterministic=True)
+        if obs["phase"][0] == 0:
+            counts.append(int(action))
+        obs, _, terminated, truncated, info = central.step(int(action))
+        done = terminated or truncated
+    trained = central.env.unwrapped
+    env = acslam_env.parallel_env(**settings)
+    coordinator = RLCoordinator.from_model(model)
+    obs, infos = env.reset(seed=5)
+    coordinator.reset(env)
+    assert coordinator.hand_points
+    while env.agents:
+        obs, _, _, _, infos = env.step(coordinator.act(obs, infos))
+    assert len(counts) >= 3 and 0 < env.server.points_evaluated == trained.server.points_evaluated
+    assert env.server.requests == trained.server.requests
+    np.testing.assert_array_equal(env.sim.robots[1].true_pose, trained.sim.robots[1].true_pose)
+    assert infos["robot_0"]["coverage"] == info["coverage"]
 
 
 def random_obs(k, n, busy=False, wait=True, crop=0, seed=0, batch=4):

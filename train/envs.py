@@ -5,7 +5,8 @@
   -> ``concat_vec_envs_v1`` (``num_envs`` copies, stepped in this process) -> a seeded SB3
   ``VecEnv`` -> ``VecMonitor``.
 - ``central``: ``CentralEnv`` over ``MultiMapEnv`` (a gymnasium Env, one step per served
-  robot) -> SB3 ``DummyVecEnv`` of ``num_envs`` copies -> ``VecMonitor``.
+  robot) -> SB3 ``DummyVecEnv`` of ``num_envs`` copies (``SubprocVecEnv`` with
+  ``--subprocesses``: one process each) -> ``VecMonitor``.
 
 Seeding: copy i is reset with ``seed + i`` at the first reset, and draws its episodes from its
 own generator afterwards, so a run is a function of its seed.
@@ -18,7 +19,7 @@ so the state at the time limit *is* terminal for the objective (coverage by ``ma
 from __future__ import annotations
 
 import numpy as np
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
 
 from acslam_env.wrappers import CentralEnv, MultiMapEnv, sb3_vec_env
 from train.settings import Settings
@@ -33,8 +34,11 @@ def make_vec_env(settings: Settings) -> VecEnv:
     """The training ``VecEnv`` of ``settings.way``, monitored (episode returns in infos)."""
     if settings.way == "ppo":
         return sb3_vec_env(multi_map_env(settings), settings.num_envs, seed=settings.seed)
-    venv = DummyVecEnv([lambda: CentralEnv(multi_map_env(settings))
-                        for _ in range(settings.num_envs)])
+    def make() -> CentralEnv:
+        return CentralEnv(multi_map_env(settings), hand_points=settings.hand_points)
+
+    vec = SubprocVecEnv if settings.subprocesses else DummyVecEnv
+    venv = vec([make] * settings.num_envs)
     venv.seed(settings.seed)
     return VecMonitor(venv)
 

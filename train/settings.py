@@ -55,6 +55,10 @@ class Settings:
     """size of the candidate table K (the model's spaces depend on it)"""
     map_crop_px: int = 0
     """side [px] of the egocentric map crop given to the policy (obs_map_crop_px); 0: none"""
+    hand_points: bool = False
+    """central: each served robot first chooses how many points to hand the server (which
+    charges server time per point under the ahmed2024 profile), then its goal among them
+    (CentralEnv(hand_points=True))"""
     reward: str = "coverage"
     """coverage: percentage points of the reachable free area (map-size free); coverage_time:
     those weighted by the share of the episode left (the return is the time-averaged
@@ -63,7 +67,10 @@ class Settings:
     """more env settings as NAME=VALUE (VALUE read as JSON, else as a string, as python -m
     evaluate does), e.g. slam=perfect server_capacity=2 odometry_alphas=[0.1,0.2,0.3,0.4]"""
     num_envs: int = 2
-    """envs stepped in turn in this process (each with its robots for ppo)"""
+    """env copies (each with its robots for ppo), stepped in turn in this process"""
+    subprocesses: bool = False
+    """central: step each env copy in its own process (SB3's SubprocVecEnv), so the copies
+    run in parallel on several cores"""
     n_steps: int = 128
     """steps per env (per vec slot) in each rollout"""
     batch_size: int = 256
@@ -121,6 +128,9 @@ class Settings:
             if getattr(self, name) < 0:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got "
                                   f"{getattr(self, name)}")
+        if self.subprocesses and self.way != "central":
+            raise ConfigError("--subprocesses is for central training; ppo steps its SuperSuit "
+                              "vec env in this process")
         if not self.map:
             raise ConfigError("--map needs at least one map spec")
         self.env_settings()
