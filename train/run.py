@@ -120,6 +120,19 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
             max_grad_norm=settings.max_grad_norm, seed=settings.seed, device="cpu",
             policy_kwargs={"hidden": settings.hidden}, verbose=0)
 
+    # --- warm start: clone acslam's choices (policy and value) before PPO
+    if checkpoint is None and settings.bc_episodes:
+        from train.imitation import clone, record
+
+        dataset = record(settings, settings.bc_episodes, out / "minari")
+        stats = clone(model.policy, dataset, settings.gamma, settings.bc_epochs,
+                      settings.batch_size, seed=settings.seed)
+        print(f"[train] behaviour cloning of acslam: {settings.bc_episodes} episodes, "
+              f"{stats['samples']} samples, cross-entropy {stats['cross_entropy']:.3f}, value "
+              f"MSE {stats['value_mse']:.2f}, the expert's action matched in "
+              f"{100 * stats['accuracy']:.1f} %")
+        (out / "bc.json").write_text(json.dumps(stats, indent=2))
+
     # --- logging: TensorBoard (charts/, losses/, eval/) and a CSV of the same scalars
     tb = out / "tb" / name
     tb.mkdir(parents=True, exist_ok=True)

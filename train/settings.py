@@ -59,6 +59,12 @@ class Settings:
     """central: each served robot first chooses how many points to hand the server (which
     charges server time per point under the ahmed2024 profile), then its goal among them
     (CentralEnv(hand_points=True))"""
+    bc_episodes: int = 0
+    """central with --hand-points: record this many episodes of acslam's choices
+    (train/imitation.py) as a Minari dataset in --out/minari and clone them (policy and value)
+    before PPO; 0: start PPO from scratch"""
+    bc_epochs: int = 50
+    """epochs of behaviour cloning over that dataset"""
     reward: str = "coverage"
     """coverage: percentage points of the reachable free area (map-size free); coverage_time:
     those weighted by the share of the episode left (the return is the time-averaged
@@ -124,13 +130,17 @@ class Settings:
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got "
                                   f"{getattr(self, name)}")
-        for name in ("eval_every", "map_crop_px", "seed", "eval_seed"):
+        for name in ("eval_every", "map_crop_px", "seed", "eval_seed", "bc_episodes",
+                     "bc_epochs"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got "
                                   f"{getattr(self, name)}")
         if self.subprocesses and self.way != "central":
             raise ConfigError("--subprocesses is for central training; ppo steps its SuperSuit "
                               "vec env in this process")
+        if self.bc_episodes and not (self.way == "central" and self.hand_points):
+            raise ConfigError("--bc-episodes clones acslam on the server's env: it needs "
+                              "central training with --hand-points")
         if not self.map:
             raise ConfigError("--map needs at least one map spec")
         self.env_settings()
