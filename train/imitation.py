@@ -148,9 +148,10 @@ def clone(policy: Any, dataset: Any, gamma: float, epochs: int = 50, batch_size:
     optimizer = th.optim.Adam(policy.parameters(), lr=learning_rate)
     generator = np.random.default_rng(seed)
     policy.set_training_mode(True)
+    totals = np.zeros(2)
     for _ in range(epochs):
         order = generator.permutation(n)
-        totals = np.zeros(2)
+        totals[:] = 0.0
         for start in range(0, n, batch_size):
             rows = order[start:start + batch_size]
             batch, _ = policy.obs_to_tensor({k: v[rows] for k, v in obs.items()})
