@@ -55,7 +55,7 @@ import dataclasses
 import json
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,7 +66,7 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
-from torchrl.collectors import Collector
+from torchrl.collectors import BaseCollector, Collector
 from torchrl.envs import PettingZooWrapper, RewardSum, TransformedEnv
 from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
@@ -84,6 +84,7 @@ __all__ = [
     "StateCritic",
     "batch_stats",
     "load_actor",
+    "local_collector",
     "make_actor",
     "make_critic",
     "make_env",
@@ -98,6 +99,9 @@ GROUP = "robot"  # TorchRL groups agents "robot_0", "robot_1", ... under this na
 # ("robot", "action_mask") and keeps the rest of the Dict under ("robot", "observation").
 OBS = (GROUP, "observation", "observation")
 ALGOS = ("ippo", "mappo")
+# The actor is not recurrent: no InitTracker / primer transforms for the collector to add
+# (without this, TorchRL 0.15 warns that v0.16 will add them).
+COLLECTOR_KWARGS = {"auto_register_policy_transforms": False}
 CRITIC_INPUTS = ("state", "obs")
 
 
@@ -330,8 +334,17 @@ def batch_stats(batch: TensorDictBase) -> dict[str, float | int]:
             "final_coverage": float(coverage.mean()) if done.any() else float("nan")}
 
 
-def train(settings: MarlSettings) -> Path:
-    """Train with one env in this process; write ``--out``; return its path."""
+def local_collector(env: TransformedEnv, actor: ProbabilisticActor,
+                    settings: MarlSettings) -> Collector:
+    """One env stepped in this process: batches of ``--frames-per-batch`` env steps."""
+    return Collector(env, actor, frames_per_batch=settings.frames_per_batch,
+                     total_frames=settings.frames, device="cpu", **COLLECTOR_KWARGS)
+
+
+def train(settings: MarlSettings,
+          make_collector: Callable[..., BaseCollector] = local_collector) -> Path:
+    """Train, with batches from ``make_collector(env, actor, settings)`` (``env``: this
+    process's copy, which sizes the networks); write ``--out``; return its path."""
     settings.validate()
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -341,15 +354,14 @@ def train(settings: MarlSettings) -> Path:
     loss = make_loss(actor, critic, settings)
     optimiser = torch.optim.Adam(loss.parameters(), lr=settings.lr)
     generator = torch.Generator().manual_seed(settings.seed)
-    collector = Collector(env, actor, frames_per_batch=settings.frames_per_batch,
-                                  total_frames=settings.frames, device="cpu")
+    collector = make_collector(env, actor, settings)
     print(_hyperparameter_table(settings))
     rows: list[dict[str, Any]] = []
     frames, start, tick = 0, time.perf_counter(), time.perf_counter()
-    for batch in collector:
+    for batch in collector:  # (T,) from one env, (collectors, T) from several
         collect_s = time.perf_counter() - tick
         terms = ppo_update(loss, optimiser, batch, settings, generator)
-        collector.update_policy_weights_()
+        collector.update_policy_weights_()  # the collector's copies act with the new weights
         frames += batch.numel()
         row = {"frames": frames, "collect_frames_per_s": batch.numel() / collect_s,
                "frames_per_s": frames / (time.perf_counter() - start), **batch_stats(batch),
@@ -360,8 +372,9 @@ def train(settings: MarlSettings) -> Path:
         tick = time.perf_counter()
     collector.shutdown()
     save(out, settings, env, actor, critic, rows)
-    print(f"saved {out / 'policy.pt'} ({frames} frames in "
-          f"{time.perf_counter() - start:.1f} s)")
+    env.close()
+    print(f"saved {out / 'policy.pt'}: {frames} frames in {time.perf_counter() - start:.1f} s, "
+          f"{frames / (time.perf_counter() - start):.1f} frames/s")
     return out
 
 
@@ -387,7 +400,8 @@ def load_actor(out: str | Path) -> tuple[ProbabilisticActor, MarlSettings]:
     """The trained actor of a ``python -m train.marl`` output folder, and its settings."""
     out = Path(out)
     meta = json.loads((out / "settings.json").read_text())
-    settings = MarlSettings(**meta["settings"])
+    names = {f.name for f in dataclasses.fields(MarlSettings)}  # a Ray run saves more
+    settings = MarlSettings(**{k: v for k, v in meta["settings"].items() if k in names})
     env = make_env(settings)
     actor = make_actor(env, settings)
     actor.load_state_dict(torch.load(out / "policy.pt", weights_only=True)["actor"])
@@ -407,7 +421,9 @@ def parser(cls: type = MarlSettings, prog: str = "python -m train.marl",
     """A command line with one option per dataclass field (its docstring is the help)."""
     p = argparse.ArgumentParser(prog=prog, description=description,
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    docs = field_docs(cls)
+    docs = {}
+    for base in reversed(cls.__mro__[:-1]):  # a subclass's fields after its bases'
+        docs.update(field_docs(base))
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         flag = "--" + f.name.replace("_", "-")

@@ -1,0 +1,157 @@
+"""IPPO / MAPPO with rollouts collected by Ray actors: training beyond one machine.
+
+    python -m train.ray_rollouts --workers 2 --algo mappo --map small --robots 2 \\
+        --max-time-s 60 --frames 1000 --frames-per-batch 200 --out runs/mappo_ray
+    python -m train.ray_rollouts --help
+
+The learner is ``train.marl``'s (the same networks, ``ClipPPOLoss``, GAE, minibatch loop and
+output folder); only the data come from elsewhere. ``torchrl.collectors.distributed.RayCollector``
+(TorchRL's Ray-backed collector; ``Collector(backend="ray", ...)`` builds the same) starts
+``--workers`` Ray actors, each a ``torchrl.collectors.Collector`` over its own copy of the
+AC-SLAM env (``train.marl.make_env``, seeded ``--seed + 1000 · (i + 1)``), acting with a copy
+of the actor. With ``sync=True`` each iteration waits for all of them and yields their
+``--frames-per-batch / --workers`` env steps each, stacked as a ``(workers, T)`` batch; the
+driver runs the PPO update on it and ``update_policy_weights_()`` sends the new actor weights
+to every worker through Ray's object store before the next collection. So the policy that
+collected a batch is the one the update starts from (on-policy, as in ``train.marl``).
+Seeding makes the episodes of each worker a function of the seed; the interleaving of
+workers does not change the batch, since the learner waits for all of them.
+
+Cluster: ``--address`` (default: none) starts a local Ray instance in this process
+(``ray.init()``), with ``--num-cpus`` CPUs (default: all of this machine's). To run beyond one
+machine:
+
+1. on every machine, the same Python environment with this checkout (``pip install -e
+   ".[marl,ray]"`` from a checkout at the same path, so that the workers can import
+   ``acslam_env`` and ``train``);
+2. on the head machine ``ray start --head --port=6379``; on each other machine
+   ``ray start --address=HEAD_IP:6379`` (``ray status`` lists the nodes and their CPUs);
+3. on the head machine, from the checkout: ``python -m train.ray_rollouts --address auto
+   --workers 16 ...`` (``ray.init(address="auto")`` joins the running cluster instead of
+   starting one); Ray places one worker per ``--cpus-per-worker`` CPUs wherever they are free.
+
+The learner stays in the driver process; the env steps, which are what costs here (the SLAM
+and the frontier detection of every robot), are spread over the cluster.
+
+Why not RLlib: its new API stack takes a PettingZoo ``ParallelEnv`` through
+``ParallelPettingZooEnv``, but action masking needs a custom ``RLModule`` that reads the mask
+out of a Dict observation, and ``ray[rllib]`` 2.61 pins ``gymnasium==1.2.2`` (pip would
+downgrade the 1.4 this project was tested with); TorchRL's Ray
+collectors reuse the masked actor, the env wrapper and the learner of ``train.marl`` as they
+are.
+
+Needs the ``marl`` and ``ray`` extras (``pip install -e ".[marl,ray]"``).
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import ray
+from torchrl.collectors.distributed import RayCollector
+from torchrl.envs import TransformedEnv
+from torchrl.modules import ProbabilisticActor
+
+from acslam_env.errors import ConfigError
+from train.marl import COLLECTOR_KWARGS, MarlSettings, make_env, parser, train
+
+__all__ = ["RaySettings", "main", "ray_collector", "start_ray", "worker_seed"]
+
+
+@dataclass
+class RaySettings(MarlSettings):
+    """Settings of ``python -m train.ray_rollouts``."""
+
+    workers: int = 2
+    """Ray actors collecting rollouts, each with its own env copy"""
+    cpus_per_worker: float = 1.0
+    """CPUs Ray reserves for each worker"""
+    address: str = ""
+    """Ray cluster to join: empty starts a local one (ray.init()); auto joins the cluster
+    started on this machine with ray start; or HOST:PORT"""
+    num_cpus: int = 0
+    """CPUs of the local Ray instance (0: all of this machine's); ignored with --address"""
+    out: str = "runs/marl_ray"
+    """output folder: policy.pt, settings.json, progress.csv"""
+
+    def validate(self) -> None:
+        super().validate()
+        if self.workers < 1:
+            raise ConfigError(f"--workers must be >= 1; got {self.workers}")
+        if self.frames_per_batch % self.workers:
+            raise ConfigError(f"--frames-per-batch ({self.frames_per_batch}) must be a "
+                              f"multiple of --workers ({self.workers}): each worker "
+                              f"collects the same share")
+        if self.cpus_per_worker <= 0:
+            raise ConfigError(f"--cpus-per-worker must be > 0; got {self.cpus_per_worker}")
+
+
+def worker_seed(settings: MarlSettings, index: int) -> int:
+    """The env seed of worker ``index`` (the driver's own copy uses ``settings.seed``)."""
+    return settings.seed + 1000 * (index + 1)
+
+
+def start_ray(settings: RaySettings) -> dict[str, float]:
+    """Join (``--address``) or start (``ray.init()``) a Ray cluster; its resources."""
+    if settings.address:
+        ray.init(address=settings.address)
+    else:
+        ray.init(num_cpus=settings.num_cpus or None, include_dashboard=False)
+    resources = ray.cluster_resources()
+    nodes = [n for n in ray.nodes() if n.get("Alive")]
+    print(f"ray cluster: {len(nodes)} node(s), {resources.get('CPU', 0):g} CPUs, "
+          f"{resources.get('GPU', 0):g} GPUs; resources {resources}", flush=True)
+    return resources
+
+
+def ray_collector(env: TransformedEnv, actor: ProbabilisticActor,
+                  settings: RaySettings) -> RayCollector:
+    """``--workers`` Ray actors, each a ``Collector`` over its own env copy; synchronous
+    batches of ``--frames-per-batch`` env steps in all (``env``, the driver's copy, only sized
+    the networks)."""
+    del env
+    make = [functools.partial(make_env, settings, seed=worker_seed(settings, i))
+            for i in range(settings.workers)]
+    return RayCollector(make, actor, frames_per_batch=settings.frames_per_batch,
+                        total_frames=settings.frames, sync=True,
+                        num_collectors=settings.workers,
+                        remote_configs={"num_cpus": settings.cpus_per_worker, "num_gpus": 0,
+                                        "memory": 1024 ** 3},
+                        collector_kwargs={"device": "cpu", **COLLECTOR_KWARGS})
+
+
+def run(settings: RaySettings) -> Path:
+    """Start or join the cluster, train, shut Ray down."""
+    settings.validate()
+    start_ray(settings)
+    try:
+        return train(settings, make_collector=ray_collector)
+    finally:
+        ray.shutdown()
+
+
+def parse(argv: list[str] | None = None) -> RaySettings:
+    """Settings from the command line (validated)."""
+    p = parser(RaySettings, prog="python -m train.ray_rollouts",
+               description="IPPO / MAPPO on acslam_env, rollouts from Ray actors (TorchRL's "
+                           "RayCollector), the PPO update in this process.")
+    settings = RaySettings(**vars(p.parse_args(argv)))
+    settings.validate()
+    return settings
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        run(parse(argv))
+    except ConfigError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
