@@ -66,7 +66,7 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
-from torchrl.collectors import BaseCollector, Collector
+from torchrl.collectors import Collector
 from torchrl.envs import PettingZooWrapper, RewardSum, TransformedEnv
 from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
@@ -291,7 +291,8 @@ def make_loss(actor: ProbabilisticActor, critic: TensorDictModule,
                        normalize_advantage=True)
     loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"),
                   sample_log_prob=(GROUP, "action_log_prob"), value=(GROUP, "state_value"),
-                  done=(GROUP, "done"), terminated=(GROUP, "terminated"))
+                  done=(GROUP, "done"), terminated=(GROUP, "terminated"),
+                  advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"))
     loss.make_value_estimator(ValueEstimators.GAE, gamma=settings.gamma, lmbda=settings.lmbda)
     return loss
 
@@ -341,10 +342,11 @@ def local_collector(env: TransformedEnv, actor: ProbabilisticActor,
                      total_frames=settings.frames, device="cpu", **COLLECTOR_KWARGS)
 
 
-def train(settings: MarlSettings,
-          make_collector: Callable[..., BaseCollector] = local_collector) -> Path:
+def train(settings: MarlSettings, make_collector: Callable[..., Any] = local_collector) -> Path:
     """Train, with batches from ``make_collector(env, actor, settings)`` (``env``: this
-    process's copy, which sizes the networks); write ``--out``; return its path."""
+    process's copy, which sizes the networks): a TorchRL collector, or anything that iterates
+    over batches and has ``update_policy_weights_()`` and ``shutdown()``; write ``--out``;
+    return its path."""
     settings.validate()
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -361,7 +363,7 @@ def train(settings: MarlSettings,
     for batch in collector:  # (T,) from one env, (collectors, T) from several
         collect_s = time.perf_counter() - tick
         terms = ppo_update(loss, optimiser, batch, settings, generator)
-        collector.update_policy_weights_()  # the collector's copies act with the new weights
+        collector.update_policy_weights_()  # the collector's actor copies take the new weights
         frames += batch.numel()
         row = {"frames": frames, "collect_frames_per_s": batch.numel() / collect_s,
                "frames_per_s": frames / (time.perf_counter() - start), **batch_stats(batch),

@@ -5,17 +5,23 @@
     python -m train.ray_rollouts --help
 
 The learner is ``train.marl``'s (the same networks, ``ClipPPOLoss``, GAE, minibatch loop and
-output folder); only the data come from elsewhere. ``torchrl.collectors.distributed.RayCollector``
-(TorchRL's Ray-backed collector; ``Collector(backend="ray", ...)`` builds the same) starts
-``--workers`` Ray actors, each a ``torchrl.collectors.Collector`` over its own copy of the
-AC-SLAM env (``train.marl.make_env``, seeded ``--seed + 1000 · (i + 1)``), acting with a copy
-of the actor. With ``sync=True`` each iteration waits for all of them and yields their
-``--frames-per-batch / --workers`` env steps each, stacked as a ``(workers, T)`` batch; the
-driver runs the PPO update on it and ``update_policy_weights_()`` sends the new actor weights
-to every worker through Ray's object store before the next collection. So the policy that
-collected a batch is the one the update starts from (on-policy, as in ``train.marl``).
-Seeding makes the episodes of each worker a function of the seed; the interleaving of
-workers does not change the batch, since the learner waits for all of them.
+output folder); only the data come from elsewhere. TorchRL's Ray-backed collector,
+``torchrl.collectors.distributed.RayCollector`` (``Collector(backend="ray", ...)`` builds the
+same), starts ``--workers`` Ray actors, each a ``torchrl.collectors.Collector`` over its own
+copy of the AC-SLAM env (``train.marl.make_env``, seeded ``--seed + 1000 · (i + 1)``) acting
+with a copy of the actor, its episodes going on from one batch to the next. With ``sync=True``
+each iteration waits for every worker and yields their ``--frames-per-batch / --workers`` env
+steps each, stacked as a ``(workers, T)`` batch (GAE runs along T); the driver runs the PPO
+update, and ``update_policy_weights_()`` sends the actor's new weights to every worker before
+it collects again, so each batch comes from the policy the update starts from (on-policy, as in
+``train.marl``). The envs are seeded; the workers' action sampling draws from each worker
+process's own torch generator, which is not, so two runs of the same seed differ.
+
+Why not RLlib: its new API stack takes a PettingZoo ``ParallelEnv`` through
+``ParallelPettingZooEnv``, but action masking needs a custom ``RLModule`` that reads the mask
+out of a Dict observation, and ``ray[rllib]`` 2.61 pins ``gymnasium==1.2.2`` (pip would
+downgrade the 1.4 this project was tested with); ``RayCollector`` reuses the masked actor, the
+env wrapper and the learner of ``train.marl`` as they are.
 
 Cluster: ``--address`` (default: none) starts a local Ray instance in this process
 (``ray.init()``), with ``--num-cpus`` CPUs (default: all of this machine's). To run beyond one
@@ -32,13 +38,6 @@ machine:
 
 The learner stays in the driver process; the env steps, which are what costs here (the SLAM
 and the frontier detection of every robot), are spread over the cluster.
-
-Why not RLlib: its new API stack takes a PettingZoo ``ParallelEnv`` through
-``ParallelPettingZooEnv``, but action masking needs a custom ``RLModule`` that reads the mask
-out of a Dict observation, and ``ray[rllib]`` 2.61 pins ``gymnasium==1.2.2`` (pip would
-downgrade the 1.4 this project was tested with); TorchRL's Ray
-collectors reuse the masked actor, the env wrapper and the learner of ``train.marl`` as they
-are.
 
 Needs the ``marl`` and ``ray`` extras (``pip install -e ".[marl,ray]"``).
 """
@@ -58,7 +57,7 @@ from torchrl.modules import ProbabilisticActor
 from acslam_env.errors import ConfigError
 from train.marl import COLLECTOR_KWARGS, MarlSettings, make_env, parser, train
 
-__all__ = ["RaySettings", "main", "ray_collector", "start_ray", "worker_seed"]
+__all__ = ["RaySettings", "main", "ray_collector", "run", "start_ray", "worker_seed"]
 
 
 @dataclass
@@ -69,6 +68,8 @@ class RaySettings(MarlSettings):
     """Ray actors collecting rollouts, each with its own env copy"""
     cpus_per_worker: float = 1.0
     """CPUs Ray reserves for each worker"""
+    worker_memory_mb: int = 1024
+    """memory [MiB] Ray reserves for each worker"""
     address: str = ""
     """Ray cluster to join: empty starts a local one (ray.init()); auto joins the cluster
     started on this machine with ray start; or HOST:PORT"""
@@ -85,12 +86,12 @@ class RaySettings(MarlSettings):
             raise ConfigError(f"--frames-per-batch ({self.frames_per_batch}) must be a "
                               f"multiple of --workers ({self.workers}): each worker "
                               f"collects the same share")
-        if self.cpus_per_worker <= 0:
-            raise ConfigError(f"--cpus-per-worker must be > 0; got {self.cpus_per_worker}")
+        if self.cpus_per_worker <= 0 or self.worker_memory_mb <= 0:
+            raise ConfigError("--cpus-per-worker and --worker-memory-mb must be > 0")
 
 
 def worker_seed(settings: MarlSettings, index: int) -> int:
-    """The env seed of worker ``index`` (the driver's own copy uses ``settings.seed``)."""
+    """The env seed of worker ``index`` (the driver's own env copy uses ``settings.seed``)."""
     return settings.seed + 1000 * (index + 1)
 
 
@@ -109,18 +110,23 @@ def start_ray(settings: RaySettings) -> dict[str, float]:
 
 def ray_collector(env: TransformedEnv, actor: ProbabilisticActor,
                   settings: RaySettings) -> RayCollector:
-    """``--workers`` Ray actors, each a ``Collector`` over its own env copy; synchronous
-    batches of ``--frames-per-batch`` env steps in all (``env``, the driver's copy, only sized
-    the networks)."""
+    """``train.marl.train``'s collector factory: ``--workers`` Ray actors, each a
+    ``Collector`` over its own env copy, yielding synchronous ``(workers, T)`` batches of
+    ``--frames-per-batch`` env steps in all (``env``, the driver's copy, only sized the
+    networks). Ray must be initialised."""
     del env
     make = [functools.partial(make_env, settings, seed=worker_seed(settings, i))
             for i in range(settings.workers)]
-    return RayCollector(make, actor, frames_per_batch=settings.frames_per_batch,
-                        total_frames=settings.frames, sync=True,
-                        num_collectors=settings.workers,
-                        remote_configs={"num_cpus": settings.cpus_per_worker, "num_gpus": 0,
-                                        "memory": 1024 ** 3},
-                        collector_kwargs={"device": "cpu", **COLLECTOR_KWARGS})
+    collector = RayCollector(
+        make, actor, frames_per_batch=settings.frames_per_batch, total_frames=settings.frames,
+        sync=True, num_collectors=settings.workers,
+        remote_configs={"num_cpus": settings.cpus_per_worker, "num_gpus": 0,
+                        "memory": settings.worker_memory_mb * 2 ** 20},
+        collector_kwargs={"device": "cpu", **COLLECTOR_KWARGS})
+    # Connects the weight sync and sends the actor's weights: later calls without an
+    # argument send the same actor's current weights.
+    collector.update_policy_weights_(actor)
+    return collector
 
 
 def run(settings: RaySettings) -> Path:
@@ -154,4 +160,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
-
