@@ -153,8 +153,13 @@ class MarlSettings:
     """gradient clipping norm"""
     hidden: int = 128
     """units per hidden layer of the actor and the critic (two layers each)"""
+    torch_threads: int = 1
+    """CPU threads of torch in the learner's process (torch.set_num_threads): the networks are
+    small and the env steps cost most; on a busy 2-core machine one update of 200 frames took
+    0.25 s with 1 thread and 8.2 s with 2. Ray sets each Ray worker's OMP_NUM_THREADS to its
+    CPUs (--cpus-per-worker)"""
     seed: int = 0
-    """seed of the run (env episodes, network initialisation, sampling)"""
+    """seed of the run (env episodes, network initialisation, sampling in this process)"""
     out: str = "runs/marl"
     """output folder: policy.pt, settings.json, progress.csv"""
 
@@ -166,7 +171,7 @@ class MarlSettings:
             raise ConfigError(f"--critic-input must be one of {', '.join(CRITIC_INPUTS)}; "
                               f"got {self.critic_input!r}")
         for name in ("frames", "frames_per_batch", "epochs", "minibatch_size", "hidden",
-                     "robots"):
+                     "robots", "torch_threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1; "
                                   f"got {getattr(self, name)}")
@@ -351,6 +356,7 @@ def train(settings: MarlSettings, make_collector: Callable[..., Any] = local_col
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(settings.seed)  # TorchRL's modules initialise from torch's generator
+    torch.set_num_threads(settings.torch_threads)
     env = make_env(settings)
     actor, critic = make_actor(env, settings), make_critic(env, settings)
     loss = make_loss(actor, critic, settings)
