@@ -33,7 +33,8 @@ end for all robots together. A frame is one env step (one decision point; every 
 Why TorchRL directly and not BenchMARL (built on TorchRL, with the same MAPPO / IPPO): a custom
 PettingZoo env in BenchMARL is a new ``TaskClass`` (an env factory and about ten spec methods:
 group map, observation, state, action, action-mask and info specs, max steps) plus a Hydra yaml
-registered under its task tree, and its ``Experiment`` owns the training loop. Here the env is
+registered under its task tree (as read in BenchMARL's source; it was not installed here), and
+its ``Experiment`` owns the training loop. Here the env is
 wrapped once by ``PettingZooWrapper``, the loop is on this page, and the same builders
 (``make_env``, ``make_actor``, ``make_critic``, ``make_loss``, ``ppo_update``) serve the Ray
 collectors of ``train.ray_rollouts``.
