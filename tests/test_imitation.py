@@ -10,17 +10,17 @@ pytest.importorskip("torch")
 pytest.importorskip("sb3_contrib")
 pytest.importorskip("minari")
 
-from acslam_env.frontiers.columns import CandidateColumn as Col  # noqa: E402
-from acslam_env.wrappers import CentralEnv  # noqa: E402
-from acslam_env.wrappers.central import hand_counts  # noqa: E402
-from policies.management import manage_frontiers  # noqa: E402
-from train.imitation import (  # noqa: E402
+from acslam_env.frontiers.columns import CandidateColumn as Col
+from acslam_env.wrappers import CentralEnv
+from acslam_env.wrappers.central import hand_counts
+from policies.management import manage_frontiers
+from train.imitation import (
     AcslamExpert,
     clone,
     discounted_returns,
     record,
 )
-from train.settings import Settings  # noqa: E402
+from train.settings import Settings
 
 SETTINGS = Settings(way="central", map=["small"], robots=2, max_time_s=90.0, max_candidates=32,
                     hand_points=True, env=["profile=ahmed2024", "slam=perfect",
