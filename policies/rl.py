@@ -1,10 +1,11 @@
-"""``rl``: a trained Stable-Baselines3 model as a coordinator, and the model file format.
+"""``rl``: a trained model as a coordinator, and the model file format.
 
     coordinator = policies.make("rl", path="runs/ppo/model.zip")   # PPO or MaskablePPO, detected
+    coordinator = policies.make("rl", path="runs/mappo")           # a train.marl output folder
     coordinator.reset(env)            # checks the model's spaces against this env
     actions = coordinator.act(obs, infos)
 
-Two kinds of model, as ``python -m train`` makes them:
+Three kinds of model, as the training commands make them:
 
 - decentralised (``train ppo``, SB3 ``PPO``): one policy for every robot over the env's own
   observation, ``Discrete(K + 1)`` with WAIT. Every idle robot acts on its own observation, in
@@ -13,11 +14,22 @@ Two kinds of model, as ``python -m train`` makes them:
   ``acslam_env.wrappers.CentralEnv``'s observation, ``Discrete(K)``. The idle robots that have a
   reachable candidate are served in priority order (all in sync mode, ``server_capacity`` in
   async mode), each seeing the goals given before it in the cycle, as in training.
+- decentralised, TorchRL (``python -m train.marl`` or ``python -m train.ray_rollouts``, IPPO or
+  MAPPO): ``path`` is the output folder (or its ``policy.pt``). The trained actor, one network
+  shared by every robot, acts for each idle robot on its own observation (``FlatLayout``'s
+  vector), masked as in training; then as ``train ppo``'s model: in async mode the first
+  ``server_capacity`` robots that choose a goal get it. Only the actor is loaded (MAPPO's
+  centralised critic is not needed to act), rebuilt with torch alone
+  (``policies.rl_torchrl`` says why), so neither torchrl nor the checkout's ``train`` is
+  needed. The number of robots may differ from training's; K and the observation size may
+  not.
 
-The model file is SB3's zip with one more member, ``acslam.json``: what the model was trained
+The SB3 model file is SB3's zip with one more member, ``acslam.json``: what the model was trained
 on (``kind``, ``algorithm``, the env settings, the maps). ``save(model, path, metadata)`` writes
 it. A zip without it (any SB3 PPO / MaskablePPO zip) is still loaded: the algorithm is read from
-the saved policy class and the kind from the action space.
+the saved policy class and the kind from the action space. A TorchRL output folder holds
+``policy.pt`` and ``settings.json`` (its algorithm and settings; optional here: the weights
+give the sizes).
 
 Acts deterministically (the most probable action) unless ``deterministic=False``, when it
 samples with its own seeded generator (torch's, seeded from ``seed`` at every ``reset``).
@@ -26,7 +38,8 @@ Errors: a missing file is a ``ModelFileNotFoundError`` naming the path; a file t
 model of this kind is a ``ModelFileError`` saying why; a model whose spaces do not fit the env
 (another ``max_candidates``, a map crop it did not see, ...) is a ``ModelMismatchError`` at
 ``reset(env)`` naming the setting, the model's value and the env's. Loading needs the ``rl``
-extra (``pip install 'acslam-env[rl]'``); importing ``policies`` does not import torch.
+extra (``pip install 'acslam-env[rl]'``; a TorchRL model needs only its torch, which the
+``marl`` extra brings too); importing ``policies`` does not import torch.
 """
 
 from __future__ import annotations
@@ -41,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from acslam_env.errors import ACSlamError
+from acslam_env.wrappers import FlatLayout, flat_space
 from acslam_env.wrappers.central import (
     central_observation_space,
     hand_counts,
@@ -59,7 +73,9 @@ __all__ = [
     "ModelFileNotFoundError",
     "ModelMismatchError",
     "RLCoordinator",
+    "is_torchrl_output",
     "load_model",
+    "read_marl_metadata",
     "read_metadata",
     "save",
 ]
@@ -67,6 +83,10 @@ __all__ = [
 FORMAT = "acslam-rl/1"
 METADATA_NAME = "acslam.json"
 KINDS = {"decentralised": "PPO", "central": "MaskablePPO"}
+# A python -m train.marl / train.ray_rollouts output folder.
+MARL_POLICY = "policy.pt"
+MARL_SETTINGS = "settings.json"
+MARL_FORMAT = "train.marl"
 _EXTRA_HINT = "the rl extra is needed: pip install 'acslam-env[rl]'"
 
 
@@ -156,12 +176,63 @@ def load_model(path: str | os.PathLike, device: str = "cpu") -> tuple[Any, dict[
     return model, record
 
 
+def is_torchrl_output(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names a TorchRL model (a folder, or a ``.pt`` file) rather than an
+    SB3 zip."""
+    path = Path(path)
+    return path.is_dir() or path.suffix == ".pt"
+
+
+def read_marl_metadata(path: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
+    """The ``policy.pt`` of a ``python -m train.marl`` / ``train.ray_rollouts`` output
+    (``path``: the folder or its ``policy.pt``) and its metadata from ``settings.json``:
+    ``algorithm`` (IPPO / MAPPO), ``kind`` ("decentralised"), ``settings`` (the env settings
+    it was trained with), ``maps``, ``train_settings``, ``spaces``.
+
+    Raises:
+        ModelFileNotFoundError: no such folder or file, or no ``policy.pt`` in the folder.
+        ModelFileError: a malformed ``settings.json``.
+    """
+    path = Path(path)
+    folder, policy = (path, path / MARL_POLICY) if path.is_dir() else (path.parent, path)
+    if not policy.is_file():
+        if path.is_dir():
+            hint = (f"; {str(path / 'model.zip')!r} is there: give it for a python -m train "
+                    "model") if (path / "model.zip").is_file() else ""
+            raise ModelFileNotFoundError(
+                f"rl: no {MARL_POLICY} in folder {str(path)!r} (a python -m train.marl / "
+                f"train.ray_rollouts output folder holds {MARL_POLICY} and {MARL_SETTINGS})"
+                f"{hint}")
+        raise ModelFileNotFoundError(f"rl: no model file at {str(path)!r}")
+    record: dict[str, Any] = {"format": MARL_FORMAT, "library": "torchrl",
+                              "kind": "decentralised", "algorithm": "IPPO/MAPPO"}
+    if not (folder / MARL_SETTINGS).is_file():
+        return policy, record
+    try:
+        meta = json.loads((folder / MARL_SETTINGS).read_text())
+        trained = dict(meta["settings"])
+        from acslam_env.cli_settings import parse_env_settings
+
+        settings = {"num_robots": trained["robots"], "coordination": trained["coordination"],
+                    "max_time_s": trained["max_time_s"],
+                    "max_candidates": trained["max_candidates"],
+                    **parse_env_settings(trained.get("env", []))}
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
+        raise ModelFileError(f"rl: {str(folder / MARL_SETTINGS)!r} is not the settings.json "
+                             f"of python -m train.marl: {type(err).__name__}: {err}") from None
+    record.update(algorithm=str(trained.get("algo", "")).upper() or "IPPO/MAPPO",
+                  settings=settings, maps=trained.get("map"), train_settings=trained,
+                  spaces=meta.get("spaces"))
+    return policy, record
+
+
 # ------------------------------------------------------------------------------ coordinator
 class RLCoordinator(Coordinator):
-    """A trained model (``python -m train``) as a coordinator.
+    """A trained model (``python -m train``, ``python -m train.marl``) as a coordinator.
 
     Args:
-        path: the model's ``.zip``.
+        path: the model's ``.zip``; or a ``train.marl`` / ``train.ray_rollouts`` output folder
+            (or its ``policy.pt``).
         deterministic: take the most probable action (True); False: sample.
         seed: seed of the sampling generator (re-made at each ``reset``), when not
             deterministic.
@@ -169,7 +240,7 @@ class RLCoordinator(Coordinator):
 
     Raises:
         ModelFileNotFoundError, ModelFileError: see the module docstring; ImportError: the rl
-            extra is not installed.
+            extra (torch, for a TorchRL model) is not installed.
     """
 
     name = "rl"
@@ -181,7 +252,16 @@ class RLCoordinator(Coordinator):
         self.deterministic = bool(deterministic)
         self.seed = int(seed)
         self.device = device
-        self.model, self.metadata = load_model(path, device=device)
+        if is_torchrl_output(path):
+            policy, self.metadata = read_marl_metadata(path)
+            try:
+                from policies.rl_torchrl import load_actor
+            except ImportError as err:
+                raise ImportError(f"rl: loading {self.path!r} needs torch: {_EXTRA_HINT} (or "
+                                  "the marl extra)") from err
+            self.model = load_actor(policy, device=device)
+        else:
+            self.model, self.metadata = load_model(path, device=device)
         self._generator = None
 
     @classmethod
@@ -204,13 +284,18 @@ class RLCoordinator(Coordinator):
         return self.metadata["kind"] == "central"
 
     @property
+    def torchrl(self) -> bool:
+        """Whether the model is a ``train.marl`` actor (a ``policies.rl_torchrl.MarlActor``)."""
+        return self.metadata.get("library") == "torchrl"
+
+    @property
     def hand_points(self) -> bool:
         """Whether the central model also chooses how many points each robot hands the
         server (``CentralEnv(hand_points=True)``: its observation has ``phase``)."""
         return "phase" in getattr(self.model.observation_space, "spaces", {})
 
     def _on_reset(self) -> None:
-        self._check_spaces()
+        (self._check_actor if self.torchrl else self._check_spaces)()
         import torch
 
         self._generator = torch.Generator(device=self.model.device)
@@ -224,8 +309,9 @@ class RLCoordinator(Coordinator):
 
     def _choose_decentralised(self, idle: list[str], observations: Observations) -> dict:
         wait = self.env.wait_action
-        batch = _stack([observations[a] for a in idle])
-        actions = self._actions(batch)
+        rows = [observations[a] for a in idle]
+        actions = self._actions(_stack([FlatLayout.flatten(o) for o in rows] if self.torchrl
+                                       else rows))
         goals: dict[str, int] = {}
         for agent, action in zip(idle, actions, strict=True):
             if len(goals) >= self.capacity:
@@ -266,19 +352,22 @@ class RLCoordinator(Coordinator):
         return goals
 
     def _actions(self, batch: dict[str, np.ndarray]) -> np.ndarray:
-        """Actions (B,) of the model for a batch of observations, masks applied."""
+        """Actions (B,) of the model for a batch of observations (the env's Dict layout; for
+        a TorchRL actor ``FlatLayout``'s), masks applied: the most probable, or sampled."""
         import torch
 
-        policy = self.model.policy
-        policy.set_training_mode(False)
-        tensors, _ = policy.obs_to_tensor(batch)
-        with torch.no_grad():
-            distribution = policy.get_distribution(tensors)
-            if self.deterministic:
-                actions = distribution.distribution.probs.argmax(dim=-1)
-            else:
-                probs = distribution.distribution.probs
-                actions = torch.multinomial(probs, 1, generator=self._generator).squeeze(-1)
+        if self.torchrl:
+            probs = self.model.probabilities(batch["observation"], batch["action_mask"])
+        else:
+            policy = self.model.policy
+            policy.set_training_mode(False)
+            tensors, _ = policy.obs_to_tensor(batch)
+            with torch.no_grad():
+                probs = policy.get_distribution(tensors).distribution.probs
+        if self.deterministic:
+            actions = probs.argmax(dim=-1)
+        else:
+            actions = torch.multinomial(probs, 1, generator=self._generator).squeeze(-1)
         return actions.cpu().numpy()
 
     # ----------------------------------------------------------------------- checks
@@ -313,6 +402,33 @@ class RLCoordinator(Coordinator):
             raise ModelMismatchError(f"rl: model {self.path!r} ({self.metadata['kind']}, "
                                      f"{self.metadata['algorithm']}) does not fit this env"
                                      f"{where}: " + "; ".join(problems))
+
+    def _check_actor(self) -> None:
+        """Raise ModelMismatchError unless the TorchRL actor takes this env's ``FlatLayout``
+        vector and scores its K + 1 actions."""
+        env = self.env
+        cfg = env.config
+        size = flat_space(env.observation_space(env.possible_agents[0]))["observation"].shape[0]
+        model_k, model_size = self.model.actions - 1, self.model.observation_size
+        problems = []
+        if model_k != cfg.max_candidates:
+            problems.append(f"max_candidates: the model was trained with {model_k}, the env has "
+                            f"{cfg.max_candidates}")
+        elif model_size != size:
+            extra = model_size - 8 * (model_k + 1)  # the map crop's P² floats
+            crop = int(round(max(extra, 0) ** 0.5))
+            if crop * crop == extra and crop != cfg.obs_map_crop_px:
+                problems.append(f"obs_map_crop_px: the model was trained with {crop}, the env "
+                                f"has {cfg.obs_map_crop_px}")
+            else:
+                problems.append(f"observation size: the model takes {model_size} floats, this "
+                                f"env's FlatLayout vector has {size}")
+        if problems:
+            trained = self.metadata.get("settings")
+            where = f" (trained on {trained})" if trained else ""
+            raise ModelMismatchError(f"rl: model {self.path!r} ({self.metadata['kind']}, "
+                                     f"{self.metadata['algorithm']}, TorchRL) does not fit this "
+                                     f"env{where}: " + "; ".join(problems))
 
     def __repr__(self) -> str:
         return (f"RLCoordinator(path={self.path!r}, kind={self.metadata['kind']!r}, "
