@@ -14,8 +14,10 @@ each iteration waits for every worker and yields their ``--frames-per-batch / --
 steps each, stacked as a ``(workers, T)`` batch (GAE runs along T); the driver runs the PPO
 update, and ``update_policy_weights_()`` sends the actor's new weights to every worker before
 it collects again, so each batch comes from the policy the update starts from (on-policy, as in
-``train.marl``). The envs are seeded; the workers' action sampling draws from each worker
-process's own torch generator, which is not, so two runs of the same seed differ.
+``train.marl``). A run is reproducible from ``--seed``: the actor's ``MaskedCategorical``
+samples from the torch generator of the process it runs in, so each worker's env factory
+(``worker_env``, run in that worker's process) seeds that process's generator with the
+worker's seed as it builds the env, and the batches are stacked in worker order.
 
 Why not RLlib: its new API stack takes a PettingZoo ``ParallelEnv`` through
 ``ParallelPettingZooEnv``, but action masking needs a custom ``RLModule`` that reads the mask
@@ -50,6 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import ray
+import torch
 from torchrl.collectors.distributed import RayCollector
 from torchrl.envs import TransformedEnv
 from torchrl.modules import ProbabilisticActor
@@ -57,7 +60,8 @@ from torchrl.modules import ProbabilisticActor
 from acslam_env.errors import ConfigError
 from train.marl import COLLECTOR_KWARGS, MarlSettings, make_env, parser, train
 
-__all__ = ["RaySettings", "main", "ray_collector", "run", "start_ray", "worker_seed"]
+__all__ = ["RaySettings", "main", "ray_collector", "run", "start_ray", "worker_env",
+           "worker_seed"]
 
 
 @dataclass
@@ -95,6 +99,16 @@ def worker_seed(settings: MarlSettings, index: int) -> int:
     return settings.seed + 1000 * (index + 1)
 
 
+def worker_env(settings: MarlSettings, index: int) -> TransformedEnv:
+    """Worker ``index``'s env (seeded ``worker_seed``), built in the worker's process; it also
+    seeds that process's torch generator, which the actor's action sampling draws from (a Ray
+    worker is a process of its own; TorchRL's ``EnvCreator`` also builds one copy in the
+    driver to read the specs, where ``ray_collector`` keeps the driver's generator as it was)."""
+    seed = worker_seed(settings, index)
+    torch.manual_seed(seed)
+    return make_env(settings, seed=seed)
+
+
 def start_ray(settings: RaySettings) -> dict[str, float]:
     """Join (``--address``) or start (``ray.init()``) a Ray cluster; its resources."""
     if settings.address:
@@ -115,14 +129,14 @@ def ray_collector(env: TransformedEnv, actor: ProbabilisticActor,
     ``--frames-per-batch`` env steps in all (``env``, the driver's copy, only sized the
     networks). Ray must be initialised."""
     del env
-    make = [functools.partial(make_env, settings, seed=worker_seed(settings, i))
-            for i in range(settings.workers)]
-    collector = RayCollector(
-        make, actor, frames_per_batch=settings.frames_per_batch, total_frames=settings.frames,
-        sync=True, num_collectors=settings.workers,
-        remote_configs={"num_cpus": settings.cpus_per_worker, "num_gpus": 0,
-                        "memory": settings.worker_memory_mb * 2 ** 20},
-        collector_kwargs={"device": "cpu", **COLLECTOR_KWARGS})
+    make = [functools.partial(worker_env, settings, i) for i in range(settings.workers)]
+    with torch.random.fork_rng(devices=[]):  # the driver's copies must not reseed it
+        collector = RayCollector(
+            make, actor, frames_per_batch=settings.frames_per_batch,
+            total_frames=settings.frames, sync=True, num_collectors=settings.workers,
+            remote_configs={"num_cpus": settings.cpus_per_worker, "num_gpus": 0,
+                            "memory": settings.worker_memory_mb * 2 ** 20},
+            collector_kwargs={"device": "cpu", **COLLECTOR_KWARGS})
     # Connects the weight sync and sends the actor's weights: later calls without an
     # argument send the same actor's current weights.
     collector.update_policy_weights_(actor)
