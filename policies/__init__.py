@@ -11,19 +11,6 @@
 or, the same loop with listeners called after reset and every step (``acslam_env.rollout``):
 ``outcome = policies.run_episode(env, coordinator, seed=0, listeners=[...])``.
 
-name           method
-=============  ===========================================================================
-``acslam``     Ahmed et al., MFI 2024: merged list, PER_UNK / RAD frontier management,
-               D-optimality reward matrices, spread R - K/d², priorities, GOAL_SKIP_WAIT
-``mags``       Placed & Castellanos, IROS 2021, on each robot's own frontiers (MAGS)
-``frontier``   Yamauchi 1997: nearest own frontier by path length
-``utility``    Burgard et al., T-RO 2005: utility reduction near assigned targets
-``hungarian``  optimal assignment (Kuhn 1955) on path length minus information gain
-``random``     a uniformly random reachable candidate
-``rl``         a model trained by ``python -m train`` (``make("rl", path=...)``; needs the
-               ``rl`` extra, imported only when a model is loaded)
-=============  ===========================================================================
-=======
 ================  ===========================================================================
 name              method
 ================  ===========================================================================
@@ -36,8 +23,9 @@ name              method
 ``utility``       Burgard et al., T-RO 2005: utility reduction near assigned targets
 ``hungarian``     optimal assignment (Kuhn 1955) on path length minus information gain
 ``random``        a uniformly random reachable candidate
-``rl``            a model trained by ``python -m train`` (``make("rl", path=...)``; needs the
-                  ``rl`` extra, imported only when a model is loaded)
+``rl``            a model trained by ``python -m train`` or ``python -m train.marl``
+                  (``make("rl", path=...)``: a model.zip, or a train.marl output folder; needs
+                  torch, imported only when a model is loaded)
 ================  ===========================================================================
 
 ``make(name, **params)`` builds one; ``env_settings(name)`` the env settings it declares it

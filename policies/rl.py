@@ -45,6 +45,7 @@ extra (``pip install 'acslam-env[rl]'``; a TorchRL model needs only its torch, w
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 from collections.abc import Mapping
@@ -53,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ACSlamError
 from acslam_env.wrappers import FlatLayout, flat_space
 from acslam_env.wrappers.central import (
@@ -211,8 +213,6 @@ def read_marl_metadata(path: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
     try:
         meta = json.loads((folder / MARL_SETTINGS).read_text())
         trained = dict(meta["settings"])
-        from acslam_env.cli_settings import parse_env_settings
-
         settings = {"num_robots": trained["robots"], "coordination": trained["coordination"],
                     "max_time_s": trained["max_time_s"],
                     "max_candidates": trained["max_candidates"],
@@ -416,7 +416,7 @@ class RLCoordinator(Coordinator):
                             f"{cfg.max_candidates}")
         elif model_size != size:
             extra = model_size - 8 * (model_k + 1)  # the map crop's P² floats
-            crop = int(round(max(extra, 0) ** 0.5))
+            crop = math.isqrt(max(extra, 0))
             if crop * crop == extra and crop != cfg.obs_map_crop_px:
                 problems.append(f"obs_map_crop_px: the model was trained with {crop}, the env "
                                 f"has {cfg.obs_map_crop_px}")

@@ -21,6 +21,7 @@ actor's, so a change of the network in ``train.marl`` shows there.
 
 from __future__ import annotations
 
+import itertools
 import os
 
 import numpy as np
@@ -88,7 +89,7 @@ def load_actor(path: str | os.PathLike, device: str = "cpu") -> MarlActor:
     shapes = [tuple(params[f"{i}.weight"].shape) for i in layers if f"{i}.weight" in params]
     if (not layers or layers != list(range(0, 2 * len(layers), 2)) or set(params) != expected
             or any(len(s) != 2 for s in shapes)
-            or any(a[0] != b[1] for a, b in zip(shapes, shapes[1:], strict=False))):
+            or any(a[0] != b[1] for a, b in itertools.pairwise(shapes))):
         raise ModelFileError(
             f"rl: {where} is not the actor of python -m train.marl: expected one MLP shared "
             f"by every robot, {PARAMS_PREFIX}{{0,2,4}}.weight/bias with 2-D weights; got "

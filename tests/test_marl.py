@@ -1,5 +1,6 @@
 """IPPO / MAPPO through TorchRL (``train.marl``) and Ray-launched collectors
-(``train.ray_rollouts``): the env wrapper, masking, one update, a tiny run, the Ray workers.
+(``train.ray_rollouts``): the env wrapper, masking, one update, a tiny run, the trained actor as
+the ``rl`` coordinator, the Ray workers and their seeding.
 
 Skipped without the ``marl`` extra (torchrl) or, for the Ray tests, the ``ray`` extra.
 """
@@ -139,6 +140,103 @@ def test_training_runs_end_to_end_and_saves_a_loadable_policy(tmp_path, capsys):
     assert any(not torch.equal(v, initial[k]) for k, v in saved.items())  # it learned
 
 
+# ------------------------------------------------------------------- the trained actor as policy
+EVAL = {"map": "small", "num_robots": 2, "max_time_s": 30.0, "slam": "perfect",
+        "lidar_beams": 90}
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A tiny MAPPO run (K = 16 on the eval env's settings): its output folder."""
+    out = tmp_path_factory.mktemp("mappo")
+    marl.train(_settings(algo="mappo", frames=20, frames_per_batch=20, minibatch_size=10,
+                         epochs=1, env=["slam=perfect", "lidar_beams=90"], out=str(out)))
+    return out
+
+
+def _episode(coordinator, seed=3, **changes):
+    """One whole episode of ``coordinator``: (actions, goals given, final coverage); every
+    action is checked against the mask."""
+    env = acslam_env.parallel_env(**{**EVAL, "max_candidates": 16, **changes})
+    obs, infos = env.reset(seed=seed)
+    coordinator.reset(env)
+    taken, goals = [], 0
+    while env.agents:
+        actions = coordinator.act(obs, infos)
+        for agent, a in actions.items():
+            assert obs[agent]["action_mask"][a], (agent, a)
+        taken.append(actions)
+        obs, _, _, _, infos = env.step(actions)
+        goals += sum(e["kind"] == "goal_assigned" for i in infos.values() for e in i["events"])
+    return taken, goals, infos["robot_0"]["coverage"]
+
+
+def test_a_marl_output_runs_as_the_rl_coordinator(trained):
+    import policies
+
+    coordinator = policies.make("rl", path=trained)
+    assert coordinator.torchrl and not coordinator.central
+    assert coordinator.metadata["algorithm"] == "MAPPO"
+    assert coordinator.metadata["settings"]["max_candidates"] == 16
+    taken, goals, coverage = _episode(coordinator)
+    assert len(taken) >= 3 and goals >= 2 and coverage > 0.2
+    # Deterministic: the same episode again, from the folder or from its policy.pt.
+    assert _episode(policies.make("rl", path=trained / "policy.pt"))[0] == taken
+    assert _episode(coordinator)[0] == taken
+    # Sampling: seeded, so the same seed gives the same episode.
+    sampled = _episode(policies.make("rl", path=trained, deterministic=False, seed=1))[0]
+    assert _episode(policies.make("rl", path=trained, deterministic=False, seed=1))[0] == sampled
+    # More robots than in training: the shared actor acts for each on its own observation.
+    assert _episode(coordinator, num_robots=3)[1] >= 2
+
+
+def test_the_coordinator_acts_as_the_trained_actor(trained):
+    """The actor rebuilt with torch alone gives the TorchRL actor's logits, and its most
+    probable allowed action is the MaskedCategorical's deterministic one."""
+    from tensordict.nn import InteractionType, set_interaction_type
+
+    from policies.rl_torchrl import load_actor
+
+    actor, settings = marl.load_actor(trained)
+    env = marl.make_env(settings)
+    td = env.rollout(15, actor, break_when_any_done=False)
+    env.close()
+    rebuilt = load_actor(trained / "policy.pt")
+    with torch.no_grad():
+        logits = actor.module[0](td.clone())[GROUP, "logits"]
+        with set_interaction_type(InteractionType.DETERMINISTIC):
+            mode = actor(td.clone())[GROUP, "action"]
+    assert torch.equal(rebuilt.net(td[OBS]), logits)
+    probs = rebuilt.probabilities(td[OBS].numpy(), td[GROUP, "action_mask"].numpy())
+    assert torch.equal(probs.argmax(-1), mode)
+    assert (probs[~td[GROUP, "action_mask"]] == 0).all()
+
+
+def test_a_marl_model_on_another_env_or_folder_raises_clearly(trained, tmp_path):
+    import policies
+    from policies.rl import ModelFileError, ModelFileNotFoundError, ModelMismatchError
+
+    coordinator = policies.make("rl", path=trained)
+    env = acslam_env.parallel_env(**EVAL, max_candidates=32)
+    env.reset(seed=0)
+    with pytest.raises(ModelMismatchError) as err:
+        coordinator.reset(env)
+    assert "max_candidates: the model was trained with 16, the env has 32" in str(err.value)
+    env = acslam_env.parallel_env(**EVAL, max_candidates=16, obs_map_crop_px=16)
+    env.reset(seed=0)
+    with pytest.raises(ModelMismatchError, match="obs_map_crop_px: the model was trained with "
+                                                 "0, the env has 16"):
+        coordinator.reset(env)
+    with pytest.raises(ModelFileNotFoundError, match=r"no policy\.pt in folder"):
+        policies.make("rl", path=tmp_path)
+    (tmp_path / "policy.pt").write_text("not a torch file")
+    with pytest.raises(ModelFileError, match="could not be read as a torch file"):
+        policies.make("rl", path=tmp_path)
+    torch.save({"actor": {"weight": torch.zeros(2, 2)}}, tmp_path / "policy.pt")
+    with pytest.raises(ModelFileError, match=r"not the actor of python -m train\.marl"):
+        policies.make("rl", path=tmp_path)
+
+
 def test_bad_settings_exit_with_status_2(capsys):
     assert marl.main(["--algo", "qmix"]) == 2
     assert "--algo must be one of ippo, mappo" in capsys.readouterr().err
@@ -181,6 +279,20 @@ def test_ray_collectors_return_the_frames_asked_and_follow_new_weights(env, loca
         assert (third[GROUP, "action"] == wait).all()
     finally:
         collector.shutdown()
+
+
+def test_a_seeded_ray_run_is_reproducible(local_ray, tmp_path):
+    """The workers seed their processes' torch generators: the same seed, the same policy."""
+    from train import ray_rollouts
+
+    saved = []
+    for run in ("a", "b"):
+        settings = ray_rollouts.RaySettings(**TINY, workers=2, frames_per_batch=20, frames=40,
+                                            minibatch_size=10, epochs=1, algo="ippo",
+                                            out=str(tmp_path / run))
+        marl.train(settings, make_collector=ray_rollouts.ray_collector)
+        saved.append(torch.load(tmp_path / run / "policy.pt", weights_only=True)["actor"])
+    assert all(torch.equal(v, saved[1][k]) for k, v in saved[0].items())
 
 
 def test_ray_settings_need_whole_shares_per_worker():
