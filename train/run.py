@@ -146,14 +146,6 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
                  Checkpoints(settings.checkpoint_every, out / "checkpoints", metadata,
                              wall_offset),
                  Evaluation(settings, out, wall_offset)]
-    if settings.reward == "coverage_time" and settings.gamma < 1:
-        # Seen here: a hand-points policy learnt to keep the server busy, so that fewer, longer
-        # steps were discounted less, and its coverage fell.
-        print(f"[train] note: --gamma {settings.gamma} discounts per decision step, and a step "
-              "lasts as long as the env takes to the next decision: a policy can raise its "
-              "return by making steps longer (far goals, a busy server) rather than covering "
-              "more; with --reward coverage_time, --gamma 1 makes the return the time-averaged "
-              "coverage itself")
     remaining, note = timesteps_to_learn(settings, model.num_timesteps)
     if note:
         print(f"[train] {note}")
