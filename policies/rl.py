@@ -55,7 +55,6 @@ from typing import Any
 import numpy as np
 
 from acslam_env.cli_settings import parse_env_settings
-from acslam_env.errors import ACSlamError
 from acslam_env.wrappers import FlatLayout, flat_space
 from acslam_env.wrappers.central import (
     central_observation_space,
@@ -66,6 +65,7 @@ from acslam_env.wrappers.central import (
     with_hand_keys,
 )
 from policies.base import Coordinator, Infos, Observations, allowed_candidates
+from policies.rl_errors import ModelFileError, ModelFileNotFoundError, ModelMismatchError
 
 __all__ = [
     "FORMAT",
@@ -90,18 +90,6 @@ MARL_POLICY = "policy.pt"
 MARL_SETTINGS = "settings.json"
 MARL_FORMAT = "train.marl"
 _EXTRA_HINT = "the rl extra is needed: pip install 'acslam-env[rl]'"
-
-
-class ModelFileNotFoundError(ACSlamError, FileNotFoundError):
-    """The model file does not exist; the message names the path."""
-
-
-class ModelFileError(ACSlamError, ValueError):
-    """The file is not a model this coordinator can run; the message says why."""
-
-
-class ModelMismatchError(ACSlamError, ValueError):
-    """The model's spaces do not fit the env; the message names what differs."""
 
 
 # ------------------------------------------------------------------------------ file format
