@@ -77,7 +77,7 @@ def test_replay_help(capsys):
     (["--out", "x.avi"], "error: --out 'x.avi': the video's name must end in .gif or .mp4\n"),
     (["--fps", "0", "--out", "x.gif"], "error: --fps must be > 0, got 0.0\n"),
     (["--map", "nowhere", "--out", "x.gif"],
-     "error: setting 'map' is 'nowhere': neither a map name (office, hospital, small, "
+     "error: setting 'map' is 'nowhere': neither a map name (office, hospital, small, open_plan, "
      "willow_garage, aws_hospital, aws_small_house, aws_bookstore) nor the path of a "
      "map_server .yaml file\n"),
 ])

@@ -272,7 +272,7 @@ def test_load_world_names_the_valid_maps_for_an_unknown_name() -> None:
         load_world("wilow_garage")
     assert str(info.value) == (
         "setting 'map' is 'wilow_garage' (did you mean willow_garage?): neither a map name "
-        "(office, hospital, small, willow_garage, aws_hospital, aws_small_house, "
+        "(office, hospital, small, open_plan, willow_garage, aws_hospital, aws_small_house, "
         "aws_bookstore) nor the path of a map_server .yaml file")
 
 
@@ -297,7 +297,7 @@ def test_load_world_refuses_a_map_seed_for_a_fixed_floor_plan(name: str) -> None
         load_world(name, map_seed=3)
     assert str(info.value) == (
         f"setting 'map_seed' is 3, but map {name!r} is a fixed floor plan; map_seed draws a "
-        "fresh layout of a procedural preset (office, hospital, small): leave it None")
+        "fresh layout of a procedural preset (office, hospital, small, open_plan): leave it None")
 
 
 def test_shipped_maps_carry_their_licences() -> None:
@@ -322,7 +322,8 @@ def centre_free_components(grid: OccupancyGrid, radius_m: float) -> int:
 
 @pytest.mark.parametrize(
     ("kind", "area_m2"),
-    [("office", 150.0), ("office", 700.0), ("hospital", 300.0), ("hospital", 1200.0)],
+    [("office", 150.0), ("office", 700.0), ("hospital", 300.0), ("hospital", 1200.0),
+     ("open_plan", 60.0), ("open_plan", 400.0), ("open_plan", 1500.0)],
 )
 def test_floorplan_is_deterministic_sized_closed_and_connected(kind: str, area_m2: float) -> None:
     grid = generate_floorplan(kind, area_m2, seed=3)
@@ -345,8 +346,46 @@ def test_floorplan_seeds_differ() -> None:
     assert a.shape != b.shape or not np.array_equal(a.cells, b.cells)
 
 
+def test_open_plan_seeds_differ_and_the_preset_is_its_fixed_seed() -> None:
+    a = generate_floorplan("open_plan", 500.0, seed=0)
+    b = generate_floorplan("open_plan", 500.0, seed=1)
+    assert a.shape != b.shape or not np.array_equal(a.cells, b.cells)
+    # The preset: kind open_plan, 800 m², layout seed 3; map_seed draws another layout.
+    np.testing.assert_array_equal(make_preset("open_plan").cells,
+                                  generate_floorplan("open_plan", 800.0, seed=3).cells)
+    np.testing.assert_array_equal(load_world("open_plan", map_seed=7).cells,
+                                  generate_floorplan("open_plan", 800.0, seed=7).cells)
+
+
+def swept_share(grid: OccupancyGrid, radius_m: float) -> float:
+    """Share of the free area a disc of ``radius_m`` sweeps when it moves about the largest
+    region its centre can reach: centres are the free cells farther than ``radius_m`` from
+    every occupied cell (scipy's exact Euclidean distance transform, not the package's mask);
+    the swept cells are those within ``radius_m`` of that region."""
+    free = grid.cells == FREE
+    clearance_m = ndimage.distance_transform_edt(free) * grid.resolution_m
+    labels, count = ndimage.label(clearance_m > radius_m, structure=np.ones((3, 3)))
+    assert count >= 1
+    largest = labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
+    swept = ndimage.distance_transform_edt(~largest) * grid.resolution_m <= radius_m
+    return float(np.count_nonzero(swept & free) / np.count_nonzero(free))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_open_plan_is_open(seed: int) -> None:
+    """A disc 1.2 m across (wider than any door, 0.9-1.2 m; narrower than the desk aisles,
+    1.3-1.6 m, and the openings between halls, 3-5 m) sweeps most of an open-plan floor, but
+    in an office of the same size only the corridors and the few rooms joined to them
+    without a door."""
+    open_plan = swept_share(generate_floorplan("open_plan", 800.0, seed=seed), 0.6)
+    office = swept_share(generate_floorplan("office", 800.0, seed=seed), 0.6)
+    assert open_plan > 0.8
+    assert office < 0.7
+    assert open_plan > office + 0.2
+
+
 def test_floorplan_rejects_bad_settings() -> None:
-    with pytest.raises(ConfigError, match="office, hospital"):
+    with pytest.raises(ConfigError, match="office, hospital, open_plan"):
         generate_floorplan("castle", 500.0, seed=0)
     with pytest.raises(ConfigError, match="area_m2"):
         generate_floorplan("office", 10.0, seed=0)
@@ -355,12 +394,12 @@ def test_floorplan_rejects_bad_settings() -> None:
 
 
 def test_presets() -> None:
-    assert procedural_presets() == ("office", "hospital", "small")
+    assert procedural_presets() == ("office", "hospital", "small", "open_plan")
     assert shipped_maps() == ("willow_garage", "aws_hospital", "aws_small_house",
                               "aws_bookstore")
     assert presets() == procedural_presets() + shipped_maps()
     assert acslam_env.presets() == presets()
-    with pytest.raises(ConfigError, match="office, hospital, small"):
+    with pytest.raises(ConfigError, match="office, hospital, small, open_plan"):
         make_preset("mansion")
     small = make_preset("small")
     np.testing.assert_array_equal(small.cells, make_preset("small").cells)
@@ -374,7 +413,8 @@ def test_presets() -> None:
     assert np.count_nonzero(reach) * small.cell_area_m2 > 0.9 * small.free_area_m2()
 
 
-@pytest.mark.parametrize(("name", "area_m2"), [("office", 2000.0), ("hospital", 1200.0)])
+@pytest.mark.parametrize(("name", "area_m2"), [("office", 2000.0), ("hospital", 1200.0),
+                                              ("open_plan", 800.0)])
 def test_large_presets_size(name: str, area_m2: float) -> None:
     grid = make_preset(name)
     assert grid.free_area_m2() == pytest.approx(area_m2, rel=0.15)

@@ -1,7 +1,7 @@
 """The worlds by name: procedural presets, the shipped real floor plans, and map_server files.
 
     from acslam_env.world import load_world, presets
-    presets()                       # ('office', 'hospital', 'small', 'willow_garage', ...)
+    presets()                       # ('office', 'hospital', 'small', 'open_plan', ...)
     grid = load_world("willow_garage")
     grid = load_world("hospital", map_seed=7)          # a fresh procedural hospital layout
     grid = load_world(pathlib.Path("maps/lab.yaml"))   # any map_server yaml
@@ -12,6 +12,8 @@
 ``office``             procedural office, about 2000 m² (``map_seed``: a fresh layout)
 ``hospital``           procedural hospital, about 1200 m²
 ``small``              procedural offices, about 150 m²
+``open_plan``          procedural open-plan floor, about 800 m²: halls of desk islands and
+                       columns, a strip of meeting rooms and a core
 ``willow_garage``      the Willow Garage office, 2002 m² free (CC-BY-3.0)
 ``aws_hospital``       the AWS RoboMaker hospital, 1180 m² (MIT-0)
 ``aws_small_house``    the AWS RoboMaker small house, 158 m² (MIT-0)

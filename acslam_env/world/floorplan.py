@@ -1,4 +1,5 @@
-"""Seeded procedural floor plans of office buildings and hospitals, as ground-truth grids.
+"""Seeded procedural floor plans of office buildings, hospitals and open-plan floors, as
+ground-truth grids.
 
 A building is a stack of *bands* along y, each a double-loaded corridor: a row of rooms, the
 corridor, another row of rooms. Crossing corridors run along y through every band and join them.
@@ -6,8 +7,18 @@ Room rows are cut into rooms 3–6 m wide (office) or wards 3.5–6.5 m wide (ho
 opens onto its corridor through a door 0.9–1.2 m wide. Offices get a few larger rooms (meeting
 rooms with a table) and open-plan areas with desk islands; hospitals get wider corridors, wards
 with beds against the back wall, treatment rooms with tables and cabinets, and a lobby with a
-reception desk and benches. Walls are 0.10–0.15 m thick, the outer wall is closed, and every cell
-outside the building is OCCUPIED.
+reception desk and benches.
+
+An open-plan floor (``open_plan``) is one large hall, or two or three halls side by side along x
+joined by wide openings (3–5 m, one over the main aisle and, in a deep hall, another), with a
+main aisle 1.8–2.6 m wide running along x through every hall, islands of desks on both sides of
+it (the office's open-plan areas), and square columns (0.4–0.6 m, 6.5–8.5 m apart) wherever 1 m
+of floor stays clear around them. A floor deeper than 12 m has a strip of small enclosed rooms
+4–5.5 m deep along one long wall: meeting rooms with a table, offices, and a core (a stair well
+and a row of toilet cubicles), each with a door onto the hall.
+
+Walls are 0.10–0.15 m thick, the outer wall is closed, and every cell outside the building is
+OCCUPIED.
 
 Every random draw comes from one ``np.random.default_rng(seed)``: the same arguments give the same
 grid. The building's length is adjusted until the free area is within a few per cent of the one
@@ -28,12 +39,13 @@ from acslam_env.errors import ConfigError
 from acslam_env.world.grid import FREE, OCCUPIED, OccupancyGrid
 from acslam_env.world.reachability import center_free_mask
 
-KINDS = ("office", "hospital")
+KINDS = ("office", "hospital", "open_plan")
 _PRESETS: dict[str, tuple[str, float, int]] = {
     # name: (kind, free area [m²], the seed of its fixed layout)
     "office": ("office", 2000.0, 2),
     "hospital": ("hospital", 1200.0, 2),
     "small": ("office", 150.0, 4),
+    "open_plan": ("open_plan", 800.0, 3),
 }
 _MIN_AREA_M2 = 50.0
 _MAX_AREA_M2 = 20000.0
@@ -83,7 +95,23 @@ _STYLES = {
         crossing_every_m=30.0,
         aspect=(1.2, 1.8),
     ),
+    # Open plan: corridor_m is the main aisle's width, room_depth_m the depth of the strip of
+    # enclosed rooms, crossing_every_m about one hall per this building length.
+    "open_plan": _Style(
+        corridor_m=(1.8, 2.6),
+        room_depth_m=(4.0, 5.5),
+        room_width_m=(3.0, 7.0),
+        merge_prob=0.25,
+        crossing_every_m=22.0,
+        aspect=(1.2, 2.0),
+    ),
 }
+# Open plan: a floor at least this deep [m] (inside the outer walls) gets a strip of rooms.
+_OPEN_ROOMS_MIN_DEPTH_M = 12.0
+# Open plan: the width [m] of the openings between halls, and the depth [m] of a hall beyond
+# which its partition walls get a second opening.
+_OPEN_GAP_M = (3.0, 5.0)
+_OPEN_SECOND_GAP_DEPTH_M = 12.0
 
 
 @dataclass(frozen=True)
@@ -109,8 +137,22 @@ class _Room:
     corridor_above: bool  # the corridor is on the room's high-y side (the door wall)
 
 
+@dataclass(frozen=True)
+class _OpenSection:
+    """What stays fixed of an open-plan floor while its length is adjusted: sizes in cells."""
+
+    wall: int  # inner wall thickness
+    outer: int  # outer wall thickness
+    outside: int  # occupied border outside the outer wall
+    depth: int  # inside the outer walls, along y
+    rooms: int  # depth of the strip of enclosed rooms; 0: none
+    rooms_below: bool  # the strip is along the low-y wall (else the high-y one)
+    aisle: int  # width of the main aisle
+
+
 def procedural_presets() -> tuple[str, ...]:
-    """The names of the procedural built-in worlds: ("office", "hospital", "small").
+    """The names of the procedural built-in worlds: ("office", "hospital", "small",
+    "open_plan").
 
     ``acslam_env.presets()`` lists these and the shipped real floor plans."""
     return tuple(_PRESETS)
@@ -121,8 +163,8 @@ def make_preset(name: str, seed: int | None = None) -> OccupancyGrid:
 
     Args:
         name: one of ``procedural_presets()``: ``office`` (about 2000 m² of offices),
-            ``hospital`` (about 1200 m²) or ``small`` (about 150 m²: a corridor and a few
-            rooms).
+            ``hospital`` (about 1200 m²), ``small`` (about 150 m²: a corridor and a few
+            rooms) or ``open_plan`` (about 800 m²: open-plan halls of desks).
         seed: None for the preset's fixed layout; an int for a fresh layout of the same kind
             and size.
 
@@ -142,7 +184,7 @@ def generate_floorplan(
     """A random building of the given kind with about ``area_m2`` [m²] of free space.
 
     Args:
-        kind: ``"office"`` or ``"hospital"``.
+        kind: ``"office"``, ``"hospital"`` or ``"open_plan"``.
         area_m2: free floor area to aim for [m²], in [50, 20000]; the result is within 4 %
             of it in almost every case and always within 15 %.
         seed: seed (>= 0) of the one generator every draw comes from.
@@ -169,10 +211,17 @@ def generate_floorplan(
 
     style = _STYLES[kind]
     rng = np.random.default_rng(seed)
-    section, length = _draw_section(rng, style, area, res)
+    section: _Section | _OpenSection
+    if kind == "open_plan":
+        section, length = _draw_open_section(rng, style, area, res)
+    else:
+        section, length = _draw_section(rng, style, area, res)
     fallback: tuple[float, np.ndarray] | None = None
     for _ in range(_MAX_ATTEMPTS):
-        cells = _build(rng, kind, style, section, length, res)
+        if isinstance(section, _OpenSection):
+            cells = _build_open(rng, style, section, length, res)
+        else:
+            cells = _build(rng, kind, style, section, length, res)
         if not _is_connected(cells, res):
             continue
         free_m2 = float(np.count_nonzero(cells == FREE)) * res * res
@@ -287,6 +336,178 @@ def _build(
                     room = _Room(r0, r1, y0, y1, corridor_above)
                     _carve_room(rng, kind, cells, room, t, res)
     return cells
+
+
+def _draw_open_section(
+    rng: np.random.Generator, style: _Style, area: float, res: float
+) -> tuple[_OpenSection, int]:
+    """The cross-section of an open-plan floor and a first guess of its inner length [cells]."""
+    wall = _cells(rng.uniform(*_WALL_M), res)
+    outer = max(wall, _cells(_OUTER_WALL_M, res))
+    aisle = _cells(rng.uniform(*style.corridor_m), res)
+    # Desk islands, columns and walls take about a quarter of an open-plan floor.
+    footprint_m2 = area / 0.75
+    aspect = rng.uniform(*style.aspect)
+    depth_m = max(math.sqrt(footprint_m2 / aspect), 5.0)
+    rooms = 0
+    if depth_m >= _OPEN_ROOMS_MIN_DEPTH_M:
+        rooms = _cells(rng.uniform(*style.room_depth_m), res)
+    section = _OpenSection(
+        wall=wall,
+        outer=outer,
+        outside=_cells(_OUTSIDE_M, res),
+        depth=_cells(depth_m, res),
+        rooms=rooms,
+        rooms_below=bool(rng.random() < 0.5),
+        aisle=aisle,
+    )
+    return section, _cells(footprint_m2 / depth_m, res)
+
+
+def _build_open(
+    rng: np.random.Generator, style: _Style, section: _OpenSection, length: int, res: float
+) -> np.ndarray:
+    """One open-plan floor with ``length`` cells between the outer walls, as int8 cells."""
+    s = section
+    t = s.wall
+    y_in0 = s.outside + s.outer
+    y_in1 = y_in0 + s.depth
+    x_in0 = s.outside + s.outer
+    x_in1 = x_in0 + length
+    cells = np.full((y_in1 + s.outer + s.outside, x_in1 + s.outer + s.outside), OCCUPIED,
+                    dtype=np.int8)
+    # The hall's y range, and the strip of rooms beside it behind a wall.
+    if s.rooms and s.depth - s.rooms - t >= _cells(6.0, res):
+        if s.rooms_below:
+            strip, hall = (y_in0, y_in0 + s.rooms), (y_in0 + s.rooms + t, y_in1)
+        else:
+            strip, hall = (y_in1 - s.rooms, y_in1), (y_in0, y_in1 - s.rooms - t)
+    else:
+        strip, hall = None, (y_in0, y_in1)
+    h0, h1 = hall
+    # The main aisle, through the middle third of the hall.
+    aisle = min(s.aisle, max(1, (h1 - h0) // 3))
+    lo = h0 + (h1 - h0) // 3
+    a0 = int(rng.integers(lo, max(lo, h1 - (h1 - h0) // 3 - aisle) + 1))
+    band = ((h0, a0), (a0, a0 + aisle), (a0 + aisle, h1))
+    cells[h0:h1, x_in0:x_in1] = FREE
+
+    # Halls side by side along x, partition walls between them with wide openings.
+    length_m = length * res
+    halls = int(np.clip(round(length_m / style.crossing_every_m), 1, 3))
+    if length_m < 2 * 12.0:
+        halls = 1
+    weights = rng.uniform(0.8, 1.2, size=halls)
+    usable = length - (halls - 1) * t
+    widths = np.floor(usable * weights / weights.sum()).astype(int)
+    widths[-1] += usable - int(widths.sum())
+    spans = []
+    x = x_in0
+    for i, w in enumerate(widths):
+        spans.append((x, x + int(w)))
+        x += int(w)
+        if i < halls - 1:
+            cells[h0:h1, x : x + t] = OCCUPIED
+            _open_partition(rng, cells, x, t, band, res)
+            x += t
+    for span in spans:
+        _desk_islands(rng, cells, span, band, res)
+    _columns(rng, cells, (x_in0, x_in1, h0, h1), res)
+
+    if strip is not None:
+        rooms = _partition(rng, x_in0, x_in1, style, t, res)
+        # The widest room of the strip (ties: the lower x) is the core.
+        core = max(range(len(rooms)), key=lambda i: (rooms[i][1] - rooms[i][0], -i))
+        for i, (r0, r1) in enumerate(rooms):
+            room = _Room(r0, r1, strip[0], strip[1], corridor_above=s.rooms_below)
+            if i == core:
+                cells[room.y0 : room.y1, room.x0 : room.x1] = FREE
+                _add_doors(rng, cells, room, t, res, 1)
+                _furnish_core(rng, cells, room, res)
+            else:
+                _carve_room(rng, "office", cells, room, t, res)
+    return cells
+
+
+def _open_partition(
+    rng: np.random.Generator,
+    cells: np.ndarray,
+    x: int,
+    wall: int,
+    band: tuple[tuple[int, int], tuple[int, int], tuple[int, int]],
+    res: float,
+) -> None:
+    """Openings in the partition wall at ``x`` between two halls: one 3–5 m wide over the main
+    aisle, and in a deep hall a second one at a random place away from it."""
+    (h0, _), (c0, c1), (_, h1) = band
+    gap = _cells(rng.uniform(*_OPEN_GAP_M), res)
+    mid = (c0 + c1) // 2
+    g0 = max(h0, mid - gap // 2)
+    cells[g0 : min(h1, g0 + gap), x : x + wall] = FREE
+    if (h1 - h0) * res > _OPEN_SECOND_GAP_DEPTH_M:
+        gap2 = _cells(rng.uniform(*_OPEN_GAP_M), res)
+        # The larger side of the aisle.
+        lo, hi = (h0, c0 - gap2) if c0 - h0 > h1 - c1 else (c1, h1 - gap2)
+        if hi > lo:
+            y = int(rng.integers(lo, hi + 1))
+            cells[y : y + gap2, x : x + wall] = FREE
+
+
+def _columns(
+    rng: np.random.Generator, cells: np.ndarray, box: tuple[int, int, int, int], res: float
+) -> None:
+    """Square columns (0.4–0.6 m) near the nodes of a grid 6.5–8.5 m apart over the box
+    (x0, x1, y0, y1) [cells]: each at the place nearest its node, within a third of the pitch,
+    where the floor 1 m around it is all free (none where there is no such place)."""
+    x0, x1, y0, y1 = box
+    side = _cells(rng.uniform(0.4, 0.6), res)
+    pitch = _cells(rng.uniform(6.5, 8.5), res)
+    clear = _cells(1.0, res)
+    reach = pitch // 3
+    foot = side + 2 * clear
+    kernel = np.ones((foot, foot), np.uint8)
+    for ny in range(y0 + pitch // 2, y1, pitch):
+        for nx in range(x0 + pitch // 2, x1, pitch):
+            # Top-left corners (of the column with its clearance) within reach of the node.
+            wy0, wx0 = max(y0, ny - reach - foot // 2), max(x0, nx - reach - foot // 2)
+            window = (cells[wy0 : min(y1, ny + reach + foot), wx0 : min(x1, nx + reach + foot)]
+                      == FREE).astype(np.uint8)
+            if window.shape[0] < foot or window.shape[1] < foot:
+                continue
+            # cv2.erode with an anchor at the kernel's corner: 1 where the whole foot is free.
+            fits = cv2.erode(window, kernel, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT,
+                             borderValue=0)
+            ys, xs = np.nonzero(fits)
+            if not len(ys):
+                continue
+            centre_y, centre_x = wy0 + ys + foot // 2, wx0 + xs + foot // 2
+            d2 = (centre_y - ny) ** 2 + (centre_x - nx) ** 2
+            best = int(np.argmin(d2))
+            if d2[best] > reach * reach:
+                continue
+            cy, cx = wy0 + int(ys[best]) + clear, wx0 + int(xs[best]) + clear
+            cells[cy : cy + side, cx : cx + side] = OCCUPIED
+
+
+def _furnish_core(rng: np.random.Generator, cells: np.ndarray, room: _Room, res: float) -> None:
+    """The building's core: a stair well against the back wall over part of the room's width,
+    and a row of toilet cubicle partitions (0.1 m walls 1.2 m apart, 1.5 m deep) beside it;
+    1.5 m in front of the door wall stays free."""
+    width_m = (room.x1 - room.x0) * res
+    depth_m = (room.y1 - room.y0) * res
+    reach_m = depth_m - 1.5
+    if width_m < 3.0 or reach_m < 1.5:
+        return
+    stair_m = min(width_m * rng.uniform(0.45, 0.6), 4.0)
+    stair_at_low_x = bool(rng.random() < 0.5)
+    along = (0.0, stair_m) if stair_at_low_x else (width_m - stair_m, width_m)
+    _put(cells, room, along, (0.0, min(reach_m, 3.0)), res)
+    # Cubicle partitions on the rest of the back wall, 1.2 m apart.
+    lo, hi = (stair_m + 1.0, width_m) if stair_at_low_x else (0.0, width_m - stair_m - 1.0)
+    x = lo + 1.2
+    while x < hi - 0.2:
+        _put(cells, room, (x, x + 0.1), (0.0, min(reach_m, 1.5)), res)
+        x += 1.2
 
 
 def _segments(
