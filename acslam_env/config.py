@@ -19,6 +19,8 @@ import numpy as np
 
 from acslam_env.errors import ConfigError
 from acslam_env.profiles import profile_names, profile_settings
+from acslam_env.world.catalog import MAP_STYLES
+from acslam_env.world.floorplan import AREA_RANGE_M2
 
 # α1..α4 of the odometry noise model (acslam_env.robot): wheel odometry with IMU-aided heading
 # (rotation 3% of itself, 0.01 rad per √m of travel; translation 4.5% of itself).
@@ -47,6 +49,17 @@ class EnvConfig:
     map_seed: int | None = _setting(
         None, "seed of a fresh procedural layout for a preset; None: the preset's own layout",
         optional=True, lo=0)
+    map_area_m2: float | None = _setting(
+        None, "free floor area of a procedural preset's layout (generate_floorplan's area_m2): "
+        "a building of the preset's kind of this size; None: the preset's own size; an error "
+        "for a shipped map or a yaml", "m²", lo=AREA_RANGE_M2[0], hi=AREA_RANGE_M2[1],
+        optional=True)
+    map_style: str = _setting(
+        "plan", "plan: the ground truth as drawn; slam: made ragged like a SLAM-made map "
+        "(acslam_env.world.slam_style: walls grown 0-2 cells cell by cell, unknown speckle, "
+        "read as walls) with a seed derived from map_seed (0 when it is None). Allowed for every "
+        "map: on a shipped SLAM-made map it adds more of the same raggedness, and one rule for "
+        "all maps keeps a map list and a style independent", choices=MAP_STYLES)
     num_robots: int = _setting(3, "number of robots", lo=1, hi=32)
     coordination: str = _setting(
         "async", "async: decide when any robot is idle; sync: when all are",

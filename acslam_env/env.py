@@ -113,7 +113,8 @@ class ACSlamEnv(ParallelEnv):
     def __init__(self, **settings: Any) -> None:
         self.config = EnvConfig.from_kwargs(**settings)
         self.render_mode = self.config.render_mode
-        self.world = load_world(self.config.map, self.config.map_seed)
+        self.world = load_world(self.config.map, self.config.map_seed,
+                                self.config.map_area_m2, self.config.map_style)
         self.possible_agents = [f"robot_{i}" for i in range(self.config.num_robots)]
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.sim = Simulation(self.config, self.world)

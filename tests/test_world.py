@@ -17,6 +17,7 @@ from acslam_env.errors import ACSlamError, ConfigError, MapFileError, MapFileNot
 from acslam_env.world import (
     FREE,
     OCCUPIED,
+    UNKNOWN,
     OccupancyGrid,
     center_free_mask,
     generate_floorplan,
@@ -573,3 +574,50 @@ def test_the_papers_start_poses_fit_the_shipped_maps_and_the_replaced_ones_do_no
         with pytest.raises(ConfigError, match=f"robot {i}: .*touches a wall"):
             validate_start_poses(hospital, poses, 0.2)
     assert paper_start_poses("hospital", 3) is None and paper_start_poses("small", 1) is None
+
+
+# --- map_area_m2 and map_style ---------------------------------------------------------------
+
+
+def test_map_area_and_style_settings_make_the_world_the_env_runs_on() -> None:
+    from acslam_env.env import ACSlamEnv
+    from acslam_env.world.slam_style import slam_style
+
+    # A preset's kind at another size: the same call as generate_floorplan's.
+    env = ACSlamEnv(map="office", map_seed=7, map_area_m2=600.0, num_robots=1)
+    np.testing.assert_array_equal(env.world.cells, generate_floorplan("office", 600.0, 7).cells)
+    # Without map_seed: the preset's fixed layout seed (office: 2) at that size.
+    np.testing.assert_array_equal(load_world("office", map_area_m2=600.0).cells,
+                                  generate_floorplan("office", 600.0, 2).cells)
+    # slam: slam_style with seed 0 for the fixed layout, its unknown cells read as walls.
+    plan = make_preset("small")
+    expected = slam_style(plan, 0).cells.copy()
+    expected[expected == UNKNOWN] = OCCUPIED
+    styled = ACSlamEnv(map="small", map_style="slam", num_robots=1).world
+    np.testing.assert_array_equal(styled.cells, expected)
+    assert np.count_nonzero(styled.cells == FREE) < np.count_nonzero(plan.cells == FREE)
+    # A seeded layout's raggedness comes from another stream than its layout: not seed 7.
+    seeded = load_world("small", map_seed=7, map_style="slam")
+    again = load_world("small", map_seed=7, map_style="slam")
+    np.testing.assert_array_equal(seeded.cells, again.cells)
+    same_seed = slam_style(make_preset("small", seed=7), 7).cells.copy()
+    same_seed[same_seed == UNKNOWN] = OCCUPIED
+    assert not np.array_equal(seeded.cells, same_seed)
+    # A shipped map takes the style (its fixed seed 0) but no area.
+    willow = load_world("aws_bookstore", map_style="slam")
+    assert willow.shape == load_world("aws_bookstore").shape
+    # The default is the plan as drawn.
+    np.testing.assert_array_equal(ACSlamEnv(map="small", num_robots=1).world.cells, plan.cells)
+
+
+@pytest.mark.parametrize(("settings", "message"), [
+    ({"map": "willow_garage", "map_area_m2": 600.0}, "'map_area_m2'.*fixed floor plan"),
+    ({"map": "office", "map_area_m2": 20.0}, "'map_area_m2'.*allowed range: \\[50.0, 20000.0\\]"),
+    ({"map": "office", "map_area_m2": 30000.0}, "'map_area_m2'"),
+    ({"map": "office", "map_style": "ragged"}, "'map_style'.*plan, slam"),
+])
+def test_map_area_and_style_errors_name_the_setting(settings: dict, message: str) -> None:
+    from acslam_env.env import ACSlamEnv
+
+    with pytest.raises(ConfigError, match=message):
+        ACSlamEnv(num_robots=1, **settings)

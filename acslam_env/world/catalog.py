@@ -4,6 +4,7 @@
     presets()                       # ('office', 'hospital', 'small', 'open_plan', ...)
     grid = load_world("willow_garage")
     grid = load_world("hospital", map_seed=7)          # a fresh procedural hospital layout
+    grid = load_world("office", map_seed=7, map_area_m2=600.0, map_style="slam")
     grid = load_world(pathlib.Path("maps/lab.yaml"))   # any map_server yaml
 
 =====================  =========================================================================
@@ -44,15 +45,23 @@ from pathlib import Path
 import numpy as np
 
 from acslam_env.errors import ConfigError, MapFileError
-from acslam_env.world.floorplan import make_preset, procedural_presets
-from acslam_env.world.grid import OccupancyGrid
+from acslam_env.world.floorplan import AREA_RANGE_M2, make_preset, procedural_presets
+from acslam_env.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid
 from acslam_env.world.map_loader import load_map
+from acslam_env.world.slam_style import slam_style
 
-__all__ = ["MAPS_DIR", "PAPER_AREAS_M2", "PAPER_START_POSES", "load_world", "paper_area_m2",
-           "paper_start_poses", "presets", "shipped_map_path", "shipped_maps"]
+__all__ = ["MAPS_DIR", "MAP_STYLES", "PAPER_AREAS_M2", "PAPER_START_POSES", "load_world",
+           "paper_area_m2", "paper_start_poses", "presets", "shipped_map_path", "shipped_maps",
+           "slam_style_seed"]
 
 MAPS_DIR = Path(__file__).resolve().parent.parent / "maps"
 """The folder of the shipped maps (package data)."""
+
+MAP_STYLES = ("plan", "slam")
+"""Values of ``map_style``: the ground truth as drawn, or made ragged like a SLAM-made map."""
+# The stream of SeedSequence((map_seed, _SLAM_STREAM)) that seeds slam_style: not the layout's
+# own stream, so the raggedness does not repeat the layout's draws.
+_SLAM_STREAM = 1
 
 _SHIPPED = ("willow_garage", "aws_hospital", "aws_small_house", "aws_bookstore")
 _YAML_SUFFIXES = (".yaml", ".yml")
@@ -129,7 +138,8 @@ def shipped_map_path(name: str) -> Path:
     return MAPS_DIR / f"{name}.yaml"
 
 
-def load_world(map: str | os.PathLike, map_seed: int | None = None) -> OccupancyGrid:
+def load_world(map: str | os.PathLike, map_seed: int | None = None,
+               map_area_m2: float | None = None, map_style: str = "plan") -> OccupancyGrid:
     """The ground truth named by the ``map`` setting.
 
     Args:
@@ -137,19 +147,53 @@ def load_world(map: str | os.PathLike, map_seed: int | None = None) -> Occupancy
             ``os.PathLike``).
         map_seed: for a procedural preset, the seed of a fresh layout (None: the preset's own
             layout). The shipped maps and yaml files are fixed floor plans: it must be None.
+        map_area_m2: for a procedural preset, the free area [m²] of a building of its kind
+            (``generate_floorplan``'s range); None: the preset's own size. It must be None for
+            a fixed floor plan.
+        map_style: ``"plan"``: the grid as drawn or read; ``"slam"``: passed through
+            ``acslam_env.world.slam_style.slam_style`` with the seed
+            ``slam_style_seed(map_seed)``, its unknown cells read as walls (as ``load_map``
+            reads a saved SLAM map). Any map may take it.
 
     Raises:
         ConfigError: ``map`` is neither a name nor a yaml path (the message lists the names),
-            or ``map_seed`` is given for a fixed floor plan.
+            ``map_seed`` or ``map_area_m2`` is given for a fixed floor plan, or a value is out
+            of range.
         MapFileError: ``map`` is a map image: the yaml beside it is what to pass.
         MapFileNotFoundError: the yaml, or the image it names, does not exist.
     """
+    if map_style not in MAP_STYLES:
+        raise ConfigError(f"setting 'map_style' is {map_style!r}; allowed: "
+                          f"{', '.join(MAP_STYLES)}")
+    grid = _load_plan(map, map_seed, map_area_m2)
+    if map_style == "slam":
+        styled = slam_style(grid, slam_style_seed(map_seed))
+        cells = np.where(styled.cells == UNKNOWN, OCCUPIED, styled.cells).astype(grid.cells.dtype)
+        grid = OccupancyGrid(cells, grid.resolution_m, grid.origin_xy_m)
+    return grid
+
+
+def slam_style_seed(map_seed: int | None) -> int:
+    """The seed of ``slam_style`` for ``map_style="slam"``: 0 for a fixed layout (``map_seed``
+    None), else a 32-bit seed drawn from ``SeedSequence((map_seed, 1))``, a stream apart from
+    the layout's own ``default_rng(map_seed)``."""
+    if map_seed is None:
+        return 0
+    return int(np.random.SeedSequence((int(map_seed), _SLAM_STREAM)).generate_state(1)[0])
+
+
+def _load_plan(map: str | os.PathLike, map_seed: int | None,
+               map_area_m2: float | None) -> OccupancyGrid:
+    """The ground truth of ``map`` as drawn (``load_world`` without its style)."""
     name = os.fspath(map) if isinstance(map, os.PathLike) else map
     if not isinstance(name, str) or not name:
         raise ConfigError(f"setting 'map' must be a map name ({', '.join(presets())}) or the "
                           f"path of a map_server yaml, got {map!r}")
     if name in procedural_presets():
-        return make_preset(name, seed=map_seed)
+        if map_area_m2 is not None and not AREA_RANGE_M2[0] <= map_area_m2 <= AREA_RANGE_M2[1]:
+            raise ConfigError(f"setting 'map_area_m2' is {map_area_m2!r}; allowed range: "
+                              f"[{AREA_RANGE_M2[0]}, {AREA_RANGE_M2[1]}] m²")
+        return make_preset(name, seed=map_seed, area_m2=map_area_m2)
     if name in _SHIPPED:
         path = shipped_map_path(name)
     else:
@@ -169,6 +213,12 @@ def load_world(map: str | os.PathLike, map_seed: int | None = None) -> Occupancy
             f"setting 'map_seed' is {map_seed!r}, but map {name!r} is a fixed floor plan; "
             f"map_seed draws a fresh layout of a procedural preset "
             f"({', '.join(procedural_presets())}): leave it None"
+        )
+    if map_area_m2 is not None:
+        raise ConfigError(
+            f"setting 'map_area_m2' is {map_area_m2!r}, but map {name!r} is a fixed floor "
+            f"plan; map_area_m2 sizes a procedural preset ({', '.join(procedural_presets())}): "
+            "leave it None"
         )
     return load_map(path)
 

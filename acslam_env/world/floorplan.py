@@ -49,6 +49,8 @@ _PRESETS: dict[str, tuple[str, float, int]] = {
 }
 _MIN_AREA_M2 = 50.0
 _MAX_AREA_M2 = 20000.0
+AREA_RANGE_M2 = (_MIN_AREA_M2, _MAX_AREA_M2)
+"""The free areas [m²] ``generate_floorplan`` takes (the ``map_area_m2`` setting's range)."""
 _MIN_RES_M = 0.01
 _MAX_RES_M = 0.2
 # Free area accepted at once, as a fraction of the one asked for; plans within the looser bound
@@ -158,7 +160,8 @@ def procedural_presets() -> tuple[str, ...]:
     return tuple(_PRESETS)
 
 
-def make_preset(name: str, seed: int | None = None) -> OccupancyGrid:
+def make_preset(name: str, seed: int | None = None,
+                area_m2: float | None = None) -> OccupancyGrid:
     """A procedural built-in world.
 
     Args:
@@ -167,15 +170,18 @@ def make_preset(name: str, seed: int | None = None) -> OccupancyGrid:
             rooms) or ``open_plan`` (about 800 m²: open-plan halls of desks).
         seed: None for the preset's fixed layout; an int for a fresh layout of the same kind
             and size.
+        area_m2: free area [m²] of a building of the preset's kind (with the fixed layout's
+            seed when ``seed`` is None); None: the preset's own size.
 
     Raises:
-        ConfigError: unknown name.
+        ConfigError: unknown name, or an area out of range.
     """
     if name not in _PRESETS:
         raise ConfigError(f"unknown procedural map preset {name!r}; valid presets: "
                           f"{', '.join(_PRESETS)}")
-    kind, area_m2, fixed_seed = _PRESETS[name]
-    return generate_floorplan(kind, area_m2, fixed_seed if seed is None else seed)
+    kind, own_area_m2, fixed_seed = _PRESETS[name]
+    return generate_floorplan(kind, own_area_m2 if area_m2 is None else area_m2,
+                              fixed_seed if seed is None else seed)
 
 
 def generate_floorplan(
