@@ -58,6 +58,129 @@ def test_map_specs():
         MultiMapEnv(["small"], reward="m2")
 
 
+def test_map_specs_carry_an_area_and_the_slam_style():
+    spec = parse_map_spec("office:random@600+slam")
+    assert (spec.name, spec.random, spec.area_m2, spec.style) == ("office", True, 600.0, "slam")
+    assert spec.label == "office:random@600+slam"
+    drawn = spec.settings(np.random.default_rng(3))
+    assert drawn["map_area_m2"] == 600.0 and drawn["map_style"] == "slam"
+    assert drawn["map_seed"] == parse_map_spec("office:random").settings(
+        np.random.default_rng(3))["map_seed"]
+    assert parse_map_spec("office@600").settings() == {"map": "office", "map_seed": None,
+                                                       "map_area_m2": 600.0}
+    assert parse_map_spec("hospital:7@450.5").label == "hospital:7@450.5"
+    assert parse_map_spec("willow_garage+slam").settings() == {
+        "map": "willow_garage", "map_seed": None, "map_style": "slam"}
+    assert parse_map_spec("procedural+slam").label == "small:random+slam"
+    for bad, words in (("office:random@abc", ["after '@'", "[50, 20000]"]),
+                       ("office@10", ["after '@'", "'10'"]),
+                       ("willow_garage@600", ["'@AREA'", "fixed floor plan"]),
+                       ("office+ragged", ["only 'slam'"]),
+                       ("office@600+slam+slam", ["after '@'"])):
+        with pytest.raises(ConfigError) as err:
+            parse_map_spec(bad)
+        assert all(w in str(err.value) for w in words), str(err.value)
+    for name in ("map_area_m2", "map_style"):
+        with pytest.raises(ConfigError, match=name):
+            MultiMapEnv(["small"], **{name: "slam" if name == "map_style" else 300.0})
+
+
+def test_an_area_and_style_spec_makes_that_world():
+    env = MultiMapEnv(["small:random@100+slam"], **FAST)
+    _, infos = env.reset(seed=0)
+    seed = env.unwrapped.config.map_seed
+    assert infos["robot_0"]["map"] == f"small:{seed}@100+slam"
+    np.testing.assert_array_equal(
+        env.unwrapped.world.cells,
+        acslam_env.load_world("small", map_seed=seed, map_area_m2=100.0,
+                              map_style="slam").cells)
+
+
+def _robots_free(settings: dict) -> dict:
+    return {k: v for k, v in settings.items() if k != "num_robots"}
+
+
+def test_multi_map_env_draws_robot_counts_within_the_curriculum():
+    specs = ["small", "small:random@300", "open_plan:random@200"]
+    env = MultiMapEnv(specs, robots=[4, 2, 3, 2], **_robots_free(FAST))
+    assert env.robot_counts == (2, 3, 4)
+    assert env.possible_agents == ["robot_0", "robot_1", "robot_2", "robot_3"]
+    assert env.curriculum_level == 1.0
+
+    def draws(level: float, seeds: range) -> set[tuple[str, int]]:
+        env.set_curriculum(level)
+        seen = set()
+        for seed in seeds:
+            _, infos = env.reset(seed=seed)
+            n = len(env.agents)
+            assert env.unwrapped.config.num_robots == n and set(infos) == set(env.agents)
+            assert set(env.agents) <= set(env.possible_agents)
+            seen.add((env.unwrapped.config.map + (env.map_label.partition("@")[1] and "@"
+                                                  + env.map_label.partition("@")[2]), n))
+        return seen
+
+    # Sizes 150 (small), 300, 200 m²: distinct sorted [150, 200, 300]; counts [2, 3, 4].
+    # Level 0 and 0.49 (floor(0.98) = 0): the smallest spec, the smallest count.
+    assert draws(0.0, range(4)) == {("small", 2)}
+    assert draws(0.49, range(4)) == {("small", 2)}
+    # Level 0.5: sizes <= 200 (small, open_plan@200), counts 2 and 3.
+    half = draws(0.5, range(12))
+    assert {m for m, _ in half} == {"small", "open_plan@200"}
+    assert {n for _, n in half} == {2, 3}
+    # Level 1: everything.
+    full = draws(1.0, range(24))
+    assert {m for m, _ in full} == {"small", "open_plan@200", "small@300"}
+    assert {n for _, n in full} == {2, 3, 4}
+    # A seeded reset at a level is one episode.
+    env.set_curriculum(0.5)
+    a = env.reset(seed=5)[0]
+    label, n = env.map_label, len(env.agents)
+    b = env.reset(seed=5)[0]
+    assert (env.map_label, len(env.agents)) == (label, n)
+    np.testing.assert_array_equal(a["robot_0"]["candidates"], b["robot_0"]["candidates"])
+    # The per-agent spaces are the same for every count.
+    assert env.observation_space("robot_3") == env.observation_space("robot_0")
+    for bad in (1.5, -0.1, "high", True):
+        with pytest.raises(ConfigError, match="curriculum level"):
+            env.set_curriculum(bad)
+    for robots in (0, [], [2, 0], "3"):
+        with pytest.raises(ConfigError, match="robots must be"):
+            MultiMapEnv(["small"], robots=robots, **_robots_free(FAST))
+    with pytest.raises(ConfigError, match="not both"):
+        MultiMapEnv(["small"], robots=2, **FAST)
+    with pytest.raises(ConfigError, match="num_robots"):
+        MultiMapEnv(["small"], robots=[2, 40], **_robots_free(FAST))
+
+
+def test_one_robot_count_draws_the_episodes_num_robots_draws():
+    a = MultiMapEnv(["procedural", "small"], **FAST)
+    b = MultiMapEnv(["procedural", "small"], robots=2, **_robots_free(FAST))
+    for seed in range(3):
+        oa, _ = a.reset(seed=seed)
+        ob, _ = b.reset(seed=seed)
+        assert a.map_label == b.map_label and a.agents == b.agents
+        np.testing.assert_array_equal(oa["robot_0"]["candidates"], ob["robot_0"]["candidates"])
+
+
+def test_central_env_follows_the_episodes_robot_count():
+    env = CentralEnv(MultiMapEnv(["small"], robots=[1, 3], **_robots_free(FAST)))
+    seen = set()
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        n = env.env.unwrapped.config.num_robots
+        assert env.num_robots == n
+        seen.add(n)
+        assert env.observation_space.contains(obs)
+        served = int(env.env.unwrapped.agent_index(env.served_agent))
+        assert obs["served"][0] == pytest.approx(served / (n - 1) if n > 1 else 0.0)
+    assert seen == {1, 3}
+    env.set_curriculum(0.0)
+    env.reset(seed=0)
+    assert env.num_robots == 1
+    with pytest.raises(ConfigError, match="no curriculum"):
+        CentralEnv(map="small", **FAST).set_curriculum(0.5)
+
+
 def test_multi_map_env_draws_maps_reproducibly_with_a_coverage_reward():
     env = MultiMapEnv(["procedural", "small"], reward="coverage", **FAST)
     parallel_api_test(env, num_cycles=5)

@@ -160,6 +160,18 @@ def procedural_presets() -> tuple[str, ...]:
     return tuple(_PRESETS)
 
 
+def preset_area_m2(name: str) -> float:
+    """The free area [m²] a procedural preset's layouts aim for (``office``: 2000).
+
+    Raises:
+        ConfigError: unknown name.
+    """
+    if name not in _PRESETS:
+        raise ConfigError(f"unknown procedural map preset {name!r}; valid presets: "
+                          f"{', '.join(_PRESETS)}")
+    return _PRESETS[name][1]
+
+
 def make_preset(name: str, seed: int | None = None,
                 area_m2: float | None = None) -> OccupancyGrid:
     """A procedural built-in world.

@@ -72,6 +72,9 @@ all but the last assignment of a sync cycle, and for the count steps).
 Terminated / truncated: as the wrapped env's episode. ``info``: the served robot's info from the
 wrapped env (``coverage``, ``explored_m2``, ``time_s``, ...), with ``served`` (its name).
 ``env_steps`` counts the steps of the wrapped env (decision points) since construction.
+Over a ``MultiMapEnv`` that draws the robot count per episode, ``num_robots`` follows the
+episode's count (read at every reset); no space depends on it (``served`` is the index over
+N - 1). ``set_curriculum(level)`` passes the level on to the ``MultiMapEnv``.
 """
 
 from __future__ import annotations
@@ -315,6 +318,8 @@ class CentralEnv(gym.Env):
               options: dict | None = None) -> tuple[dict[str, np.ndarray], dict]:
         super().reset(seed=seed)
         self._obs, self._infos = self.env.reset(seed=seed, options=options)
+        # The episode's count: a MultiMapEnv may draw another one every episode.
+        self.num_robots = self.env.unwrapped.config.num_robots
         self._done = False
         self._served, self._handed = None, None
         self._new_cycle()
@@ -361,6 +366,20 @@ class CentralEnv(gym.Env):
 
     def close(self) -> None:
         self.env.close()
+
+    def set_curriculum(self, level: float) -> None:
+        """The wrapped ``MultiMapEnv``'s ``set_curriculum(level)`` (from the next episode on),
+        so that a vector env's ``env_method("set_curriculum", level)`` reaches it.
+
+        Raises:
+            ConfigError: the wrapped env has no curriculum (it is not a ``MultiMapEnv``), or
+                a bad level.
+        """
+        setter = getattr(self.env, "set_curriculum", None)
+        if setter is None:
+            raise ConfigError(f"CentralEnv: the wrapped {type(self.env).__name__} has no "
+                              "curriculum; wrap a MultiMapEnv")
+        setter(level)
 
     @property
     def served_agent(self) -> str | None:
