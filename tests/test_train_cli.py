@@ -73,3 +73,50 @@ def test_timesteps_rounded_up_to_whole_rollouts_are_stated():
         256, "--timesteps 700 is rounded up to 768: PPO learns in whole rollouts of 256 "
              "timesteps, --n-steps 64 x 4 vec slots (--num-envs 2 x 2 robots)")
     assert timesteps_to_learn(resumed, done=768) == (0, None)
+
+
+def test_robot_counts_and_the_curriculum_fraction_from_the_command_line():
+    from acslam_env.errors import ConfigError
+    from train.settings import parse
+
+    settings, _ = parse(["central", "--robots", "4", "2", "3", "--curriculum-fraction", "0.5"])
+    assert settings.robots == [4, 2, 3] and settings.robot_counts == (2, 3, 4)
+    assert settings.env_settings()["num_robots"] == 4  # evaluation's: the largest
+    single, _ = parse(["ppo", "--robots", "2"])
+    assert single.robot_counts == (2,) and Settings(robots=3).robots == [3]
+    for argv, words in ((["ppo", "--robots", "2", "3"], "several robot counts"),
+                        (["central", "--curriculum-fraction", "1.5"], "[0, 1]"),
+                        (["ppo", "--curriculum-fraction", "0.5"], "central training")):
+        with pytest.raises(ConfigError, match=words.replace("[", r"\[")):
+            parse(argv)
+
+
+def test_the_curriculum_level_reaches_every_env_copy_and_bounds_the_robot_counts():
+    from train.callbacks import Curriculum
+    from train.envs import make_vec_env
+
+    settings = Settings(way="central", map=["small", "small:random@300"], robots=[2, 3, 4],
+                        max_time_s=20.0, max_candidates=8, num_envs=2,
+                        env=["slam=perfect", "lidar_beams=60"])
+    # The level is linear in the timesteps over the first fraction of them, then 1.
+    schedule = Curriculum(0.5, 1000)
+    assert [schedule.level_at(t) for t in (0, 250, 499, 500, 900)] == [0.0, 0.5, 0.998, 1.0,
+                                                                        1.0]
+    venv = make_vec_env(settings)
+    try:
+        for level, counts, maps in ((0.0, {2}, {"small"}), (0.5, {2, 3}, {"small"}),
+                                    (1.0, {2, 3, 4}, {"small", "small@300"})):
+            venv.env_method("set_curriculum", level)
+            assert venv.get_attr("curriculum_level") == [level, level]
+            seen_counts, seen_maps = set(), set()
+            for seed in range(10):
+                venv.seed(seed)
+                venv.reset()
+                for env in venv.venv.envs:
+                    seen_counts.add(env.num_robots)
+                    seen_maps.add(env.env.map_label.split(":")[0]
+                                  + ("@300" if "@300" in env.env.map_label else ""))
+            assert seen_counts == counts, level
+            assert seen_maps == maps, level
+    finally:
+        venv.close()

@@ -2,7 +2,8 @@
 
 TensorBoard names follow CleanRL: ``charts/`` (episodic return and length, episode coverage,
 SPS, env steps per second, learning rate), ``losses/`` (policy, value, entropy, approx_kl,
-clipfrac, explained variance), ``eval/`` (coverage on held-out seeds).
+clipfrac, explained variance), ``eval/`` (coverage on held-out seeds); with a curriculum
+``charts/curriculum_level``.
 """
 
 from __future__ import annotations
@@ -65,6 +66,39 @@ class CsvLog:
                 writer.writerow({k: row.get(k) for k in self.fields})
 
 
+class Curriculum(BaseCallback):
+    """The curriculum's level, ``min(1, timesteps / (fraction * total))``: from 0 at the start
+    to 1 once ``fraction`` of the ``total`` timesteps are done, set on every env copy before
+    each rollout (``env_method("set_curriculum", level)``, which ``CentralEnv`` passes on to
+    its ``MultiMapEnv``; it applies from each copy's next episode) and logged as
+    ``charts/curriculum_level``."""
+
+    def __init__(self, fraction: float, total_timesteps: int) -> None:
+        super().__init__()
+        self.fraction, self.total = float(fraction), int(total_timesteps)
+        self.level = 0.0
+
+    def level_at(self, timesteps: int) -> float:
+        """The level after ``timesteps`` timesteps."""
+        if self.fraction <= 0.0:
+            return 1.0
+        return min(1.0, timesteps / (self.fraction * self.total))
+
+    def _on_training_start(self) -> None:
+        self._set()
+
+    def _on_rollout_start(self) -> None:
+        self._set()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _set(self) -> None:
+        self.level = self.level_at(self.num_timesteps)
+        self.training_env.env_method("set_curriculum", self.level)
+        self.logger.record("charts/curriculum_level", self.level)
+
+
 class EpisodeLog(BaseCallback):
     """Training episodes' coverage (``episodes.csv``, ``charts/episode_coverage``) and the
     env's speed (``charts/env_steps``, ``charts/env_steps_per_s``)."""
@@ -76,7 +110,7 @@ class EpisodeLog(BaseCallback):
         self.settings = settings
         self.wall_offset_s = wall_offset_s
         # ppo: every robot's slot reports the same (team) episode; keep robot_0's.
-        self.stride = settings.robots if settings.way == "ppo" else 1
+        self.stride = settings.num_robots if settings.way == "ppo" else 1
         self.csv = CsvLog(out / "episodes.csv", self.FIELDS)
         self._coverage: list[float] = []
 

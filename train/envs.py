@@ -5,8 +5,10 @@
   -> ``concat_vec_envs_v1`` (``num_envs`` copies, stepped in this process) -> a seeded SB3
   ``VecEnv`` -> ``VecMonitor``.
 - ``central``: ``CentralEnv`` over ``MultiMapEnv`` (a gymnasium Env, one step per served
-  robot) -> SB3 ``DummyVecEnv`` of ``num_envs`` copies (``SubprocVecEnv`` with
-  ``--subprocesses``: one process each) -> ``VecMonitor``.
+  robot; with several ``--robots`` each episode draws its count) -> SB3 ``DummyVecEnv`` of
+  ``num_envs`` copies (``SubprocVecEnv`` with ``--subprocesses``: one process each) ->
+  ``VecMonitor``. ``venv.env_method("set_curriculum", level)`` reaches every copy's
+  ``MultiMapEnv`` (``CentralEnv.set_curriculum``).
 
 Seeding: copy i is reset with ``seed + i`` at the first reset, and draws its episodes from its
 own generator afterwards, so a run is a function of its seed.
@@ -26,8 +28,13 @@ from train.settings import Settings
 
 
 def multi_map_env(settings: Settings) -> MultiMapEnv:
-    """The ParallelEnv of the run: its maps, reward and env settings."""
-    return MultiMapEnv(settings.map, reward=settings.reward, **settings.env_settings())
+    """The ParallelEnv of the run: its maps, reward, robot counts and env settings."""
+    env_settings = settings.env_settings()
+    if len(settings.robot_counts) == 1:
+        return MultiMapEnv(settings.map, reward=settings.reward, **env_settings)
+    env_settings.pop("num_robots")
+    return MultiMapEnv(settings.map, reward=settings.reward, robots=settings.robot_counts,
+                       **env_settings)
 
 
 def make_vec_env(settings: Settings) -> VecEnv:
@@ -49,5 +56,5 @@ def env_steps(settings: Settings, venv: VecEnv, timesteps: int) -> int:
     ppo: one per ``robots`` timesteps (every robot acts at every env step); central: counted by
     the ``CentralEnv`` copies (a step of the wrapped env per served cycle, plus WAIT steps)."""
     if settings.way == "ppo":
-        return timesteps // settings.robots
+        return timesteps // settings.num_robots
     return int(np.sum(venv.get_attr("env_steps")))

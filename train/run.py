@@ -3,6 +3,8 @@
     python -m train ppo --map procedural --robots 3 --timesteps 100000 --out runs/ppo
     python -m train central --map procedural hospital:random --coordination sync --out runs/c
     python -m train ppo --out runs/ppo --resume --timesteps 200000   # continue to 200k
+    python -m train central --map open_plan:random office:random@600+slam --robots 2 3 4 \
+        --curriculum-fraction 0.5 --out runs/curriculum
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from policies.rl_policy import CandidatePolicy, MaskableCandidatePolicy
 from train.callbacks import (
     Checkpoints,
     CleanRLLogger,
+    Curriculum,
     EpisodeLog,
     Evaluation,
     latest_checkpoint,
@@ -41,7 +44,8 @@ def run_name(settings: Settings) -> str:
     """CleanRL's ``{env}__{method}__{seed}__{time}``: maps, way and robots, seed, unix time."""
     maps = re.sub(r"[^A-Za-z0-9_.+:-]", "_", "+".join(Path(m).stem if m.endswith(
         (".yaml", ".yml")) else m for m in settings.map)).replace(":", "-")
-    return (f"acslam_v0-{maps}__{settings.way}-{settings.robots}r-{settings.coordination}"
+    robots = "-".join(str(n) for n in settings.robot_counts)
+    return (f"acslam_v0-{maps}__{settings.way}-{robots}r-{settings.coordination}"
             f"__{settings.seed}__{int(time.time())}")
 
 
@@ -68,9 +72,9 @@ def timesteps_to_learn(settings: Settings, done: int = 0) -> tuple[int, str | No
     """
     asked = max(settings.timesteps - done, 0)
     if settings.way == "ppo":
-        slots = settings.num_envs * settings.robots
+        slots = settings.num_envs * settings.num_robots
         how = (f"--n-steps {settings.n_steps} x {slots} vec slots (--num-envs "
-               f"{settings.num_envs} x {settings.robots} robots)")
+               f"{settings.num_envs} x {settings.num_robots} robots)")
     else:
         slots = settings.num_envs
         how = f"--n-steps {settings.n_steps} x --num-envs {settings.num_envs}"
@@ -146,6 +150,8 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
                  Checkpoints(settings.checkpoint_every, out / "checkpoints", metadata,
                              wall_offset),
                  Evaluation(settings, out, wall_offset)]
+    if settings.curriculum_fraction:
+        callbacks.insert(0, Curriculum(settings.curriculum_fraction, settings.timesteps))
     remaining, note = timesteps_to_learn(settings, model.num_timesteps)
     if note:
         print(f"[train] {note}")

@@ -34,8 +34,10 @@ class Settings:
     map: list[str] = field(default_factory=lambda: ["procedural"])
     """maps to train on, one drawn per episode: a preset, PRESET:SEED, PRESET:random (a fresh
     layout every episode), procedural (= small:random) or a map_server yaml"""
-    robots: int = 3
-    """number of robots (num_robots)"""
+    robots: list[int] = field(default_factory=lambda: [3])
+    """number of robots (num_robots); central: several counts (--robots 2 3 4 5 6), one drawn
+    per episode (MultiMapEnv(robots=...)), evaluation with the largest; ppo: one count (its
+    SuperSuit vec env needs a fixed set of agents)"""
     coordination: str = "async"
     """async: decide when any robot is idle; sync: when all are"""
     timesteps: int = 100_000
@@ -116,8 +118,28 @@ class Settings:
     """seed of the first evaluation episode (held out: training draws its own)"""
     eval_baselines: list[str] = field(default_factory=lambda: ["random", "frontier"])
     """scripted coordinators run once on the evaluation episodes, drawn as reference lines"""
+    curriculum_fraction: float = 0.0
+    """central: a curriculum over the first this share of --timesteps, its level rising
+    linearly from 0 (the smallest robot count on the smallest maps) to 1 (everything; from
+    then on), set on every env copy before each rollout (MultiMapEnv.set_curriculum); 0: no
+    curriculum"""
     threads: int = 1
     """torch CPU threads"""
+
+    def __post_init__(self) -> None:
+        # A single count (a saved run's settings.json, Settings(robots=3)) is a list of one.
+        if isinstance(self.robots, int) and not isinstance(self.robots, bool):
+            self.robots = [self.robots]
+
+    @property
+    def robot_counts(self) -> tuple[int, ...]:
+        """The distinct robot counts of ``--robots``, ascending."""
+        return tuple(sorted(set(self.robots)))
+
+    @property
+    def num_robots(self) -> int:
+        """The largest robot count: the env setting of evaluation (and the only one of ppo)."""
+        return max(self.robots)
 
     def validate(self) -> None:
         """Raise ConfigError naming the first bad setting."""
@@ -125,7 +147,22 @@ class Settings:
             raise ConfigError(f"way is {self.way!r}; allowed: {', '.join(WAYS)}")
         if self.reward not in REWARDS:
             raise ConfigError(f"reward is {self.reward!r}; allowed: {', '.join(REWARDS)}")
-        for name in ("robots", "timesteps", "num_envs", "n_steps", "batch_size", "n_epochs",
+        if not self.robots or not all(isinstance(n, int) and not isinstance(n, bool)
+                                      for n in self.robots):
+            raise ConfigError(f"--robots takes one or more integers, got {self.robots!r}")
+        if min(self.robots) < 1:
+            raise ConfigError(f"--robots must be >= 1, got {min(self.robots)}")
+        if len(self.robot_counts) > 1 and self.way != "central":
+            raise ConfigError(f"--robots {' '.join(map(str, self.robot_counts))}: several "
+                              "robot counts are for central training; ppo's SuperSuit vec env "
+                              "needs a fixed set of agents: give one count")
+        if not 0.0 <= self.curriculum_fraction <= 1.0:
+            raise ConfigError(f"--curriculum-fraction must lie in [0, 1], got "
+                              f"{self.curriculum_fraction}")
+        if self.curriculum_fraction and self.way != "central":
+            raise ConfigError("--curriculum-fraction is for central training (its env copies "
+                              "take the level through env_method)")
+        for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs",
                      "hidden", "checkpoint_every", "eval_episodes", "threads", "max_candidates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got "
@@ -146,9 +183,10 @@ class Settings:
         self.env_settings()
 
     def env_settings(self) -> dict[str, Any]:
-        """The env settings of the run (every map): robots, coordination, ... and ``--env``."""
+        """The env settings of the run (every map): robots (the largest count),
+        coordination, ... and ``--env``."""
         settings: dict[str, Any] = {
-            "num_robots": self.robots, "coordination": self.coordination,
+            "num_robots": self.num_robots, "coordination": self.coordination,
             "max_time_s": self.max_time_s, "max_candidates": self.max_candidates,
             "obs_map_crop_px": self.map_crop_px,
         }
@@ -188,6 +226,7 @@ def parser() -> argparse.ArgumentParser:
                            help=docs[f.name])
         elif isinstance(default, list):
             p.add_argument(flag, nargs="*" if f.name in ("env", "eval_baselines") else "+",
+                           type=int if f.name == "robots" else str,
                            default=default, help=docs[f.name])
         else:
             p.add_argument(flag, type=type(default), default=default, help=docs[f.name])

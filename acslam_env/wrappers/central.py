@@ -382,6 +382,11 @@ class CentralEnv(gym.Env):
         setter(level)
 
     @property
+    def curriculum_level(self) -> float | None:
+        """The wrapped ``MultiMapEnv``'s curriculum level (None without one)."""
+        return getattr(self.env, "curriculum_level", None)
+
+    @property
     def served_agent(self) -> str | None:
         """The robot whose goal the next ``step`` assigns (None once the episode is over)."""
         return None if self._done else self._served
