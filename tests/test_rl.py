@@ -504,7 +504,7 @@ def test_cli_help_comes_from_the_settings_docstrings():
     assert "--eval-maps" in parser().format_help()
     settings, given = parse(["central", "--map", "small", "hospital:random", "--robots", "4"])
     assert (settings.way, settings.map, settings.robots) == ("central",
-                                                            ["small", "hospital:random"], 4)
+                                                            ["small", "hospital:random"], [4])
     assert given == {"map", "robots"}
     with pytest.raises(ConfigError, match="NAME=VALUE"):
         parse(["ppo", "--env", "slam"])
