@@ -14,6 +14,7 @@ each perturbed with zero-mean Gaussian noise of variance
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -96,13 +97,14 @@ def follow_path(
 
 def unicycle_step(pose: np.ndarray, v_mps: float, w_radps: float, dt_s: float) -> np.ndarray:
     """Exact unicycle motion over dt with constant (v, w): an arc, or a line when w = 0."""
-    x, y, th = pose
+    # Plain floats: math's cos and sin are NumPy's here, bit for bit, without its per-call cost.
+    x, y, th = (float(v) for v in pose)
     if abs(w_radps) < 1e-9:
-        return np.array([x + v_mps * dt_s * np.cos(th), y + v_mps * dt_s * np.sin(th), th])
+        return np.array([x + v_mps * dt_s * math.cos(th), y + v_mps * dt_s * math.sin(th), th])
     th_new = th + w_radps * dt_s
     r = v_mps / w_radps
     return np.array(
-        [x + r * (np.sin(th_new) - np.sin(th)), y - r * (np.cos(th_new) - np.cos(th)),
+        [x + r * (math.sin(th_new) - math.sin(th)), y - r * (math.cos(th_new) - math.cos(th)),
          float(wrap_angle(th_new))]
     )
 

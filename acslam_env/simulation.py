@@ -23,6 +23,7 @@ built from every robot's frontier list, and each idle robot's paths to the candi
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -188,7 +189,12 @@ class Simulation:
             listener(self)
 
     def _is_free(self, x: float, y: float) -> bool:
-        r, c = self.world.world_to_cell(np.array([x, y]))
+        # world_to_cell's arithmetic on plain floats (once per robot and tick).
+        res, (ox, oy) = self.world.resolution_m, self.world.origin_xy_m
+        col, row = (float(x) - ox) / res, (float(y) - oy) / res
+        if not (math.isfinite(row) and math.isfinite(col)):
+            return False
+        r, c = math.floor(row), math.floor(col)
         rows, cols = self.center_free.shape
         return 0 <= r < rows and 0 <= c < cols and bool(self.center_free[r, c])
 
