@@ -3,6 +3,7 @@ exit status 2 (as ``python -m evaluate``), and the timesteps PPO really runs."""
 
 from __future__ import annotations
 
+import csv
 import subprocess
 import sys
 from pathlib import Path
@@ -120,3 +121,19 @@ def test_the_curriculum_level_reaches_every_env_copy_and_bounds_the_robot_counts
             assert seen_maps == maps, level
     finally:
         venv.close()
+
+
+def test_a_curriculum_run_draws_its_first_episodes_at_level_zero(tmp_path):
+    # With the level below 1 for the whole run, two sizes and two counts, every episode is
+    # the smaller map with 2 robots, the first ones too (learn() resets the copies before any
+    # callback runs).
+    out = tmp_path / "curriculum"
+    main(["central", "--map", "small:random@300", "small", "--robots", "3", "2",
+          "--curriculum-fraction", "1", "--timesteps", "64", "--n-steps", "32",
+          "--batch-size", "32", "--n-epochs", "1", "--max-time-s", "30",
+          "--max-candidates", "8", "--eval-every", "0", "--eval-episodes", "1",
+          "--eval-maps", "small", "--eval-baselines", "--env", "slam=perfect",
+          "lidar_beams=60", "--seed", "0", "--out", str(out)])
+    with (out / "episodes.csv").open() as f:
+        maps = [row["map"] for row in csv.DictReader(f)]
+    assert maps and set(maps) == {"small"}

@@ -151,7 +151,11 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
                              wall_offset),
                  Evaluation(settings, out, wall_offset)]
     if settings.curriculum_fraction:
-        callbacks.insert(0, Curriculum(settings.curriculum_fraction, settings.timesteps))
+        curriculum = Curriculum(settings.curriculum_fraction, settings.timesteps)
+        callbacks.insert(0, curriculum)
+        # learn() resets the copies before any callback runs: the first episodes must be
+        # drawn at the level too.
+        venv.env_method("set_curriculum", curriculum.level_at(model.num_timesteps))
     remaining, note = timesteps_to_learn(settings, model.num_timesteps)
     if note:
         print(f"[train] {note}")
