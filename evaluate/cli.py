@@ -13,6 +13,10 @@ a report.
                                             memory watched (evaluate.soak)
     python -m evaluate slam_benchmark [...] ATE with and without loop closures, optimiser and
                                             D-optimality timings (evaluate.slam_benchmark)
+    python -m evaluate pose_graph_backends [...]
+                                            the pose-graph optimiser against GTSAM's batch LM
+                                            and iSAM2 on an episode's graphs
+                                            (evaluate.pose_graph_backends)
     python -m evaluate loop_closure_frames [...]
                                             a robot's map before and after its largest loop
                                             closure (evaluate.loop_closure_frames)
@@ -52,7 +56,8 @@ from evaluate.sweep import (
 
 # Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0).
 MODULE_SUBCOMMANDS = {name: f"evaluate.{name}" for name in (
-    "bench", "demo", "replay", "soak", "slam_benchmark", "loop_closure_frames", "maps")}
+    "bench", "demo", "replay", "soak", "slam_benchmark", "pose_graph_backends",
+    "loop_closure_frames", "maps")}
 SUBCOMMANDS = ("report", *MODULE_SUBCOMMANDS)
 EXIT_USAGE, EXIT_OUTPUT, EXIT_INTERRUPTED = 2, 1, 130
 

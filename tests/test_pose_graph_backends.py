@@ -1,0 +1,47 @@
+"""The recording of ``evaluate.pose_graph_backends``: the problems it keeps are the ones solved."""
+
+import numpy as np
+import pytest
+
+from acslam_env.slam.pose_graph import PoseGraph
+from evaluate.pose_graph_backends import compare, recording_optimize
+from evaluate.slam_benchmark import synthetic_graph
+
+
+def _rebuilt(problem) -> PoseGraph:
+    graph = PoseGraph()
+    for pose in problem.before:
+        graph.add_node(pose)
+    for i, j, z, info in zip(problem.edge_i, problem.edge_j, problem.edge_z, problem.edge_info):
+        graph.add_edge(int(i), int(j), z, info)
+    return graph
+
+
+def test_a_recorded_problem_solves_again_to_the_same_poses():
+    graph = synthetic_graph(nodes=400, closures=20, seed=3)
+    start = graph.poses.copy()
+    with recording_optimize() as problems:
+        graph.optimize(tolerance=1e-5)
+    assert PoseGraph.optimize.__name__ == "optimize"  # unpatched after the block
+    (problem,) = problems
+    np.testing.assert_array_equal(problem.before, start)
+    np.testing.assert_array_equal(problem.after, graph.poses)
+    assert problem.tolerance == 1e-5 and problem.time_s > 0
+    again = _rebuilt(problem)
+    again.optimize(tolerance=problem.tolerance)
+    np.testing.assert_array_equal(again.poses, problem.after)
+    # Dead reckoning is far worse than the optimum it reached.
+    assert problem.chi2(problem.before) > 100 * problem.chi2(problem.after)
+
+
+def test_gtsam_batch_lm_reaches_our_optimum():
+    pytest.importorskip("gtsam")
+    graph = synthetic_graph(nodes=400, closures=20, seed=3)
+    with recording_optimize() as problems:
+        graph.optimize(tolerance=1e-6)
+    result = compare(problems)
+    assert result["ours"]["chi2_ratio"].tolist() == [1.0]
+    # The same minimum (their error is measured in SE(2)'s exponential coordinates, ours in
+    # x, y, θ: the optima differ by far less than 1 % of χ²).
+    assert abs(result["gtsam_lm"]["chi2_ratio"][0] - 1.0) < 0.01
+    assert result["isam2"]["chi2_ratio"][0] < 1.5
