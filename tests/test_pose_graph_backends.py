@@ -12,7 +12,8 @@ def _rebuilt(problem) -> PoseGraph:
     graph = PoseGraph()
     for pose in problem.before:
         graph.add_node(pose)
-    for i, j, z, info in zip(problem.edge_i, problem.edge_j, problem.edge_z, problem.edge_info):
+    for i, j, z, info in zip(problem.edge_i, problem.edge_j, problem.edge_z,
+                                problem.edge_info, strict=True):
         graph.add_edge(int(i), int(j), z, info)
     return graph
 
