@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import gc
 import json
-import resource
 import signal
 import sys
 import tempfile
@@ -44,6 +43,7 @@ import policies
 from acslam_env.testing import InvariantError, check_episode_invariants
 from acslam_env.world import generate_floorplan
 from acslam_env.world.map_loader import save_map
+from evaluate.bench.common import peak_rss_mib
 
 # Worlds of the mixed schedule: (kind, free area [m²]) of a procedural plan written to a yaml,
 # or (preset, None) for a preset with a fresh map_seed.
@@ -186,10 +186,6 @@ def rss_mb() -> float:
     raise OSError("no VmRSS in /proc/self/status")
 
 
-def peak_rss_mb() -> float:
-    """The process's largest resident set size so far [MB]."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
 
 def memory_growth_mb(report: SoakReport, warmup: int) -> tuple[float, float, float] | None:
     """(RSS after the warm-up, RSS after the last episode, growth) [MB], or None when the run
@@ -272,7 +268,7 @@ def summary(report: SoakReport, warmup: int, bound_mb: float) -> tuple[str, bool
         f"steps: {report.steps}",
         f"simulated time: {sum(e.sim_time_s for e in report.episodes):.0f} s",
         f"wall time: {report.wall_s:.1f} s",
-        f"peak memory (max RSS): {peak_rss_mb():.0f} MB",
+        f"peak memory (max RSS): {peak_rss_mib():.0f} MB",
     ]
     worlds = sorted({e.spec.world for e in report.episodes})
     lines.append(f"worlds: {', '.join(worlds)}")

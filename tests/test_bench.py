@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import policies
@@ -133,3 +134,18 @@ def test_cli_dispatches_to_the_benchmark():
                           capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr
     assert "--quick" in done.stdout and "--json" in done.stdout
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="VmHWM and the quirk are Linux's")
+def test_a_child_s_peak_memory_is_its_own_not_its_parent_s():
+    # The Willow figure's child is started by the benchmark's process, which holds hundreds of
+    # MiB by then; Linux carries ru_maxrss over the exec, the child's VmHWM starts afresh.
+    ballast = np.ones(300 * 2**20 // 8)  # 300 MiB resident here
+    code = ("import resource; from evaluate.bench.common import peak_rss_mib; "
+            "print(peak_rss_mib(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=REPO).stdout.split()
+    own, inherited = float(out[0]), float(out[1])
+    assert ballast.sum() > 0
+    assert inherited >= 300  # the quirk the figure must not read
+    assert 5 < own < 250  # Python, NumPy, OpenCV and the package, not the parent's 300 MiB

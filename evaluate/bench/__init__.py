@@ -44,8 +44,9 @@ Sections (``--only`` picks some) and their figures:
   plus the ``coordinator.act`` that
   answers it; latency median and p95 [ms] over the decisions of the episode, and decisions/s =
   decisions / their summed latency.
-- ``willow``: wall time (env construction, reset, every step and act) and peak memory
-  (``ru_maxrss`` of the child process, which also ran a short warm-up episode) of a 1200 s,
+- ``willow``: wall time (env construction, reset, every step and act) and peak memory (the
+  child process's peak resident size, ``VmHWM``: not ``ru_maxrss``, which Linux carries over
+  from the benchmark's own process; the child also ran a short warm-up episode) of a 1200 s,
   3-robot ``acslam`` episode on the shipped ``willow_garage`` map (``--willow-map`` YAML for
   another; left out when the file is not there), env defaults otherwise.
 - ``scaling``: robot-ticks/s (ticks only, as in ``sim``) for 1, 2, 4, 8 and 16 robots on

@@ -151,6 +151,26 @@ def machine_info(pinned_cpu: int | None) -> dict[str, Any]:
             "platform": platform.platform(), "python": platform.python_version(), **versions}
 
 
+def peak_rss_mib() -> float:
+    """This process's peak resident memory [MiB]: ``VmHWM`` of ``/proc/self/status`` on Linux.
+
+    Not ``ru_maxrss``: Linux carries that over an ``exec`` from the process that forked, so a
+    child started by a large parent reports the parent's resident size (a 600 MiB parent gave
+    its child 626 MiB where VmHWM read 11 MiB). Elsewhere ``ru_maxrss`` (KiB on Linux and BSD,
+    bytes on macOS)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0
+
+
 def load_average() -> list[float] | None:
     """1, 5, 15-minute load averages: other work on the machine slows every figure."""
     try:

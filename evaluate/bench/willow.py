@@ -21,6 +21,7 @@ from evaluate.bench.common import (
     Budget,
     make_env,
     median,
+    peak_rss_mib,
 )
 from evaluate.bench.episodes import timed_episode
 from evaluate.bench.figures import Figure, Report, Target
@@ -32,16 +33,15 @@ CHILD_CODE = ("import sys; from evaluate.bench.willow import child_main; "
 def child_main(argv: Sequence[str]) -> int:
     """The Willow episode, in a fresh process: ``argv[0]`` is a JSON object of map, robots,
     time_s, coordinator, seed, warmup_time_s. Prints one JSON line: wall_s, sim_time_s, steps,
-    coverage, peak_rss_mib (``ru_maxrss`` of this process), warmup_rss_mib."""
-    import resource
-
+    coverage, peak_rss_mib (this process's peak resident size, ``common.peak_rss_mib``),
+    warmup_rss_mib."""
     import policies
 
     spec = json.loads(argv[0])
     if spec["warmup_time_s"] > 0:
         timed_episode("small", spec["robots"], spec["warmup_time_s"],
                     coordinator=spec["coordinator"], done_coverage=0.99)
-    warm_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    warm_rss = peak_rss_mib()
     start = time.perf_counter()
     env = make_env(spec["map"], spec["robots"], spec["time_s"])
     agent = policies.make(spec["coordinator"])
@@ -49,7 +49,7 @@ def child_main(argv: Sequence[str]) -> int:
     wall = time.perf_counter() - start
     steps = outcome.decisions
     info = next(iter(outcome.infos.values()), {})
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+    peak = peak_rss_mib()
     print(json.dumps({"wall_s": wall, "sim_time_s": float(env.unwrapped.sim.time_s),
                       "steps": steps, "coverage": info.get("coverage"), "peak_rss_mib": peak,
                       "warmup_rss_mib": warm_rss}))
@@ -103,7 +103,7 @@ def bench_willow(budget: Budget, report: Report, yaml_path: Path = WILLOW_YAML) 
     report.add(Figure("willow.wall_s", "wall time of the episode", wall, "s",
                       Target("<=", TARGET_WILLOW_WALL_S), runs=len(results), shortened=short,
                       judged=not short, note=note))
-    report.add(Figure("willow.peak_memory_mib", "peak memory (child ru_maxrss)", peak, "MiB",
+    report.add(Figure("willow.peak_memory_mib", "peak memory (child VmHWM)", peak, "MiB",
                       Target("<=", TARGET_WILLOW_PEAK_MIB), runs=len(results), shortened=short,
                       judged=not short, note="" if results else note))
 
