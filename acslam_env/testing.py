@@ -16,9 +16,13 @@ and what broke):
   every agent;
 - every robot's true pose is inside the map with its disc in free space (the ground truth);
 - coverage lies in [0, 1] and never falls by more than ``coverage_drop_tolerance`` in one step
-  (a loop closure moves scans); the simulated time increases at every step and never passes
-  ``max_time_s`` by a tick; the episode ends (terminated or truncated, the same for every
-  agent) no later than ``max_time_s``, and within ``max_time_s / dt_s`` steps;
+  (default ``COVERAGE_DROP_TOLERANCE``, 2 %: coverage is not monotonic, since a scan from a
+  drifted pose, a noisy beam end, a loop closure that moves scans, or the merge's resampling can
+  turn a mapped free cell unknown or occupied; on the shipped maps such dips stay below 0.2 % a
+  step, so a larger fall means a lost map, not a moved scan); the simulated time increases at
+  every step and never passes ``max_time_s`` by a tick; the episode ends (terminated or
+  truncated, the same for every agent) no later than ``max_time_s``, and within
+  ``max_time_s / dt_s`` steps;
 - a decision is due at every step that does not end the episode (``async``: some robot is
   idle; ``sync``: every robot is; or it is a retarget point, ``retarget_period_s``); the action
   mask always allows WAIT, allows a candidate only to an idle robot (or, at a retarget point,
@@ -44,10 +48,18 @@ from acslam_env.errors import ACSlamError
 from acslam_env.rollout import Transition, run_episode
 from acslam_env.world import center_free_mask
 
-__all__ = ["InvariantChecker", "InvariantError", "check_episode_invariants"]
+__all__ = [
+    "COVERAGE_DROP_TOLERANCE",
+    "InvariantChecker",
+    "InvariantError",
+    "check_episode_invariants",
+]
 
 # Tolerance [s] of the time checks (the clock is a sum of dt_s).
 _TIME_EPS_S = 1e-6
+# The largest fall of the coverage (a share of the reachable free area) in one step that is
+# recorded rather than raised (see the module docstring for why coverage may dip at all).
+COVERAGE_DROP_TOLERANCE = 0.02
 
 
 class InvariantError(ACSlamError, AssertionError):
@@ -64,14 +76,15 @@ class InvariantChecker:
     Args:
         env: the episode's env (wrappers allowed), built, reset or not.
         label: names the episode in the error messages.
-        coverage_drop_tolerance: the largest decrease of the coverage in one step that is
-            recorded (``coverage_drops``) rather than raised; 0: none.
+        coverage_drop_tolerance: the largest decrease of the coverage (a share in [0, 1]) in
+            one step that is recorded (``coverage_drops``) rather than raised; 0: none.
 
     Attributes (after the episode): ``steps``, the last ``coverage`` and ``time_s`` [s],
     ``terminated``, ``coverage_drops`` ((step, drop) pairs).
     """
 
-    def __init__(self, env, label: str = "episode", coverage_drop_tolerance: float = 0.0) -> None:
+    def __init__(self, env, label: str = "episode",
+                 coverage_drop_tolerance: float = COVERAGE_DROP_TOLERANCE) -> None:
         self.env = env.unwrapped
         self.label = label
         self.coverage_drop_tolerance = coverage_drop_tolerance
@@ -220,7 +233,8 @@ class InvariantChecker:
             self.coverage_drops.append((self.steps, drop))
             if drop > self.coverage_drop_tolerance:
                 self.fail(f"coverage decreased from {self.coverage:.6f} to {coverage:.6f} "
-                          f"(by {drop:.4f}; tolerance {self.coverage_drop_tolerance:g})")
+                          f"(by {drop:.3g}, {100 * drop:.3g} percentage points; tolerance "
+                          f"{self.coverage_drop_tolerance:g})")
         if self.steps and time_s <= self.time_s:
             self.fail(f"time did not advance: {self.time_s} s -> {time_s} s")
         if time_s > self.max_time_s + self.dt_s + _TIME_EPS_S:
@@ -241,7 +255,8 @@ class InvariantChecker:
 
 
 def check_episode_invariants(env, coordinator, seed: int | None = 0, label: str = "episode",
-                             coverage_drop_tolerance: float = 0.0) -> InvariantChecker:
+                             coverage_drop_tolerance: float = COVERAGE_DROP_TOLERANCE,
+                             ) -> InvariantChecker:
     """Run one episode of ``coordinator`` on ``env`` under the ``InvariantChecker``.
 
     Args:

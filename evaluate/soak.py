@@ -40,7 +40,7 @@ import numpy as np
 
 import acslam_env
 import policies
-from acslam_env.testing import InvariantError, check_episode_invariants
+from acslam_env.testing import COVERAGE_DROP_TOLERANCE, InvariantError, check_episode_invariants
 from acslam_env.world import generate_floorplan
 from acslam_env.world.map_loader import save_map
 from evaluate.bench.common import peak_rss_mib
@@ -64,11 +64,8 @@ DEFAULT_MAX_TIME_S = 90.0
 # Resident-set growth [MB] allowed from the end of the warm-up to the last episode.
 DEFAULT_MEMORY_BOUND_MB = 64.0
 DEFAULT_WARMUP = 20
-# The largest fall of the coverage in one step that is counted rather than reported as a
-# broken invariant. The coverage (reachable free area the merged map shows free) is not
-# monotonic: a later scan from a drifted pose, or with a noisy endpoint, can turn a mapped
-# free cell unknown or occupied; such dips stay below 1 % a step (tests/test_soak.py).
-DEFAULT_COVERAGE_DROP_TOLERANCE = 0.02
+DEFAULT_COVERAGE_DROP_TOLERANCE = COVERAGE_DROP_TOLERANCE  # the checker's own default
+
 
 @dataclass(frozen=True)
 class EpisodeSpec:
