@@ -68,7 +68,7 @@ idle and no candidate is reachable; truncated at ``max_time_s``.
 ``map_merged`` (whether its map is in the merged map; with ``map_merge="estimated"`` only once
 feature matching placed it).
 
-Arguments: every field of ``acslam_env.config.EnvConfig`` (see the README's settings table).
+Arguments: every field of ``acslam_env.config.EnvConfig`` (the table: ``docs/settings.md``).
 
 Version history: v0, first release; ``retarget_period_s`` (off by default) added to v0, as
 it changes nothing unless set.

@@ -12,7 +12,7 @@ every profile as {name: {setting: (value, source)}}; printed, it is a table.
   (MF-Ahmed/ACSLAM_Karto over JulioPlaced/active_graph_slam): a server that serves one request
   at a time and takes seconds per request and per evaluated point, a merge-points call that
   times out on long lists, robots capped at 0.35 m/s with a 90 s goal wait, a 12 m / 720-beam
-  lidar. Every value cites the line of ``reference/ahmed2024-real-system.md`` (which names the
+  lidar. Every value cites the line of ``docs/reference/ahmed2024-real-system.md`` (which names the
   file of the public code) or the section of the paper it comes from.
 
 Placed's candidate pipeline is in ``ahmed2024`` as his launch file, filter node and server run
@@ -42,7 +42,7 @@ from typing import Any
 
 __all__ = ["PROFILES", "Profiles", "profile_names", "profile_settings", "profiles"]
 
-_REF = "reference/ahmed2024-real-system.md"
+_REF = "docs/reference/ahmed2024-real-system.md"
 
 # name -> {setting: (value, source)}. The default profile's values are EnvConfig's field
 # defaults for the settings ahmed2024 sets (a test checks that they agree).

@@ -9,7 +9,7 @@ import acslam_env
 from acslam_env.config import EnvConfig
 from acslam_env.errors import ConfigError
 
-REFERENCE = "reference/ahmed2024-real-system.md"
+REFERENCE = "docs/reference/ahmed2024-real-system.md"
 
 # The ahmed2024 values, as reference/ahmed2024-real-system.md gives them.
 AHMED2024 = {
