@@ -43,8 +43,8 @@ STAGES: dict[str, tuple[str, ...]] = {
                  "acslam_env.navigation.Navigator.assign",
                  "acslam_env.navigation.Navigator.blocked",
                  "acslam_env.navigation.Navigator.replan",
-                 "acslam_env.planning.traversal_cost",
-                 "acslam_env.planning.path_is_blocked"),
+                 "acslam_env.planning.costmap.traversal_cost",
+                 "acslam_env.planning.paths.path_is_blocked"),
     "server": tuple(f"acslam_env.server.Server.{name}" for name in (
         "reward_matrix", "path_lengths_m", "merged_map", "merged_points", "own_candidates",
         "estimated_pose")),

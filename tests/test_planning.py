@@ -8,6 +8,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra as scipy_dijkstra
 
 from acslam_env import planning
+from acslam_env.planning import costmap
 from acslam_env.planning import (
     dijkstra,
     escape_start,
@@ -167,7 +168,7 @@ def test_updated_traversal_cost_equals_a_full_recompute(seed, settings, monkeypa
         windows.append(cells.shape)
         return traversal_cost(cells, *rest)
 
-    monkeypatch.setattr(planning, "traversal_cost", recorded)
+    monkeypatch.setattr(costmap, "traversal_cost", recorded)
     rng = np.random.default_rng(seed)
     world = _random_map(rng, (420, 530))  # not square: axis-order bugs show
     box = (100, 120, 300, 380)  # (r0, c0, r1, c1) of the crop inside ``world``
