@@ -1,5 +1,7 @@
 """Seeded procedural floor plans of office buildings, hospitals and open-plan floors, as
-ground-truth grids.
+ground-truth grids: the presets, the one entry point ``generate_floorplan``, and the office and
+hospital generator (the open-plan one is :mod:`acslam_env.world.open_plan`; the rooms and
+furniture both build with, :mod:`acslam_env.world.building`).
 
 A building is a stack of *bands* along y, each a double-loaded corridor: a row of rooms, the
 corridor, another row of rooms. Crossing corridors run along y through every band and join them.
@@ -8,14 +10,6 @@ opens onto its corridor through a door 0.9–1.2 m wide. Offices get a few large
 rooms with a table) and open-plan areas with desk islands; hospitals get wider corridors, wards
 with beds against the back wall, treatment rooms with tables and cabinets, and a lobby with a
 reception desk and benches.
-
-An open-plan floor (``open_plan``) is one large hall, or two or three halls side by side along x
-joined by wide openings (3–5 m, one over the main aisle and, in a deep hall, another), with a
-main aisle 1.8–2.6 m wide running along x through every hall, islands of desks on both sides of
-it (the office's open-plan areas), and square columns (0.4–0.6 m, 6.5–8.5 m apart) wherever 1 m
-of floor stays clear around them. A floor deeper than 12 m has a strip of small enclosed rooms
-4–5.5 m deep along one long wall: meeting rooms with a table, offices, and a core (a stair well
-and a row of toilet cubicles), each with a door onto the hall.
 
 Walls are 0.10–0.15 m thick, the outer wall is closed, and every cell outside the building is
 OCCUPIED.
@@ -36,7 +30,25 @@ import cv2
 import numpy as np
 
 from acslam_env.errors import ConfigError
+from acslam_env.world.building import (
+    OUTER_WALL_M,
+    OUTSIDE_M,
+    WALL_M,
+    Room,
+    Style,
+    carve_room,
+    desk_islands,
+    furnish_lobby,
+    partition,
+    to_cells,
+)
 from acslam_env.world.grid import FREE, OCCUPIED, OccupancyGrid
+from acslam_env.world.open_plan import (
+    OPEN_PLAN_STYLE,
+    OpenSection,
+    build_open_plan,
+    draw_open_section,
+)
 from acslam_env.world.reachability import center_free_mask
 
 KINDS = ("office", "hospital", "open_plan")
@@ -61,27 +73,10 @@ _AREA_TOL_MAX = 0.15
 _MAX_ATTEMPTS = 24
 # Robot radii [m] for which the free space must be one connected region.
 _CHECK_RADII_M = (0.2, 0.25)
-_DOOR_M = (0.9, 1.2)
-_WALL_M = (0.10, 0.15)
-_OUTER_WALL_M = 0.15
-# Occupied border around the outer wall [m]: the ground outside the building.
-_OUTSIDE_M = 0.5
-
-
-@dataclass(frozen=True)
-class _Style:
-    """The size ranges [m] of one kind of building."""
-
-    corridor_m: tuple[float, float]
-    room_depth_m: tuple[float, float]
-    room_width_m: tuple[float, float]
-    merge_prob: float  # chance that a room joins its neighbour into one larger room
-    crossing_every_m: float  # about one crossing corridor per this building length
-    aspect: tuple[float, float]  # building length / depth
 
 
 _STYLES = {
-    "office": _Style(
+    "office": Style(
         corridor_m=(1.8, 2.2),
         room_depth_m=(4.0, 5.5),
         room_width_m=(3.0, 6.0),
@@ -89,7 +84,7 @@ _STYLES = {
         crossing_every_m=28.0,
         aspect=(1.2, 2.0),
     ),
-    "hospital": _Style(
+    "hospital": Style(
         corridor_m=(2.5, 3.0),
         room_depth_m=(5.0, 6.5),
         room_width_m=(3.5, 6.5),
@@ -97,23 +92,8 @@ _STYLES = {
         crossing_every_m=30.0,
         aspect=(1.2, 1.8),
     ),
-    # Open plan: corridor_m is the main aisle's width, room_depth_m the depth of the strip of
-    # enclosed rooms, crossing_every_m about one hall per this building length.
-    "open_plan": _Style(
-        corridor_m=(1.8, 2.6),
-        room_depth_m=(4.0, 5.5),
-        room_width_m=(3.0, 7.0),
-        merge_prob=0.25,
-        crossing_every_m=22.0,
-        aspect=(1.2, 2.0),
-    ),
+    "open_plan": OPEN_PLAN_STYLE,
 }
-# Open plan: a floor at least this deep [m] (inside the outer walls) gets a strip of rooms.
-_OPEN_ROOMS_MIN_DEPTH_M = 12.0
-# Open plan: the width [m] of the openings between halls, and the depth [m] of a hall beyond
-# which its partition walls get a second opening.
-_OPEN_GAP_M = (3.0, 5.0)
-_OPEN_SECOND_GAP_DEPTH_M = 12.0
 
 
 @dataclass(frozen=True)
@@ -126,30 +106,6 @@ class _Section:
     corridor: int
     depths: tuple[tuple[int, int], ...]  # per band: (lower row, upper row) room depth
     crossings: int  # number of crossing corridors
-
-
-@dataclass(frozen=True)
-class _Room:
-    """A room interior [x0, x1) x [y0, y1) in cells; its door wall faces the corridor."""
-
-    x0: int
-    x1: int
-    y0: int
-    y1: int
-    corridor_above: bool  # the corridor is on the room's high-y side (the door wall)
-
-
-@dataclass(frozen=True)
-class _OpenSection:
-    """What stays fixed of an open-plan floor while its length is adjusted: sizes in cells."""
-
-    wall: int  # inner wall thickness
-    outer: int  # outer wall thickness
-    outside: int  # occupied border outside the outer wall
-    depth: int  # inside the outer walls, along y
-    rooms: int  # depth of the strip of enclosed rooms; 0: none
-    rooms_below: bool  # the strip is along the low-y wall (else the high-y one)
-    aisle: int  # width of the main aisle
 
 
 def procedural_presets() -> tuple[str, ...]:
@@ -229,15 +185,15 @@ def generate_floorplan(
 
     style = _STYLES[kind]
     rng = np.random.default_rng(seed)
-    section: _Section | _OpenSection
+    section: _Section | OpenSection
     if kind == "open_plan":
-        section, length = _draw_open_section(rng, style, area, res)
+        section, length = draw_open_section(rng, style, area, res)
     else:
         section, length = _draw_section(rng, style, area, res)
     fallback: tuple[float, np.ndarray] | None = None
     for _ in range(_MAX_ATTEMPTS):
-        if isinstance(section, _OpenSection):
-            cells = _build_open(rng, style, section, length, res)
+        if isinstance(section, OpenSection):
+            cells = build_open_plan(rng, style, section, length, res)
         else:
             cells = _build(rng, kind, style, section, length, res)
         if not _is_connected(cells, res):
@@ -258,17 +214,13 @@ def generate_floorplan(
     )
 
 
-def _cells(length_m: float, res: float) -> int:
-    return max(1, round(length_m / res))
-
-
 def _draw_section(
-    rng: np.random.Generator, style: _Style, area: float, res: float
+    rng: np.random.Generator, style: Style, area: float, res: float
 ) -> tuple[_Section, int]:
     """The cross-section of the building and a first guess of its inner length [cells]."""
-    wall = _cells(rng.uniform(*_WALL_M), res)
-    outer = max(wall, _cells(_OUTER_WALL_M, res))
-    corridor = _cells(rng.uniform(*style.corridor_m), res)
+    wall = to_cells(rng.uniform(*WALL_M), res)
+    outer = max(wall, to_cells(OUTER_WALL_M, res))
+    corridor = to_cells(rng.uniform(*style.corridor_m), res)
     mean_depth_m = sum(style.room_depth_m) / 2.0
     band_m = 2.0 * mean_depth_m + corridor * res + 3.0 * wall * res
     # Walls and furniture take about an eighth of a building's floor.
@@ -282,8 +234,8 @@ def _draw_section(
     bands = min(range(1, 40), key=shape_error)
     depths = tuple(
         (
-            _cells(rng.uniform(*style.room_depth_m), res),
-            _cells(rng.uniform(*style.room_depth_m), res),
+            to_cells(rng.uniform(*style.room_depth_m), res),
+            to_cells(rng.uniform(*style.room_depth_m), res),
         )
         for _ in range(bands)
     )
@@ -298,18 +250,18 @@ def _draw_section(
     section = _Section(
         wall=wall,
         outer=outer,
-        outside=_cells(_OUTSIDE_M, res),
+        outside=to_cells(OUTSIDE_M, res),
         corridor=corridor,
         depths=depths,
         crossings=crossings,
     )
-    return section, _cells(length_m, res)
+    return section, to_cells(length_m, res)
 
 
 def _build(
     rng: np.random.Generator,
     kind: str,
-    style: _Style,
+    style: Style,
     section: _Section,
     length: int,
     res: float,
@@ -350,182 +302,10 @@ def _build(
     for index, ((y0, y1), corridor_above) in enumerate(rows):
         for seg_index, (x0, x1) in enumerate(segments):
             for a, b in _free_intervals(x0, x1, big.get((index, seg_index), []), t):
-                for r0, r1 in _partition(rng, a, b, style, t, res):
-                    room = _Room(r0, r1, y0, y1, corridor_above)
-                    _carve_room(rng, kind, cells, room, t, res)
+                for r0, r1 in partition(rng, a, b, style, t, res):
+                    room = Room(r0, r1, y0, y1, corridor_above)
+                    carve_room(rng, kind, cells, room, t, res)
     return cells
-
-
-def _draw_open_section(
-    rng: np.random.Generator, style: _Style, area: float, res: float
-) -> tuple[_OpenSection, int]:
-    """The cross-section of an open-plan floor and a first guess of its inner length [cells]."""
-    wall = _cells(rng.uniform(*_WALL_M), res)
-    outer = max(wall, _cells(_OUTER_WALL_M, res))
-    aisle = _cells(rng.uniform(*style.corridor_m), res)
-    # Desk islands, columns and walls take about a quarter of an open-plan floor.
-    footprint_m2 = area / 0.75
-    aspect = rng.uniform(*style.aspect)
-    depth_m = max(math.sqrt(footprint_m2 / aspect), 5.0)
-    rooms = 0
-    if depth_m >= _OPEN_ROOMS_MIN_DEPTH_M:
-        rooms = _cells(rng.uniform(*style.room_depth_m), res)
-    section = _OpenSection(
-        wall=wall,
-        outer=outer,
-        outside=_cells(_OUTSIDE_M, res),
-        depth=_cells(depth_m, res),
-        rooms=rooms,
-        rooms_below=bool(rng.random() < 0.5),
-        aisle=aisle,
-    )
-    return section, _cells(footprint_m2 / depth_m, res)
-
-
-def _build_open(
-    rng: np.random.Generator, style: _Style, section: _OpenSection, length: int, res: float
-) -> np.ndarray:
-    """One open-plan floor with ``length`` cells between the outer walls, as int8 cells."""
-    s = section
-    t = s.wall
-    y_in0 = s.outside + s.outer
-    y_in1 = y_in0 + s.depth
-    x_in0 = s.outside + s.outer
-    x_in1 = x_in0 + length
-    cells = np.full((y_in1 + s.outer + s.outside, x_in1 + s.outer + s.outside), OCCUPIED,
-                    dtype=np.int8)
-    # The hall's y range, and the strip of rooms beside it behind a wall.
-    if s.rooms and s.depth - s.rooms - t >= _cells(6.0, res):
-        if s.rooms_below:
-            strip, hall = (y_in0, y_in0 + s.rooms), (y_in0 + s.rooms + t, y_in1)
-        else:
-            strip, hall = (y_in1 - s.rooms, y_in1), (y_in0, y_in1 - s.rooms - t)
-    else:
-        strip, hall = None, (y_in0, y_in1)
-    h0, h1 = hall
-    # The main aisle, through the middle third of the hall.
-    aisle = min(s.aisle, max(1, (h1 - h0) // 3))
-    lo = h0 + (h1 - h0) // 3
-    a0 = int(rng.integers(lo, max(lo, h1 - (h1 - h0) // 3 - aisle) + 1))
-    band = ((h0, a0), (a0, a0 + aisle), (a0 + aisle, h1))
-    cells[h0:h1, x_in0:x_in1] = FREE
-
-    # Halls side by side along x, partition walls between them with wide openings.
-    length_m = length * res
-    halls = int(np.clip(round(length_m / style.crossing_every_m), 1, 3))
-    if length_m < 2 * 12.0:
-        halls = 1
-    weights = rng.uniform(0.8, 1.2, size=halls)
-    usable = length - (halls - 1) * t
-    widths = np.floor(usable * weights / weights.sum()).astype(int)
-    widths[-1] += usable - int(widths.sum())
-    spans = []
-    x = x_in0
-    for i, w in enumerate(widths):
-        spans.append((x, x + int(w)))
-        x += int(w)
-        if i < halls - 1:
-            cells[h0:h1, x : x + t] = OCCUPIED
-            _open_partition(rng, cells, x, t, band, res)
-            x += t
-    for span in spans:
-        _desk_islands(rng, cells, span, band, res)
-    _columns(rng, cells, (x_in0, x_in1, h0, h1), res)
-
-    if strip is not None:
-        rooms = _partition(rng, x_in0, x_in1, style, t, res)
-        # The widest room of the strip (ties: the lower x) is the core.
-        core = max(range(len(rooms)), key=lambda i: (rooms[i][1] - rooms[i][0], -i))
-        for i, (r0, r1) in enumerate(rooms):
-            room = _Room(r0, r1, strip[0], strip[1], corridor_above=s.rooms_below)
-            if i == core:
-                cells[room.y0 : room.y1, room.x0 : room.x1] = FREE
-                _add_doors(rng, cells, room, t, res, 1)
-                _furnish_core(rng, cells, room, res)
-            else:
-                _carve_room(rng, "office", cells, room, t, res)
-    return cells
-
-
-def _open_partition(
-    rng: np.random.Generator,
-    cells: np.ndarray,
-    x: int,
-    wall: int,
-    band: tuple[tuple[int, int], tuple[int, int], tuple[int, int]],
-    res: float,
-) -> None:
-    """Openings in the partition wall at ``x`` between two halls: one 3–5 m wide over the main
-    aisle, and in a deep hall a second one at a random place away from it."""
-    (h0, _), (c0, c1), (_, h1) = band
-    gap = _cells(rng.uniform(*_OPEN_GAP_M), res)
-    mid = (c0 + c1) // 2
-    g0 = max(h0, mid - gap // 2)
-    cells[g0 : min(h1, g0 + gap), x : x + wall] = FREE
-    if (h1 - h0) * res > _OPEN_SECOND_GAP_DEPTH_M:
-        gap2 = _cells(rng.uniform(*_OPEN_GAP_M), res)
-        # The larger side of the aisle.
-        lo, hi = (h0, c0 - gap2) if c0 - h0 > h1 - c1 else (c1, h1 - gap2)
-        if hi > lo:
-            y = int(rng.integers(lo, hi + 1))
-            cells[y : y + gap2, x : x + wall] = FREE
-
-
-def _columns(
-    rng: np.random.Generator, cells: np.ndarray, box: tuple[int, int, int, int], res: float
-) -> None:
-    """Square columns (0.4–0.6 m) near the nodes of a grid 6.5–8.5 m apart over the box
-    (x0, x1, y0, y1) [cells]: each at the place nearest its node, within a third of the pitch,
-    where the floor 1 m around it is all free (none where there is no such place)."""
-    x0, x1, y0, y1 = box
-    side = _cells(rng.uniform(0.4, 0.6), res)
-    pitch = _cells(rng.uniform(6.5, 8.5), res)
-    clear = _cells(1.0, res)
-    reach = pitch // 3
-    foot = side + 2 * clear
-    kernel = np.ones((foot, foot), np.uint8)
-    for ny in range(y0 + pitch // 2, y1, pitch):
-        for nx in range(x0 + pitch // 2, x1, pitch):
-            # Top-left corners (of the column with its clearance) within reach of the node.
-            wy0, wx0 = max(y0, ny - reach - foot // 2), max(x0, nx - reach - foot // 2)
-            window = (cells[wy0 : min(y1, ny + reach + foot), wx0 : min(x1, nx + reach + foot)]
-                      == FREE).astype(np.uint8)
-            if window.shape[0] < foot or window.shape[1] < foot:
-                continue
-            # cv2.erode with an anchor at the kernel's corner: 1 where the whole foot is free.
-            fits = cv2.erode(window, kernel, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT,
-                             borderValue=0)
-            ys, xs = np.nonzero(fits)
-            if not len(ys):
-                continue
-            centre_y, centre_x = wy0 + ys + foot // 2, wx0 + xs + foot // 2
-            d2 = (centre_y - ny) ** 2 + (centre_x - nx) ** 2
-            best = int(np.argmin(d2))
-            if d2[best] > reach * reach:
-                continue
-            cy, cx = wy0 + int(ys[best]) + clear, wx0 + int(xs[best]) + clear
-            cells[cy : cy + side, cx : cx + side] = OCCUPIED
-
-
-def _furnish_core(rng: np.random.Generator, cells: np.ndarray, room: _Room, res: float) -> None:
-    """The building's core: a stair well against the back wall over part of the room's width,
-    and a row of toilet cubicle partitions (0.1 m walls 1.2 m apart, 1.5 m deep) beside it;
-    1.5 m in front of the door wall stays free."""
-    width_m = (room.x1 - room.x0) * res
-    depth_m = (room.y1 - room.y0) * res
-    reach_m = depth_m - 1.5
-    if width_m < 3.0 or reach_m < 1.5:
-        return
-    stair_m = min(width_m * rng.uniform(0.45, 0.6), 4.0)
-    stair_at_low_x = bool(rng.random() < 0.5)
-    along = (0.0, stair_m) if stair_at_low_x else (width_m - stair_m, width_m)
-    _put(cells, room, along, (0.0, min(reach_m, 3.0)), res)
-    # Cubicle partitions on the rest of the back wall, 1.2 m apart.
-    lo, hi = (stair_m + 1.0, width_m) if stair_at_low_x else (0.0, width_m - stair_m - 1.0)
-    x = lo + 1.2
-    while x < hi - 0.2:
-        _put(cells, room, (x, x + 0.1), (0.0, min(reach_m, 1.5)), res)
-        x += 1.2
 
 
 def _segments(
@@ -581,9 +361,9 @@ def _special_areas(
         (y0, _), _, (_, y1) = band
         cells[y0:y1, a:b] = FREE
         if kind == "hospital":
-            _furnish_lobby(rng, cells, (a, b), band, res)
+            furnish_lobby(rng, cells, (a, b), band, res)
         else:
-            _desk_islands(rng, cells, (a, b), band, res)
+            desk_islands(rng, cells, (a, b), band, res)
         taken[(2 * band_index, seg_index)] = [(a, b)]
         taken[(2 * band_index + 1, seg_index)] = [(a, b)]
     return taken
@@ -598,9 +378,9 @@ def _end_interval(
 ) -> tuple[int, int]:
     """An interval of a drawn length at one end of a segment (all of it when that is short)."""
     x0, x1 = segment
-    n = min(x1 - x0, _cells(rng.uniform(*length_m), res))
+    n = min(x1 - x0, to_cells(rng.uniform(*length_m), res))
     # A sliver too narrow for a room would be left over: take it too.
-    if (x1 - x0) - n < _cells(4.0, res):
+    if (x1 - x0) - n < to_cells(4.0, res):
         n = x1 - x0
     return (x0, x0 + n) if at_start else (x1 - n, x1)
 
@@ -618,215 +398,6 @@ def _free_intervals(
     if x < x1:
         parts.append((x, x1))
     return parts
-
-
-def _partition(
-    rng: np.random.Generator, x0: int, x1: int, style: _Style, wall: int, res: float
-) -> list[tuple[int, int]]:
-    """Cut [x0, x1) into rooms of the style's widths with walls between; some neighbours are
-    joined into larger rooms."""
-    w_min = _cells(style.room_width_m[0], res)
-    w_max = _cells(style.room_width_m[1], res)
-    widths = []
-    remaining = x1 - x0
-    while True:
-        if remaining <= w_max or remaining - wall < 2 * w_min:
-            widths.append(remaining)
-            break
-        w = int(rng.integers(w_min, min(w_max, remaining - wall - w_min) + 1))
-        widths.append(w)
-        remaining -= w + wall
-    rooms = []
-    x = x0
-    for w in widths:
-        rooms.append((x, x + w))
-        x += w + wall
-    merged: list[tuple[int, int]] = []
-    for room in rooms:
-        if merged and merged[-1][1] - merged[-1][0] <= w_max and rng.random() < style.merge_prob:
-            merged[-1] = (merged[-1][0], room[1])
-        else:
-            merged.append(room)
-    return merged
-
-
-def _carve_room(
-    rng: np.random.Generator, kind: str, cells: np.ndarray, room: _Room, wall: int, res: float
-) -> None:
-    width_m = (room.x1 - room.x0) * res
-    if width_m < 1.5:
-        # Too narrow for a door and a robot: left solid (a shaft).
-        return
-    cells[room.y0 : room.y1, room.x0 : room.x1] = FREE
-    _add_doors(rng, cells, room, wall, res, 1 if width_m < 8.0 else 2)
-    if kind == "hospital":
-        if width_m >= 3.2 and rng.random() < 0.75:
-            _furnish_ward(cells, room, res)
-        else:
-            _furnish_treatment(rng, cells, room, res)
-    elif width_m >= 6.0:
-        _meeting_table(cells, room, res)
-    elif rng.random() < 0.6:
-        _office_desk(rng, cells, room, res)
-
-
-def _add_doors(
-    rng: np.random.Generator, cells: np.ndarray, room: _Room, wall: int, res: float, count: int
-) -> None:
-    """Open ``count`` doors in the room's corridor wall, one in each equal part of its width."""
-    margin = _cells(0.15, res)
-    if room.corridor_above:
-        r0, r1 = room.y1, room.y1 + wall
-    else:
-        r0, r1 = room.y0 - wall, room.y0
-    part = (room.x1 - room.x0) / count
-    for i in range(count):
-        lo = room.x0 + round(i * part)
-        hi = room.x0 + round((i + 1) * part)
-        door = _cells(rng.uniform(*_DOOR_M), res)
-        start = int(rng.integers(lo + margin, max(lo + margin, hi - door - margin) + 1))
-        cells[r0:r1, start : min(start + door, room.x1)] = FREE
-
-
-def _put(
-    cells: np.ndarray,
-    room: _Room,
-    along_m: tuple[float, float],
-    depth_m: tuple[float, float],
-    res: float,
-) -> None:
-    """Mark an obstacle in room coordinates: ``along_m`` from the room's low-x wall and
-    ``depth_m`` from its back wall (the wall opposite the door) [m]."""
-    a0 = room.x0 + round(along_m[0] / res)
-    a1 = room.x0 + round(along_m[1] / res)
-    d0 = round(depth_m[0] / res)
-    d1 = round(depth_m[1] / res)
-    if room.corridor_above:
-        r0, r1 = room.y0 + d0, room.y0 + d1
-    else:
-        r0, r1 = room.y1 - d1, room.y1 - d0
-    cells[max(r0, room.y0) : min(r1, room.y1), max(a0, room.x0) : min(a1, room.x1)] = OCCUPIED
-
-
-def _furnish_ward(cells: np.ndarray, room: _Room, res: float) -> None:
-    """Beds (0.9 x 2.0 m) head to the back wall, each with a bedside cabinet; the gaps between
-    them stay at least 1.1 m, wide enough to walk through."""
-    width_m = (room.x1 - room.x0) * res
-    beds = int(np.clip(width_m // 2.5, 1, 6))
-    pitch = width_m / beds
-    for i in range(beds):
-        centre = (i + 0.5) * pitch
-        _put(cells, room, (centre - 0.45, centre + 0.45), (0.0, 2.0), res)
-        _put(cells, room, (centre + 0.45, centre + 0.9), (0.0, 0.45), res)
-
-
-def _furnish_treatment(
-    rng: np.random.Generator, cells: np.ndarray, room: _Room, res: float
-) -> None:
-    """A treatment or staff room: a table against the back wall and a cabinet row along one
-    side wall."""
-    width_m = (room.x1 - room.x0) * res
-    depth_m = (room.y1 - room.y0) * res
-    table_m = min(1.6, width_m - 2.0)
-    if table_m >= 0.8:
-        mid = width_m / 2.0
-        _put(cells, room, (mid - table_m / 2, mid + table_m / 2), (0.0, 0.8), res)
-    if width_m >= 3.0 and depth_m >= 4.0:
-        length_m = rng.uniform(1.2, min(2.4, depth_m - 2.5))
-        along = (0.0, 0.6) if rng.random() < 0.5 else (width_m - 0.6, width_m)
-        _put(cells, room, along, (0.0, length_m), res)
-
-
-def _office_desk(rng: np.random.Generator, cells: np.ndarray, room: _Room, res: float) -> None:
-    """A desk (1.4–1.6 x 0.7 m) in a back corner of an office."""
-    width_m = (room.x1 - room.x0) * res
-    desk_m = rng.uniform(1.4, 1.6)
-    if width_m - desk_m < 1.2:
-        return
-    along = (0.0, desk_m) if rng.random() < 0.5 else (width_m - desk_m, width_m)
-    _put(cells, room, along, (0.0, 0.7), res)
-
-
-def _meeting_table(cells: np.ndarray, room: _Room, res: float) -> None:
-    """A meeting table in the middle of a large room, 1.3 m from every wall or more."""
-    width_m = (room.x1 - room.x0) * res
-    depth_m = (room.y1 - room.y0) * res
-    length_m = min(width_m - 2.6, 5.0)
-    if length_m < 1.6 or depth_m < 3.8:
-        return
-    mid_a, mid_d = width_m / 2.0, depth_m / 2.0
-    _put(cells, room, (mid_a - length_m / 2, mid_a + length_m / 2), (mid_d - 0.6, mid_d + 0.6), res)
-
-
-def _island_grid(
-    cells: np.ndarray,
-    box: tuple[int, int, int, int],
-    block_m: tuple[float, float],
-    aisle_m: float,
-    res: float,
-) -> None:
-    """Fill a box (x0, x1, y0, y1) [cells] with a centred grid of obstacles of ``block_m``
-    (along x, along y) [m], ``aisle_m`` [m] apart."""
-    x0, x1, y0, y1 = box
-    bw, bh = _cells(block_m[0], res), _cells(block_m[1], res)
-    gap = _cells(aisle_m, res)
-    nx = (x1 - x0 + gap) // (bw + gap)
-    ny = (y1 - y0 + gap) // (bh + gap)
-    if nx < 1 or ny < 1:
-        return
-    ox = x0 + ((x1 - x0) - (nx * bw + (nx - 1) * gap)) // 2
-    oy = y0 + ((y1 - y0) - (ny * bh + (ny - 1) * gap)) // 2
-    for i in range(nx):
-        for j in range(ny):
-            cx = ox + i * (bw + gap)
-            cy = oy + j * (bh + gap)
-            cells[cy : cy + bh, cx : cx + bw] = OCCUPIED
-
-
-def _hall_zones(
-    span: tuple[int, int],
-    band: tuple[tuple[int, int], tuple[int, int], tuple[int, int]],
-    res: float,
-) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int]]:
-    """The boxes (x0, x1, y0, y1) [cells] below and above the corridor that runs through a
-    hall, kept 1.2 m from the walls and 0.8 m from the corridor, where furniture may stand."""
-    a, b = span
-    (ya0, _), (yc0, yc1), (_, yb1) = band
-    wall_gap = _cells(1.2, res)
-    corridor_gap = _cells(0.8, res)
-    lower = (a + wall_gap, b - wall_gap, ya0 + wall_gap, yc0 - corridor_gap)
-    upper = (a + wall_gap, b - wall_gap, yc1 + corridor_gap, yb1 - wall_gap)
-    return lower, upper
-
-
-def _desk_islands(
-    rng: np.random.Generator,
-    cells: np.ndarray,
-    span: tuple[int, int],
-    band: tuple[tuple[int, int], tuple[int, int], tuple[int, int]],
-    res: float,
-) -> None:
-    """Open plan: islands of four to six desks (2.4–3.6 x 1.4 m), aisles of 1.3–1.6 m."""
-    block = (rng.uniform(2.4, 3.6), 1.4)
-    aisle_m = rng.uniform(1.3, 1.6)
-    for box in _hall_zones(span, band, res):
-        _island_grid(cells, box, block, aisle_m, res)
-
-
-def _furnish_lobby(
-    rng: np.random.Generator,
-    cells: np.ndarray,
-    span: tuple[int, int],
-    band: tuple[tuple[int, int], tuple[int, int], tuple[int, int]],
-    res: float,
-) -> None:
-    """Rows of benches (2–3 x 0.5 m) on one side of the corridor through the lobby, a
-    reception desk (2.5–3.5 x 0.8 m) on the other."""
-    benches, desk = _hall_zones(span, band, res)
-    if rng.random() < 0.5:
-        benches, desk = desk, benches
-    _island_grid(cells, benches, (rng.uniform(2.0, 3.0), 0.5), 1.4, res)
-    _island_grid(cells, desk, (rng.uniform(2.5, 3.5), 0.8), 100.0, res)
 
 
 def _is_connected(cells: np.ndarray, res: float) -> bool:
