@@ -16,13 +16,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from acslam_env.world.grid import (
+    FREE,
+    OCCUPIED,
+    RADIUS_EPS_CELLS,
+    UNKNOWN,
+    OccupancyGrid,
+    disc_offsets,
+)
 
 # The costmap values of ``costmap_value``, as costmap_2d publishes its costs (0-100).
 COSTMAP_LETHAL = 100  # an obstacle cell
 COSTMAP_INSCRIBED = 99  # a cell whose centre lies within the robot's radius of an obstacle
 COSTMAP_FREE = 0  # every other cell, unknown ones too (track_unknown_space: false)
-_RADIUS_EPS_CELLS = 1e-4  # a cell at exactly the robot's radius is inscribed (as planning's)
 
 
 def still_frontier(grid: OccupancyGrid, xy_m: np.ndarray, radius_cells: int = 1) -> np.ndarray:
@@ -66,10 +72,7 @@ def unknown_and_occupied_fractions(grid: OccupancyGrid, xy_m: np.ndarray, radius
 
 def _disc_values(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:
     """(K, D) the cells of the disc around each point (UNKNOWN off the grid)."""
-    r = int(np.ceil(radius_m / grid.resolution_m))
-    dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
-    disc = (dx**2 + dy**2) * grid.resolution_m**2 <= radius_m**2
-    offsets = np.stack([dy[disc], dx[disc]], axis=1)
+    offsets = disc_offsets(radius_m, cell_size=grid.resolution_m)
     rc = grid.world_to_cell(np.asarray(xy_m, dtype=np.float64)).reshape(-1, 1, 2) + offsets
     inside = grid.contains(rc)
     values = np.full(rc.shape[:2], UNKNOWN, dtype=np.int8)
@@ -77,13 +80,10 @@ def _disc_values(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.n
     return values
 
 
-def _disc_offsets(radius_cells: float) -> np.ndarray:
-    """(D, 2) (row, col) offsets of the cells whose centres lie within ``radius_cells`` of the
-    centre cell's (inclusive, with a small tolerance for the rounding of radius / resolution)."""
-    g = int(np.floor(radius_cells + _RADIUS_EPS_CELLS))
-    dy, dx = np.mgrid[-g : g + 1, -g : g + 1]
-    disc = dx**2 + dy**2 <= (radius_cells + _RADIUS_EPS_CELLS) ** 2
-    return np.stack([dy[disc], dx[disc]], axis=1)
+def _inscribed_offsets(radius_m: float, resolution_m: float) -> np.ndarray:
+    """(D, 2) (row, col) offsets of the cells whose centres lie within ``radius_m`` of the
+    centre cell's (inclusive, with the tolerance of ``RADIUS_EPS_CELLS``)."""
+    return disc_offsets(radius_m / resolution_m + RADIUS_EPS_CELLS)
 
 
 def unknown_area_m2(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> np.ndarray:
@@ -92,7 +92,7 @@ def unknown_area_m2(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) -> n
     and of Placed's filter (``informationGain``), a disc of radius r inside a square loop.
     Cells outside the grid are not counted (a ROS map has no cells there)."""
     xy_m = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-    offsets = _disc_offsets(radius_m / grid.resolution_m)
+    offsets = _inscribed_offsets(radius_m, grid.resolution_m)
     rc = grid.world_to_cell(xy_m).reshape(-1, 1, 2) + offsets
     inside = grid.contains(rc)
     unknown = np.zeros(rc.shape[:2], dtype=bool)
@@ -113,7 +113,7 @@ def costmap_value(grid: OccupancyGrid, xy_m: np.ndarray, robot_radius_m: float) 
     ``costmap_value(...) >= 70`` selects here. Any threshold in [1, 99] selects the same cells.
     """
     xy_m = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-    offsets = _disc_offsets(robot_radius_m / grid.resolution_m)
+    offsets = _inscribed_offsets(robot_radius_m, grid.resolution_m)
     cell = grid.world_to_cell(xy_m)
     rc = cell.reshape(-1, 1, 2) + offsets
     inside = grid.contains(rc)

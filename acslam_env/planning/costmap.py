@@ -20,7 +20,7 @@ from numba import njit
 
 from acslam_env.errors import ConfigError
 from acslam_env.world.distance import squared_distance_cells
-from acslam_env.world.grid import FREE, UNKNOWN
+from acslam_env.world.grid import FREE, RADIUS_EPS_CELLS, UNKNOWN, disc_offsets
 
 __all__ = [
     "escape_start",
@@ -29,11 +29,6 @@ __all__ = [
     "traversal_influence_cells",
     "updated_traversal_cost",
 ]
-
-# Tolerance [cells] on the inflation radius, so a cell at exactly ``robot_radius`` is blocked
-# despite the rounding of ``robot_radius_m / resolution_m``.
-_RADIUS_EPS_CELLS = 1e-4
-
 
 def traversal_cost(
     cells: np.ndarray,
@@ -88,7 +83,7 @@ def traversal_cost(
                                           clearance_cost)
         sq_cells = squared_distance_cells(obstacle, limit)
         _inflate(cost, sq_cells, np.float32(radius_cells),
-                 np.float32(radius_cells + _RADIUS_EPS_CELLS), np.float32(band_cells),
+                 np.float32(radius_cells + RADIUS_EPS_CELLS), np.float32(band_cells),
                  np.float32(clearance_cost))
     return cost
 
@@ -100,7 +95,7 @@ def traversal_influence_cells(robot_radius_m: float, resolution_m: float, cleara
     change of one cell changes no cost this far from it or farther."""
     radius_cells = robot_radius_m / resolution_m
     band_cells = clearance_m / resolution_m if clearance_m > 0 and clearance_cost > 0 else 0.0
-    return int(np.floor(radius_cells + _RADIUS_EPS_CELLS + band_cells)) + 2
+    return int(np.floor(radius_cells + RADIUS_EPS_CELLS + band_cells)) + 2
 
 
 UPDATE_TILE_CELLS = 16  # side of the tiles the changed cells are grouped by into windows
@@ -344,12 +339,6 @@ def inflation_offsets(robot_radius_m: float, resolution_m: float) -> np.ndarray:
     in :func:`traversal_cost`: those whose centre lies within ``robot_radius_m`` [m] of it (the
     same float32 distance and tolerance as the distance transform there). Cached (a robot's
     path is checked every second with the same disc): the array is read-only."""
-    radius_cells = robot_radius_m / resolution_m
-    g = int(np.floor(radius_cells + _RADIUS_EPS_CELLS))
-    d = np.arange(-g, g + 1)
-    dr, dc = np.meshgrid(d, d, indexing="ij")
-    dist_cells = np.sqrt((dr**2 + dc**2).astype(np.float64)).astype(np.float32)
-    keep = dist_cells <= np.float32(radius_cells + _RADIUS_EPS_CELLS)
-    offsets = np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
+    offsets = disc_offsets(robot_radius_m / resolution_m + RADIUS_EPS_CELLS, float32=True)
     offsets.flags.writeable = False
     return offsets

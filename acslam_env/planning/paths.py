@@ -19,7 +19,7 @@ from numba import njit
 from acslam_env.errors import ConfigError
 from acslam_env.planning.costmap import inflation_offsets
 from acslam_env.planning.dijkstra import SearchTree, check_cost, run_search
-from acslam_env.world.grid import cell_to_world
+from acslam_env.world.grid import cell_to_world, disc_offsets
 
 __all__ = [
     "PathLengths",
@@ -134,14 +134,6 @@ class PathLengths(NamedTuple):
         return out
 
 
-def _disc_offsets(radius_cells: int) -> np.ndarray:
-    g = int(radius_cells)
-    d = np.arange(-g, g + 1)
-    dr, dc = np.meshgrid(d, d, indexing="ij")
-    keep = dr**2 + dc**2 <= g * g
-    return np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
-
-
 def _goal_discs(goals_rc: np.ndarray, shape: tuple[int, int], resolution_m: float,
                 goal_radius_cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The goals rounded to cells, and the flat cells of their discs inside the grid with the
@@ -155,7 +147,7 @@ def _goal_discs(goals_rc: np.ndarray, shape: tuple[int, int], resolution_m: floa
     if not np.isfinite(goals).all():
         raise ValueError("goals_rc must be finite")
     goals_i = np.rint(goals).astype(np.int64)
-    offsets = _disc_offsets(int(goal_radius_cells))
+    offsets = disc_offsets(int(goal_radius_cells))
     window = goals_i[:, None, :] + offsets[None, :, :]  # (K, P, 2)
     ids = np.broadcast_to(np.arange(len(goals_i), dtype=np.int64)[:, None], window.shape[:2])
     inside = (

@@ -106,3 +106,59 @@ def cell_to_world(
     x = origin_xy_m[0] + (rc[..., 1] + 0.5) * resolution_m
     y = origin_xy_m[1] + (rc[..., 0] + 0.5) * resolution_m
     return np.stack([x, y], axis=-1)
+
+
+RADIUS_EPS_CELLS = 1e-4
+"""Tolerance [cells] on a radius in cells, so a cell at exactly the radius counts despite the
+rounding of ``radius_m / resolution_m`` (the cost map's inflation and what mirrors it)."""
+
+
+def disc_offsets(
+    radius: float,
+    *,
+    cell_size: float = 1.0,
+    squared_slack: float = 0.0,
+    strict: bool = False,
+    to_square: bool = False,
+    float32: bool = False,
+) -> np.ndarray:
+    """(D, 2) int64 (row, col) offsets, in row-major order, of the cells within ``radius`` of a
+    cell: the one definition of "the cells within a radius", with its rule as parameters.
+
+    A cell at offset (dr, dc) is within when its distance d from the centre of the cell at
+    (0, 0) (to its centre; with ``to_square`` to the nearest point of its square) satisfies
+
+    - ``(d * cell_size)² <= radius² + squared_slack`` in float64 (``<`` with ``strict``), or
+    - with ``float32``: ``float32(d * cell_size) <= float32(radius)`` (``<`` with ``strict``;
+      ``squared_slack`` must be 0), the float32 distances of the cost map's inflation
+      (:func:`acslam_env.planning.costmap.traversal_cost`).
+
+    Args:
+        radius: the radius, in the unit of ``cell_size`` (cells by default), >= 0.
+        cell_size: the side of a cell in that unit (the resolution [m] for a radius in metres).
+        squared_slack: added to ``radius²`` (a negative one keeps out the cells a disc only
+            grazes), in the squared unit.
+        strict: a strict inequality.
+        to_square: measure to the nearest point of each cell's square, not to its centre.
+        float32: compare float32 distances, not float64 squares.
+    """
+    if float32 and squared_slack:
+        raise ValueError("squared_slack must be 0 with float32 distances")
+    reach = np.sqrt(max(radius**2 + squared_slack, 0.0)) / cell_size
+    g = int(np.ceil(reach)) + (2 if to_square else 1)  # the disc lies inside this box
+    d = np.arange(-g, g + 1)
+    dr, dc = np.meshgrid(d, d, indexing="ij")
+    if to_square:
+        gap = np.maximum(np.abs(d.astype(np.float64)) - 0.5, 0.0)
+        gap_r, gap_c = np.meshgrid(gap, gap, indexing="ij")
+        sq_cells = gap_r**2 + gap_c**2
+    else:
+        sq_cells = dr**2 + dc**2
+    if float32:
+        lhs = (np.sqrt(sq_cells.astype(np.float64)) * cell_size).astype(np.float32)
+        rhs = np.float32(radius)
+    else:
+        lhs = sq_cells * cell_size**2
+        rhs = radius**2 + squared_slack
+    keep = lhs < rhs if strict else lhs <= rhs
+    return np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)

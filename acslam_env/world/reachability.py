@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from acslam_env.errors import ConfigError
-from acslam_env.world.grid import FREE, OCCUPIED, OccupancyGrid
+from acslam_env.world.grid import FREE, OCCUPIED, OccupancyGrid, disc_offsets
 
 # Anchors tried by sample_start_poses before it gives up [count].
 _MAX_ANCHOR_TRIES = 200
@@ -40,16 +40,14 @@ def disc_kernel(radius_m: float, resolution_m: float) -> np.ndarray:
     centres into the cells their disc covers.
     """
     k = math.ceil(radius_m / resolution_m + 0.5)
-    offsets = np.arange(-k, k + 1, dtype=np.float64)
-    # Distance [cells] from the middle cell's centre to the nearest point of each cell's square.
-    gap = np.maximum(np.abs(offsets) - 0.5, 0.0)
-    dist2 = gap[:, None] ** 2 + gap[None, :] ** 2
-    # A disc that only grazes a square (distance == radius) does not touch it; the tolerance
-    # keeps radii that are exact multiples of half a cell from flipping on rounding.
-    r_cells = radius_m / resolution_m
-    kernel = dist2 < r_cells**2 - 1e-9
-    kernel[k, k] = True
-    return kernel.astype(np.uint8)
+    # A disc that only grazes a square (distance == radius) does not touch it; the slack keeps
+    # radii that are exact multiples of half a cell from flipping on rounding.
+    offsets = disc_offsets(radius_m / resolution_m, squared_slack=-1e-9, strict=True,
+                           to_square=True)
+    kernel = np.zeros((2 * k + 1, 2 * k + 1), np.uint8)
+    kernel[offsets[:, 0] + k, offsets[:, 1] + k] = 1
+    kernel[k, k] = 1
+    return kernel
 
 
 def center_free_mask(
