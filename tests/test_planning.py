@@ -8,8 +8,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra as scipy_dijkstra
 
 from acslam_env import planning
-from acslam_env.planning import costmap
 from acslam_env.planning import (
+    costmap,
     dijkstra,
     escape_start,
     extract_path,

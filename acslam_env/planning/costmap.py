@@ -30,6 +30,7 @@ __all__ = [
     "updated_traversal_cost",
 ]
 
+
 def traversal_cost(
     cells: np.ndarray,
     robot_radius_m: float,
