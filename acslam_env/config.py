@@ -162,7 +162,7 @@ class EnvConfig:
     hallucination_loop_closures: bool = _setting(
         False, "the D-optimality reward also hallucinates loop closures from each new node to "
         "the old nodes it overlaps where the map around it is more than 3 % occupied, as "
-        "Placed's controller (acslam_env.slam.hallucination); False: the chain alone")
+        "Placed's controller (acslam_env.reward); False: the chain alone")
     frontier_min_radius_px: float = _setting(
         5.0, "frontier contours whose enclosing radius is not above this are dropped", "px", lo=0.0)
     frontier_detectors: tuple[str, ...] = _setting(

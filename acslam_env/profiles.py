@@ -21,7 +21,7 @@ shift (1.5 m), centres with less than 0.45 m² of unknown within 1 m or on costm
 dropped, the lists concatenated with exact duplicates removed. So is his controller's reward
 and planner: move_base's navfn refusing unknown space within a 45 m rolling window, for the
 robots' goals and for the reward's paths alike, one hallucinated node per 0.5 m of path (100
-navfn points) and the hallucinated loop closures (``acslam_env.slam.hallucination``). So are
+navfn points) and the hallucinated loop closures (``acslam_env.reward``). So are
 the paper's start poses (``start_layout="paper"``): on ``willow_garage`` and ``aws_hospital``
 robot i starts at the i-th pose of the launch files (``acslam_env.world.PAPER_START_POSES``,
 Gazebo world frame, yaw 0; the hospital's third is moved off furniture, see there), for up to

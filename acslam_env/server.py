@@ -14,16 +14,19 @@ sum), in sync mode the robots' matrices of a round in parallel (the maximum over
 robot served at a cycle is released onto its goal when the server has finished that work, so a
 coordinator that evaluates fewer points serves its robots sooner, as on the real server; a robot
 that arrives while the server is busy waits for the first cycle after it is free. A
-merge-points request (``merge_points``) may time out on a long list (``merge_timeout_share``):
-the robot gets no points and asks again at the next cycle.
+merge-points request (``apply_merge_timeout``) may time out on a long list
+(``merge_timeout_share``): the robot gets no points and asks again at the next cycle. What it
+made of each request is an event (``RequestOutcome``).
 
 The reward matrix R = [reward, x, y] (Ahmed et al. MFI 2024, Eq. 1) of a robot and a set of
 points is Placed & Castellanos's reward (IROS 2021): the D-optimality of the robot's pose graph
-hallucinated along its planned path to each point (``acslam_env.slam.hallucination``).
+hallucinated along its planned path to each point, computed by ``acslam_env.reward``; the
+server times it and charges its clock for it.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -31,31 +34,29 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from acslam_env.errors import ActionError, ConfigError
-from acslam_env.frontiers import unknown_and_occupied_fractions, unknown_fraction
-from acslam_env.geometry import inverse, transform_points
+from acslam_env import reward
+from acslam_env.errors import ActionError
 from acslam_env.navigation import Plan
 from acslam_env.simulation import Decision, Event, Simulation
-from acslam_env.slam.d_optimality import edge_weight, log_spanning_tree_count
-from acslam_env.slam.hallucination import (
-    INFO_RADIUS_M,
-    NODES_PER_CELLS,
-    ODOM_COV,
-    entropy_variant_reward,
-    first_edge_information,
-    hallucinated_reward,
-    mean_ray_entropy,
-    path_node_indices,
-)
-from acslam_env.world import OccupancyGrid, cell_to_world
+from acslam_env.world import OccupancyGrid
 
-REWARD_VARIANTS = ("placed", "entropy")
 # A busy robot's request for a point this close to its goal, at a retarget point, is its own
 # goal again: a no-op [m].
 SAME_GOAL_M = 1e-6
 
 if TYPE_CHECKING:
     from acslam_env.slam.pose_graph import PoseGraph
+
+
+class RequestOutcome(enum.Enum):
+    """What the server made of a robot's request, as ``GoalOutcome`` for goals: an ``Event``
+    carries the value, the string written to records."""
+
+    INVALID_ACTION = "invalid_action"  # a candidate the robot cannot reach
+    DEFERRED = "deferred"  # past the cycle's capacity: asked again at the next cycle
+    GOAL_ASSIGNED = "goal_assigned"
+    GOAL_RETARGETED = "goal_retargeted"  # a busy robot's new goal, at a retarget point
+    MERGE_TIMEOUT = "merge_timeout"  # its merge-points request timed out (no points)
 
 
 class Server:
@@ -76,7 +77,7 @@ class Server:
         calls: service calls that evaluated points this episode.
         requests: robot requests that used the server this episode (one per robot and
             decision at which it called a charging service, timed-out merges included).
-        merge_requests: ``merge_points`` calls; ``long_merge_requests`` those on long lists
+        merge_requests: ``apply_merge_timeout`` calls; ``long_merge_requests`` those on long lists
             that the timeout rule counted; ``merge_timeouts`` those that timed out.
         reward_calls: ``reward_matrix`` calls this episode.
         hallucinated_nodes: pose-graph nodes hallucinated by those calls, in all.
@@ -203,22 +204,24 @@ class Server:
                 continue
             plan = decision.plans.get(index)
             if plan is None or not k < len(plan.lengths_m) or not np.isfinite(plan.lengths_m[k]):
-                events.append(Event(now, index, "invalid_action", {"action": k}))
+                events.append(Event(now, index, RequestOutcome.INVALID_ACTION.value,
+                                    {"action": k}))
                 continue
             goal = decision.candidates.xy_m[k]
             previous = None if robot.idle else robot.goal_world_xy_m
             if previous is not None and np.allclose(goal, previous, rtol=0, atol=SAME_GOAL_M):
                 continue  # its own goal again: keep going
             if capacity == 0:
-                events.append(Event(now, index, "deferred", {"action": k}))
+                events.append(Event(now, index, RequestOutcome.DEFERRED.value, {"action": k}))
                 continue
             sim.navigator.assign(robot, plan, k, goal,
                                  release_s + (overhead_s if index in requesting else 0.0))
             capacity -= 1
             if previous is None:
-                events.append(Event(now, index, "goal_assigned", {"goal_xy_m": goal.tolist()}))
+                events.append(Event(now, index, RequestOutcome.GOAL_ASSIGNED.value,
+                                    {"goal_xy_m": goal.tolist()}))
             else:
-                events.append(Event(now, index, "goal_retargeted",
+                events.append(Event(now, index, RequestOutcome.GOAL_RETARGETED.value,
                                     {"goal_xy_m": goal.tolist(),
                                      "previous_goal_xy_m": previous.tolist()}))
         return events
@@ -259,9 +262,10 @@ class Server:
         """(K, 2) the merged, de-duplicated frontier list in the world frame [m]."""
         return self.decision.candidates.xy_m.copy()
 
-    def merge_points(self, agent: str, rows: np.ndarray) -> np.ndarray:
-        """The robot's merge-points request on the candidate rows ``rows`` (its merged list):
-        the same rows, or none when the request times out.
+    def apply_merge_timeout(self, agent: str, rows: np.ndarray) -> np.ndarray:
+        """The robot's merge-points request on the candidate rows ``rows`` (its merged list),
+        which merges nothing (``merged_points`` is the merged list) but may time out: the same
+        rows, or none when the request times out.
 
         The paper's merge-points client gives up after ``merge_timeout_s`` and returns an empty
         list; the robot asks again at the next cycle. The reference gives no merge time per
@@ -294,7 +298,7 @@ class Server:
             return rows
         self.merge_timeouts += 1
         self._charges.append((index, cfg.merge_timeout_s))
-        self._events.append(Event(self.sim.time_s, index, "merge_timeout",
+        self._events.append(Event(self.sim.time_s, index, RequestOutcome.MERGE_TIMEOUT.value,
                                   {"points": len(rows)}))
         return rows[:0]
 
@@ -321,7 +325,7 @@ class Server:
         agent: str,
         xy_m: np.ndarray,
         variant: str = "placed",
-        info_radius_m: float = INFO_RADIUS_M,
+        info_radius_m: float = reward.INFO_RADIUS_M,
     ) -> np.ndarray:
         """R = [reward, x, y]: the robot's reward of each world point, Placed's method.
 
@@ -333,7 +337,7 @@ class Server:
         1 + u, u the unknown fraction of the robot's map within ``info_radius_m`` of the node;
         with ``hallucination_loop_closures``, Placed's hallucinated loop closures where more
         than 3 % of that disc is occupied; the reward is the D-optimality of the grown graph
-        (``hallucinated_d_optimality``).
+        (``acslam_env.reward``).
 
         ``variant="entropy"``: the multi-robot code's reward
         spann + (1 - H) · 10^digits(spann) + exp(-0.6 d) (``entropy_variant_reward``), spann the
@@ -357,83 +361,25 @@ class Server:
             ConfigError: an unknown variant, or a radius that is not positive.
             ActionError: an unknown agent.
         """
-        if variant not in REWARD_VARIANTS:
-            raise ConfigError(f"reward variant {variant!r} is unknown; valid: "
-                              f"{', '.join(REWARD_VARIANTS)}")
-        if not info_radius_m > 0:
-            raise ConfigError(f"info_radius_m must be > 0, got {info_radius_m}")
+        spec = reward.RewardSpec(
+            variant=variant, info_radius_m=info_radius_m,
+            node_spacing_m=self.config.hallucination_node_spacing_m,
+            loop_closures=self.config.hallucination_loop_closures)
         index = self.agent_index(agent)
         started = time.perf_counter()
         xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-        out = np.empty((len(xy), 3))
-        out[:, 0] = -np.inf
-        out[:, 1:] = xy
+        out = np.empty((0, 3))
         if len(xy):
-            spann, new_nodes = self._placed_rewards(index, xy, info_radius_m)
-            ok = np.isfinite(spann)
-            out[ok, 0] = spann[ok]
-            if variant == "entropy":
-                self._add_entropy_terms(index, xy, out)
-            self.hallucinated_nodes += new_nodes
+            robot = self.sim.robots[index]
+            result = reward.reward_matrix(robot, self.sim.navigator, self._plan(index, xy), xy,
+                                          spec)
+            out = result.matrix
+            self.hallucinated_nodes += result.hallucinated_nodes
+            self.hallucinated_closures += result.hallucinated_closures
         self._charge(index, len(xy))
         self.reward_calls += 1
         self.reward_wall_s += time.perf_counter() - started
         return out
-
-    def _placed_rewards(self, index: int, xy: np.ndarray,
-                        info_radius_m: float) -> tuple[np.ndarray, int]:
-        """(K,) D-optimality rewards (-inf: unreachable) and the nodes hallucinated in all."""
-        robot = self.sim.robots[index]
-        lmap = robot.map
-        spacing_m = self.config.hallucination_node_spacing_m
-        closures = self.config.hallucination_loop_closures
-        plan = self._plan(index, xy)
-        origin = lmap.crop_origin(*plan.offset_rc)
-        paths: list[tuple[int, np.ndarray, np.ndarray]] = []
-        for k in np.flatnonzero(np.isfinite(plan.lengths_m)):
-            path_rc = self.sim.navigator.path_rc(plan, k)
-            if len(path_rc) == 0:
-                continue
-            path_xy = cell_to_world(path_rc, lmap.resolution_m, origin)  # the robot's frame
-            nodes_xy = path_xy[path_node_indices(path_xy, node_spacing_m=spacing_m)]
-            paths.append((int(k), path_xy, nodes_xy))
-        rewards = np.full(len(xy), -np.inf)
-        if not paths:
-            return rewards, 0
-        # The unknown fraction on the seen crop of the robot's map is the one on its whole map
-        # (``to_grid()``): every cell outside the seen box has log-odds 0, UNKNOWN, and
-        # ``unknown_fraction`` counts cells off the grid as UNKNOWN too (so not as occupied).
-        grid = self.sim.navigator.plan_grid(robot)  # the plan's crop
-        nodes = np.concatenate([nodes_xy for _, _, nodes_xy in paths])
-        if closures:
-            u_all, occ_all = unknown_and_occupied_fractions(grid, nodes, info_radius_m)
-        else:
-            u_all, occ_all = unknown_fraction(grid, nodes, info_radius_m), None
-        graph = robot.slam.graph
-        weights = edge_weight(graph.edge_info) if graph.num_edges else np.zeros(0)
-        log_tree = log_spanning_tree_count(graph.num_nodes, graph.edge_i, graph.edge_j, weights)
-        first = first_edge_information(graph) if closures else None
-        start = 0
-        for k, path_xy, nodes_xy in paths:
-            u = u_all[start: start + len(nodes_xy)]
-            occ = None if occ_all is None else occ_all[start: start + len(nodes_xy)]
-            start += len(nodes_xy)
-            rewards[k], num_closures = hallucinated_reward(
-                graph, path_xy, u, ODOM_COV, NODES_PER_CELLS, weights, log_tree,
-                node_spacing_m=spacing_m, occupied_fractions=occ, first_edge_info=first)
-            self.hallucinated_closures += num_closures
-        return rewards, len(nodes)
-
-    def _add_entropy_terms(self, index: int, xy: np.ndarray, out: np.ndarray) -> None:
-        robot = self.sim.robots[index]
-        lmap = robot.map
-        own = robot.est_pose[:2]
-        local = transform_points(inverse(robot.world_from_local), xy)
-        for k in np.flatnonzero(np.isfinite(out[:, 0])):
-            h = mean_ray_entropy(lmap.logodds, lmap.resolution_m, lmap.origin_xy_m, own,
-                                 local[k])
-            d = float(np.hypot(*(local[k] - own)))
-            out[k, 0] = entropy_variant_reward(out[k, 0], h, d)
 
     def _plan(self, index: int, xy_m: np.ndarray) -> Plan:
         """Paths from robot ``index`` to ``xy_m``: the decision point's own search when the

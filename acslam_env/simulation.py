@@ -266,9 +266,10 @@ class Simulation:
         """The merged evidence, after re-estimating the frames when that is due."""
         return self.merger.merged_logodds([robot.map for robot in self.robots], self.time_s)
 
-    def merged_logodds_as_placed(self) -> np.ndarray:
+    def merged_logodds_in_current_frames(self) -> np.ndarray:
         """The merged evidence with the frames as they stand (reads state only: for probes)."""
-        return self.merger.merged_logodds_as_placed([robot.map for robot in self.robots])
+        return self.merger.merged_logodds_in_current_frames(
+            [robot.map for robot in self.robots])
 
     def candidates(self) -> Candidates:
         """Every robot's frontier list in the world frame, merged (``candidate_table``)."""

@@ -128,15 +128,15 @@ def wrapped(stages: Iterable[str], wrap: Callable[[str, Callable], Callable],
 # --------------------------------------------------------------------- read-only probes
 def merged_cells(sim: Any) -> np.ndarray:
     """int8 (H, W): the merged map's cells with the frames as they stand (no feature-matching
-    update: the episode is not changed). Reads ``sim.merged_logodds_as_placed()``."""
-    return classify(sim.merged_logodds_as_placed())
+    update: the episode is not changed). Reads ``sim.merged_logodds_in_current_frames()``."""
+    return classify(sim.merged_logodds_in_current_frames())
 
 
 def coverage_sample(sim: Any, cells: np.ndarray | None = None) -> tuple[float, float, float]:
     """(simulated time [s], coverage in [0, 1], explored area [m²]) of the merged map with the
     frames as they stand (``merged_cells``; pass ``cells`` when it is already taken).
 
-    Reads ``sim.time_s``, ``sim.merged_logodds_as_placed()``, ``sim.reachable`` and
+    Reads ``sim.time_s``, ``sim.merged_logodds_in_current_frames()``, ``sim.reachable`` and
     ``sim.world.resolution_m``.
     """
     if cells is None:

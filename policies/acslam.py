@@ -53,7 +53,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from acslam_env.errors import ConfigError
-from acslam_env.server import REWARD_VARIANTS
+from acslam_env.reward import REWARD_VARIANTS
 from policies.base import (
     Coordinator,
     Infos,
@@ -94,7 +94,7 @@ class ACSlamCoordinator(Coordinator):
             goals assigned before, left out), ``points_after``, ``per_unk`` and ``rad_m`` (the
             values used), ``rounds``, ``tried`` ([(PER_UNK, RAD), ...]), ``action`` (None:
             WAIT), ``goal_xy_m`` and ``merge_timeout`` (the merge-points call timed out:
-            ``server.merge_points``; then PER_UNK = RAD = 0, as the public runs log it); for
+            ``server.apply_merge_timeout``; then PER_UNK = RAD = 0, as the public runs log it); for
             the paper's Tables I and II (with and without the timed-out requests) and Fig. 5.
         management: the ``ManagementParameters`` built from the arguments above (each is also
             an attribute: ``per_unk``, ``rad_m``, ...).
@@ -179,7 +179,7 @@ class ACSlamCoordinator(Coordinator):
         self.decisions.append(record)
         # The merge-points call: on a long list it may time out and return nothing (logged,
         # as the public runs log it, with PER_UNK = RAD = 0); the robot asks again next cycle.
-        if len(allowed) and len(server.merge_points(agent, allowed)) == 0:
+        if len(allowed) and len(server.apply_merge_timeout(agent, allowed)) == 0:
             record.update(merge_timeout=True, per_unk=0.0, rad_m=0.0)
             return None
         # Goals already assigned can never be chosen again (their reward is -inf): they leave

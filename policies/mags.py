@@ -14,7 +14,7 @@ robots (every candidate it can reach), no management (points before = points aft
 one at a time through the same server, paying the same cost per request and per point. The
 reference does not say that MAGS's merge-points requests timed out (the logged timeouts are the
 managed method's), and a merge without management is the cheaper one, so this mode does not go
-through ``server.merge_points`` and never times out.
+through ``server.apply_merge_timeout`` and never times out.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from acslam_env.server import REWARD_VARIANTS
+from acslam_env.reward import REWARD_VARIANTS
 from policies.base import IndependentCoordinator, check_choice
 
 __all__ = ["MAGSCoordinator", "best_finite"]

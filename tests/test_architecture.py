@@ -1,7 +1,9 @@
 """The architecture's one-way data flow: no import circle inside ``acslam_env``.
 
 DESIGN.md: the simulation knows nothing of the server or the env; the server is built over the
-simulation; the env maps agent names onto both. A circle of imports would let a lower part
+simulation; the env maps agent names onto both. The reward (``acslam_env.reward``) sits between:
+the server calls it, it reads the simulation's robots and planner, and knows nothing of the
+server or the env. A circle of imports would let a lower part
 reach back up. Every import counts, those only for type checking too, so that a circle cannot
 hide behind ``TYPE_CHECKING``.
 """
@@ -79,3 +81,14 @@ def test_the_simulation_knows_nothing_of_the_server_or_the_env():
     for low in ("acslam_env.simulation", "acslam_env.navigation", "acslam_env.robot"):
         assert not graph[low] & {"acslam_env.server", "acslam_env.env"}, low
     assert "acslam_env.env" not in graph["acslam_env.server"]
+
+
+def test_the_reward_is_below_the_server_and_above_the_simulation():
+    graph = import_graph()
+    reward = {name for name in graph if name.startswith("acslam_env.reward")}
+    assert "acslam_env.reward.matrix" in reward
+    assert "acslam_env.reward" in graph["acslam_env.server"]
+    for name in reward:
+        assert not graph[name] & {"acslam_env.server", "acslam_env.env"}, name
+    for low in ("acslam_env.simulation", "acslam_env.navigation", "acslam_env.robot"):
+        assert not graph[low] & reward, low

@@ -341,7 +341,7 @@ class FakeServer:
     def merged_map(self):
         return self.grid
 
-    def merge_points(self, agent, rows):
+    def apply_merge_timeout(self, agent, rows):
         return np.asarray(rows)  # never times out
 
     def reward_matrix(self, agent, xy_m, variant="placed"):

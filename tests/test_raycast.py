@@ -7,8 +7,8 @@ Cell (row j, column i) is the square [i, i + 1) x [j, j + 1) in cell units; poin
 import numpy as np
 import pytest
 
+from acslam_env.reward import ray_cells
 from acslam_env.sensors import cast_rays
-from acslam_env.slam.hallucination import ray_cells
 from acslam_env.slam.occupancy import LogOddsMap
 from acslam_env.world import next_cell, segment_cells, start_walk, t_exit
 

@@ -1,6 +1,6 @@
-"""The reward-matrix service and the hallucination behind it, with values worked out by hand."""
+"""The server's services in an env: the reward matrix (the reward itself is tested by hand in
+``test_reward_*.py``), the pose graph, path lengths and goal timers."""
 
-import math
 
 import numpy as np
 import pytest
@@ -10,192 +10,14 @@ from acslam_env import planning
 from acslam_env.errors import ActionError, ConfigError
 from acslam_env.frontiers import unknown_fraction
 from acslam_env.geometry import inverse, transform_points
-from acslam_env.slam.d_optimality import d_optimality
-from acslam_env.slam.hallucination import (
-    ODOM_COV,
-    digits_before_decimal,
+from acslam_env.reward import (
     entropy_variant_reward,
-    hallucinated_d_optimality,
     hallucinated_graph,
     hallucinated_node_indices,
     mean_ray_entropy,
-    ray_cells,
 )
-from acslam_env.slam.pose_graph import PoseGraph
+from acslam_env.slam.d_optimality import d_optimality
 from acslam_env.world import cell_to_world
-
-# inv(cov) / 2 = diag(1, 8, 27): a hallucinated edge of weight (1 · 8 · 27)^(1/3) = 6 at u = 0.
-COV_W6 = np.diag([1 / 2, 1 / 16, 1 / 54])
-
-
-def chain_graph(diagonals):
-    """Nodes 0..len(diagonals) on the x axis, edge k-1 -> k of information diag(diagonals[k])."""
-    g = PoseGraph()
-    g.add_node([0.0, 0.0, 0.0])
-    for k, diag in enumerate(diagonals, start=1):
-        g.add_node([float(k), 0.0, 0.0])
-        g.add_edge(k - 1, k, [1.0, 0.0, 0.0], np.diag(diag))
-    return g
-
-
-def one_node_graph():
-    g = PoseGraph()
-    g.add_node([0.0, 0.0, 0.0])
-    return g
-
-
-def straight_path(num_points):
-    return np.column_stack([np.linspace(2.0, 7.0, num_points), np.zeros(num_points)])
-
-
-# ------------------------------------------------------------------------- (a) by hand
-
-
-def test_path_graph_plus_hallucination_by_hand():
-    # Existing path 0-1-2 with weights (1·8·27)^(1/3) = 6 and (2·4·8)^(1/3) = 4. A path of
-    # P = 5 points gets ceil(5/100) + 1 = 2 new nodes, weights 6·(1 + 0) = 6 and 6·(1 + 0.5) = 9.
-    # The grown graph is the path 0-1-2-3-4: τ_w = 6 · 4 · 6 · 9 = 1296, n = 5.
-    g = chain_graph([(1, 8, 27), (2, 4, 8)])
-    reward = hallucinated_d_optimality(g, straight_path(5), [0.0, 0.5], odom_cov=COV_W6)
-    assert reward == pytest.approx((5 * 1296) ** (1 / 5), rel=1e-12)
-
-
-def test_pendant_chain_on_a_triangle_by_hand():
-    # Triangle 0-1-2, weights 6, 4 and 1 (the loop 0-2 of information I): τ_w = 6·4 + 6·1 + 4·1
-    # = 34. The hallucinated chain hangs from node 2 (the last): its edges are bridges, in every
-    # tree, so τ_w = 34 · 6 · 9 = 1836 and the reward is (5 · 1836)^(1/5).
-    g = chain_graph([(1, 8, 27), (2, 4, 8)])
-    g.add_edge(0, 2, [2.0, 0.0, 0.0], np.eye(3), "loop")
-    path, u = straight_path(5), [0.0, 0.5]
-    expected = (5 * 1836) ** (1 / 5)
-    assert hallucinated_d_optimality(g, path, u, odom_cov=COV_W6) == pytest.approx(expected,
-                                                                                 rel=1e-12)
-    grown = hallucinated_graph(g, path, u, odom_cov=COV_W6)
-    assert grown.num_nodes == 5
-    np.testing.assert_array_equal(grown.edge_i[-2:], [2, 3])  # chained from the last node
-    np.testing.assert_array_equal(grown.edge_j[-2:], [3, 4])
-    np.testing.assert_allclose(grown.weights, [6, 4, 1, 6, 9], rtol=1e-12)
-    assert d_optimality(*grown[:4]) == pytest.approx(expected, rel=1e-12)
-
-
-def test_default_odometry_information_by_hand():
-    # Ω = inv(ODOM_COV) / 2 has det = 1 / (2³ det ODOM_COV), det ODOM_COV =
-    # 0.008 · (0.04² - 0.001²) = 1.2792e-5, so its weight is (1 / 1.02336e-4)^(1/3) ≈ 21.38.
-    w = (1.0 / (8 * 0.008 * (0.04**2 - 0.001**2))) ** (1 / 3)
-    assert ODOM_COV[0, 1] == 0.001 and ODOM_COV[2, 2] == 0.008
-    grown = hallucinated_graph(one_node_graph(), straight_path(3), [0.0, 1.0])
-    np.testing.assert_allclose(grown.weights, [w, 2 * w], rtol=1e-12)
-    # One old node and a chain of two: τ_w = w · 2w, n = 3.
-    reward = hallucinated_d_optimality(one_node_graph(), straight_path(3), [0.0, 1.0])
-    assert reward == pytest.approx((3 * 2 * w * w) ** (1 / 3), rel=1e-12)
-
-
-def test_fast_reward_equals_the_direct_one_on_a_graph_with_loops():
-    rng = np.random.default_rng(3)
-    g = PoseGraph()
-    for k in range(40):
-        g.add_node([0.3 * k, 0.0, 0.0])
-    for k in range(1, 40):
-        a = rng.normal(size=(3, 3))
-        g.add_edge(k - 1, k, [0.3, 0.0, 0.0], a @ a.T + np.eye(3) * rng.uniform(1, 100))
-    for i, j in [(0, 25), (3, 30), (10, 39), (5, 21)]:
-        g.add_edge(i, j, [0.0, 0.0, 0.0], np.diag(rng.uniform(10, 1e4, 3)), "loop")
-    path = straight_path(333)
-    u = rng.uniform(0, 1, len(hallucinated_node_indices(333)))
-    direct = d_optimality(*hallucinated_graph(g, path, u)[:4])
-    assert hallucinated_d_optimality(g, path, u) == pytest.approx(direct, rel=1e-10)
-
-
-# ---------------------------------------------------------------------- (b) node count
-
-
-@pytest.mark.parametrize(("points", "expected"), [
-    (1, [0, 0]), (2, [0, 1]), (5, [2, 4]), (100, [49, 99]), (101, [33, 66, 100]),
-    (250, [62, 124, 186, 249]),
-])
-def test_ceil_p_over_100_nodes_plus_one_at_the_end(points, expected):
-    idx = hallucinated_node_indices(points)
-    assert len(idx) == math.ceil(points / 100) + 1
-    np.testing.assert_array_equal(idx, expected)
-
-
-def test_a_longer_path_adds_more_nodes_to_the_graph():
-    g = chain_graph([(1, 8, 27), (2, 4, 8)])
-    for points in (5, 150, 250, 1000):
-        m = math.ceil(points / 100) + 1
-        grown = hallucinated_graph(g, straight_path(points), np.zeros(m))
-        assert grown.num_nodes == g.num_nodes + m
-        assert len(grown.edge_i) == g.num_edges + m
-        path = straight_path(points)
-        np.testing.assert_array_equal(grown.nodes_xy_m[-1], path[-1])  # one at the path's end
-    with pytest.raises(ValueError, match="3 unknown fractions"):
-        hallucinated_d_optimality(g, straight_path(150), np.zeros(2))
-
-
-# ---------------------------------------------------------------- (c) unknown fraction
-
-
-def test_more_unknown_space_gives_a_larger_reward():
-    g = chain_graph([(1, 8, 27), (2, 4, 8)])
-    path = straight_path(250)  # 4 nodes
-    low = hallucinated_d_optimality(g, path, np.full(4, 0.2))
-    high = hallucinated_d_optimality(g, path, np.full(4, 0.8))
-    one_more = hallucinated_d_optimality(g, path, [0.2, 0.2, 0.9, 0.2])
-    assert low < one_more < high
-
-
-# ------------------------------------------------------------------- (d) entropy variant
-
-
-def test_entropy_variant_by_hand():
-    # digits(123.4) = 3, so 10³: 123.4 + (1 - 0.25) · 1000 + exp(-0.6 · 2).
-    assert entropy_variant_reward(123.4, 0.25, 2.0) == pytest.approx(
-        123.4 + 750.0 + math.exp(-1.2), rel=1e-14)
-    assert entropy_variant_reward(0.5, 1.0, 0.0) == pytest.approx(0.5 + 0.0 + 1.0)
-
-
-@pytest.mark.parametrize(("x", "digits"), [
-    (123.4, 3), (0.5, 1), (9.99, 1), (10.0, 2), (-12.5, 3), (1e16, 5), (1.5e16, 1),
-])
-def test_digits_as_the_public_code_counts_them(x, digits):
-    assert digits_before_decimal(x) == digits
-
-
-# -------------------------------------------------------------------- (e) ray entropy
-
-
-def binary_entropy(p):
-    return -(p * math.log2(p) + (1 - p) * math.log2(1 - p))
-
-
-def test_ray_entropy_on_a_hand_made_strip():
-    res = 0.05
-    strip = np.zeros((3, 20), dtype=np.float32)  # row 1 is the ray's row
-    a, b = (0.5 * res, 1.5 * res), (9.5 * res, 1.5 * res)  # cells (1, 0) .. (1, 9): 10 cells
-    assert mean_ray_entropy(strip, res, (0.0, 0.0), a, b) == pytest.approx(1.0)
-    known = binary_entropy(1 / (1 + math.exp(-5)))  # ≈ 0.058 bits at log-odds ±5
-    strip[1, :10] = [5, -5] * 5
-    assert mean_ray_entropy(strip, res, (0.0, 0.0), a, b) == pytest.approx(known, rel=1e-6)
-    strip[1, 5:10] = 0.0  # half the ray unknown again
-    assert mean_ray_entropy(strip, res, (0.0, 0.0), a, b) == pytest.approx(
-        (5 * known + 5 * 1.0) / 10, rel=1e-6)
-    # The public code's cell model: known cells p = 0.45, unknown p = 0.1.
-    assert mean_ray_entropy(strip, res, (0.0, 0.0), a, b, cell_model="public_code") == \
-        pytest.approx((5 * binary_entropy(0.45) + 5 * binary_entropy(0.1)) / 10, rel=1e-12)
-    # Cells off the grid count as unknown: 10 cells inside (5 known), 10 outside.
-    off = (19.5 * res, 1.5 * res)
-    strip[1, 10:] = 0.0
-    assert mean_ray_entropy(strip[:, :10], res, (0.0, 0.0), a, off) == pytest.approx(
-        (5 * known + 15 * 1.0) / 20, rel=1e-6)
-
-
-def test_ray_cells_walk_4_connected_from_end_to_end():
-    cells = ray_cells((0, 0), (2, 5))
-    assert len(cells) == 1 + 2 + 5
-    np.testing.assert_array_equal(cells[0], [0, 0])
-    np.testing.assert_array_equal(cells[-1], [2, 5])
-    assert (np.abs(np.diff(cells, axis=0)).sum(axis=1) == 1).all()
-
 
 # ---------------------------------------------------------------------- (f) in the env
 

@@ -124,14 +124,14 @@ def test_long_merge_requests_time_out_at_the_given_share_evenly():
     env, _ = make_env(merge_timeout_share=0.85, merge_timeout_min_points=3)
     server = env.server
     rows = np.arange(3)
-    outcomes = [len(server.merge_points("robot_0", rows)) == 0 for _ in range(8)]
+    outcomes = [len(server.apply_merge_timeout("robot_0", rows)) == 0 for _ in range(8)]
     assert outcomes == [True] * 6 + [False, True]
     # A short list (2 < 3 points) never times out and is not counted.
-    assert len(server.merge_points("robot_0", rows[:2])) == 2
+    assert len(server.apply_merge_timeout("robot_0", rows[:2])) == 2
     assert (server.merge_requests, server.long_merge_requests, server.merge_timeouts) == (9, 8, 7)
     # 0.8: four of every five.
     env, _ = make_env(merge_timeout_share=0.8, merge_timeout_min_points=3)
-    outcomes = [len(env.server.merge_points("robot_0", rows)) == 0 for _ in range(10)]
+    outcomes = [len(env.server.apply_merge_timeout("robot_0", rows)) == 0 for _ in range(10)]
     assert outcomes == [True, True, True, True, False] * 2
 
 
@@ -140,7 +140,7 @@ def test_a_timed_out_merge_holds_the_server_for_the_timeout_and_the_robot_asks_a
     server, sim = env.server, env.sim
     rows = np.flatnonzero(obs["robot_0"]["action_mask"][:-1])
     # share 0.5: the 1st long request times out (ceil 0.5 = 1 > 0), the 2nd does not.
-    assert len(server.merge_points("robot_0", rows)) == 0
+    assert len(server.apply_merge_timeout("robot_0", rows)) == 0
     # A timed-out request evaluates no point and pays no fixed cost: 2.5 s only.
     assert server.busy_until_s == pytest.approx(2.5)
     assert server.points_evaluated == 0
@@ -150,7 +150,7 @@ def test_a_timed_out_merge_holds_the_server_for_the_timeout_and_the_robot_asks_a
     assert events[0]["points"] == len(rows)
     # The robot, still idle, asks again at the first cycle after the server is free: 3.0 s.
     assert sim.time_s == pytest.approx(3.0) and sim.robots[0].idle
-    assert len(server.merge_points("robot_0", rows)) == len(rows)
+    assert len(server.apply_merge_timeout("robot_0", rows)) == len(rows)
 
 
 def test_a_sync_round_has_one_merge():
@@ -160,8 +160,8 @@ def test_a_sync_round_has_one_merge():
     rows = np.arange(2)
     # Robot_0's merge of the round times out; robot_1 shares the round's merge (and its
     # outcome), which the rule counts once; in parallel the round costs 2.5 s.
-    assert len(server.merge_points("robot_0", rows)) == 0
-    assert len(server.merge_points("robot_1", rows)) == 0
+    assert len(server.apply_merge_timeout("robot_0", rows)) == 0
+    assert len(server.apply_merge_timeout("robot_1", rows)) == 0
     assert (server.long_merge_requests, server.merge_timeouts) == (1, 2)
     assert server.busy_until_s == pytest.approx(2.5)
 
@@ -185,7 +185,7 @@ def test_acslam_records_timed_out_requests_and_gets_no_goal():
 def test_default_merge_never_times_out():
     env, _ = make_env()
     rows = np.arange(200)
-    assert len(env.server.merge_points("robot_0", rows)) == 200
+    assert len(env.server.apply_merge_timeout("robot_0", rows)) == 200
     assert env.server.busy_until_s == 0.0 and env.server.merge_timeouts == 0
 
 

@@ -108,12 +108,13 @@ class MapMerger:
         if self.config.map_merge == "estimated" and time_s >= self._next_estimate_s:
             self._next_estimate_s = time_s + self.config.merge_period_s
             self._estimate_frames(maps)
-        return self.merged_logodds_as_placed(maps)
+        return self.merged_logodds_in_current_frames(maps)
 
-    def merged_logodds_as_placed(self, maps: list[LogOddsMap]) -> np.ndarray:
-        """The merged evidence with the frames as they stand (``merge_logodds`` of the placed
-        maps; changes nothing but a cache). Each map is warped again only when it or its frame
-        changed since its last warp: the sum of exact integers is the same whatever was kept."""
+    def merged_logodds_in_current_frames(self, maps: list[LogOddsMap]) -> np.ndarray:
+        """The merged evidence with the frames as they stand (``merge_logodds`` of the maps in
+        those frames; changes nothing but a cache). Each map is warped again only when it or its
+        frame changed since its last warp: the sum of exact integers is the same whatever was
+        kept."""
         world = self.world
         merged = np.zeros(world.shape, dtype=np.float32)
         for i, pose in enumerate(self.merge_from_local):

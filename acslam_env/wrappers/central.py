@@ -48,8 +48,8 @@ action picks how many points the robot hands the server, ``HAND_COUNTS[action]``
 candidates). The points handed are its reachable candidates with the largest unknown share
 within RAD (column ``UNKNOWN``, PER_UNK's measure at the paper's RAD = 1 m = ``info_radius_m``),
 ties by path length: the order the paper's frontier management keeps them in. With a count > 0
-the server merges them (``Server.merge_points``, which may time out: the robot then gets no
-goal this cycle and asks again) and computes the robot's D-optimality reward of each
+the server merges them (``Server.apply_merge_timeout``, which may time out: the robot then gets
+no goal this cycle and asks again) and computes the robot's D-optimality reward of each
 (``Server.reward_matrix``): both charge the server's clock as for any coordinator, so handing
 more points delays this robot's goal and every later one. In the second step (``phase`` 1) the
 action is the goal, among the handed points with a finite reward (count 0: among all reachable
@@ -227,14 +227,14 @@ def hand_mask(allowed: np.ndarray, max_candidates: int) -> np.ndarray:
 def hand_points(base: ACSlamEnv, agent: str, candidates: np.ndarray, allowed: np.ndarray,
                 count: int) -> HandedPoints | None:
     """The robot ``agent`` hands ``count`` points to the server (``handed_rows``): merged
-    (``Server.merge_points``) and rewarded (``Server.reward_matrix``), both charged to the
+    (``Server.apply_merge_timeout``) and rewarded (``Server.reward_matrix``), both charged to the
     server's clock. None when the server gives it nothing to choose from (the merge timed out,
     or no handed point has a finite reward): it gets no goal at this decision."""
     k = len(allowed)
     reward, handed = np.zeros(k, np.float32), np.zeros(k, np.int8)
     if count == 0:
         return HandedPoints(np.flatnonzero(allowed), reward, handed)
-    rows = base.server.merge_points(agent, handed_rows(candidates, allowed, count))
+    rows = base.server.apply_merge_timeout(agent, handed_rows(candidates, allowed, count))
     if not len(rows):
         return None
     values = base.server.reward_matrix(agent, base.decision.candidates.xy_m[rows])[:, 0]
