@@ -57,7 +57,8 @@ MAP_CORRECTION_TOLERANCE_CELLS = 0.5
 
 @dataclass
 class Event:
-    """Something that happened to a robot: ``kind`` is a GoalOutcome value or an env event."""
+    """Something that happened to a robot: ``kind`` is a ``GoalOutcome`` value, or a
+    ``RequestOutcome`` value of the server (``acslam_env.server``)."""
 
     time_s: float
     robot: int
