@@ -6,7 +6,7 @@ a report.
                        [--env NAME=VALUE ...] [--workers N] [--backend local|ray]
                        [--ray-address ADDR] [--out DIR] [--append]
     python -m evaluate report DIR           rebuild DIR/report.md from DIR/episodes.jsonl
-                                            (+ sweep.json and maps/ when there)
+                                            (+ sweep.json and map_images/ when there)
     python -m evaluate bench [...]          the speed benchmark (evaluate.bench)
     python -m evaluate demo [...]           one short demo episode (evaluate.demo)
     python -m evaluate soak [...]           many episodes under the invariant checks, the
@@ -43,16 +43,10 @@ from pathlib import Path
 
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ACSlamError
+from evaluate.jobs import COORDINATIONS, IDENTITY_OPTIONS, build_jobs, load_maps
 from evaluate.presets import PRESETS, get_preset
-from evaluate.sweep import (
-    BACKENDS,
-    COORDINATIONS,
-    IDENTITY_OPTIONS,
-    OutputError,
-    build_jobs,
-    load_maps,
-    run_sweep,
-)
+from evaluate.store import OutputError
+from evaluate.sweep import BACKENDS, run_sweep
 
 # Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0).
 MODULE_SUBCOMMANDS = {name: f"evaluate.{name}" for name in (

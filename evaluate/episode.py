@@ -56,6 +56,7 @@ from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.world import paper_area_m2
 from evaluate import probes
+from evaluate.paper_numbers import points_reduction
 
 SAMPLE_PERIOD_S = 10.0  # simulated seconds between coverage samples
 COVERAGE_LEVELS = (0.5, 0.9)  # for T50 and T90
@@ -300,8 +301,8 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
         "reward_calls": server.reward_calls,
         "requests": server.requests,
         "merge_timeouts": server.merge_timeouts,
-        "points_reduction": (metrics.points_reduction(management["points_before"],
-                                                      management["points_after"])
+        "points_reduction": (points_reduction(management["points_before"],
+                                              management["points_after"])
                              if management else None),
         "decisions": decisions,
         "time_s": float(sim.time_s),

@@ -2,6 +2,7 @@
 sweeps (the ``small`` preset, 20 simulated seconds)."""
 
 import json
+import math
 import multiprocessing
 import os
 import sys
@@ -16,17 +17,13 @@ from acslam_env.errors import ConfigError
 from acslam_env.world import FREE, OCCUPIED
 from evaluate import cli
 from evaluate.episode import Job, parse_method, run_job
-from evaluate.report import (
-    busy_time_s,
-    claims,
-    compute_line,
-    mann_whitney,
-    paper_comparison,
-    paper_coverage_table,
-    series_at,
-    summary,
-)
-from evaluate.sweep import EpisodeLog, OutputError, build_jobs, run_sweep
+from evaluate.jobs import build_jobs
+from evaluate.paper_comparison import claims, paper_comparison
+from evaluate.report import busy_time_s, compute_line
+from evaluate.statistics import mann_whitney, summary
+from evaluate.store import EpisodeLog, OutputError
+from evaluate.sweep import run_sweep
+from evaluate.tables import paper_coverage_table, series_at
 
 TIME_S = 20.0
 
@@ -180,7 +177,7 @@ def test_the_command_line_runs_a_sweep_and_the_report_rebuilds(tmp_path, capsys)
                  "PER_UNK usage", "RAD usage", "Table III", "paper_compat", "missing.yaml"):
         assert part in report
     for figure in ("coverage_over_time.png", "final_coverage.png", "frontier_points.png",
-                   "maps_small.png", "maps/truth_small.png"):
+                   "maps_small.png", "map_images/truth_small.png"):
         assert (out / figure).exists(), figure
     (out / "report.md").unlink()
     assert cli.main(["report", str(out)]) == 0
@@ -370,3 +367,15 @@ def test_the_map_quality_claim_counts_settings_and_significance():
     assert (f"higher SSIM in 0 of 1 ({never}); lower RMSE in 0 of 1 ({never}); "
             f"lower AE in 1 of 1 ({never}).") in text
     assert "3 vs 3 seeds: smallest possible p = 0.1" in text
+
+
+def test_management_usage_and_reduction():
+    from evaluate.paper_numbers import per_unk_usage, points_reduction, rad_usage
+
+    assert points_reduction([10, 20, 10], [2, 4, 2]) == pytest.approx(0.8)
+    assert math.isnan(points_reduction([], []))
+    assert per_unk_usage([60, 60, 50, 40, 20]) == pytest.approx(
+        {"60": 0.4, "50": 0.2, "<=40": 0.4})
+    assert rad_usage([1.0, 1.25, 1.5, 2.0]) == pytest.approx(
+        {"1.00": 0.25, "1.25": 0.25, ">=1.50": 0.5})
+    assert all(math.isnan(v) for v in rad_usage([]).values())

@@ -199,16 +199,6 @@ def test_paper_compat_crops_a_growing_map_to_its_known_box_before_resizing():
     assert metrics.known_bounding_box(blank).shape == blank.shape
 
 
-def test_management_usage_and_reduction():
-    assert metrics.points_reduction([10, 20, 10], [2, 4, 2]) == pytest.approx(0.8)
-    assert math.isnan(metrics.points_reduction([], []))
-    assert metrics.per_unk_usage([60, 60, 50, 40, 20]) == pytest.approx(
-        {"60": 0.4, "50": 0.2, "<=40": 0.4})
-    assert metrics.rad_usage([1.0, 1.25, 1.5, 2.0]) == pytest.approx(
-        {"1.00": 0.25, "1.25": 0.25, ">=1.50": 0.5})
-    assert all(math.isnan(v) for v in metrics.rad_usage([]).values())
-
-
 def test_ate_is_the_rms_of_position_errors():
     assert metrics.absolute_trajectory_error_m(np.array([3.0, 4.0])) == pytest.approx(
         math.sqrt(12.5))

@@ -248,7 +248,7 @@ def test_management_parameters_are_the_papers_and_checked_in_one_place():
     import dataclasses
     import inspect
 
-    from acslam_env.metrics import management as usage
+    from evaluate import paper_numbers as usage
     from policies.management import PAPER_MANAGEMENT, ManagementParameters
 
     # Ahmed et al. 2024, IV-A and III-A; GOAL_SKIP_WAIT and the bound on rounds are ours.
@@ -278,7 +278,7 @@ def test_management_parameters_are_the_papers_and_checked_in_one_place():
                     if name in fields}
         assert defaults, fn
         assert defaults == {name: getattr(PAPER_MANAGEMENT, name) for name in defaults}, fn
-    # The report's Table I / II levels (acslam_env cannot import policies) start there too.
+    # The report's Table I / II levels start there too.
     levels = inspect.signature(usage.per_unk_usage).parameters
     assert (levels["start"].default, levels["step"].default) == (
         PAPER_MANAGEMENT.per_unk, PAPER_MANAGEMENT.per_unk_step)

@@ -10,7 +10,7 @@ import acslam_env
 import policies
 from acslam_env.errors import ActionError
 from acslam_env.testing import InvariantChecker
-from evaluate import report
+from evaluate import records, report
 from evaluate.episode import Job, run_job
 
 # One robot so slow (0.02 m/s, 0.05 rad/s) that it is still travelling at 10 s and takes no
@@ -232,7 +232,7 @@ def test_the_sweep_applies_and_records_the_methods_settings():
     other = {**record, "job": {**record["job"], "method": "frontier"},
              "settings": {**record["settings"], "method_env": {},
                           "env": {**record["settings"]["env"], "retarget_period_s": 0.0}}}
-    keys = list(report.group([record, other]))
+    keys = list(records.group([record, other]))
     assert {k[3] for k in keys} == {""}
     assert any("explore_lite `retarget_period_s=3.0`" in line
-               for line in report.what_ran({}, [record, other], report.group([record])))
+               for line in report.what_ran({}, [record, other], records.group([record])))

@@ -15,16 +15,14 @@ from pathlib import Path
 import pytest
 
 import policies
-from evaluate import cli, episode, sweep
+from evaluate import cli, episode, store
 from evaluate.episode import Job
-from evaluate.report import build_report, claims, compare, mann_whitney, smallest_p, summary
-from evaluate.sweep import (
-    OutputError,
-    SweepLockedError,
-    SweepMismatchError,
-    build_jobs,
-    run_sweep,
-)
+from evaluate.jobs import build_jobs
+from evaluate.paper_comparison import claims
+from evaluate.report import build_report
+from evaluate.statistics import compare, mann_whitney, smallest_p, summary
+from evaluate.store import OutputError, SweepLockedError, SweepMismatchError
+from evaluate.sweep import run_sweep
 
 TIME_S = 20.0
 ROOT = Path(__file__).resolve().parent.parent
@@ -270,10 +268,10 @@ def test_crash_disk_full_on_a_record_keeps_the_log_whole_and_resumes(tmp_path, m
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return real_write(fd, data)
 
-    monkeypatch.setattr(sweep.os, "write", full_disk)
+    monkeypatch.setattr(store.os, "write", full_disk)
     with pytest.raises(OutputError, match=r"No space left on device.*1 finished episode"):
         run_sweep(jobs, tmp_path, workers=0, progress=False)
-    monkeypatch.setattr(sweep.os, "write", real_write)
+    monkeypatch.setattr(store.os, "write", real_write)
     data = (tmp_path / "episodes.jsonl").read_text()
     assert data.endswith("\n") and len(data.splitlines()) == 1  # the half line was cut off
     first = lines(tmp_path)[0]
@@ -333,18 +331,18 @@ def test_a_significantly_reversed_claim_is_marked_apart_from_not_significant():
 
 
 def test_tables_i_and_ii_leave_out_timed_out_requests_when_asked():
-    from evaluate.report import _pooled, _timed_out
+    from evaluate.records import count_timed_out, pooled
 
     # Two episodes' records: 5 requests, 2 timed out (logged with PER_UNK = RAD = 0).
     managed = [{"per_unk": [60.0, 0.0, 50.0], "rad_m": [1.0, 0.0, 1.25],
                 "merge_timeout": [False, True, False]},
                {"per_unk": [0.0, 40.0], "rad_m": [0.0, 1.5], "merge_timeout": [True, False]}]
-    assert _pooled(managed, "per_unk") == [60.0, 0.0, 50.0, 0.0, 40.0]
-    assert _pooled(managed, "per_unk", answered_only=True) == [60.0, 50.0, 40.0]
-    assert _pooled(managed, "rad_m", answered_only=True) == [1.0, 1.25, 1.5]
-    assert _timed_out(managed) == 2
+    assert pooled(managed, "per_unk") == [60.0, 0.0, 50.0, 0.0, 40.0]
+    assert pooled(managed, "per_unk", answered_only=True) == [60.0, 50.0, 40.0]
+    assert pooled(managed, "rad_m", answered_only=True) == [1.0, 1.25, 1.5]
+    assert count_timed_out(managed) == 2
     # Records written before the merge timeout existed have no such list: nothing timed out.
     old = [{"per_unk": [60.0, 50.0], "rad_m": [1.0, 1.0]}]
-    assert _pooled(old, "per_unk", answered_only=True) == [60.0, 50.0]
-    assert _timed_out(old) == 0
+    assert pooled(old, "per_unk", answered_only=True) == [60.0, 50.0]
+    assert count_timed_out(old) == 0
 

@@ -5,7 +5,6 @@ formula in its module.
   the paper script's coverage (``coverage_paper``).
 - ``map_quality``: SSIM, RMSE, alignment error and acceptance index of a map against the ground
   truth, and the paper script's ``*_paper_compat`` variants.
-- ``management``: frontier points removed, PER_UNK and RAD usage (the paper's Tables I, II).
 - ``trajectory``: absolute trajectory error.
 """
 
@@ -17,7 +16,6 @@ from acslam_env.metrics.coverage import (
     overlap_share,
     time_to_coverage_s,
 )
-from acslam_env.metrics.management import per_unk_usage, points_reduction, rad_usage
 from acslam_env.metrics.map_quality import (
     acceptance_index,
     alignment_error_m,
@@ -50,9 +48,6 @@ __all__ = [
     "overlap_area_m2",
     "overlap_share",
     "paper_compat_scores",
-    "per_unk_usage",
-    "points_reduction",
-    "rad_usage",
     "ssim",
     "time_to_coverage_s",
 ]

@@ -25,8 +25,8 @@ WORKERS = 2
 
 def bench_protocol(budget: Budget, report: Report) -> None:
     from evaluate.episode import Job, run_job
+    from evaluate.jobs import map_label
     from evaluate.presets import get_preset
-    from evaluate.sweep import map_label
 
     preset = get_preset(PRESET)
     sample_s = min(budget.protocol_time_s, preset.time_s)
