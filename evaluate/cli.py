@@ -41,8 +41,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from acslam_env.cli_errors import run_command
 from acslam_env.cli_settings import parse_env_settings
-from acslam_env.errors import ACSlamError
+from acslam_env.errors import ACSlamError, ConfigError
 from evaluate.jobs import COORDINATIONS, IDENTITY_OPTIONS, build_jobs, load_maps
 from evaluate.presets import PRESETS, get_preset
 from evaluate.store import OutputError
@@ -53,7 +54,6 @@ MODULE_SUBCOMMANDS = {name: f"evaluate.{name}" for name in (
     "bench", "demo", "replay", "soak", "slam_benchmark", "pose_graph_backends",
     "loop_closure_frames", "maps")}
 SUBCOMMANDS = ("report", *MODULE_SUBCOMMANDS)
-EXIT_USAGE, EXIT_OUTPUT, EXIT_INTERRUPTED = 2, 1, 130
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -96,31 +96,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0] in SUBCOMMANDS:
         return _subcommand(argv[0], argv[1:])
     args = _parser().parse_args(argv)
-    try:
-        return _sweep(args, argv)
-    except OutputError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_OUTPUT
-    except ACSlamError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("\ninterrupted: the finished episodes are kept; run the same command again to "
-              "resume.", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    return run_command(lambda: _sweep(args, argv), output=(OutputError,),
+                       interrupted="interrupted: the finished episodes are kept; run the same "
+                                   "command again to resume.")
 
 
 def _subcommand(name: str, rest: list[str]) -> int:
     if name in MODULE_SUBCOMMANDS:
-        module_name = MODULE_SUBCOMMANDS[name]
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as err:
-            if err.name != module_name:
-                raise
-            print(f"error: {module_name} is not in this checkout", file=sys.stderr)
-            return EXIT_USAGE
-        return module.main(rest) or 0
+        return run_command(lambda: _run_module(MODULE_SUBCOMMANDS[name], rest))
     parser = argparse.ArgumentParser(prog="python -m evaluate report",
                                      description="Rebuild DIR/report.md and its figures from "
                                                  "DIR/episodes.jsonl.")
@@ -128,13 +111,18 @@ def _subcommand(name: str, rest: list[str]) -> int:
     args = parser.parse_args(rest)
     from evaluate.report import build_report
 
+    return run_command(lambda: print(f"report: {build_report(args.dir)}"))
+
+
+def _run_module(module_name: str, rest: list[str]) -> int | None:
+    """``module_name.main(rest)``: its exit status."""
     try:
-        path = build_report(args.dir)
-    except (FileNotFoundError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_OUTPUT
-    print(f"report: {path}")
-    return 0
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name != module_name:
+            raise
+        raise ConfigError(f"{module_name} is not in this checkout") from None
+    return module.main(rest)
 
 
 def _sweep(args: argparse.Namespace, argv: list[str]) -> int:

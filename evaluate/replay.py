@@ -30,12 +30,12 @@ import cv2
 import numpy as np
 
 import acslam_env
-from acslam_env.errors import ACSlamError, ConfigError
+from acslam_env.cli_errors import run_command
+from acslam_env.errors import ConfigError
 from acslam_env.rendering import CANDIDATE_COLOUR, LOOP_EDGE_COLOUR, ROBOT_COLOURS
 
 FORMATS = (".gif", ".mp4")
 HOLD_LAST_S = 1.5  # the last frame stays this long [s of video]
-EXIT_USAGE, EXIT_OUTPUT = 2, 1
 _BANNER_RGB = (255, 255, 255)
 _TEXT_RGB = (0, 0, 0)
 
@@ -229,24 +229,20 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``python -m evaluate replay ARGV``; returns the exit status."""
-    from evaluate.cli import parse_env_settings
+    from acslam_env.cli_settings import parse_env_settings
 
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     out = args.out or Path("out/replay") / (f"{Path(args.map).stem}_{args.robots}r_"
                                             f"{args.method.replace(':', '-').replace('/', '-')}"
                                             f"_seed{args.seed}.gif")
-    try:
+
+    def replay() -> None:
         result = record(out, map=args.map, robots=args.robots, method=args.method,
                         seed=args.seed, time_s=args.time_s, coordination=args.coordination,
                         fps=args.fps, period_s=args.period_s, max_side_px=args.max_side_px,
                         env=parse_env_settings(args.env), progress=print)
-    except ACSlamError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    except OSError as err:
-        print(f"error: cannot write the video {str(out)!r}: {err}", file=sys.stderr)
-        return EXIT_OUTPUT
-    print(f"{result.path}: {result.frames} frames of {result.decisions} decisions, "
-          f"{result.time_s:.0f} s simulated, coverage {result.coverage:.1%}, "
-          f"{result.wall_s:.1f} s wall")
-    return 0
+        print(f"{result.path}: {result.frames} frames of {result.decisions} decisions, "
+              f"{result.time_s:.0f} s simulated, coverage {result.coverage:.1%}, "
+              f"{result.wall_s:.1f} s wall")
+
+    return run_command(replay, output_context=f"cannot write the video {str(out)!r}")

@@ -21,41 +21,34 @@ does. Needs the rl extra: ``pip install -e ".[rl]"``.
 
 import sys
 
-from acslam_env.errors import ACSlamError
+from acslam_env.cli_errors import run_command
+from acslam_env.errors import ConfigError
 from train.settings import Settings, parse
 
-__all__ = ["EXIT_OUTPUT", "EXIT_USAGE", "Settings", "main", "parse"]
-
-# Exit statuses, as python -m evaluate's: a bad setting or command line, an output problem,
-# an interrupt.
-EXIT_USAGE, EXIT_OUTPUT, EXIT_INTERRUPTED = 2, 1, 130
+__all__ = ["Settings", "main", "parse"]
 
 
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module docstring); returns the exit status.
 
     A bad setting (any ``acslam_env.ACSlamError``) prints one ``error: ...`` line and returns
-    2; a run folder ``plot`` cannot read, 1."""
+    2; a run folder ``plot`` cannot read, 1 (``acslam_env.cli_errors``)."""
     args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["plot"]:
+        return _plot(args[1:])
+    return run_command(lambda: _train(args),
+                       interrupted="interrupted: the checkpoints so far are kept; --resume "
+                                   "continues from the latest.")
+
+
+def _train(args: list[str]) -> None:
+    settings, given = parse(args)
     try:
-        if args[:1] == ["plot"]:
-            return _plot(args[1:])
-        settings, given = parse(args)
-        try:
-            from train.run import train
-        except ImportError as err:
-            print(f"error: python -m train needs the rl extra (torch, stable-baselines3, "
-                  f"sb3-contrib, supersuit): pip install -e '.[rl]' ({err})", file=sys.stderr)
-            return EXIT_USAGE
-        train(settings, given)
-    except ACSlamError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("\ninterrupted: the checkpoints so far are kept; --resume continues from the "
-              "latest.", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    return 0
+        from train.run import train
+    except ImportError as err:
+        raise ConfigError(f"python -m train needs the rl extra (torch, stable-baselines3, "
+                          f"sb3-contrib, supersuit): pip install -e '.[rl]' ({err})") from err
+    train(settings, given)
 
 
 def _plot(args: list[str]) -> int:
@@ -70,14 +63,13 @@ def _plot(args: list[str]) -> int:
     parser.add_argument("--png", type=Path, metavar="FILE",
                         help="where to write the figure (default: DIR/learning_curve.png)")
     parsed = parser.parse_args(args)
-    from train.plot import plot_run
 
-    try:
-        print(plot_run(parsed.dir, parsed.png))
-    except FileNotFoundError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_OUTPUT
-    except ImportError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    return 0
+    def plot() -> None:
+        from train.plot import plot_run
+
+        try:
+            print(plot_run(parsed.dir, parsed.png))
+        except ImportError as err:  # no matplotlib: the extra is the user's to install
+            raise ConfigError(str(err)) from err
+
+    return run_command(plot)

@@ -72,6 +72,7 @@ from torchrl.envs import PettingZooWrapper, RewardSum, TransformedEnv
 from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
+from acslam_env.cli_errors import run_command
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.wrappers import FlatLayout, MultiMapEnv
@@ -444,20 +445,18 @@ def parser(cls: type = MarlSettings, prog: str = "python -m train.marl",
     return p
 
 
-def parse(argv: list[str] | None = None) -> MarlSettings:
-    """Settings from the command line (validated)."""
-    settings = MarlSettings(**vars(parser().parse_args(argv)))
+def parse(argv: list[str] | None = None, cls: type[MarlSettings] = MarlSettings,
+          **options: str) -> MarlSettings:
+    """Settings of ``cls`` from the command line (validated); ``options``: the ``parser``'s
+    ``prog`` and ``description``."""
+    settings = cls(**vars(parser(cls, **options).parse_args(argv)))
     settings.validate()
     return settings
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        train(parse(argv))
-    except ConfigError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    return 0
+    """``python -m train.marl ARGV``; a bad setting prints ``error: ...`` and returns 2."""
+    return run_command(lambda: train(parse(argv)))
 
 
 if __name__ == "__main__":

@@ -57,8 +57,10 @@ from torchrl.collectors.distributed import RayCollector
 from torchrl.envs import TransformedEnv
 from torchrl.modules import ProbabilisticActor
 
+from acslam_env.cli_errors import run_command
 from acslam_env.errors import ConfigError
-from train.marl import COLLECTOR_KWARGS, MarlSettings, make_env, parser, train
+from train import marl
+from train.marl import COLLECTOR_KWARGS, MarlSettings, make_env, train
 
 __all__ = ["RaySettings", "main", "ray_collector", "run", "start_ray", "worker_env",
            "worker_seed"]
@@ -155,21 +157,14 @@ def run(settings: RaySettings) -> Path:
 
 def parse(argv: list[str] | None = None) -> RaySettings:
     """Settings from the command line (validated)."""
-    p = parser(RaySettings, prog="python -m train.ray_rollouts",
-               description="IPPO / MAPPO on acslam_env, rollouts from Ray actors (TorchRL's "
-                           "RayCollector), the PPO update in this process.")
-    settings = RaySettings(**vars(p.parse_args(argv)))
-    settings.validate()
-    return settings
+    return marl.parse(argv, RaySettings, prog="python -m train.ray_rollouts",
+                      description="IPPO / MAPPO on acslam_env, rollouts from Ray actors "
+                                  "(TorchRL's RayCollector), the PPO update in this process.")
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        run(parse(argv))
-    except ConfigError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    return 0
+    """``python -m train.ray_rollouts ARGV``; a bad setting prints ``error: ...`` and returns 2."""
+    return run_command(lambda: run(parse(argv)))
 
 
 if __name__ == "__main__":
