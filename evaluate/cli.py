@@ -20,7 +20,7 @@ a report.
     python -m evaluate loop_closure_frames [...]
                                             a robot's map before and after its largest loop
                                             closure (evaluate.loop_closure_frames)
-    python -m evaluate maps [MAP ...]       ground-truth floor plans to PNG (evaluate.maps)
+    python -m evaluate maps [MAP ...]       ground-truth floor plans to PNG (evaluate.floor_plans)
     python -m evaluate replay [...]         a GIF or MP4 of one episode (evaluate.replay)
 
 Every subcommand takes ``--help``.
@@ -50,9 +50,9 @@ from evaluate.store import OutputError
 from evaluate.sweep import BACKENDS, run_sweep
 
 # Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0).
-MODULE_SUBCOMMANDS = {name: f"evaluate.{name}" for name in (
+MODULE_SUBCOMMANDS = {**{name: f"evaluate.{name}" for name in (
     "bench", "demo", "replay", "soak", "slam_benchmark", "pose_graph_backends",
-    "loop_closure_frames", "maps")}
+    "loop_closure_frames")}, "maps": "evaluate.floor_plans"}
 SUBCOMMANDS = ("report", *MODULE_SUBCOMMANDS)
 
 

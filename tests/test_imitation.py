@@ -22,9 +22,9 @@ from train.imitation import (
 )
 from train.settings import Settings
 
-SETTINGS = Settings(way="central", map=["small"], robots=2, max_time_s=90.0, max_candidates=32,
-                    hand_points=True, env=["profile=ahmed2024", "slam=perfect",
-                                           "lidar_beams=90"], reward="coverage")
+SETTINGS = Settings(algorithm="central", map=["small"], robots=2, max_time_s=90.0,
+                    max_candidates=32, hand_points=True,
+                    env=["profile=ahmed2024", "slam=perfect", "lidar_beams=90"], reward="coverage")
 
 
 def test_discounted_returns_by_hand():

@@ -503,7 +503,7 @@ def test_cli_help_comes_from_the_settings_docstrings():
     assert "robot decisions for ppo" in docs["timesteps"]
     assert "--eval-maps" in parser().format_help()
     settings, given = parse(["central", "--map", "small", "hospital:random", "--robots", "4"])
-    assert (settings.way, settings.map, settings.robots) == ("central",
+    assert (settings.algorithm, settings.map, settings.robots) == ("central",
                                                             ["small", "hospital:random"], [4])
     assert given == {"map", "robots"}
     with pytest.raises(ConfigError, match="NAME=VALUE"):
@@ -574,7 +574,7 @@ def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path, cap
             "timesteps, --n-steps 64 x 4 vec slots (--num-envs 2 x 2 robots)\n"
             in capsys.readouterr().out)
     record = policies.rl.read_metadata(out / "model.zip")
-    assert record["timesteps"] == 768 and record["way"] == "ppo"
+    assert record["timesteps"] == 768 and record["algorithm"] == "ppo"
 
 
 @pytest.mark.slow

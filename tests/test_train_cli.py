@@ -64,7 +64,7 @@ def test_timesteps_rounded_up_to_whole_rollouts_are_stated():
     assert timesteps_to_learn(Settings(timesteps=1)) == (
         768, "--timesteps 1 is rounded up to 768: PPO learns in whole rollouts of 768 "
              "timesteps, --n-steps 128 x 6 vec slots (--num-envs 2 x 3 robots)")
-    assert timesteps_to_learn(Settings(way="central", timesteps=300)) == (
+    assert timesteps_to_learn(Settings(algorithm="central", timesteps=300)) == (
         512, "--timesteps 300 is rounded up to 512: PPO learns in whole rollouts of 256 "
              "timesteps, --n-steps 128 x --num-envs 2")
     assert timesteps_to_learn(Settings(timesteps=1536)) == (1536, None)
@@ -96,7 +96,7 @@ def test_the_curriculum_level_reaches_every_env_copy_and_bounds_the_robot_counts
     from train.callbacks import Curriculum
     from train.envs import make_vec_env
 
-    settings = Settings(way="central", map=["small", "small:random@300"], robots=[2, 3, 4],
+    settings = Settings(algorithm="central", map=["small", "small:random@300"], robots=[2, 3, 4],
                         max_time_s=20.0, max_candidates=8, num_envs=2,
                         env=["slam=perfect", "lidar_beams=60"])
     # The level is linear in the timesteps over the first fraction of them, then 1.
@@ -137,3 +137,27 @@ def test_a_curriculum_run_draws_its_first_episodes_at_level_zero(tmp_path):
     with (out / "episodes.csv").open() as f:
         maps = [row["map"] for row in csv.DictReader(f)]
     assert maps and set(maps) == {"small"}
+
+
+def test_a_settings_json_written_before_the_algorithm_rename_still_resumes(tmp_path,
+                                                                           monkeypatch):
+    """Runs saved ``"way"`` for what is now ``algorithm``: ``--resume`` reads it as that."""
+    import json
+
+    pytest.importorskip("sb3_contrib")
+    from acslam_env.errors import ConfigError
+    from train import run
+
+    saved = {"way": "central", "robots": [2, 3], "map": ["small"], "timesteps": 500,
+             "a_setting_since_removed": 1}
+    assert Settings.from_saved(saved) == Settings(algorithm="central", robots=[2, 3],
+                                                  map=["small"], timesteps=500)
+    out = tmp_path / "run"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "model_500_steps.zip").write_bytes(b"")
+    (out / "settings.json").write_text(json.dumps({"run_name": "old", "settings": saved}))
+    monkeypatch.setattr(run, "load_model", lambda path: None)
+    resumed, _, name = run._resumed(Settings(algorithm="central", out=str(out)), out, set())
+    assert (resumed.algorithm, resumed.robots, name) == ("central", [2, 3], "old")
+    with pytest.raises(ConfigError, match="trained 'central', not 'ppo'"):
+        run._resumed(Settings(out=str(out)), out, set())

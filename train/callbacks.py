@@ -110,7 +110,7 @@ class EpisodeLog(BaseCallback):
         self.settings = settings
         self.wall_offset_s = wall_offset_s
         # ppo: every robot's slot reports the same (team) episode; keep robot_0's.
-        self.stride = settings.num_robots if settings.way == "ppo" else 1
+        self.stride = settings.num_robots if settings.algorithm == "ppo" else 1
         self.csv = CsvLog(out / "episodes.csv", self.FIELDS)
         self._coverage: list[float] = []
 

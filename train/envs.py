@@ -38,8 +38,8 @@ def multi_map_env(settings: Settings) -> MultiMapEnv:
 
 
 def make_vec_env(settings: Settings) -> VecEnv:
-    """The training ``VecEnv`` of ``settings.way``, monitored (episode returns in infos)."""
-    if settings.way == "ppo":
+    """The training ``VecEnv`` of ``settings.algorithm``, monitored (episode returns in infos)."""
+    if settings.algorithm == "ppo":
         return sb3_vec_env(multi_map_env(settings), settings.num_envs, seed=settings.seed)
     def make() -> CentralEnv:
         return CentralEnv(multi_map_env(settings), hand_points=settings.hand_points)
@@ -55,6 +55,6 @@ def env_steps(settings: Settings, venv: VecEnv, timesteps: int) -> int:
 
     ppo: one per ``robots`` timesteps (every robot acts at every env step); central: counted by
     the ``CentralEnv`` copies (a step of the wrapped env per served cycle, plus WAIT steps)."""
-    if settings.way == "ppo":
+    if settings.algorithm == "ppo":
         return timesteps // settings.num_robots
     return int(np.sum(venv.get_attr("env_steps")))

@@ -41,17 +41,18 @@ ALGORITHMS = {"ppo": (PPO, CandidatePolicy), "central": (MaskablePPO, MaskableCa
 
 
 def run_name(settings: Settings) -> str:
-    """CleanRL's ``{env}__{method}__{seed}__{time}``: maps, way and robots, seed, unix time."""
+    """CleanRL's ``{env}__{method}__{seed}__{time}``: maps, algorithm and robots, seed,
+    unix time."""
     maps = re.sub(r"[^A-Za-z0-9_.+:-]", "_", "+".join(Path(m).stem if m.endswith(
         (".yaml", ".yml")) else m for m in settings.map)).replace(":", "-")
     robots = "-".join(str(n) for n in settings.robot_counts)
-    return (f"acslam_v0-{maps}__{settings.way}-{robots}r-{settings.coordination}"
+    return (f"acslam_v0-{maps}__{settings.algorithm}-{robots}r-{settings.coordination}"
             f"__{settings.seed}__{int(time.time())}")
 
 
 def model_metadata(settings: Settings, name: str) -> dict[str, Any]:
     """What ``acslam.json`` in every saved model records."""
-    return {"way": settings.way, "run_name": name, "maps": list(settings.map),
+    return {"algorithm": settings.algorithm, "run_name": name, "maps": list(settings.map),
             "reward": settings.reward, "settings": settings.env_settings(),
             "train_settings": dataclasses.asdict(settings)}
 
@@ -71,7 +72,7 @@ def timesteps_to_learn(settings: Settings, done: int = 0) -> tuple[int, str | No
     up to a whole number of rollouts.
     """
     asked = max(settings.timesteps - done, 0)
-    if settings.way == "ppo":
+    if settings.algorithm == "ppo":
         slots = settings.num_envs * settings.num_robots
         how = (f"--n-steps {settings.n_steps} x {slots} vec slots (--num-envs "
                f"{settings.num_envs} x {settings.num_robots} robots)")
@@ -106,7 +107,7 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
 
     # --- envs and model
     venv = make_vec_env(settings)
-    algorithm, policy = ALGORITHMS[settings.way]
+    algorithm, policy = ALGORITHMS[settings.algorithm]
     if checkpoint is not None:
         model: BaseAlgorithm = algorithm.load(checkpoint, env=venv, device="cpu")
         # Fresh episodes, not the first run's again.
@@ -185,17 +186,16 @@ def _resumed(settings: Settings, out: Path,
         raise ConfigError(f"--resume: {str(out)!r} has no settings.json and checkpoints/"
                           "model_*.zip of an earlier run; train without --resume first")
     record = json.loads(saved.read_text())
-    fields = {f.name for f in dataclasses.fields(Settings)}
-    resumed = Settings(**{k: v for k, v in record["settings"].items() if k in fields})
-    ignored = sorted(given - {"timesteps", "resume", "out", "way"})
+    resumed = Settings.from_saved(record["settings"])
+    ignored = sorted(given - {"timesteps", "resume", "out", "algorithm"})
     if ignored:
         print(f"[train] --resume keeps the run's saved settings; ignoring "
               f"{', '.join('--' + k.replace('_', '-') for k in ignored)}")
     if "timesteps" in given:
         resumed.timesteps = settings.timesteps
     resumed.resume = True
-    if resumed.way != settings.way:
-        raise ConfigError(f"--resume: the run in {str(out)!r} trained {resumed.way!r}, not "
-                          f"{settings.way!r}")
+    if resumed.algorithm != settings.algorithm:
+        raise ConfigError(f"--resume: the run in {str(out)!r} trained {resumed.algorithm!r}, "
+                          f"not {settings.algorithm!r}")
     load_model(checkpoint)  # a clear error now if the checkpoint is damaged
     return resumed, checkpoint, record["run_name"]

@@ -18,16 +18,19 @@ from typing import Any
 
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
-from acslam_env.wrappers.maps import REWARDS
+from acslam_env.wrappers.multi_map import REWARDS
 
-WAYS = ("ppo", "central")
+ALGORITHM_NAMES = ("ppo", "central")
+# Names a settings.json held before a setting was renamed, read as today's
+# (``Settings.from_saved``).
+RENAMED = {"way": "algorithm"}
 
 
 @dataclass
 class Settings:
     """Settings of ``python -m train``."""
 
-    way: str = "ppo"
+    algorithm: str = "ppo"
     """ppo: decentralised PPO, one shared policy for every robot over the ParallelEnv through
     SuperSuit; central: MaskablePPO on the server's env (acslam_env.wrappers.CentralEnv), one
     step per served robot"""
@@ -141,10 +144,20 @@ class Settings:
         """The largest robot count: the env setting of evaluation (and the only one of ppo)."""
         return max(self.robots)
 
+    @classmethod
+    def from_saved(cls, saved: dict[str, Any]) -> Settings:
+        """The settings a run's ``settings.json`` records (its ``"settings"``), under today's
+        names (an older file's ``way`` is ``algorithm``: ``RENAMED``); names no longer known
+        are left out."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        named = {RENAMED.get(k, k): v for k, v in saved.items()}
+        return cls(**{k: v for k, v in named.items() if k in fields})
+
     def validate(self) -> None:
         """Raise ConfigError naming the first bad setting."""
-        if self.way not in WAYS:
-            raise ConfigError(f"way is {self.way!r}; allowed: {', '.join(WAYS)}")
+        if self.algorithm not in ALGORITHM_NAMES:
+            raise ConfigError(f"algorithm is {self.algorithm!r}; allowed: "
+                              f"{', '.join(ALGORITHM_NAMES)}")
         if self.reward not in REWARDS:
             raise ConfigError(f"reward is {self.reward!r}; allowed: {', '.join(REWARDS)}")
         if not self.robots or not all(isinstance(n, int) and not isinstance(n, bool)
@@ -152,14 +165,14 @@ class Settings:
             raise ConfigError(f"--robots takes one or more integers, got {self.robots!r}")
         if min(self.robots) < 1:
             raise ConfigError(f"--robots must be >= 1, got {min(self.robots)}")
-        if len(self.robot_counts) > 1 and self.way != "central":
+        if len(self.robot_counts) > 1 and self.algorithm != "central":
             raise ConfigError(f"--robots {' '.join(map(str, self.robot_counts))}: several "
                               "robot counts are for central training; ppo's SuperSuit vec env "
                               "needs a fixed set of agents: give one count")
         if not 0.0 <= self.curriculum_fraction <= 1.0:
             raise ConfigError(f"--curriculum-fraction must lie in [0, 1], got "
                               f"{self.curriculum_fraction}")
-        if self.curriculum_fraction and self.way != "central":
+        if self.curriculum_fraction and self.algorithm != "central":
             raise ConfigError("--curriculum-fraction is for central training (its env copies "
                               "take the level through env_method)")
         for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs",
@@ -172,10 +185,10 @@ class Settings:
             if getattr(self, name) < 0:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got "
                                   f"{getattr(self, name)}")
-        if self.subprocesses and self.way != "central":
+        if self.subprocesses and self.algorithm != "central":
             raise ConfigError("--subprocesses is for central training; ppo steps its SuperSuit "
                               "vec env in this process")
-        if self.bc_episodes and not (self.way == "central" and self.hand_points):
+        if self.bc_episodes and not (self.algorithm == "central" and self.hand_points):
             raise ConfigError("--bc-episodes clones acslam on the server's env: it needs "
                               "central training with --hand-points")
         if not self.map:
@@ -217,8 +230,8 @@ def parser() -> argparse.ArgumentParser:
     docs = field_docs(Settings)
     for f in dataclasses.fields(Settings):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        if f.name == "way":
-            p.add_argument("way", choices=WAYS, help=docs[f.name])
+        if f.name == "algorithm":
+            p.add_argument("algorithm", choices=ALGORITHM_NAMES, help=docs[f.name])
             continue
         flag = "--" + f.name.replace("_", "-")
         if isinstance(default, bool):
@@ -237,7 +250,7 @@ def parse(argv: list[str] | None = None) -> tuple[Settings, set[str]]:
     """Settings from the command line, and the names of the options given explicitly."""
     p = parser()
     namespace = p.parse_args(argv)
-    defaults = p.parse_args([namespace.way])
+    defaults = p.parse_args([namespace.algorithm])
     given = {k for k, v in vars(namespace).items() if v != getattr(defaults, k)}
     settings = Settings(**vars(namespace))
     settings.validate()

@@ -20,7 +20,7 @@ from typing import Any
 
 from acslam_env.wrappers.central import CentralEnv, central_observation_space, served_observation
 from acslam_env.wrappers.flat import FlatLayout, flat_space
-from acslam_env.wrappers.maps import REWARDS, MapSpec, MultiMapEnv, parse_map_spec
+from acslam_env.wrappers.multi_map import REWARDS, MapSpec, MultiMapEnv, parse_map_spec
 
 __all__ = [
     "REWARDS",

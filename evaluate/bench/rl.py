@@ -35,7 +35,7 @@ def central_env(time_s: float):
     from acslam_env.wrappers import CentralEnv, MultiMapEnv
     from train.settings import Settings
 
-    settings = Settings(way="central", map=[SIM_MAP], robots=SIM_ROBOTS, max_time_s=time_s)
+    settings = Settings(algorithm="central", map=[SIM_MAP], robots=SIM_ROBOTS, max_time_s=time_s)
     return CentralEnv(MultiMapEnv(settings.map, reward=settings.reward,
                                   **settings.env_settings()))
 

@@ -1,6 +1,7 @@
 """Render ground-truth floor plans to PNG: ``python -m evaluate maps [MAP ...] --out DIR``.
 
-With no MAP, renders every preset. Free space is white, walls black, north up.
+With no MAP, renders every preset (into ``out/floor_plans`` unless ``--out`` says). Free space is
+white, walls black, north up.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from acslam_env.world import load_world
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m evaluate maps", description=__doc__)
     parser.add_argument("maps", nargs="*", help="preset names or map_server yaml paths")
-    parser.add_argument("--out", type=Path, default=Path("out") / "maps")
+    parser.add_argument("--out", type=Path, default=Path("out") / "floor_plans")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     for name in args.maps or acslam_env.presets():
