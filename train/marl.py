@@ -456,7 +456,10 @@ def parse(argv: list[str] | None = None, cls: type[MarlSettings] = MarlSettings,
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m train.marl ARGV``; a bad setting prints ``error: ...`` and returns 2."""
-    return run_command(lambda: train(parse(argv)))
+    def command() -> None:
+        train(parse(argv))
+
+    return run_command(command)
 
 
 if __name__ == "__main__":

@@ -164,7 +164,10 @@ def parse(argv: list[str] | None = None) -> RaySettings:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m train.ray_rollouts ARGV``; a bad setting prints ``error: ...`` and returns 2."""
-    return run_command(lambda: run(parse(argv)))
+    def command() -> None:
+        run(parse(argv))
+
+    return run_command(command)
 
 
 if __name__ == "__main__":
