@@ -574,7 +574,7 @@ def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path, cap
             "timesteps, --n-steps 64 x 4 vec slots (--num-envs 2 x 2 robots)\n"
             in capsys.readouterr().out)
     record = policies.rl.read_metadata(out / "model.zip")
-    assert record["timesteps"] == 768 and record["algorithm"] == "ppo"
+    assert record["timesteps"] == 768 and record["way"] == "ppo"
 
 
 @pytest.mark.slow

@@ -51,8 +51,9 @@ def run_name(settings: Settings) -> str:
 
 
 def model_metadata(settings: Settings, name: str) -> dict[str, Any]:
-    """What ``acslam.json`` in every saved model records."""
-    return {"algorithm": settings.algorithm, "run_name": name, "maps": list(settings.map),
+    """What ``acslam.json`` in every saved model records (``way``: the training algorithm, as
+    the shipped models name it; ``algorithm`` there is the SB3 class, ``policies.rl.save``)."""
+    return {"way": settings.algorithm, "run_name": name, "maps": list(settings.map),
             "reward": settings.reward, "settings": settings.env_settings(),
             "train_settings": dataclasses.asdict(settings)}
 
