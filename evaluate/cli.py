@@ -6,7 +6,7 @@ a report.
                        [--env NAME=VALUE ...] [--workers N] [--backend local|ray]
                        [--ray-address ADDR] [--out DIR] [--append]
     python -m evaluate report DIR           rebuild DIR/report.md from DIR/episodes.jsonl
-                                            (+ sweep.json and maps/ when there)
+                                            (+ sweep.json and map_images/ when there)
     python -m evaluate bench [...]          the speed benchmark (evaluate.bench)
     python -m evaluate demo [...]           one short demo episode (evaluate.demo)
     python -m evaluate soak [...]           many episodes under the invariant checks, the
@@ -20,7 +20,7 @@ a report.
     python -m evaluate loop_closure_frames [...]
                                             a robot's map before and after its largest loop
                                             closure (evaluate.loop_closure_frames)
-    python -m evaluate maps [MAP ...]       ground-truth floor plans to PNG (evaluate.maps)
+    python -m evaluate maps [MAP ...]       ground-truth floor plans to PNG (evaluate.floor_plans)
     python -m evaluate replay [...]         a GIF or MP4 of one episode (evaluate.replay)
 
 Every subcommand takes ``--help``.
@@ -41,25 +41,19 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from acslam_env.cli_errors import run_command
 from acslam_env.cli_settings import parse_env_settings
-from acslam_env.errors import ACSlamError
+from acslam_env.errors import ACSlamError, ConfigError
+from evaluate.jobs import COORDINATIONS, IDENTITY_OPTIONS, build_jobs, load_maps
 from evaluate.presets import PRESETS, get_preset
-from evaluate.sweep import (
-    BACKENDS,
-    COORDINATIONS,
-    IDENTITY_OPTIONS,
-    OutputError,
-    build_jobs,
-    load_maps,
-    run_sweep,
-)
+from evaluate.store import OutputError
+from evaluate.sweep import BACKENDS, run_sweep
 
 # Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0).
-MODULE_SUBCOMMANDS = {name: f"evaluate.{name}" for name in (
+MODULE_SUBCOMMANDS = {**{name: f"evaluate.{name}" for name in (
     "bench", "demo", "replay", "soak", "slam_benchmark", "pose_graph_backends",
-    "loop_closure_frames", "maps")}
+    "loop_closure_frames")}, "maps": "evaluate.floor_plans"}
 SUBCOMMANDS = ("report", *MODULE_SUBCOMMANDS)
-EXIT_USAGE, EXIT_OUTPUT, EXIT_INTERRUPTED = 2, 1, 130
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -102,31 +96,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0] in SUBCOMMANDS:
         return _subcommand(argv[0], argv[1:])
     args = _parser().parse_args(argv)
-    try:
-        return _sweep(args, argv)
-    except OutputError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_OUTPUT
-    except ACSlamError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("\ninterrupted: the finished episodes are kept; run the same command again to "
-              "resume.", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    return run_command(lambda: _sweep(args, argv), output=(OutputError,),
+                       interrupted="interrupted: the finished episodes are kept; run the same "
+                                   "command again to resume.")
 
 
 def _subcommand(name: str, rest: list[str]) -> int:
     if name in MODULE_SUBCOMMANDS:
-        module_name = MODULE_SUBCOMMANDS[name]
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as err:
-            if err.name != module_name:
-                raise
-            print(f"error: {module_name} is not in this checkout", file=sys.stderr)
-            return EXIT_USAGE
-        return module.main(rest) or 0
+        return run_command(lambda: _run_module(MODULE_SUBCOMMANDS[name], rest))
     parser = argparse.ArgumentParser(prog="python -m evaluate report",
                                      description="Rebuild DIR/report.md and its figures from "
                                                  "DIR/episodes.jsonl.")
@@ -134,13 +111,18 @@ def _subcommand(name: str, rest: list[str]) -> int:
     args = parser.parse_args(rest)
     from evaluate.report import build_report
 
+    return run_command(lambda: print(f"report: {build_report(args.dir)}"))
+
+
+def _run_module(module_name: str, rest: list[str]) -> int | None:
+    """``module_name.main(rest)``: its exit status."""
     try:
-        path = build_report(args.dir)
-    except (FileNotFoundError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_OUTPUT
-    print(f"report: {path}")
-    return 0
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name != module_name:
+            raise
+        raise ConfigError(f"{module_name} is not in this checkout") from None
+    return module.main(rest)
 
 
 def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
