@@ -58,7 +58,7 @@ def test_the_expert_hands_the_management_count_and_takes_the_best_reward():
 def test_a_recorded_minari_dataset_is_cloned_by_the_policy(tmp_path):
     from sb3_contrib import MaskablePPO
 
-    from policies.rl_policy import MaskableCandidatePolicy
+    from policies.rl.network import MaskableCandidatePolicy
     from train.envs import multi_map_env
 
     dataset = record(SETTINGS, 2, tmp_path / "minari")

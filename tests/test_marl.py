@@ -195,7 +195,7 @@ def test_the_coordinator_acts_as_the_trained_actor(trained):
     probable allowed action is the MaskedCategorical's deterministic one."""
     from tensordict.nn import InteractionType, set_interaction_type
 
-    from policies.rl_torchrl import load_actor
+    from policies.rl.torchrl_actor import load_actor
 
     actor, settings = marl.load_actor(trained)
     env = marl.make_env(settings)

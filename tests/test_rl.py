@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -317,7 +318,7 @@ def th():
 def make_policy(th, k=12, wait=True, crop=0, maskable=False):
     from gymnasium import spaces
 
-    from policies.rl_policy import CandidatePolicy, MaskableCandidatePolicy
+    from policies.rl.network import CandidatePolicy, MaskableCandidatePolicy
 
     obs = {"candidates": spaces.Box(-np.inf, np.inf, (k, 8), np.float32),
            "self": spaces.Box(-np.inf, np.inf, (8,), np.float32),
@@ -335,7 +336,7 @@ def test_a_hand_points_model_runs_the_same_as_coordinator_and_in_training(th, co
     from sb3_contrib import MaskablePPO
 
     from policies.rl import RLCoordinator
-    from policies.rl_policy import MaskableCandidatePolicy
+    from policies.rl.network import MaskableCandidatePolicy
 
     settings = dict(map="small", num_robots=2, max_time_s=90.0, profile="ahmed2024",
                     slam="perfect", lidar_beams=90, max_candidates=16,
@@ -417,7 +418,7 @@ def test_permuting_candidates_permutes_the_probabilities(th, crop):
 
 
 def test_one_network_scores_any_number_of_candidates(th):
-    from policies.rl_policy import CandidateScorer
+    from policies.rl.network import CandidateScorer
 
     th.manual_seed(0)
     scorer = CandidateScorer(has_wait=True, use_map=False)
@@ -494,6 +495,28 @@ def test_bad_model_files_name_the_path_and_the_problem(tmp_path):
         z.writestr("acslam.json", json.dumps({"format": "acslam-rl/9"}))
     with pytest.raises(policies.rl.ModelFileError, match="acslam-rl/9"):
         policies.make("rl", path=future)
+
+
+COMMITTED_MODELS = sorted((Path(__file__).parents[1] / "models").glob("*.zip"))
+
+
+@pytest.mark.parametrize("path", COMMITTED_MODELS, ids=lambda p: p.stem)
+def test_each_committed_model_loads_and_takes_a_decision(th, path):
+    """``models/*.zip`` pickle their policy class under the module it had when they were
+    saved (``policies.rl_policy``): the loader maps it to ``policies.rl.network``'s."""
+    from policies.rl.network import CandidatePolicy, MaskableCandidatePolicy
+
+    coordinator = policies.make("rl", path=path)
+    assert isinstance(coordinator.model.policy, (CandidatePolicy, MaskableCandidatePolicy))
+    trained = coordinator.metadata["settings"]
+    env = acslam_env.parallel_env(map="small", coordination=trained["coordination"],
+                                  max_candidates=trained["max_candidates"],
+                                  obs_map_crop_px=trained.get("obs_map_crop_px", 0), **FAST)
+    obs, infos = env.reset(seed=0)
+    coordinator.reset(env)
+    actions = coordinator.act(obs, infos)
+    assert set(actions) == set(env.agents)
+    assert any(a != env.unwrapped.wait_action for a in actions.values())
 
 
 def test_cli_help_comes_from_the_settings_docstrings():

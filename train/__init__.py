@@ -5,8 +5,8 @@
     python -m train plot DIR [--png FILE]
 
 - ``ppo``: decentralised, parameter sharing: the ParallelEnv through SuperSuit, SB3 ``PPO``, one
-  candidate-scoring policy (``policies.rl_policy.CandidatePolicy``) for every robot. Busy robots
-  may only WAIT, so their samples carry no policy gradient (see ``policies.rl_policy``).
+  candidate-scoring policy (``policies.rl.network.CandidatePolicy``) for every robot. Busy robots
+  may only WAIT, so their samples carry no policy gradient (see ``policies.rl.network``).
 - ``central``: the server's policy: ``acslam_env.wrappers.CentralEnv``, sb3-contrib
   ``MaskablePPO`` with ``MaskableCandidatePolicy``.
 

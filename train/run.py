@@ -25,7 +25,7 @@ from stable_baselines3.common.utils import LinearSchedule
 
 from acslam_env.errors import ConfigError
 from policies.rl import load_model, read_metadata, save
-from policies.rl_policy import CandidatePolicy, MaskableCandidatePolicy
+from policies.rl.network import CandidatePolicy, MaskableCandidatePolicy
 from train.callbacks import (
     Checkpoints,
     CleanRLLogger,

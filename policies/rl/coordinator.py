@@ -1,9 +1,4 @@
-"""``rl``: a trained model as a coordinator, and the model file format.
-
-    coordinator = policies.make("rl", path="runs/ppo/model.zip")   # PPO or MaskablePPO, detected
-    coordinator = policies.make("rl", path="runs/mappo")           # a train.marl output folder
-    coordinator.reset(env)            # checks the model's spaces against this env
-    actions = coordinator.act(obs, infos)
+"""``rl``: a trained model as a coordinator (``RLCoordinator``).
 
 Three kinds of model, as the training commands make them:
 
@@ -20,41 +15,26 @@ Three kinds of model, as the training commands make them:
   vector), masked as in training; then as ``train ppo``'s model: in async mode the first
   ``server_capacity`` robots that choose a goal get it. Only the actor is loaded (MAPPO's
   centralised critic is not needed to act), rebuilt with torch alone
-  (``policies.rl_torchrl`` says why), so neither torchrl nor the checkout's ``train`` is
+  (``policies.rl.torchrl_actor`` says why), so neither torchrl nor the checkout's ``train`` is
   needed. The number of robots may differ from training's; K and the observation size may
   not.
 
-The SB3 model file is SB3's zip with one more member, ``acslam.json``: what the model was trained
-on (``kind``, ``algorithm``, the env settings, the maps). ``save(model, path, metadata)`` writes
-it. A zip without it (any SB3 PPO / MaskablePPO zip) is still loaded: the algorithm is read from
-the saved policy class and the kind from the action space. A TorchRL output folder holds
-``policy.pt`` and ``settings.json`` (its algorithm and settings; optional here: the weights
-give the sizes).
-
 Acts deterministically (the most probable action) unless ``deterministic=False``, when it
 samples with its own seeded generator (torch's, seeded from ``seed`` at every ``reset``).
-
-Errors: a missing file is a ``ModelFileNotFoundError`` naming the path; a file that is not a
-model of this kind is a ``ModelFileError`` saying why; a model whose spaces do not fit the env
-(another ``max_candidates``, a map crop it did not see, ...) is a ``ModelMismatchError`` at
-``reset(env)`` naming the setting, the model's value and the env's. Loading needs the ``rl``
-extra (``pip install 'acslam-env[rl]'``; a TorchRL model needs only its torch, which the
-``marl`` extra brings too); importing ``policies`` does not import torch.
+A model whose spaces do not fit the env (another ``max_candidates``, a map crop it did not
+see, ...) is a ``ModelMismatchError`` at ``reset(env)`` naming the setting, the model's value
+and the env's.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import zipfile
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from acslam_env.cli_settings import parse_env_settings
 from acslam_env.wrappers import FlatLayout, flat_space
 from acslam_env.wrappers.central import (
     central_observation_space,
@@ -65,156 +45,12 @@ from acslam_env.wrappers.central import (
     with_hand_keys,
 )
 from policies.base import Coordinator, Infos, Observations, allowed_candidates
-from policies.rl_errors import ModelFileError, ModelFileNotFoundError, ModelMismatchError
+from policies.rl.errors import ModelMismatchError
+from policies.rl.model_file import EXTRA_HINT, is_torchrl_output, load_model, read_marl_metadata
 
-__all__ = [
-    "FORMAT",
-    "KINDS",
-    "METADATA_NAME",
-    "ModelFileError",
-    "ModelFileNotFoundError",
-    "ModelMismatchError",
-    "RLCoordinator",
-    "is_torchrl_output",
-    "load_model",
-    "read_marl_metadata",
-    "read_metadata",
-    "save",
-]
-
-FORMAT = "acslam-rl/1"
-METADATA_NAME = "acslam.json"
-KINDS = {"decentralised": "PPO", "central": "MaskablePPO"}
-# A python -m train.marl / train.ray_rollouts output folder.
-MARL_POLICY = "policy.pt"
-MARL_SETTINGS = "settings.json"
-MARL_FORMAT = "train.marl"
-_EXTRA_HINT = "the rl extra is needed: pip install 'acslam-env[rl]'"
+__all__ = ["RLCoordinator"]
 
 
-# ------------------------------------------------------------------------------ file format
-def save(model: Any, path: str | os.PathLike, metadata: Mapping[str, Any]) -> Path:
-    """Save ``model`` (PPO or MaskablePPO) to ``path`` (``.zip`` added when missing) with
-    ``metadata`` (JSON-serialisable: kind, settings, maps, ...) as ``acslam.json``."""
-    path = Path(path)
-    if path.suffix != ".zip":
-        path = path.with_name(path.name + ".zip")
-    model.save(path)
-    algorithm = type(model).__name__
-    kind = "central" if algorithm == "MaskablePPO" else "decentralised"
-    record = {"format": FORMAT, "algorithm": algorithm, "kind": kind, **dict(metadata)}
-    with zipfile.ZipFile(path, "a") as archive:
-        archive.writestr(METADATA_NAME, json.dumps(record, indent=2, default=str))
-    return path
-
-
-def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
-    """The model's ``acslam.json`` (or what can be told without it: ``algorithm``, ``kind``).
-
-    Raises:
-        ModelFileNotFoundError: no file at ``path``.
-        ModelFileError: not a zip, not an SB3 model, or an algorithm other than PPO /
-            MaskablePPO.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise ModelFileNotFoundError(f"rl: no model file at {str(path)!r}")
-    try:
-        with zipfile.ZipFile(path) as archive:
-            names = set(archive.namelist())
-            if "data" not in names or "policy.pth" not in names:
-                raise ModelFileError(f"rl: {str(path)!r} is a zip but not a Stable-Baselines3 "
-                                     "model (no 'data' / 'policy.pth' in it)")
-            if METADATA_NAME in names:
-                record = json.loads(archive.read(METADATA_NAME))
-                if record.get("format") != FORMAT:
-                    raise ModelFileError(f"rl: {str(path)!r} has model format "
-                                         f"{record.get('format')!r}; this version reads {FORMAT}")
-                return record
-            data = json.loads(archive.read("data"))
-    except zipfile.BadZipFile:
-        raise ModelFileError(f"rl: {str(path)!r} is not a model file (not a zip archive); "
-                             "give a .zip saved by python -m train or SB3's model.save") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ModelFileError(f"rl: {str(path)!r} has a malformed {METADATA_NAME} or data "
-                             f"member: {err}") from None
-    policy = json.dumps(data.get("policy_class", ""))
-    algorithm = "MaskablePPO" if "Maskable" in policy else "PPO"
-    return {"format": None, "algorithm": algorithm,
-            "kind": "central" if algorithm == "MaskablePPO" else "decentralised"}
-
-
-def load_model(path: str | os.PathLike, device: str = "cpu") -> tuple[Any, dict[str, Any]]:
-    """Load a model file: (the PPO / MaskablePPO model, its metadata). Raises as
-    ``read_metadata``, and ``ModelFileError`` when SB3 cannot load it."""
-    record = read_metadata(path)
-    if record["algorithm"] not in KINDS.values():
-        raise ModelFileError(f"rl: {str(path)!r} holds a {record['algorithm']} model; "
-                             f"supported: {', '.join(KINDS.values())}")
-    try:
-        from sb3_contrib import MaskablePPO
-        from stable_baselines3 import PPO
-    except ImportError as err:
-        raise ImportError(f"rl: loading {str(path)!r} needs Stable-Baselines3: {_EXTRA_HINT}") \
-            from err
-    algorithm = MaskablePPO if record["algorithm"] == "MaskablePPO" else PPO
-    try:
-        model = algorithm.load(path, device=device)
-    except Exception as err:  # SB3 raises many types for a damaged or foreign zip
-        raise ModelFileError(f"rl: {str(path)!r} could not be loaded as a "
-                             f"{record['algorithm']} model: {type(err).__name__}: {err}") from err
-    return model, record
-
-
-def is_torchrl_output(path: str | os.PathLike) -> bool:
-    """Whether ``path`` names a TorchRL model (a folder, or a ``.pt`` file) rather than an
-    SB3 zip."""
-    path = Path(path)
-    return path.is_dir() or path.suffix == ".pt"
-
-
-def read_marl_metadata(path: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
-    """The ``policy.pt`` of a ``python -m train.marl`` / ``train.ray_rollouts`` output
-    (``path``: the folder or its ``policy.pt``) and its metadata from ``settings.json``:
-    ``algorithm`` (IPPO / MAPPO), ``kind`` ("decentralised"), ``settings`` (the env settings
-    it was trained with), ``maps``, ``train_settings``, ``spaces``.
-
-    Raises:
-        ModelFileNotFoundError: no such folder or file, or no ``policy.pt`` in the folder.
-        ModelFileError: a malformed ``settings.json``.
-    """
-    path = Path(path)
-    folder, policy = (path, path / MARL_POLICY) if path.is_dir() else (path.parent, path)
-    if not policy.is_file():
-        if path.is_dir():
-            hint = (f"; {str(path / 'model.zip')!r} is there: give it for a python -m train "
-                    "model") if (path / "model.zip").is_file() else ""
-            raise ModelFileNotFoundError(
-                f"rl: no {MARL_POLICY} in folder {str(path)!r} (a python -m train.marl / "
-                f"train.ray_rollouts output folder holds {MARL_POLICY} and {MARL_SETTINGS})"
-                f"{hint}")
-        raise ModelFileNotFoundError(f"rl: no model file at {str(path)!r}")
-    record: dict[str, Any] = {"format": MARL_FORMAT, "library": "torchrl",
-                              "kind": "decentralised", "algorithm": "IPPO/MAPPO"}
-    if not (folder / MARL_SETTINGS).is_file():
-        return policy, record
-    try:
-        meta = json.loads((folder / MARL_SETTINGS).read_text())
-        trained = dict(meta["settings"])
-        settings = {"num_robots": trained["robots"], "coordination": trained["coordination"],
-                    "max_time_s": trained["max_time_s"],
-                    "max_candidates": trained["max_candidates"],
-                    **parse_env_settings(trained.get("env", []))}
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
-        raise ModelFileError(f"rl: {str(folder / MARL_SETTINGS)!r} is not the settings.json "
-                             f"of python -m train.marl: {type(err).__name__}: {err}") from None
-    record.update(algorithm=str(trained.get("algo", "")).upper() or "IPPO/MAPPO",
-                  settings=settings, maps=trained.get("map"), train_settings=trained,
-                  spaces=meta.get("spaces"))
-    return policy, record
-
-
-# ------------------------------------------------------------------------------ coordinator
 class RLCoordinator(Coordinator):
     """A trained model (``python -m train``, ``python -m train.marl``) as a coordinator.
 
@@ -243,9 +79,9 @@ class RLCoordinator(Coordinator):
         if is_torchrl_output(path):
             policy, self.metadata = read_marl_metadata(path)
             try:
-                from policies.rl_torchrl import load_actor
+                from policies.rl.torchrl_actor import load_actor
             except ImportError as err:
-                raise ImportError(f"rl: loading {self.path!r} needs torch: {_EXTRA_HINT} (or "
+                raise ImportError(f"rl: loading {self.path!r} needs torch: {EXTRA_HINT} (or "
                                   "the marl extra)") from err
             self.model = load_actor(policy, device=device)
         else:
@@ -273,7 +109,7 @@ class RLCoordinator(Coordinator):
 
     @property
     def torchrl(self) -> bool:
-        """Whether the model is a ``train.marl`` actor (a ``policies.rl_torchrl.MarlActor``)."""
+        """Whether the model is a ``train.marl`` actor (a ``torchrl_actor.MarlActor``)."""
         return self.metadata.get("library") == "torchrl"
 
     @property

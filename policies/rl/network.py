@@ -16,7 +16,7 @@ with a set-level context:
 
 Permuting the candidate rows permutes the probabilities the same way, and no weight depends on
 K, so the same network scores any number of candidates on any map (the spaces of a trained model
-still fix K: see ``policies.rl``).
+still fix K: see ``policies.rl.coordinator``).
 
 Candidate features f_i (16), all 0 on empty rows: valid; unit direction (dx, dy) / d and
 log(1 + d), d the straight-line distance [m] in the robot's heading frame; reachable, log(1 +

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.rl_errors import ModelFileError
+from policies.rl.errors import ModelFileError
 
 __all__ = ["PARAMS_PREFIX", "MarlActor", "load_actor"]
 
