@@ -1,5 +1,6 @@
-"""A short demo episode: robots explore with a nearest-candidate rule; writes a PNG of the final
-merged map and prints the coverage over time."""
+"""A short demo episode: robots explore with ``policies.make("nearest")`` (each to its nearest
+candidate, no coordination); writes a PNG of the final merged map and prints the coverage over
+time."""
 
 from __future__ import annotations
 
@@ -8,31 +9,9 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 import acslam_env
 import policies
-from acslam_env.frontiers.columns import CandidateColumn
-
-
-def nearest_candidate(obs: dict) -> int:
-    """The allowed candidate with the shortest path, else WAIT (the last action)."""
-    mask = obs["action_mask"][:-1].astype(bool)
-    if not mask.any():
-        return len(obs["action_mask"]) - 1
-    lengths = np.where(mask, obs["candidates"][:, CandidateColumn.PATH_M], np.inf)
-    return int(np.argmin(lengths))
-
-
-class NearestCandidate:
-    """Every robot to its own nearest allowed candidate (``nearest_candidate``), with no
-    coordination: the demos' and the SLAM figures' driver."""
-
-    def reset(self, env) -> None:
-        """Nothing to remember between decisions."""
-
-    def act(self, observations: dict, infos: dict) -> dict[str, int]:
-        return {agent: nearest_candidate(obs) for agent, obs in observations.items()}
 
 
 def run(map_name: str, robots: int, time_s: float, seed: int, out: Path) -> None:
@@ -49,7 +28,7 @@ def run(map_name: str, robots: int, time_s: float, seed: int, out: Path) -> None
                   f"explored {info['explored_m2']:7.1f} m²")
             next_report_s[0] += max(time_s / 10, 1.0)
 
-    outcome = policies.run_episode(env, NearestCandidate(), seed, listeners=[progress])
+    outcome = policies.run_episode(env, policies.make("nearest"), seed, listeners=[progress])
     steps = outcome.decisions
     info = next(iter(outcome.infos.values()))
     out.mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,6 @@ import acslam_env
 import policies
 from acslam_env.rendering import draw_robot_map
 from evaluate import probes
-from evaluate.demo import NearestCandidate
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -47,7 +46,7 @@ def main(argv: list[str] | None = None) -> None:
         return moved
 
     with probes.wrapped(["map_rebuild"], capture):
-        policies.run_episode(env, NearestCandidate(), args.seed)
+        policies.run_episode(env, policies.make("nearest"), args.seed)
     if "before" not in best:
         print("no loop closure in this episode")
         return

@@ -29,17 +29,16 @@ import policies
 from acslam_env.geometry import compose, relative, wrap_angle
 from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.slam.pose_graph import PoseGraph
-from evaluate.demo import NearestCandidate
 from evaluate.episode import make_coordinator
 
 
 def episode(map_name: str, slam: str, robots: int, time_s: float, seed: int,
             method: str = "nearest", **settings) -> dict:
-    """One episode's SLAM figures; ``method`` "nearest" is ``evaluate.demo.NearestCandidate``,
-    any other a method spec of the sweeps (``frontier``, ...); ``settings`` go to the env."""
+    """One episode's SLAM figures; ``method`` a method spec of the sweeps (``nearest``: each
+    robot to its nearest candidate; ``frontier``, ...); ``settings`` go to the env."""
     env = acslam_env.parallel_env(map=map_name, num_robots=robots, max_time_s=time_s, slam=slam,
                                   done_coverage=1.0, **settings)
-    coordinator = NearestCandidate() if method == "nearest" else make_coordinator(method, seed)
+    coordinator = make_coordinator(method, seed)
     start = time.perf_counter()
     outcome = policies.run_episode(env, coordinator, seed)
     info = next(iter(outcome.infos.values()))
@@ -102,8 +101,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--robots", type=int, default=3)
     parser.add_argument("--method", default="nearest",
-                        help="coordinator: nearest (the nearest candidate) or a method spec "
-                        "(frontier, acslam, ...)")
+                        help="coordinator, a method spec: nearest (each robot to its nearest "
+                        "candidate), frontier, acslam, ...")
     parser.add_argument("--slam", nargs="+", default=["odometry", "pose_graph"],
                         choices=["odometry", "pose_graph", "perfect"])
     parser.add_argument("--keyframe-edges", nargs="+", default=["odometry"],

@@ -18,6 +18,8 @@ name              method
                   D-optimality reward matrices, spread R - K/d², priorities, GOAL_SKIP_WAIT
 ``mags``          Placed & Castellanos, IROS 2021, on each robot's own frontiers (MAGS)
 ``frontier``      Yamauchi 1997: nearest own frontier by path length
+``nearest``       nearest candidate of the merged table by path length, no coordination (the
+                  demos' driver; ``frontier`` keeps to the robot's own frontiers)
 ``explore_lite``  m-explore's explore_lite on each robot (the paper's Frontier baseline as
                   run): cost 3 x distance - frontier size, frontiers >= 0.5 m, a blacklist
 ``utility``       Burgard et al., T-RO 2005: utility reduction near assigned targets
@@ -50,6 +52,7 @@ from policies.baselines import HungarianCoordinator, RandomCoordinator, UtilityC
 from policies.explore_lite import ExploreLiteCoordinator
 from policies.frontier import FrontierCoordinator
 from policies.mags import MAGSCoordinator
+from policies.nearest import NearestCoordinator
 from policies.rl import RLCoordinator
 
 __all__ = [
@@ -61,6 +64,7 @@ __all__ = [
     "FrontierCoordinator",
     "HungarianCoordinator",
     "MAGSCoordinator",
+    "NearestCoordinator",
     "NotResetError",
     "RLCoordinator",
     "RandomCoordinator",
@@ -153,7 +157,7 @@ def _parameters(cls: type) -> tuple[str, ...]:
 
 
 for _cls in (ACSlamCoordinator, ExploreLiteCoordinator, FrontierCoordinator,
-             HungarianCoordinator, MAGSCoordinator, RandomCoordinator, RLCoordinator,
-             UtilityCoordinator):
+             HungarianCoordinator, MAGSCoordinator, NearestCoordinator, RandomCoordinator,
+             RLCoordinator, UtilityCoordinator):
     register(_cls.name, _cls)
 del _cls

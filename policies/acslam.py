@@ -192,11 +192,8 @@ class ACSlamCoordinator(Coordinator):
         if len(allowed) == 0:
             return None
         xy = self.candidates_xy_m()[allowed]
-        m = self.management
-        selection = manage_frontiers(
-            server.merged_map(), xy, per_unk=m.per_unk, rad_m=m.rad_m, min_pts=m.min_pts,
-            max_pts=m.max_pts, rad_step_m=m.rad_step_m, per_unk_step=m.per_unk_step,
-            max_rounds=m.max_rounds, relax_when_empty=self.on_empty == "relax")
+        selection = manage_frontiers(server.merged_map(), xy, self.management,
+                                     relax_when_empty=self.on_empty == "relax")
         kept = allowed[selection.keep]
         if len(kept) == 0 and self.on_empty == "unfiltered":
             kept = allowed

@@ -150,21 +150,15 @@ class FrontierSelection:
 
 def adapt_filter(
     percent_at: Callable[[float], np.ndarray],
-    per_unk: float = PAPER_MANAGEMENT.per_unk,
-    rad_m: float = PAPER_MANAGEMENT.rad_m,
-    min_pts: int = PAPER_MANAGEMENT.min_pts,
-    max_pts: int = PAPER_MANAGEMENT.max_pts,
-    rad_step_m: float = PAPER_MANAGEMENT.rad_step_m,
-    per_unk_step: float = PAPER_MANAGEMENT.per_unk_step,
-    max_rounds: int = PAPER_MANAGEMENT.max_rounds,
+    params: ManagementParameters = PAPER_MANAGEMENT,
     relax_when_empty: bool = True,
 ) -> FrontierSelection:
     """The MIN_PTS / MAX_PTS adaptation of PER_UNK and RAD (Ahmed et al. 2024, III-A).
 
     Each round keeps the points with ``percent_at(RAD) >= PER_UNK``; then
 
-    1. more than ``max_pts`` kept: RAD += ``rad_step_m`` and filter again;
-    2. else fewer than ``min_pts`` kept: PER_UNK -= ``per_unk_step`` and filter again;
+    1. more than MAX_PTS kept: RAD += the RAD step and filter again;
+    2. else fewer than MIN_PTS kept: PER_UNK -= the PER_UNK step and filter again;
     3. else done.
 
     Choice (the paper is silent): with ``relax_when_empty``, an *empty* list also lowers
@@ -174,43 +168,36 @@ def adapt_filter(
     is kept, so this ends at worst with the unfiltered list; a robot with candidates always gets
     some.
 
-    Termination: at most ``max_rounds`` rounds; PER_UNK never goes below 0; RAD is not raised
-    once PER_UNK is 0 (every point passes, a larger circle changes nothing). When the rounds run
-    out, the last round's list stands, even if it holds more than ``max_pts`` points.
+    Termination: at most ``params.max_rounds`` rounds; PER_UNK never goes below 0; RAD is not
+    raised once PER_UNK is 0 (every point passes, a larger circle changes nothing). When the
+    rounds run out, the last round's list stands, even if it holds more than MAX_PTS points.
 
-    Args (defaults: ``PAPER_MANAGEMENT``):
+    Args:
         percent_at: RAD [m] -> (K,) unknown percentage [0, 100] of each point within RAD.
-        per_unk: initial PER_UNK [%].
-        rad_m: initial RAD [m].
-        min_pts: MIN_PTS, the fewest points wanted.
-        max_pts: MAX_PTS, the most points wanted.
-        rad_step_m: RAD increment [m].
-        per_unk_step: PER_UNK decrement [percentage points].
-        max_rounds: bound on the filtering rounds (>= 1).
+        params: PER_UNK, RAD, MIN_PTS, MAX_PTS, their steps and the bound on the rounds
+            (``goal_skip_wait`` is not used here); the paper's by default.
         relax_when_empty: whether an empty list lowers PER_UNK (see above).
 
     Returns:
         The kept points, the final PER_UNK and RAD and every round's (PER_UNK, RAD) and count.
     """
-    if max_rounds < 1:
-        raise ValueError(f"max_rounds must be >= 1, got {max_rounds}")
     cache: dict[float, np.ndarray] = {}
     tried: list[tuple[float, float]] = []
     counts: list[int] = []
-    per_unk, rad_m = float(per_unk), float(rad_m)
+    per_unk, rad_m = params.per_unk, params.rad_m
     keep = np.zeros(0, dtype=bool)
-    for _ in range(max_rounds):
+    for _ in range(params.max_rounds):
         if rad_m not in cache:
             cache[rad_m] = np.asarray(percent_at(rad_m), dtype=np.float64)
         keep = cache[rad_m] >= per_unk - _PERCENT_EPS
         count = int(keep.sum())
         tried.append((per_unk, rad_m))
         counts.append(count)
-        too_few = count < min_pts or (relax_when_empty and count == 0 and len(keep) > 0)
-        if count > max_pts and per_unk > 0:
-            rad_m += rad_step_m
+        too_few = count < params.min_pts or (relax_when_empty and count == 0 and len(keep) > 0)
+        if count > params.max_pts and per_unk > 0:
+            rad_m += params.rad_step_m
         elif too_few and per_unk > 0:
-            per_unk = max(per_unk - per_unk_step, 0.0)
+            per_unk = max(per_unk - params.per_unk_step, 0.0)
         else:
             break
     # The last round's values: when the rounds run out, a pending change was never applied.
@@ -220,20 +207,13 @@ def adapt_filter(
 def manage_frontiers(
     grid: OccupancyGrid,
     xy_m: np.ndarray,
-    per_unk: float = PAPER_MANAGEMENT.per_unk,
-    rad_m: float = PAPER_MANAGEMENT.rad_m,
-    min_pts: int = PAPER_MANAGEMENT.min_pts,
-    max_pts: int = PAPER_MANAGEMENT.max_pts,
-    rad_step_m: float = PAPER_MANAGEMENT.rad_step_m,
-    per_unk_step: float = PAPER_MANAGEMENT.per_unk_step,
-    max_rounds: int = PAPER_MANAGEMENT.max_rounds,
+    params: ManagementParameters = PAPER_MANAGEMENT,
     relax_when_empty: bool = True,
 ) -> FrontierSelection:
     """Frontier management of the points ``xy_m`` (K, 2) [m] on the merged map ``grid``:
     ``adapt_filter`` with the unknown percentage of the map. Arguments as ``adapt_filter``."""
     xy_m = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-    return adapt_filter(lambda r: unknown_percent(grid, xy_m, r), per_unk, rad_m, min_pts,
-                        max_pts, rad_step_m, per_unk_step, max_rounds, relax_when_empty)
+    return adapt_filter(lambda r: unknown_percent(grid, xy_m, r), params, relax_when_empty)
 
 
 # ----------------------------------------------------------------------------- spread policy

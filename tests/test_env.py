@@ -7,30 +7,16 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import acslam_env
+import policies
 from acslam_env.env import CANDIDATE_FEATURES
 from acslam_env.errors import ActionError
 from acslam_env.frontiers import still_frontier
 from acslam_env.frontiers.columns import CandidateColumn
 from acslam_env.slam.d_optimality import edge_weight
 from acslam_env.world import FREE, OCCUPIED
+from policies.nearest import nearest_candidate
 
 SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
-
-
-def nearest_candidate(obs: dict) -> int:
-    allowed = obs["action_mask"][:-1].astype(bool)
-    lengths = np.where(allowed, obs["candidates"][:, CandidateColumn.PATH_M], np.inf)
-    return int(np.argmin(lengths)) if allowed.any() else len(allowed)
-
-
-def run_nearest(**settings) -> tuple[dict, int]:
-    env = acslam_env.parallel_env(**settings)
-    obs, infos = env.reset(seed=settings.pop("seed", 0) if "seed" in settings else 0)
-    steps = 0
-    while env.agents:
-        obs, _, _, _, infos = env.step({a: nearest_candidate(o) for a, o in obs.items()})
-        steps += 1
-    return next(iter(infos.values())), steps
 
 
 @pytest.mark.parametrize("coordination", ["async", "sync"])
@@ -59,7 +45,8 @@ def test_render(monkeypatch):
 
 @pytest.mark.parametrize("robots", [1, 2, 3])
 def test_nearest_candidate_explores_the_small_preset(robots):
-    info, _ = run_nearest(map="small", num_robots=robots, max_time_s=600.0)
+    env = acslam_env.parallel_env(map="small", num_robots=robots, max_time_s=600.0)
+    info = next(iter(policies.run_episode(env, policies.make("nearest"), seed=0).infos.values()))
     assert info["coverage"] >= 0.90
     assert info["time_s"] < 600.0
 
@@ -219,7 +206,6 @@ def test_a_finished_env_is_freed_without_the_garbage_collector(wrapper):
     import gc
     import weakref
 
-    import policies
     from acslam_env.wrappers import CentralEnv
     from evaluate.episode import _CoverageProbe
 

@@ -15,6 +15,8 @@ from acslam_env.frontiers.columns import CandidateColumn
 from acslam_env.server import Server
 from acslam_env.world import FREE, UNKNOWN, OccupancyGrid
 from policies.management import (
+    PAPER_MANAGEMENT,
+    ManagementParameters,
     adapt_filter,
     filter_points,
     manage_frontiers,
@@ -25,6 +27,7 @@ from policies.management import (
     spread_update,
     unknown_percent,
 )
+from policies.nearest import nearest_candidate
 
 SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
 needs_reward = pytest.mark.skipif(not hasattr(Server, "reward_matrix"),
@@ -91,7 +94,8 @@ def test_fewer_than_min_pts_lowers_per_unk_by_10():
     free_around(cells, points[3], DISC_1_0)  # 0 %
     grid = OccupancyGrid(cells, 0.5)
     xy = [centre(p) for p in points]
-    sel = manage_frontiers(grid, xy, per_unk=60, rad_m=1.0, min_pts=3, max_pts=10)
+    sel = manage_frontiers(grid, xy, ManagementParameters(per_unk=60, rad_m=1.0, min_pts=3,
+                                                          max_pts=10))
     assert sel.tried == ((60.0, 1.0), (50.0, 1.0), (40.0, 1.0))
     assert sel.counts == (1, 2, 3)
     assert sel.keep.tolist() == [True, True, True, False]
@@ -133,11 +137,11 @@ def test_rad_then_per_unk_sequence_when_the_larger_circle_empties_the_list():
 
 def test_adaptation_always_ends():
     # Always more than MAX_PTS: RAD grows each round until the bound on the rounds.
-    sel = adapt_filter(lambda rad: np.full(12, 100.0), max_rounds=6)
+    sel = adapt_filter(lambda rad: np.full(12, 100.0), ManagementParameters(max_rounds=6))
     assert sel.tried == tuple((60.0, 1.0 + 0.25 * i) for i in range(6))
     assert sel.keep.all()
     # Never MIN_PTS points: PER_UNK goes down to 0 (where every point passes) and stops.
-    sel = adapt_filter(lambda rad: np.zeros(3), min_pts=5)
+    sel = adapt_filter(lambda rad: np.zeros(3), ManagementParameters(min_pts=5, max_pts=10))
     assert [p for p, _ in sel.tried] == [60.0, 50.0, 40.0, 30.0, 20.0, 10.0, 0.0]
     assert sel.keep.all() and sel.per_unk == 0.0
     # No points at all: one round.
@@ -146,8 +150,8 @@ def test_adaptation_always_ends():
     # Empty at PER_UNK 0 cannot happen with points; an empty list is relaxed down to it.
     sel = adapt_filter(lambda rad: np.full(4, 5.0))
     assert [p for p, _ in sel.tried][-1] == 0.0 and sel.keep.all()
-    with pytest.raises(ValueError, match="max_rounds"):
-        adapt_filter(lambda rad: np.zeros(1), max_rounds=0)
+    with pytest.raises(ValueError, match="max_rounds"):  # a ConfigError
+        adapt_filter(lambda rad: np.zeros(1), ManagementParameters(max_rounds=0))
 
 
 # ----------------------------------------------------------------------------- spread policy
@@ -228,9 +232,9 @@ def test_every_robot_asking_every_cycle_is_served_within_the_bound():
 # ------------------------------------------------------------------------------- registry
 def test_available_and_make():
     assert policies.available() == ("acslam", "explore_lite", "frontier", "hungarian", "mags",
-                                    "random", "rl", "utility")
+                                    "nearest", "random", "rl", "utility")
     assert policies.scripted() == ("acslam", "explore_lite", "frontier", "hungarian", "mags",
-                                   "random", "utility")
+                                   "nearest", "random", "utility")
     with pytest.raises(ConfigError, match="'path'"):
         policies.make("rl")  # a trained model needs its file
     for name in policies.scripted():
@@ -249,7 +253,6 @@ def test_management_parameters_are_the_papers_and_checked_in_one_place():
     import inspect
 
     from acslam_env.metrics import management as usage
-    from policies.management import PAPER_MANAGEMENT, ManagementParameters
 
     # Ahmed et al. 2024, IV-A and III-A; GOAL_SKIP_WAIT and the bound on rounds are ours.
     assert dataclasses.astuple(PAPER_MANAGEMENT) == (60.0, 1.0, 0, 10, 0.25, 10.0, 5, 20)
@@ -272,12 +275,14 @@ def test_management_parameters_are_the_papers_and_checked_in_one_place():
     acslam = policies.make("acslam")
     assert acslam.management == PAPER_MANAGEMENT
     fields = {f.name for f in dataclasses.fields(ManagementParameters)}
-    for fn in (policies.ACSlamCoordinator.__init__, adapt_filter, manage_frontiers,
-               serving_order, serve_cycle):
+    for fn in (policies.ACSlamCoordinator.__init__, serving_order, serve_cycle):
         defaults = {name: q.default for name, q in inspect.signature(fn).parameters.items()
                     if name in fields}
         assert defaults, fn
         assert defaults == {name: getattr(PAPER_MANAGEMENT, name) for name in defaults}, fn
+    for fn in (adapt_filter, manage_frontiers):  # they take the dataclass itself
+        parameters = inspect.signature(fn).parameters
+        assert parameters["params"].default is PAPER_MANAGEMENT and not fields & set(parameters)
     # The report's Table I / II levels (acslam_env cannot import policies) start there too.
     levels = inspect.signature(usage.per_unk_usage).parameters
     assert (levels["start"].default, levels["step"].default) == (
@@ -445,6 +450,27 @@ def test_frontier_takes_the_nearest_of_its_own_frontiers():
     coordinator = policies.make("frontier")
     coordinator.reset(env)
     assert coordinator.act(obs, {}) == {"robot_0": 2, "robot_1": 0}
+
+
+def test_nearest_takes_the_nearest_of_the_merged_table_and_evaluates_nothing():
+    # The same decision as frontier's above: robot_0's nearest candidate, 0, is not on its own
+    # map; nearest takes it (both robots do: no coordination) where frontier takes 2.
+    xy = [[0.0, 0.0], [5.0, 0.0], [9.0, 0.0]]
+    env = FakeEnv(xy, robots=3)
+    obs = {"robot_0": fake_obs([1.0, 4.0, 3.0]), "robot_1": fake_obs([1.0, 4.0, None]),
+           "robot_2": fake_obs([None, None, None])}
+    coordinator = policies.make("nearest")
+    coordinator.reset(env)
+    assert coordinator.act(obs, {}) == {"robot_0": 0, "robot_1": 0, "robot_2": 6}
+    assert env.server.evaluated == []
+    assert [nearest_candidate(o) for o in obs.values()] == [0, 0, 6]
+    # Async, capacity 1: the first robot by priority is served, the others WAIT; a busy one
+    # WAITs.
+    env = FakeEnv(xy, coordination="async", robots=3)
+    coordinator.reset(env)
+    obs = {"robot_0": fake_obs([1.0, 4.0, 3.0], idle=False), "robot_1": fake_obs([5.0, 4.0, 6.0]),
+           "robot_2": fake_obs([1.0, 4.0, 3.0])}
+    assert coordinator.act(obs, {}) == {"robot_0": 6, "robot_1": 1, "robot_2": 6}
 
 
 def test_mags_takes_the_best_own_reward_and_ignores_the_others():

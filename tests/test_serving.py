@@ -7,6 +7,7 @@ import pytest
 
 import acslam_env
 from acslam_env.server import Server
+from policies.nearest import nearest_candidate
 
 # The ahmed2024 profile's costs: 6.7 s per request, 2.4 s per evaluated point.
 PER_REQUEST_S, PER_POINT_S = 6.7, 2.4
@@ -25,12 +26,6 @@ def points(server, n):
     return np.repeat(server.merged_points()[:1], n, axis=0)
 
 
-def nearest(obs):
-    """The reachable candidate with the shortest path (column 3)."""
-    allowed = obs["action_mask"][:-1].astype(bool)
-    return int(np.argmin(np.where(allowed, obs["candidates"][:, 3], np.inf)))
-
-
 def wait(env):
     return env.unwrapped.wait_action
 
@@ -44,7 +39,7 @@ def test_a_request_costs_the_fixed_time_plus_the_time_per_point():
     server.reward_matrix("robot_0", points(server, 3))
     # 6.7 + 3 · 2.4 = 13.9 s before the robot is released.
     assert server.busy_until_s == pytest.approx(13.9)
-    env.step({"robot_0": nearest(obs["robot_0"])})
+    env.step({"robot_0": nearest_candidate(obs["robot_0"])})
     assert robot.released_s == pytest.approx(13.9)
     assert robot.goal_started_s == pytest.approx(13.9)
     assert server.requests == 1 and server.points_evaluated == 3
@@ -61,7 +56,8 @@ def test_one_request_pays_the_fixed_cost_once_however_many_calls_it_makes():
 
 def test_a_coordinator_that_calls_no_service_pays_nothing():
     env, obs = make_env(**COSTS, controller_overhead_s=1.5)
-    env.step({"robot_0": nearest(obs["robot_0"])})  # as `frontier` does: no service called
+    # As `frontier` does: no service called.
+    env.step({"robot_0": nearest_candidate(obs["robot_0"])})
     assert env.server.requests == 0
     assert env.sim.robots[0].released_s == 0.0  # no server time, no controller overhead
 
@@ -73,8 +69,8 @@ def test_async_serves_one_request_at_a_time_and_a_waiting_robot_is_served_next()
     env, obs = make_env(num_robots=2, **COSTS)
     server, sim = env.server, env.sim
     server.reward_matrix("robot_0", points(server, 3))
-    _, _, _, _, infos = env.step({"robot_0": nearest(obs["robot_0"]),
-                                  "robot_1": nearest(obs["robot_1"])})
+    _, _, _, _, infos = env.step({"robot_0": nearest_candidate(obs["robot_0"]),
+                                  "robot_1": nearest_candidate(obs["robot_1"])})
     # Capacity 1: robot_1's request of the same cycle is deferred; robot_0 leaves at 13.9 s.
     kinds = [e["kind"] for e in infos["robot_1"]["events"]]
     assert "deferred" in kinds
@@ -86,7 +82,8 @@ def test_async_serves_one_request_at_a_time_and_a_waiting_robot_is_served_next()
     obs = env.unwrapped._observations()
     server.reward_matrix("robot_1", points(server, 3))
     assert server.busy_until_s == pytest.approx(27.9)
-    env.step({a: (nearest(obs[a]) if a == "robot_1" else wait(env)) for a in env.agents})
+    env.step({a: (nearest_candidate(obs[a]) if a == "robot_1" else wait(env))
+              for a in env.agents})
     assert sim.robots[1].released_s == pytest.approx(27.9)
     assert sim.time_s >= 28.0 - 1e-9
 
@@ -110,7 +107,7 @@ def test_a_sync_round_costs_the_maximum_over_robots():
     server.reward_matrix("robot_1", points(server, 5))
     # In parallel: max(6.7 + 3 · 2.4, 6.7 + 5 · 2.4) = max(13.9, 18.7) = 18.7 s, not 32.6 s.
     assert server.busy_until_s == pytest.approx(18.7)
-    env.step({a: nearest(o) for a, o in obs.items()})
+    env.step({a: nearest_candidate(o) for a, o in obs.items()})
     assert [r.released_s for r in sim.robots] == pytest.approx([18.7, 18.7])
     assert server.requests == 2
 
@@ -200,7 +197,7 @@ def test_controller_overhead_delays_the_goal_and_its_timers():
     moved_early = []
     env.sim.tick_listeners.append(lambda sim: moved_early.append(
         sim.time_s < 15.4 - 1e-9 and not np.array_equal(sim.robots[0].true_pose, start)))
-    env.step({"robot_0": nearest(obs["robot_0"])})
+    env.step({"robot_0": nearest_candidate(obs["robot_0"])})
     # 13.9 s of server time, then the controller's 1 s sleep and 0.5 s delay: 15.4 s.
     assert robot.released_s == pytest.approx(15.4)
     assert robot.goal_started_s == pytest.approx(15.4)
@@ -213,5 +210,5 @@ def test_the_ahmed2024_profile_charges_13_9_s_for_three_points():
     assert isinstance(server, Server)
     server.reward_matrix("robot_0", points(server, 3))
     assert server.busy_until_s == pytest.approx(6.7 + 3 * 2.4)
-    env.step({"robot_0": nearest(obs["robot_0"])})
+    env.step({"robot_0": nearest_candidate(obs["robot_0"])})
     assert env.sim.robots[0].released_s == pytest.approx(13.9 + 1.5)

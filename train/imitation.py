@@ -77,11 +77,8 @@ class AcslamExpert:
             goals = np.asarray(self.assigned_xy_m)
             d2 = ((xy[allowed, None, :] - goals[None]) ** 2).sum(axis=-1)
             allowed = allowed[(d2 >= SAME_GOAL_DISTANCE_M ** 2).all(axis=1)]
-        m = PAPER_MANAGEMENT
-        kept = int(manage_frontiers(base.server.merged_map(), xy[allowed], per_unk=m.per_unk,
-                                    rad_m=m.rad_m, min_pts=m.min_pts, max_pts=m.max_pts,
-                                    rad_step_m=m.rad_step_m, per_unk_step=m.per_unk_step,
-                                    max_rounds=m.max_rounds).keep.sum()) if len(allowed) else 0
+        kept = int(manage_frontiers(base.server.merged_map(), xy[allowed], PAPER_MANAGEMENT)
+                   .keep.sum()) if len(allowed) else 0
         counts = hand_counts(len(mask))
         choices = [i for i, c in enumerate(counts) if mask[i] and c >= max(kept, 1)]
         return choices[0] if choices else int(np.flatnonzero(mask)[-1])

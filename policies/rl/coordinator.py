@@ -63,7 +63,7 @@ class RLCoordinator(Coordinator):
         device: torch device to run the model on ("cpu").
 
     Raises:
-        ModelFileNotFoundError, ModelFileError: see the module docstring; ImportError: the rl
+        ModelFileNotFoundError, ModelFileError: see ``policies.rl``; ImportError: the rl
             extra (torch, for a TorchRL model) is not installed.
     """
 
