@@ -154,6 +154,14 @@ class EnvConfig:
         "its planner sees, as move_base's rolling global costmap: paths stay inside it and "
         "points outside it are unreachable (for goals and rewards alike); None: no window",
         "m", lo=1.0, hi=10000.0, optional=True)
+    planner_resolution_m: float | None = _setting(
+        None, "cell side of the coarse grid on which a robot's planner ranks its candidates "
+        "(the cost map max-pooled onto it: a coarse cell is passable when any of its cells is, "
+        "at the cost of its dearest passable one); only the assigned goal's path is then "
+        "planned at the map's resolution (an A* search), and a goal that search cannot reach "
+        "is aborted as unreachable; a multiple of the map's resolution, e.g. 0.1 or 0.2 on a "
+        "0.05 m map; None: rank at the map's resolution", "m", lo=0.001, hi=10.0,
+        optional=True)
     hallucination_node_spacing_m: float | None = _setting(
         None, "the D-optimality reward hallucinates one pose-graph node per this much of the "
         "planned path (ceil(length / spacing) nodes, plus one at its end); None: one per 100 "

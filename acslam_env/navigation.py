@@ -8,6 +8,16 @@ to one candidate (``assign``). While it travels, its path is checked against its
 ``REPLAN_CHECK_PERIOD_S``; a path that new walls block is replanned to the same goal, and a goal
 that became unreachable is aborted (``Navigator.blocked``, ``Navigator.replan``).
 
+With ``planner_resolution_m`` set, a plan to several points ranks them on a coarse grid
+(``planning.pool_cost``: the costs pooled onto blocks of that side, see
+:mod:`acslam_env.planning.coarse` for the rule and why), with one search that stops when every
+point is reached, and the assigned goal's path alone is planned at the map's resolution (an A*
+search, in ``assign``). The lengths are the coarse paths' [m]; a path for the server's rewards
+is the coarse path drawn on the fine grid (``path_rc``). A goal the coarse search reaches but
+the fine one does not is sent with no path, and the next path check aborts it as unreachable,
+as a goal that new walls cut off (so it is also blacklisted, ``blacklist_radius_m``). A plan to
+one point (a replan, a one-point service call) is searched at the map's resolution.
+
 As move_base's global planner, optionally (the ``ahmed2024`` profile): the search sees only a
 square window of ``planner_window_m`` centred on the robot (its rolling global costmap), and
 ``unknown_cost=inf`` makes unknown cells impassable (navfn's ``allow_unknown: false``); the
@@ -19,12 +29,13 @@ the edge of the known space is a free cell.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from acslam_env import planning
 from acslam_env.config import EnvConfig
+from acslam_env.errors import ConfigError
 from acslam_env.geometry import inverse, transform_points
 from acslam_env.robot import Robot
 from acslam_env.slam.occupancy import OCC_ABOVE
@@ -38,20 +49,37 @@ PLAN_CROP_MARGIN_CELLS = 20  # unknown room around the seen box that paths may c
 _FAR_CELLS = 1 << 40  # a goal this far off the grid has no cell of its disc on it
 
 
+@dataclass(frozen=True)
+class FineGrid:
+    """What a plan ranked on the coarse grid keeps to plan the assigned goal's path at the map's
+    resolution: the fine costs it pooled, the robot's fine cell, the candidates' fine cells."""
+
+    cost: np.ndarray  # float32 (H, W) the costs of the crop (or window) searched
+    start_rc: tuple[int, int]  # the robot's cell in it
+    goals_rc: np.ndarray  # (K, 2) int64 each candidate's cell in it
+    factor: int  # fine cells per coarse cell side
+
+
 @dataclass
 class Plan:
-    """One robot's shortest paths from its pose, on the crop of its map it has seen."""
+    """One robot's shortest paths from its pose, on the crop of its map it has seen.
 
-    offset_rc: tuple[int, int]  # crop's (row, col) in the robot's full map
-    start_rc: tuple[int, int]  # the robot's cell in the crop
+    ``start_rc``, ``parent`` and ``reached_rc`` are cells of the grid searched: the crop's (or
+    its window's), or, when ``fine`` is set (``planner_resolution_m``), its coarse grid's."""
+
+    offset_rc: tuple[int, int]  # crop's (row, col) in the robot's full map [fine cells]
+    start_rc: tuple[int, int]  # the robot's cell in the grid searched
     parent: np.ndarray
     lengths_m: np.ndarray  # (K,) to each candidate, inf when unreachable
-    reached_rc: np.ndarray  # (K, 2) cell (crop) where each candidate's path ends
+    reached_rc: np.ndarray  # (K, 2) cell (grid searched) where each candidate's path ends
+    fine: FineGrid | None = None  # set when the candidates were ranked on the coarse grid
 
     def rows(self, rows: np.ndarray) -> Plan:
         """The same search, for the candidates ``rows`` only."""
+        fine = None if self.fine is None else replace(self.fine,
+                                                      goals_rc=self.fine.goals_rc[rows])
         return Plan(self.offset_rc, self.start_rc, self.parent, self.lengths_m[rows],
-                    self.reached_rc[rows])
+                    self.reached_rc[rows], fine)
 
 
 class Navigator:
@@ -63,6 +91,7 @@ class Navigator:
         self.inflation_m = config.robot_radius_m + PLAN_MARGIN_M
         self.goal_radius_cells = int(
             np.ceil((config.robot_radius_m + config.goal_tolerance_m) / resolution_m))
+        self.coarse_factor = _coarse_factor(config.planner_resolution_m, resolution_m)
 
     def plan(self, robot: Robot, goals_world_xy: np.ndarray) -> Plan:
         """Shortest paths on ``robot``'s map from its estimated pose to world points."""
@@ -87,6 +116,11 @@ class Navigator:
             if len(goals_rc) and (goals_rc == -_FAR_CELLS).all():  # every goal outside
                 return Plan(offset, start, np.full(cost.shape, -1, np.int32),
                             np.full(len(goals_rc), np.inf), np.full((len(goals_rc), 2), -1))
+        if self.coarse_factor is not None and len(goals_rc) >= 2:
+            cost = planning.escape_start(cost, cells, start,
+                                         self.inflation_m / lmap.resolution_m + 1.0,
+                                         1.0 + PLAN_CLEARANCE_COST)
+            return self._coarse_plan(cost, offset, start, goals_rc, lmap.resolution_m)
         key = (lmap.version, box, offset, cost.shape, start)
         cached = robot.search_cache
         if cached is not None and cached[0] == key and cached[1] is not None:
@@ -110,6 +144,20 @@ class Navigator:
         if len(goals_rc) >= 2:
             robot.search_cache = (key, None)
         return Plan(offset, start, parent, lengths, reached)
+
+    def _coarse_plan(self, cost: np.ndarray, offset: tuple[int, int], start: tuple[int, int],
+                     goals_rc: np.ndarray, resolution_m: float) -> Plan:
+        """The candidates ranked on the coarse grid of ``cost`` (the crop's or window's, the
+        start escaped): one search that stops when every goal is reached (or the reachable
+        space is exhausted; goals in other regions are left out beforehand)."""
+        f = self.coarse_factor
+        goals = np.asarray(goals_rc, dtype=np.int64).reshape(-1, 2)
+        coarse_start = (start[0] // f, start[1] // f)
+        lengths, reached, _, parent = planning.path_lengths_m(
+            planning.pool_cost(cost, f), coarse_start, planning.coarse_cells(goals, f),
+            f * resolution_m, -(-self.goal_radius_cells // f))
+        return Plan(offset, coarse_start, parent, lengths, reached,
+                    FineGrid(cost, start, goals, f))
 
     def _window(self, robot: Robot, grid: OccupancyGrid, cost: np.ndarray,
                 offset: tuple[int, int], start: tuple[int, int], local_xy: np.ndarray,
@@ -167,27 +215,53 @@ class Navigator:
         return planning.traversal_cost(cells, *settings)
 
     def path_rc(self, plan: Plan, k: int) -> np.ndarray:
-        """(P, 2) cells (of the plan's crop) of the path to candidate ``k``, start first."""
-        return planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]),
+        """(P, 2) cells (of the plan's crop) of the path to candidate ``k``, start first; for a
+        plan ranked on the coarse grid, its coarse path drawn on the fine grid
+        (``planning.refine_path``)."""
+        path = planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]),
                                      plan.start_rc)
+        if plan.fine is None:
+            return path
+        return planning.refine_path(path, plan.fine.factor, plan.fine.start_rc,
+                                    plan.fine.cost.shape)
 
     def assign(self, robot: Robot, plan: Plan, k: int, goal_world_xy: np.ndarray,
                released_s: float) -> bool:
         """Send ``robot`` along ``plan`` to candidate ``k`` from ``released_s`` on; False when
-        the candidate is unreachable."""
+        the candidate is unreachable.
+
+        A plan ranked on the coarse grid: the path is an A* search at the map's resolution to
+        that candidate alone; when that finds none, the robot is sent with no path (it stands),
+        and its next path check (``blocked``) has it replanned and aborted as unreachable."""
         if not np.isfinite(plan.lengths_m[k]):
             return False
         lmap = robot.map
-        waypoints = planning.path_to_waypoints_m(self.path_rc(plan, k), lmap.resolution_m,
+        robot.search_cache = None  # it leaves the cell the search started from
+        if plan.fine is None:
+            path_rc = self.path_rc(plan, k)
+        else:
+            fine = plan.fine
+            _, reached, _, parent = planning.path_lengths_m(
+                fine.cost, fine.start_rc, fine.goals_rc[k:k + 1], lmap.resolution_m,
+                self.goal_radius_cells)
+            path_rc = planning.extract_path(parent, tuple(int(v) for v in reached[0]),
+                                            fine.start_rc)
+            if len(path_rc) == 0:
+                local = transform_points(inverse(robot.world_from_local),
+                                         np.asarray(goal_world_xy, dtype=np.float64)[None])
+                robot.set_goal(local[0], goal_world_xy, np.zeros((0, 2)), released_s)
+                return True
+        waypoints = planning.path_to_waypoints_m(path_rc, lmap.resolution_m,
                                                  lmap.crop_origin(*plan.offset_rc))
         robot.set_goal(waypoints[-1], goal_world_xy, waypoints, released_s)
-        robot.search_cache = None  # it leaves the cell the search started from
         return True
 
     def blocked(self, robot: Robot) -> bool:
         """Whether the rest of ``robot``'s path now passes through (inflated) obstacles of its
         map. The rest of a path that was clear on this version of the map is still clear: only
-        a new or moved scan can block it."""
+        a new or moved scan can block it. A goal with no path (``assign``) is blocked."""
+        if len(robot.waypoints) == 0:
+            return True
         lmap = robot.map
         if robot.path_checked_version == lmap.version:
             return False
@@ -213,3 +287,18 @@ class Navigator:
         robot.goal_started_s, robot.last_progress_s = started, progress_s
         return True
 
+
+
+def _coarse_factor(planner_resolution_m: float | None, resolution_m: float) -> int | None:
+    """Fine cells per coarse cell side for ``planner_resolution_m`` on a map of
+    ``resolution_m``; None when it is None. A ConfigError unless it is a whole multiple."""
+    if planner_resolution_m is None:
+        return None
+    ratio = planner_resolution_m / resolution_m
+    factor = round(ratio)
+    if factor < 1 or abs(ratio - factor) > 1e-6 * max(1.0, ratio):
+        raise ConfigError(
+            f"setting 'planner_resolution_m' is {planner_resolution_m} m; it must be a whole "
+            f"multiple (1, 2, 3, ...) of the map's resolution, {resolution_m} m (e.g. "
+            f"{2 * resolution_m:g} or {4 * resolution_m:g})")
+    return factor

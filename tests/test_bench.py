@@ -29,6 +29,8 @@ EXPECTED = [
                                        "merge", "frontiers", "planning", "coordinator", "rest")),
     *(f"decisions.{name}.{what}" for name in policies.scripted()
       for what in ("per_s", "latency_median_ms", "latency_p95_ms")),
+    *(f"decisions.planner.{key}.{what}" for key in ("full", "coarse")
+      for what in ("latency_median_ms", "wall_s", "coverage")),
     "willow.wall_s", "willow.peak_memory_mib",
     *(f"scaling.robots.{n}" for n in (1, 2, 4, 8, 16)), "scaling.robots_ratio",
     *(f"scaling.map.{a}" for a in (150, 1200, 2000, 8000)), "scaling.map_ratio",

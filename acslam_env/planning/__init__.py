@@ -11,8 +11,11 @@ graphs", Numerische Mathematik 1959) from the robot's cell gives the path length
 - :mod:`~acslam_env.planning.dijkstra`: the search (numba kernel, indexed heap, A* to one goal).
 - :mod:`~acslam_env.planning.paths`: path queries on a search (lengths to goals, the cell path,
   waypoints, blocked paths).
+- :mod:`~acslam_env.planning.coarse`: the cost map pooled onto a coarser grid (to rank many goals
+  with one cheap search) and a coarse path drawn back on the fine grid.
 """
 
+from acslam_env.planning.coarse import coarse_cells, pool_cost, refine_path
 from acslam_env.planning.costmap import (
     escape_start,
     inflation_offsets,
@@ -34,6 +37,7 @@ from acslam_env.planning.paths import (
 __all__ = [
     "PathLengths",
     "SearchTree",
+    "coarse_cells",
     "dijkstra",
     "escape_start",
     "extract_path",
@@ -43,6 +47,8 @@ __all__ = [
     "path_lengths_m",
     "path_meets_inflation",
     "path_to_waypoints_m",
+    "pool_cost",
+    "refine_path",
     "search_tree",
     "traversal_cost",
     "traversal_influence_cells",

@@ -43,7 +43,9 @@ Sections (``--only`` picks some) and their figures:
   ``evaluate.probes.STAGES``: merged map, candidate table, one path search per idle robot)
   plus the ``coordinator.act`` that
   answers it; latency median and p95 [ms] over the decisions of the episode, and decisions/s =
-  decisions / their summed latency.
+  decisions / their summed latency. Then ``acslam``'s episode again with its candidates ranked
+  on a 0.2 m grid (``planner_resolution_m=0.2``; the first at the map's resolution, None): the
+  latency median, the episode's wall time and the coverage at its end, both ways.
 - ``willow``: wall time (env construction, reset, every step and act) and peak memory (the
   child process's peak resident size, ``VmHWM``: not ``ru_maxrss``, which Linux carries over
   from the benchmark's own process; the child also ran a short warm-up episode) of a 1200 s,

@@ -25,6 +25,7 @@ class EpisodeStats:
     steps: int
     sim_time_s: float
     decide_s: list[float] = field(default_factory=list)  # per decision: decide + act
+    coverage: float = math.nan  # of the merged map at the end (the final infos' ``coverage``)
 
     @property
     def robot_ticks_per_s(self) -> float:
@@ -88,8 +89,9 @@ def timed_episode(map_spec: str, robots: int, time_s: float,
         outcome = policies.run_episode(env, agent, seed)
         wall = time.perf_counter() - start
     ticks = round(sim.time_s / base.config.dt_s)
+    coverage = next(iter(outcome.infos.values()), {}).get("coverage", math.nan)
     return EpisodeStats(robots, ticks, wall, tick_s[0] if "ticks" in found else math.nan,
-                        outcome.decisions, float(sim.time_s), decisions)
+                        outcome.decisions, float(sim.time_s), decisions, float(coverage))
 
 
 def warm_up(budget: Budget, report: Report) -> None:
