@@ -27,9 +27,8 @@ Cells are ``(row, col)`` with row = y, row 0 the lowest y (see :mod:`acslam_env.
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
+from numba import njit
 
 __all__ = ["coarse_cells", "pool_cost", "refine_path"]
 
@@ -52,15 +51,7 @@ def pool_cost(cost: np.ndarray, factor: int) -> np.ndarray:
         raise ValueError(f"cost must be a 2-D array, got shape {cost.shape}")
     if int(factor) != factor or factor < 1:
         raise ValueError(f"factor must be an integer >= 1, got {factor}")
-    f = int(factor)
-    H, W = cost.shape
-    Hc, Wc = -(-H // f), -(-W // f)
-    # Impassable (and padding) cells read -1, below every cost (costs are >= 0).
-    padded = np.full((Hc * f, Wc * f), -1.0, np.float32)
-    padded[:H, :W] = np.where(np.isfinite(cost), cost, np.float32(-1.0))
-    pooled = padded.reshape(Hc, f, Wc, f).max(axis=(1, 3))
-    pooled[pooled < 0] = np.inf
-    return pooled
+    return _pool_max(np.ascontiguousarray(cost), np.int64(factor))
 
 
 def coarse_cells(cells_rc: np.ndarray, factor: int) -> np.ndarray:
@@ -92,12 +83,33 @@ def refine_path(coarse_path_rc: np.ndarray, factor: int, start_rc: tuple[int, in
     f = int(factor)
     centres = np.minimum(path[1:] * f + f // 2, np.asarray(shape, dtype=np.int64) - 1)
     points = np.concatenate([np.asarray(start_rc, dtype=np.int64).reshape(1, 2), centres])
-    runs = [points[:1]]
-    for a, b in itertools.pairwise(points):
-        d = b - a
-        n = int(np.abs(d).max())
-        if n == 0:
-            continue
-        t = np.arange(1, n + 1, dtype=np.float64)[:, None] / n
-        runs.append(a + np.rint(d * t).astype(np.int64))
-    return np.concatenate(runs)
+    # Run i goes from points[i] to points[i + 1] in n_i = max(|dr|, |dc|) steps; step j of it
+    # (1..n_i) is points[i] + rint(d_i * j / n_i).
+    d = np.diff(points, axis=0)
+    n = np.abs(d).max(axis=1)
+    keep = n > 0
+    d, n, origin = d[keep], n[keep], points[:-1][keep]
+    run = np.repeat(np.arange(len(n)), n)
+    j = np.arange(len(run)) - np.repeat(np.cumsum(n) - n, n) + 1
+    steps = origin[run] + np.rint(d[run] * (j / n[run])[:, None]).astype(np.int64)
+    return np.concatenate([points[:1], steps])
+
+
+@njit(cache=True)
+def _pool_max(cost, factor):  # pragma: no cover - compiled
+    """:func:`pool_cost`'s blocks: the largest finite cost of each, inf when it has none."""
+    H, W = cost.shape
+    Hc = (H + factor - 1) // factor
+    Wc = (W + factor - 1) // factor
+    pooled = np.full((Hc, Wc), -1.0, np.float32)  # below every cost (costs are >= 0)
+    for r in range(H):
+        row = pooled[r // factor]
+        for c in range(W):
+            v = cost[r, c]
+            if v < np.inf and v > row[c // factor]:
+                row[c // factor] = v
+    for i in range(Hc):
+        for j in range(Wc):
+            if pooled[i, j] < 0:
+                pooled[i, j] = np.inf
+    return pooled
