@@ -124,7 +124,7 @@ def test_planner_resolution_must_be_a_multiple_of_the_maps():
         assert env.unwrapped.sim.navigator.coarse_factor == round(ok / 0.05)
     assert acslam_env.parallel_env(map="small").unwrapped.sim.navigator.coarse_factor is None
     for bad in (0.03, 0.07, 0.125):
-        with pytest.raises(ConfigError, match="multiple .* 0.05 m"):
+        with pytest.raises(ConfigError, match=r"multiple .* 0\.05 m"):
             acslam_env.parallel_env(map="small", num_robots=1, planner_resolution_m=bad)
 
 
