@@ -5,6 +5,11 @@ start poses are given, each robot's map is warped into the world frame through t
 its start pose; with ``map_merge="estimated"``, each map's frame is found by feature matching
 against robot_0's map (``feature_merge.estimate_relative_pose``), every ``merge_period_s``. The
 log-odds of all placed maps are added (independent evidence fuses by addition).
+
+``MapMerger`` keeps each map's warp and updates it on the world cells whose source cells
+changed (``occupancy.ChangedBox``): it reads them through the warp's own lookup table, which
+OpenCV's ``warpAffine`` itself gives (the warp of an image of cell indices), so the warp is the
+same, bit for bit, as warping the whole map again.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import numpy as np
 from acslam_env.config import EnvConfig
 from acslam_env.geometry import compose
 from acslam_env.slam.feature_merge import estimate_relative_pose
-from acslam_env.slam.occupancy import LogOddsMap
+from acslam_env.slam.occupancy import ChangedBox, LogOddsMap
 from acslam_env.world import OccupancyGrid
 
 SEEN_MARGIN_CELLS = 2  # unknown room around a map's seen box for feature matching
@@ -37,6 +42,31 @@ def _pose_matrix(pose: np.ndarray) -> np.ndarray:
     return np.array([[c, -s, pose[0]], [s, c, pose[1]], [0.0, 0.0, 1.0]])
 
 
+def _local_px_from_world_px(local: LogOddsMap, world_from_local: np.ndarray,
+                            world_resolution_m: float,
+                            world_origin_xy_m: tuple[float, float]) -> np.ndarray:
+    """3x3: for each world pixel, where to read in the local image (the inverse map OpenCV
+    wants)."""
+    world_px_to_m = _pixel_to_frame(world_resolution_m, world_origin_xy_m)
+    local_px_to_m = _pixel_to_frame(local.resolution_m, local.origin_xy_m)
+    return (np.linalg.inv(local_px_to_m) @ np.linalg.inv(_pose_matrix(world_from_local))
+            @ world_px_to_m)
+
+
+def _warp(image: np.ndarray, local_px_from_world_px: np.ndarray, world_shape: tuple[int, int],
+          outside: float) -> np.ndarray:
+    """float32 ``image`` resampled (nearest pixel) onto the world grid; ``outside`` where a
+    world pixel reads past the image."""
+    return cv2.warpAffine(
+        image,
+        local_px_from_world_px[:2],
+        (world_shape[1], world_shape[0]),
+        flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=outside,
+    )
+
+
 def warp_to_world(
     local: LogOddsMap,
     world_from_local: np.ndarray,
@@ -50,20 +80,71 @@ def warp_to_world(
     Args:
         world_from_local: (3,) pose of the robot's map frame in the world frame.
     """
-    world_px_to_m = _pixel_to_frame(world_resolution_m, world_origin_xy_m)
-    local_px_to_m = _pixel_to_frame(local.resolution_m, local.origin_xy_m)
-    # For each world pixel, where to read in the local image (the inverse map OpenCV wants).
-    local_px_from_world_px = (
-        np.linalg.inv(local_px_to_m) @ np.linalg.inv(_pose_matrix(world_from_local)) @ world_px_to_m
-    )
-    return cv2.warpAffine(
-        local.evidence.astype(np.float32),
-        local_px_from_world_px[:2],
-        (world_shape[1], world_shape[0]),
-        flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=0.0,
-    )
+    return _warp(local.evidence.astype(np.float32),
+                 _local_px_from_world_px(local, world_from_local, world_resolution_m,
+                                         world_origin_xy_m), world_shape, 0.0)
+
+
+class _MapWarp:
+    """One map's warp onto the world grid, updated where the map changed.
+
+    In a new frame the map is warped whole (``warp_to_world``). After that, the world pixels
+    whose source cells changed (the map's ``ChangedBox``) are read again through the warp's
+    lookup table ``_source``: for each world pixel, the flat index of the local cell it reads
+    (-1: none), made by warping images of the row and column indices with the same transform
+    (exact in float32 below 2**24 cells a side), so that the values are ``warp_to_world``'s.
+    The table is made at the first update in a frame (a map warped once in a frame, as an
+    estimated frame may be, costs one warp).
+    """
+
+    def __init__(self, local: LogOddsMap, world: OccupancyGrid) -> None:
+        self._changed: ChangedBox = local.watch()
+        self._world = world
+        self._frame: bytes | None = None
+        self._matrix = np.eye(3)
+        self._source: np.ndarray | None = None
+        self.warped = np.zeros(world.shape, dtype=np.float32)
+
+    def update(self, local: LogOddsMap, world_from_local: np.ndarray) -> np.ndarray:
+        """The map's warp in the frame ``world_from_local`` (the warp's own array: read only)."""
+        box = self._changed.take(local.version)
+        world = self._world
+        if world_from_local.tobytes() != self._frame:
+            self._frame = world_from_local.tobytes()
+            self._matrix = _local_px_from_world_px(local, world_from_local, world.resolution_m,
+                                                   world.origin_xy_m)
+            self._source = None
+            self.warped = _warp(local.evidence.astype(np.float32), self._matrix, world.shape,
+                                0.0)
+            return self.warped
+        if box is None:
+            return self.warped
+        if self._source is None:
+            rows, cols = local.evidence.shape
+            row_image = np.repeat(np.arange(rows, dtype=np.float32)[:, None], cols, axis=1)
+            col_image = np.repeat(np.arange(cols, dtype=np.float32)[None, :], rows, axis=0)
+            src_row = _warp(row_image, self._matrix, world.shape, -1.0).astype(np.int32)
+            src_col = _warp(col_image, self._matrix, world.shape, -1.0).astype(np.int32)
+            self._source = np.where(src_row >= 0, src_row * cols + src_col, -1)
+        wr0, wc0, wr1, wc1 = self._world_box(box)
+        source = self._source[wr0:wr1, wc0:wc1]
+        values = local.evidence.ravel()[source]  # -1 reads the last cell: masked next
+        self.warped[wr0:wr1, wc0:wc1] = np.where(source >= 0, values, 0)
+        return self.warped
+
+    def _world_box(self, box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+        """The world pixels that may read a local cell of ``box`` (r0, c0, r1, c1): a world
+        pixel reads the local pixel nearest to where the transform takes it (to within OpenCV's
+        1/1024 px fixed point), so one that reads a cell of the box lands within half a pixel
+        of it; the box's corners one pixel wider, taken back to the world, bound them."""
+        r0, c0, r1, c1 = box
+        corners = np.array([[c0 - 1, r0 - 1, 1], [c1, r0 - 1, 1], [c0 - 1, r1, 1], [c1, r1, 1]],
+                           dtype=np.float64)
+        world_px = (np.linalg.inv(self._matrix) @ corners.T)[:2]
+        (x0, y0), (x1, y1) = np.floor(world_px.min(axis=1)), np.ceil(world_px.max(axis=1))
+        rows, cols = self._world.shape
+        return (int(max(y0 - 1, 0)), int(max(x0 - 1, 0)),
+                int(min(y1 + 2, rows)), int(min(x1 + 2, cols)))
 
 
 def merge_logodds(
@@ -101,7 +182,7 @@ class MapMerger:
         self.merge_from_local: list[np.ndarray | None] = [
             pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(start_poses)]
         self._next_estimate_s = 0.0
-        self._warped: dict[int, tuple] = {}  # robot -> ((map, version, frame), its warp)
+        self._warps: dict[int, _MapWarp] = {}  # id of a robot's map -> its warp
 
     def merged_logodds(self, maps: list[LogOddsMap], time_s: float) -> np.ndarray:
         """The merged evidence at ``time_s``, after re-estimating the frames when that is due."""
@@ -112,21 +193,18 @@ class MapMerger:
 
     def merged_logodds_in_current_frames(self, maps: list[LogOddsMap]) -> np.ndarray:
         """The merged evidence with the frames as they stand (``merge_logodds`` of the maps in
-        those frames; changes nothing but a cache). Each map is warped again only when it or its
-        frame changed since its last warp: the sum of exact integers is the same whatever was
-        kept."""
+        those frames, bit for bit; changes nothing but a cache). Each map's warp is updated on
+        the cells that changed since its last update (``_MapWarp``), and warped whole again only
+        when its frame changed."""
         world = self.world
         merged = np.zeros(world.shape, dtype=np.float32)
         for i, pose in enumerate(self.merge_from_local):
             if pose is None:
                 continue
-            key = (id(maps[i]), maps[i].version, pose.tobytes())
-            cached = self._warped.get(i)
-            if cached is None or cached[0] != key:
-                cached = (key, warp_to_world(maps[i], pose, world.shape, world.resolution_m,
-                                             world.origin_xy_m))
-                self._warped[i] = cached
-            merged += cached[1]
+            warp = self._warps.get(id(maps[i]))
+            if warp is None:
+                warp = self._warps[id(maps[i])] = _MapWarp(maps[i], world)
+            merged += warp.update(maps[i], pose)
         return merged
 
     def _estimate_frames(self, maps: list[LogOddsMap]) -> None:

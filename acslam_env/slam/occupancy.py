@@ -10,6 +10,10 @@ Log-odds are kept as integers in units of ``LOGODDS_UNIT`` (``evidence``) and ar
 so the map is exactly the sum of its scans: a scan can be taken out again (``sign=-1``) and
 put back at a corrected pose, which is how a pose-graph correction moves only the keyframes
 that moved (``LogOddsMap.move_scans``), or rebuilds the map from its scans when most moved.
+
+What is derived from the map is updated on the cells that changed: the map keeps the box of
+cells each scan touched, for every reader that watches it (``LogOddsMap.watch``,
+``ChangedBox``), and its own classification (``LogOddsMap.cells``) is re-classified there only.
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ def _integrate(evidence, resolution_m, origin_x, origin_y, pose, angles, ranges,
             if last:
                 break
             walk, _ = next_cell(walk)
-        if first_x >= 0:
+        if first_x >= 0:  # bbox: (row0, col0, row1, col1), half-open
             bbox[0] = min(bbox[0], min(first_y, last_y))
             bbox[1] = min(bbox[1], min(first_x, last_x))
             bbox[2] = max(bbox[2], max(first_y, last_y) + 1)
@@ -72,6 +76,40 @@ def classify(evidence: np.ndarray) -> np.ndarray:
     return cells
 
 
+Box = tuple[int, int, int, int]  # (row0, col0, row1, col1) of a map's cells, half-open
+
+
+class ChangedBox:
+    """The box around the cells of one map whose evidence changed since its reader last took it.
+
+    Made by ``LogOddsMap.watch``; the map widens it at every scan that goes in or out. A reader
+    that takes it (``take``) learns where to update what it derived from the map, exactly: no
+    cell outside the box changed.
+    """
+
+    def __init__(self, shape: tuple[int, int], version: int) -> None:
+        self._shape = shape
+        self._box = [0, 0, shape[0], shape[1]]  # a new reader has read nothing: the whole map
+        self._version = version  # the map version the box accounts for
+
+    def widen(self, box: Box, from_version: int, to_version: int) -> None:
+        """Add the cells of ``box``, changed from map version ``from_version`` to ``to_version``
+        (a gap in the versions, a change the map did not report, makes it the whole map)."""
+        if self._version != from_version:
+            box = (0, 0, *self._shape)
+        b = self._box
+        b[0], b[1] = min(b[0], box[0]), min(b[1], box[1])
+        b[2], b[3] = max(b[2], box[2]), max(b[3], box[3])
+        self._version = to_version
+
+    def take(self, version: int) -> Box | None:
+        """The box up to map version ``version`` (None: no cell changed), and start afresh."""
+        box = tuple(self._box) if self._version == version else (0, 0, *self._shape)
+        self._box = [self._shape[0], self._shape[1], 0, 0]
+        self._version = version
+        return box if box[0] < box[2] and box[1] < box[3] else None
+
+
 class LogOddsMap:
     """One robot's occupancy map in its own frame, as log-odds, with the box of cells it has seen.
 
@@ -82,7 +120,10 @@ class LogOddsMap:
         seen_box: (row0, col0, row1, col1), half-open box around every cell a scan touched;
             row1 <= row0 while nothing has been seen.
         version: how many scans went in or out: what is derived from the map (its
-            frontiers, say) is still valid while this has not changed.
+            frontiers, say) is still valid while this has not changed. The evidence changes
+            through ``integrate`` and ``move_scans``; a change made outside them must bump
+            ``version`` (the readers' ``ChangedBox``, and ``cells``, then start again from the
+            whole map).
     """
 
     def __init__(
@@ -93,6 +134,31 @@ class LogOddsMap:
         self.origin_xy_m = (float(origin_xy_m[0]), float(origin_xy_m[1]))
         self.seen_box = np.array([shape[0], shape[1], 0, 0], dtype=np.int64)
         self.version = 0
+        self._watchers: list[ChangedBox] = []
+        self._cells = np.full(shape, UNKNOWN, dtype=np.int8)  # classify(evidence), kept current
+        self._cells_changed = self.watch()
+        self._cells_changed.take(self.version)  # no evidence yet: every cell is UNKNOWN
+
+    def watch(self) -> ChangedBox:
+        """A new reader's box of changed cells: the whole map at first, then widened by every
+        scan that goes in or out (the map holds it as long as it lives)."""
+        watcher = ChangedBox(self.evidence.shape, self.version)
+        self._watchers.append(watcher)
+        return watcher
+
+    def _changed(self, box: Box, from_version: int) -> None:
+        for watcher in self._watchers:
+            watcher.widen(box, from_version, self.version)
+
+    @property
+    def cells(self) -> np.ndarray:
+        """int8 (H, W) ``classify(evidence)``, re-classified only where cells changed since the
+        last read (the map's own array: read only)."""
+        box = self._cells_changed.take(self.version)
+        if box is not None:
+            r0, c0, r1, c1 = box
+            self._cells[r0:r1, c0:c1] = classify(self.evidence[r0:r1, c0:c1])
+        return self._cells
 
     @property
     def logodds(self) -> np.ndarray:
@@ -105,7 +171,8 @@ class LogOddsMap:
     ) -> None:
         """Fuse one scan taken at ``pose`` (x, y, yaw) in this map's frame; ``sign=-1`` takes
         out a scan fused before at that pose, exactly."""
-        self.version += 1
+        rows, cols = self.evidence.shape
+        touched = np.array([rows, cols, 0, 0], dtype=np.int64)
         _integrate(
             self.evidence,
             self.resolution_m,
@@ -115,9 +182,16 @@ class LogOddsMap:
             np.asarray(angles_rad, dtype=np.float64),
             np.asarray(ranges_m, dtype=np.float64),
             np.asarray(hits, dtype=np.bool_),
-            self.seen_box,
+            touched,
             np.int32(sign),
         )
+        self.version += 1
+        r0, c0, r1, c1 = (int(v) for v in touched)
+        if r0 < r1:
+            seen = self.seen_box
+            seen[0], seen[1] = min(seen[0], r0), min(seen[1], c0)
+            seen[2], seen[3] = max(seen[2], r1), max(seen[3], c1)
+        self._changed((r0, c0, r1, c1), self.version - 1)
 
     def move_scans(
         self,
@@ -155,7 +229,10 @@ class LogOddsMap:
             self.evidence[:] = 0
             for k, (ranges, hits) in enumerate(scans):
                 self.integrate(placed[k], angles_rad, ranges, hits)
+            # Every cell that had evidence, or has now, lies in the seen box.
+            rebuilt = self.version
             self.version = version
+            self._changed(tuple(int(v) for v in self.seen_box), rebuilt)
             return placed
         for k in moved:
             ranges, hits = scans[k]
@@ -164,7 +241,7 @@ class LogOddsMap:
         return placed
 
     def to_grid(self) -> OccupancyGrid:
-        return OccupancyGrid(classify(self.evidence), self.resolution_m, self.origin_xy_m)
+        return OccupancyGrid(self.cells.copy(), self.resolution_m, self.origin_xy_m)
 
     def crop_box(self, margin_cells: int) -> tuple[int, int, int, int]:
         """Box (r0, c0, r1, c1) around what the map has seen, ``margin_cells`` wider, clipped
@@ -182,5 +259,5 @@ class LogOddsMap:
     def crop_grid(self, box: tuple[int, int, int, int]) -> OccupancyGrid:
         """The classified cells of ``box`` (r0, c0, r1, c1) as a grid in the map's frame."""
         r0, c0, r1, c1 = box
-        return OccupancyGrid(classify(self.evidence[r0:r1, c0:c1]), self.resolution_m,
+        return OccupancyGrid(self.cells[r0:r1, c0:c1].copy(), self.resolution_m,
                              self.crop_origin(r0, c0))
