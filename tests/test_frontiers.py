@@ -126,6 +126,22 @@ def test_order_is_deterministic():
     np.testing.assert_array_equal(a[1], b[1])
 
 
+def test_any_other_cell_value_is_an_obstacle_in_any_integer_dtype():
+    # The original's image starts black: values other than FREE / UNKNOWN are obstacles, in an
+    # int8 map (read through a byte table) as in a wider one.
+    cells = _room("right")
+    cells[20:23, 20:23] = 55  # an odd value: an obstacle
+    cells[30, 30] = -7
+    expected = _room("right")
+    expected[20:23, 20:23] = OCCUPIED
+    expected[30, 30] = OCCUPIED
+    reference = detect_frontiers(expected)
+    for found in (detect_frontiers(cells), detect_frontiers(cells.astype(np.int64)),
+                  detect_frontiers(np.asfortranarray(cells))):
+        np.testing.assert_array_equal(found[0], reference[0])
+        np.testing.assert_array_equal(found[1], reference[1])
+
+
 def test_closed_frontier_loop_reported_once_unless_keep_holes():
     # Free space all round an unknown patch: the frontier is a closed loop.
     cells = np.full((50, 64), FREE, np.int8)

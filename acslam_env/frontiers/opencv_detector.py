@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from acslam_env.errors import ConfigError
-from acslam_env.world.grid import FREE, UNKNOWN
+from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN
 
 __all__ = ["detect_frontiers"]
 
@@ -38,13 +38,17 @@ _OBSTACLE_GROW_PX = 5  # thickness [px] the obstacle contours are drawn with
 _FRONTIER_JOIN_PX = 2  # thickness [px] the frontier contours are drawn with before re-finding
 
 
+# The grey level of each int8 cell value, read through its byte (any value other than FREE /
+# UNKNOWN is an obstacle: the original's image starts black).
+_GREY_OF_BYTE = np.full(256, _IMG_OCCUPIED, np.uint8)
+_GREY_OF_BYTE[np.uint8(FREE)] = _IMG_FREE
+_GREY_OF_BYTE[np.uint8(UNKNOWN)] = _IMG_UNKNOWN
+
+
 def _map_image(cells: np.ndarray) -> np.ndarray:
-    # As the original, the image starts black, so any value other than FREE / UNKNOWN counts as
-    # an obstacle.
-    img = np.full(cells.shape, _IMG_OCCUPIED, np.uint8)
-    img[cells == FREE] = _IMG_FREE
-    img[cells == UNKNOWN] = _IMG_UNKNOWN
-    return img
+    if cells.dtype != np.int8:  # other integer maps: FREE and UNKNOWN kept, the rest obstacles
+        cells = np.where((cells == FREE) | (cells == UNKNOWN), cells, OCCUPIED).astype(np.int8)
+    return cv2.LUT(np.ascontiguousarray(cells).view(np.uint8), _GREY_OF_BYTE)
 
 
 def detect_frontiers(

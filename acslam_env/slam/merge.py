@@ -101,24 +101,28 @@ class _MapWarp:
         self._changed: ChangedBox = local.watch()
         self._world = world
         self._frame: bytes | None = None
-        self._matrix = np.eye(3)
+        self._matrix = np.eye(3)  # local pixel from world pixel, and its inverse
+        self._world_px_from_local_px = np.eye(3)
         self._source: np.ndarray | None = None
         self.warped = np.zeros(world.shape, dtype=np.float32)
 
-    def update(self, local: LogOddsMap, world_from_local: np.ndarray) -> np.ndarray:
-        """The map's warp in the frame ``world_from_local`` (the warp's own array: read only)."""
+    def update(self, local: LogOddsMap, world_from_local: np.ndarray
+               ) -> tuple[int, int, int, int] | None:
+        """Bring ``warped`` up to date with the map in the frame ``world_from_local``; returns
+        the box (r0, c0, r1, c1) of world pixels it may have changed (None: none)."""
         box = self._changed.take(local.version)
         world = self._world
         if world_from_local.tobytes() != self._frame:
             self._frame = world_from_local.tobytes()
             self._matrix = _local_px_from_world_px(local, world_from_local, world.resolution_m,
                                                    world.origin_xy_m)
+            self._world_px_from_local_px = np.linalg.inv(self._matrix)
             self._source = None
             self.warped = _warp(local.evidence.astype(np.float32), self._matrix, world.shape,
                                 0.0)
-            return self.warped
+            return (0, 0, *world.shape)
         if box is None:
-            return self.warped
+            return None
         if self._source is None:
             rows, cols = local.evidence.shape
             row_image = np.repeat(np.arange(rows, dtype=np.float32)[:, None], cols, axis=1)
@@ -126,11 +130,11 @@ class _MapWarp:
             src_row = _warp(row_image, self._matrix, world.shape, -1.0).astype(np.int32)
             src_col = _warp(col_image, self._matrix, world.shape, -1.0).astype(np.int32)
             self._source = np.where(src_row >= 0, src_row * cols + src_col, -1)
-        wr0, wc0, wr1, wc1 = self._world_box(box)
+        wr0, wc0, wr1, wc1 = world_box = self._world_box(box)
         source = self._source[wr0:wr1, wc0:wc1]
         values = local.evidence.ravel()[source]  # -1 reads the last cell: masked next
         self.warped[wr0:wr1, wc0:wc1] = np.where(source >= 0, values, 0)
-        return self.warped
+        return world_box
 
     def _world_box(self, box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
         """The world pixels that may read a local cell of ``box`` (r0, c0, r1, c1): a world
@@ -140,7 +144,7 @@ class _MapWarp:
         r0, c0, r1, c1 = box
         corners = np.array([[c0 - 1, r0 - 1, 1], [c1, r0 - 1, 1], [c0 - 1, r1, 1], [c1, r1, 1]],
                            dtype=np.float64)
-        world_px = (np.linalg.inv(self._matrix) @ corners.T)[:2]
+        world_px = (self._world_px_from_local_px @ corners.T)[:2]
         (x0, y0), (x1, y1) = np.floor(world_px.min(axis=1)), np.ceil(world_px.max(axis=1))
         rows, cols = self._world.shape
         return (int(max(y0 - 1, 0)), int(max(x0 - 1, 0)),
@@ -183,6 +187,8 @@ class MapMerger:
             pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(start_poses)]
         self._next_estimate_s = 0.0
         self._warps: dict[int, _MapWarp] = {}  # id of a robot's map -> its warp
+        self._merged: np.ndarray | None = None  # the sum of the warps of ``_placed``
+        self._placed: list[int] = []
 
     def merged_logodds(self, maps: list[LogOddsMap], time_s: float) -> np.ndarray:
         """The merged evidence at ``time_s``, after re-estimating the frames when that is due."""
@@ -193,19 +199,32 @@ class MapMerger:
 
     def merged_logodds_in_current_frames(self, maps: list[LogOddsMap]) -> np.ndarray:
         """The merged evidence with the frames as they stand (``merge_logodds`` of the maps in
-        those frames, bit for bit; changes nothing but a cache). Each map's warp is updated on
-        the cells that changed since its last update (``_MapWarp``), and warped whole again only
-        when its frame changed."""
-        world = self.world
-        merged = np.zeros(world.shape, dtype=np.float32)
+        those frames, bit for bit, as a new array; changes nothing but a cache). Each map's warp
+        is updated on the cells that changed since its last update (``_MapWarp``), and warped
+        whole again only when its frame changed; the sum is updated where the warps changed."""
+        placed, changed = [], []
         for i, pose in enumerate(self.merge_from_local):
             if pose is None:
                 continue
             warp = self._warps.get(id(maps[i]))
             if warp is None:
-                warp = self._warps[id(maps[i])] = _MapWarp(maps[i], world)
-            merged += warp.update(maps[i], pose)
-        return merged
+                warp = self._warps[id(maps[i])] = _MapWarp(maps[i], self.world)
+            placed.append(warp)
+            changed.append(warp.update(maps[i], pose))
+        if self._merged is None or [id(w) for w in placed] != self._placed:
+            self._placed = [id(w) for w in placed]
+            changed = [(0, 0, *self.world.shape)]
+            self._merged = np.zeros(self.world.shape, dtype=np.float32)
+        for box in changed:
+            if box is None:
+                continue
+            r0, c0, r1, c1 = box
+            # The sum in robot order, from zero, as merge_logodds adds.
+            total = np.zeros((r1 - r0, c1 - c0), dtype=np.float32)
+            for warp in placed:
+                total += warp.warped[r0:r1, c0:c1]
+            self._merged[r0:r1, c0:c1] = total
+        return self._merged.copy()
 
     def _estimate_frames(self, maps: list[LogOddsMap]) -> None:
         """Place every other robot's map on robot_0's by feature matching; a map whose match

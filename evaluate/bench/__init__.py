@@ -44,6 +44,11 @@ Sections (``--only`` picks some) and their figures:
   plus the ``coordinator.act`` that
   answers it; latency median and p95 [ms] over the decisions of the episode, and decisions/s =
   decisions / their summed latency.
+- ``maps``: the decision point's map work, 3 robots on ``hospital``: at every decision point,
+  the merged map and every robot's OpenCV frontier list, as the simulation computes them
+  (updated on the cells that changed) and from scratch (every map warped and every crop
+  classified whole), on the same maps; medians [ms] over the decisions, and the median
+  per-decision ratio.
 - ``willow``: wall time (env construction, reset, every step and act) and peak memory (the
   child process's peak resident size, ``VmHWM``: not ``ru_maxrss``, which Linux carries over
   from the benchmark's own process; the child also ran a short warm-up episode) of a 1200 s,
@@ -72,8 +77,8 @@ runs, shortened, note}``; ``met`` is null where there is no target or it is not 
 per wrapped function, largest first).
 
 One module per section (``lidar``, ``mapping``, ``sim`` with ``profiler``, ``decisions``,
-``willow``, ``scaling``, ``rl``, ``protocol``), over ``common`` (settings, budgets, machine),
-``figures`` and ``episodes`` (the timed episode); ``runner`` runs them in order.
+``maps``, ``willow``, ``scaling``, ``rl``, ``protocol``), over ``common`` (settings, budgets,
+machine), ``figures`` and ``episodes`` (the timed episode); ``runner`` runs them in order.
 """
 
 from evaluate.bench.common import FULL, QUICK, SECTIONS, Budget, machine_info

@@ -21,7 +21,7 @@ from acslam_env.world import shipped_map_path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 WILLOW_YAML = shipped_map_path("willow_garage")
-SECTIONS = ("lidar", "mapping", "sim", "decisions", "willow", "scaling", "rl", "protocol")
+SECTIONS = ("lidar", "mapping", "sim", "decisions", "maps", "willow", "scaling", "rl", "protocol")
 CHEAP_COORDINATOR = "frontier"  # drives the throughput episodes
 SEED = 0
 SIM_MAP, SIM_ROBOTS = "hospital", 3

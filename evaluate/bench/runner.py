@@ -26,6 +26,7 @@ from evaluate.bench.episodes import warm_up
 from evaluate.bench.figures import Report
 from evaluate.bench.lidar import bench_lidar
 from evaluate.bench.mapping import bench_mapping
+from evaluate.bench.maps import bench_maps
 from evaluate.bench.protocol import bench_protocol
 from evaluate.bench.rl import bench_rl
 from evaluate.bench.scaling import bench_scaling
@@ -34,8 +35,8 @@ from evaluate.bench.willow import bench_willow
 
 SECTION_FUNCTIONS: dict[str, Callable[[Budget, Report], None]] = {
     "lidar": bench_lidar, "mapping": bench_mapping, "sim": bench_sim,
-    "decisions": bench_decisions, "willow": bench_willow, "scaling": bench_scaling,
-    "rl": bench_rl, "protocol": bench_protocol}
+    "decisions": bench_decisions, "maps": bench_maps, "willow": bench_willow,
+    "scaling": bench_scaling, "rl": bench_rl, "protocol": bench_protocol}
 
 
 def run(quick: bool = False, sections: Sequence[str] = SECTIONS,
