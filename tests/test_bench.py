@@ -29,6 +29,9 @@ EXPECTED = [
                                        "merge", "frontiers", "planning", "coordinator", "rest")),
     *(f"decisions.{name}.{what}" for name in policies.scripted()
       for what in ("per_s", "latency_median_ms", "latency_p95_ms")),
+    *(f"maps.{what}" for what in ("merge_ms", "merge_scratch_ms", "frontiers_ms",
+                                  "frontiers_scratch_ms", "total_ms", "total_scratch_ms",
+                                  "speedup")),
     "willow.wall_s", "willow.peak_memory_mib",
     *(f"scaling.robots.{n}" for n in (1, 2, 4, 8, 16)), "scaling.robots_ratio",
     *(f"scaling.map.{a}" for a in (150, 1200, 2000, 8000)), "scaling.map_ratio",

@@ -98,6 +98,7 @@ class _MapWarp:
     """
 
     def __init__(self, local: LogOddsMap, world: OccupancyGrid) -> None:
+        self.map = local
         self._changed: ChangedBox = local.watch()
         self._world = world
         self._frame: bytes | None = None
@@ -186,7 +187,7 @@ class MapMerger:
         self.merge_from_local: list[np.ndarray | None] = [
             pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(start_poses)]
         self._next_estimate_s = 0.0
-        self._warps: dict[int, _MapWarp] = {}  # id of a robot's map -> its warp
+        self._warps: dict[int, _MapWarp] = {}  # robot -> its map's warp
         self._merged: np.ndarray | None = None  # the sum of the warps of ``_placed``
         self._placed: list[int] = []
 
@@ -206,9 +207,9 @@ class MapMerger:
         for i, pose in enumerate(self.merge_from_local):
             if pose is None:
                 continue
-            warp = self._warps.get(id(maps[i]))
-            if warp is None:
-                warp = self._warps[id(maps[i])] = _MapWarp(maps[i], self.world)
+            warp = self._warps.get(i)
+            if warp is None or warp.map is not maps[i]:
+                warp = self._warps[i] = _MapWarp(maps[i], self.world)
             placed.append(warp)
             changed.append(warp.update(maps[i], pose))
         if self._merged is None or [id(w) for w in placed] != self._placed:
