@@ -7,7 +7,13 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from acslam_env.geometry import compose, relative, wrap_angle
-from acslam_env.slam.pose_graph import OptimizationResult, PoseGraph, _jacobians, _linear_system
+from acslam_env.slam.pose_graph import (
+    OptimizationResult,
+    PoseGraph,
+    _jacobians,
+    _linear_system,
+    _SystemPattern,
+)
 
 # Wheel odometry per 0.5 m step, and a scan matcher's loop closures, as standard deviations
 # [m, m, rad]; the informations are Ω = Σ⁻¹ of exactly that noise.
@@ -207,9 +213,9 @@ def test_bad_nodes_and_settings_raise_value_error():
         g.optimize(tolerance=-1.0)
 
 
-def _coo_reference_system(g: PoseGraph) -> sp.csc_matrix:
-    """H as the triplet list and SciPy's COO -> CSC conversion make it (the assembly before
-    ``_SystemPattern``)."""
+def _reference_system(g: PoseGraph) -> tuple[sp.csc_matrix, np.ndarray]:
+    """H and b as NumPy made them before the compiled kernels: stacked ``@`` of the blocks, the
+    triplet list through SciPy's COO -> CSC conversion, ``einsum`` and ``bincount`` for b."""
     poses, ei, ej, ez, info = g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info
     n = len(poses) - 1
     A, B = _jacobians(poses, ei, ej, ez)
@@ -222,26 +228,61 @@ def _coo_reference_system(g: PoseGraph) -> sp.csc_matrix:
     rows, cols = np.broadcast_arrays(3 * brow[:, :, None, None] + r3[None, None, :, None],
                                      3 * bcol[:, :, None, None] + r3[None, None, None, :])
     keep = np.broadcast_to(((brow >= 0) & (bcol >= 0))[:, :, None, None], rows.shape)
-    return sp.coo_matrix((blocks[keep], (rows[keep], cols[keep])), shape=(3 * n, 3 * n)).tocsc()
+    H = sp.coo_matrix((blocks[keep], (rows[keep], cols[keep])), shape=(3 * n, 3 * n)).tocsc()
+    e = relative(ez, relative(poses[ei], poses[ej]))
+    idx = np.concatenate([3 * bi[:, None] + r3, 3 * bj[:, None] + r3])
+    val = np.concatenate([np.einsum("eji,ej->ei", oa, e), np.einsum("eji,ej->ei", ob, e)])
+    b = np.bincount(idx[idx >= 0], weights=val[idx >= 0], minlength=3 * n)
+    return H, b
 
 
-@pytest.mark.parametrize("loops", [0, 5, 60])
-def test_system_pattern_assembles_h_bit_for_bit(loops):
-    """The cached pattern gives the same H, entry for entry and bit for bit, as the COO -> CSC
-    conversion, also with many closures on a few nodes (columns long enough that SciPy sorts
-    them with introsort, not insertion sort) and repeated edges."""
-    rng = np.random.default_rng(loops)
+def _random_graph(nodes: int, loops: int, seed: int, loop_nodes: int | None = None,
+                  unconstrained: int | None = None) -> PoseGraph:
+    """A chain of ``nodes`` with ``loops`` random closures among the first ``loop_nodes``;
+    ``unconstrained``: a node no edge touches."""
+    rng = np.random.default_rng(seed)
     g = PoseGraph()
-    for k in range(40):
+    for k in range(nodes):
         g.add_node(rng.normal(size=3))
-        if k:
+        if k and unconstrained not in (k - 1, k):
             g.add_edge(k - 1, k, rng.normal(size=3), np.diag(rng.uniform(1, 1e4, 3)))
+    candidates = [k for k in range(loop_nodes or nodes) if k != unconstrained]
     for _ in range(loops):
-        i, j = (int(v) for v in rng.choice(8 if loops > 10 else 40, size=2, replace=False))
+        i, j = (int(v) for v in rng.choice(candidates, size=2, replace=False))
         m = rng.normal(size=(3, 3))
         g.add_edge(i, j, rng.normal(size=3), m @ m.T + np.eye(3), "loop")
-    H, _ = _linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info)
-    ref = _coo_reference_system(g)
-    np.testing.assert_array_equal(H.indptr, ref.indptr)
-    np.testing.assert_array_equal(H.indices, ref.indices)
-    assert H.data.tobytes() == ref.data.tobytes()
+    return g
+
+
+@pytest.mark.parametrize(("nodes", "loops", "loop_nodes"), [(40, 0, None), (40, 5, None),
+                                                            (40, 60, 8), (1000, 30, None)])
+def test_compiled_system_is_numpys_bit_for_bit(nodes, loops, loop_nodes):
+    """The compiled H, b, errors and χ² are NumPy's, entry for entry and bit for bit: also with
+    many closures on a few nodes (columns long enough that SciPy sorts them with introsort, not
+    insertion sort), repeated edges, and over 910 edges (einsum's χ² partial sums)."""
+    g = _random_graph(nodes, loops, seed=nodes + loops, loop_nodes=loop_nodes)
+    H, b = _linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info)
+    ref_h, ref_b = _reference_system(g)
+    np.testing.assert_array_equal(H.indptr, ref_h.indptr)
+    np.testing.assert_array_equal(H.indices, ref_h.indices)
+    assert H.data.tobytes() == ref_h.data.tobytes()
+    assert b.tobytes() == ref_b.tobytes()
+    errors = relative(g.edge_z, relative(g.poses[g.edge_i], g.poses[g.edge_j]))
+    assert g.errors().tobytes() == errors.tobytes()
+    assert g.chi2() == float(np.einsum("ek,ekl,el->", errors, g.edge_info, errors))
+
+
+@pytest.mark.parametrize("unconstrained", [None, 7, 39])
+def test_damped_system_is_scipys_sum(unconstrained):
+    """H + λ I on the pattern is SciPy's sparse sum: λ on the diagonal (stored also where no
+    edge touches a node), exact zeros dropped (the last node's H_jj has some)."""
+    g = _random_graph(40, 5, seed=1, unconstrained=unconstrained)
+    pattern = _SystemPattern(g.edge_i, g.edge_j, g.num_nodes)
+    H, _ = _linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info, pattern)
+    lam = 1e-3
+    ref_h, _ = _reference_system(g)
+    ref = ref_h + lam * sp.identity(ref_h.shape[0], format="csc")
+    M = pattern.damped(H.data, lam)
+    np.testing.assert_array_equal(M.indptr, ref.indptr)
+    np.testing.assert_array_equal(M.indices, ref.indices)
+    assert M.data.tobytes() == ref.data.tobytes()

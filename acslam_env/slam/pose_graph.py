@@ -17,14 +17,18 @@ with node 0 held fixed (the gauge: without it χ² is invariant to moving the wh
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from acslam_env.errors import ConfigError
-from acslam_env.geometry import relative, wrap_angle
+from acslam_env.geometry import wrap_angle
 
 EDGE_KINDS = ("odometry", "loop")
 
@@ -254,17 +258,16 @@ class PoseGraph:
         relinearise = True
         while iterations < max_iterations:
             if relinearise:
-                H, b = _linear_system(poses, ei, ej, ez, info, pattern)
-                diag_max = float(H.diagonal().max()) if H.shape[0] else 0.0
+                h_data, b = pattern.system(poses, ei, ej, ez, info)
+                diag_max = float(h_data[pattern.diagonal].max())
                 scale = diag_max if diag_max > 0 else 1.0
                 if lam is None:
                     lam = _LAMBDA_INIT_FRACTION * scale
                 lam_min = _LAMBDA_MIN_FRACTION * scale
-                eye = sp.identity(H.shape[0], format="csc")
                 relinearise = False
             lam = max(lam, lam_min)
             iterations += 1
-            dx = _solve_spd(H + lam * eye, -b)
+            dx = _solve_spd(pattern.damped(h_data, lam), -b)
             if dx is None:
                 lam *= nu
                 nu *= 2.0
@@ -306,17 +309,157 @@ class PoseGraph:
         return OptimizationResult(iterations, initial, chi2, converged)
 
 
-# -------------------------------------------------------------------- the maths, vectorised
+# -------------------------------------------------------------------- the maths, compiled
+#
+# The kernels below do, edge by edge, the same IEEE operations in the same order as the NumPy
+# expressions they replaced (the golden replay relies on it, tests/test_pose_graph.py checks the
+# bits): ``geometry.relative`` for the errors, ``np.einsum("ek,ekl,el->")`` for χ², the stacked
+# ``@`` of 3x3 blocks (OpenBLAS's dgemm: a fused multiply-add chain over k = 0, 1, 2) for the
+# blocks of H, and ``np.bincount``'s left-to-right sums for the scatter into H and b.
+
+_TWO_PI = 2.0 * math.pi
+# np.einsum reduces through a buffer of 8192 elements: χ²'s 9 terms per edge are summed in
+# partial sums of 910 edges (8190 terms), each added to the total.
+_CHI2_EDGES_PER_PARTIAL_SUM = 910
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # pragma: no cover - compiled
+    """a·b + c with one rounding (LLVM's llvm.fma: the FMA instruction where the CPU has one)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        double = ir.DoubleType()
+        fn = builder.module.declare_intrinsic(
+            "llvm.fma", [double], ir.FunctionType(double, [double, double, double]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(cache=True)
+def _wrap(angle_rad):  # pragma: no cover - compiled
+    """``geometry.wrap_angle`` of one float (numba's float ``%`` is Python's and NumPy's)."""
+    return (angle_rad + math.pi) % _TWO_PI - math.pi
+
+
+@njit(cache=True)
+def _errors_kernel(poses, ei, ej, ez):  # pragma: no cover - compiled
+    """e_ij = t2v(Z_ij⁻¹ (X_i⁻¹ X_j)) as ``relative(ez, relative(poses[ei], poses[ej]))``."""
+    out = np.empty((len(ei), 3))
+    for k in range(len(ei)):
+        i, j = ei[k], ej[k]
+        # ⊖x_i, then ⊕ x_j (geometry.inverse, geometry.compose).
+        c, s = math.cos(poses[i, 2]), math.sin(poses[i, 2])
+        a0 = -c * poses[i, 0] - s * poses[i, 1]
+        a1 = s * poses[i, 0] - c * poses[i, 1]
+        a2 = _wrap(-poses[i, 2])
+        c, s = math.cos(a2), math.sin(a2)
+        r0 = a0 + c * poses[j, 0] - s * poses[j, 1]
+        r1 = a1 + s * poses[j, 0] + c * poses[j, 1]
+        r2 = _wrap(a2 + poses[j, 2])
+        # ⊖z_ij, then ⊕ the relative pose.
+        c, s = math.cos(ez[k, 2]), math.sin(ez[k, 2])
+        z0 = -c * ez[k, 0] - s * ez[k, 1]
+        z1 = s * ez[k, 0] - c * ez[k, 1]
+        z2 = _wrap(-ez[k, 2])
+        c, s = math.cos(z2), math.sin(z2)
+        out[k, 0] = z0 + c * r0 - s * r1
+        out[k, 1] = z1 + s * r0 + c * r1
+        out[k, 2] = _wrap(z2 + r2)
+    return out
+
+
+@njit(cache=True)
+def _chi2_kernel(errors, info):  # pragma: no cover - compiled
+    """Σ e_ijᵀ Ω_ij e_ij, summed as ``np.einsum("ek,ekl,el->")`` sums it."""
+    total = 0.0
+    partial = 0.0
+    for k in range(len(errors)):
+        for r in range(3):
+            for c in range(3):
+                partial = errors[k, r] * info[k, r, c] * errors[k, c] + partial
+        if (k + 1) % _CHI2_EDGES_PER_PARTIAL_SUM == 0:
+            total = partial + total
+            partial = 0.0
+    return partial + total
+
+
+@njit(cache=True)
+def _matmul3(a, b, transpose_a):  # pragma: no cover - compiled
+    """a @ b (or aᵀ @ b) of 3x3 matrices, each entry an FMA chain over k = 0, 1, 2."""
+    out = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            if transpose_a:
+                acc = a[0, r] * b[0, c]
+                acc = _fma(a[1, r], b[1, c], acc)
+                acc = _fma(a[2, r], b[2, c], acc)
+            else:
+                acc = a[r, 0] * b[0, c]
+                acc = _fma(a[r, 1], b[1, c], acc)
+                acc = _fma(a[r, 2], b[2, c], acc)
+            out[r, c] = acc
+    return out
+
+
+@njit(cache=True)
+def _system_kernel(poses, ei, ej, ez, info, source, slot, nnz, size):  # pragma: no cover
+    """H's data (in ``_SystemPattern``'s layout) and b, as ``_linear_system`` defines them."""
+    num_edges = len(ei)
+    errors = _errors_kernel(poses, ei, ej, ez)
+    blocks = np.empty((num_edges, 4, 3, 3))  # ii, ij, ji, jj
+    g = np.empty((2, num_edges, 3))  # A_ijᵀ Ω e_ij and B_ijᵀ Ω e_ij
+    a = np.empty((3, 3))
+    b = np.zeros((3, 3))
+    for k in range(num_edges):
+        xi, xj = poses[ei[k]], poses[ej[k]]
+        ci, si = math.cos(xi[2]), math.sin(xi[2])
+        cz, sz = math.cos(ez[k, 2]), math.sin(ez[k, 2])
+        cs, ss = ci * cz - si * sz, si * cz + ci * sz
+        dx, dy = xj[0] - xi[0], xj[1] - xi[1]
+        # B and A = -B with its last column replaced, signed zeros included (_jacobians).
+        b[0, 0], b[0, 1], b[1, 0], b[1, 1], b[2, 2] = cs, ss, -ss, cs, 1.0
+        for r in range(3):
+            for c in range(3):
+                a[r, c] = -b[r, c]
+        a[0, 2] = -ss * dx + cs * dy
+        a[1, 2] = -cs * dx - ss * dy
+        omega_a = _matmul3(info[k], a, False)
+        omega_b = _matmul3(info[k], b, False)
+        blocks[k, 0] = _matmul3(a, omega_a, True)
+        blocks[k, 1] = _matmul3(a, omega_b, True)
+        blocks[k, 2] = _matmul3(b, omega_a, True)
+        blocks[k, 3] = _matmul3(b, omega_b, True)
+        for r in range(3):
+            g[0, k, r] = omega_a[0, r] * errors[k, 0]
+            g[0, k, r] = omega_a[1, r] * errors[k, 1] + g[0, k, r]
+            g[0, k, r] = omega_a[2, r] * errors[k, 2] + g[0, k, r]
+            g[1, k, r] = omega_b[0, r] * errors[k, 0]
+            g[1, k, r] = omega_b[1, r] * errors[k, 1] + g[1, k, r]
+            g[1, k, r] = omega_b[2, r] * errors[k, 2] + g[1, k, r]
+    flat = blocks.ravel()
+    data = np.zeros(nnz)
+    for t in range(len(source)):
+        data[slot[t]] += flat[source[t]]
+    rhs = np.zeros(size)
+    for side in range(2):  # all b_i terms, then all b_j terms
+        nodes = ei if side == 0 else ej
+        for k in range(num_edges):
+            if nodes[k] > 0:  # node 0, the gauge, has no unknowns
+                for r in range(3):
+                    rhs[3 * (nodes[k] - 1) + r] += g[side, k, r]
+    return data, rhs
 
 
 def _edge_errors(poses: np.ndarray, ei: np.ndarray, ej: np.ndarray, ez: np.ndarray) -> np.ndarray:
     """e_ij = t2v(Z_ij⁻¹ (X_i⁻¹ X_j)), shape (E, 3); the angle wrapped to [-π, π)."""
-    return relative(ez, relative(poses[ei], poses[ej]))
+    return _errors_kernel(poses, ei, ej, ez)
 
 
 def _chi2(errors: np.ndarray, info: np.ndarray) -> float:
     """Σ e_ijᵀ Ω_ij e_ij."""
-    return float(np.einsum("ek,ekl,el->", errors, info, errors))
+    return float(_chi2_kernel(errors, info))
 
 
 def _jacobians(
@@ -328,6 +471,8 @@ def _jacobians(
 
         A_ij = [[-R_ijᵀ R_iᵀ,  R_ijᵀ (∂R_iᵀ/∂θ_i) (t_j - t_i)],     B_ij = [[R_ijᵀ R_iᵀ, 0],
                 [ 0,            -1                          ]]              [0,           1]]
+
+    (NumPy's version of what ``_system_kernel`` computes per edge; the tests' reference.)
     """
     xi, xj = poses[ei], poses[ej]
     ci, si = np.cos(xi[:, 2]), np.sin(xi[:, 2])
@@ -351,14 +496,16 @@ def _jacobians(
 class _SystemPattern:
     """Where the Jacobian blocks of a graph's edges go in H (node 0, the gauge, removed).
 
-    ``_linear_system`` puts the four 3x3 blocks of every edge into one COO triplet list, and
-    SciPy's COO -> CSC conversion sums the duplicates: a stable counting sort by column, a
-    sort of each column's rows (``csr_sort_indices``), then a left-to-right sum of each run
-    of equal rows. That work depends on the graph's structure only, so it is done here once,
-    on tags (the triplets' positions as values): ``order`` is the triplet at each position of
-    the sorted, unsummed CSC data, ``slot`` the entry of H's data it is added to. Adding the
-    values in that order (``np.bincount``: one pass, left to right) gives H bit for bit as
-    the conversion would, without sorting at every Levenberg-Marquardt iteration.
+    H is what SciPy's COO -> CSC conversion makes of the four 3x3 blocks of every edge as one
+    triplet list: a stable counting sort by column, a sort of each column's rows
+    (``csr_sort_indices``), then a left-to-right sum of each run of equal rows. That work
+    depends on the graph's structure only, so it is done here once, on tags (the triplets'
+    positions as values): ``source`` is the entry of the (E, 4, 3, 3) blocks at each position
+    of the sorted, unsummed CSC data, ``slot`` the entry of H's data it is added to. Adding the
+    values in that order (one pass, left to right, as ``np.bincount`` did) gives H bit for bit
+    as the conversion would, without sorting at every Levenberg-Marquardt iteration. ``diagonal``
+    is the position of each diagonal entry in H's data (the damping adds λ there); a column
+    without one (a node no edge touches) gets a stored zero, as ``H + λ I`` would add it.
     """
 
     def __init__(self, ei: np.ndarray, ej: np.ndarray, num_nodes: int) -> None:
@@ -372,9 +519,10 @@ class _SystemPattern:
         rows = 3 * block_row[:, :, None, None] + r3[None, None, :, None]  # (E, 4, 3, 1)
         cols = 3 * block_col[:, :, None, None] + r3[None, None, None, :]  # (E, 4, 1, 3)
         rows, cols = np.broadcast_arrays(rows, cols)
-        self.keep = np.broadcast_to(((block_row >= 0) & (block_col >= 0))[:, :, None, None],
-                                    rows.shape)
-        rows, cols = rows[self.keep], cols[self.keep]
+        keep = np.broadcast_to(((block_row >= 0) & (block_col >= 0))[:, :, None, None],
+                               rows.shape)
+        kept = np.flatnonzero(keep.ravel())
+        rows, cols = rows[keep], cols[keep]
         # SciPy's conversion, on tags.
         by_col = np.argsort(cols, kind="stable")
         indptr = np.zeros(self.size + 1, dtype=np.int32)
@@ -383,22 +531,54 @@ class _SystemPattern:
             (by_col.astype(np.float64), rows[by_col].astype(np.int32), indptr),
             shape=(self.size, self.size))
         tagged.sort_indices()
-        self.order = tagged.data.astype(np.int64)
+        self.source = kept[tagged.data.astype(np.int64)]
         indices = tagged.indices
         column = np.repeat(np.arange(self.size), np.diff(indptr))
         new = np.ones(len(indices), dtype=bool)
         new[1:] = (indices[1:] != indices[:-1]) | (column[1:] != column[:-1])
-        self.slot = np.cumsum(new) - 1
-        self.indices = indices[new]
+        slot = np.cumsum(new) - 1
+        indices, column = indices[new], column[new]
+        # The diagonal, stored in every column (a zero where no edge puts a value).
+        has_diagonal = np.zeros(self.size, dtype=bool)
+        has_diagonal[column[indices == column]] = True
+        missing = np.flatnonzero(~has_diagonal)
+        if len(missing):
+            rows_all = np.concatenate([indices, missing])
+            cols_all = np.concatenate([column, missing])
+            order = np.lexsort((rows_all, cols_all))
+            position = np.empty(len(order), dtype=np.int64)
+            position[order] = np.arange(len(order))
+            slot = position[slot]
+            indices, column = rows_all[order], cols_all[order]
+        self.slot = slot
+        self.indices = indices.astype(np.int32)
+        self.column = column
         self.indptr = np.zeros(self.size + 1, dtype=np.int32)
-        np.cumsum(np.bincount(column[new], minlength=self.size), out=self.indptr[1:])
+        np.cumsum(np.bincount(column, minlength=self.size), out=self.indptr[1:])
+        self.diagonal = np.flatnonzero(self.indices == column)
 
-    def assemble(self, blocks: np.ndarray) -> sp.csc_matrix:
-        """H from the (E, 4, 3, 3) blocks ii, ij, ji, jj of every edge."""
-        values = blocks[self.keep][self.order]
-        data = np.bincount(self.slot, weights=values, minlength=len(self.indices))
-        return sp.csc_matrix((data, self.indices.copy(), self.indptr.copy()),
+    def matrix(self, data: np.ndarray) -> sp.csc_matrix:
+        """The CSC matrix of ``data`` laid out on this pattern (H, or H + λ I)."""
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
+
+    def damped(self, data: np.ndarray, lam: float) -> sp.csc_matrix:
+        """H + λ I as SciPy's sparse sum makes it: λ added on the diagonal, exact zeros dropped
+        from the structure (which SuperLU's ordering sees)."""
+        damped = data.copy()
+        damped[self.diagonal] += lam
+        nonzero = damped != 0.0
+        if nonzero.all():
+            return self.matrix(damped)
+        indptr = np.zeros(self.size + 1, dtype=np.int32)
+        np.cumsum(np.bincount(self.column[nonzero], minlength=self.size), out=indptr[1:])
+        return sp.csc_matrix((damped[nonzero], self.indices[nonzero], indptr),
                              shape=(self.size, self.size))
+
+    def system(self, poses: np.ndarray, ei: np.ndarray, ej: np.ndarray, ez: np.ndarray,
+               info: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """H's data (on this pattern) and b at ``poses`` (``_linear_system``)."""
+        return _system_kernel(poses, ei, ej, ez, info, self.source, self.slot,
+                              len(self.indices), self.size)
 
 
 def _linear_system(
@@ -417,24 +597,8 @@ def _linear_system(
     """
     if pattern is None:
         pattern = _SystemPattern(ei, ej, len(poses))
-    e = _edge_errors(poses, ei, ej, ez)
-    A, B = _jacobians(poses, ei, ej, ez)
-    omega_a = info @ A
-    omega_b = info @ B
-    At, Bt = A.transpose(0, 2, 1), B.transpose(0, 2, 1)
-    # (E, 4, 3, 3): blocks ii, ij, ji, jj.
-    blocks = np.stack([At @ omega_a, At @ omega_b, Bt @ omega_a, Bt @ omega_b], axis=1)
-    H = pattern.assemble(blocks)
-
-    bi, bj = ei - 1, ej - 1
-    r3 = np.arange(3)
-    g_i = np.einsum("eji,ej->ei", omega_a, e)  # A_ijᵀ Ω e_ij
-    g_j = np.einsum("eji,ej->ei", omega_b, e)  # B_ijᵀ Ω e_ij
-    idx = np.concatenate([3 * bi[:, None] + r3, 3 * bj[:, None] + r3])
-    val = np.concatenate([g_i, g_j])
-    ok = idx >= 0
-    b = np.bincount(idx[ok], weights=val[ok], minlength=pattern.size)
-    return H, b
+    data, b = pattern.system(poses, ei, ej, ez, info)
+    return pattern.matrix(data), b
 
 
 def _solve_spd(M: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray | None:
