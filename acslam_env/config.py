@@ -139,6 +139,12 @@ class EnvConfig:
         0.02, "noise (std) of a loop closure's measured translation", "m", lo=1e-6, hi=1.0)
     scan_match_std_yaw_rad: float = _setting(
         0.005, "noise (std) of a loop closure's measured rotation", "rad", lo=1e-7, hi=1.0)
+    pose_graph_solver: str = _setting(
+        "superlu", "linear solver of the pose graph's Levenberg-Marquardt steps "
+        "(acslam_env.slam.pose_graph.POSE_GRAPH_SOLVERS): superlu (SciPy's SuperLU, ordered and "
+        "factorised afresh at every step) or ldlt (a compiled sparse LDLᵀ in the graph's node "
+        "order, its symbolic analysis once per optimisation: the same χ² to 1e-9 relative, not "
+        "the same bits)", choices=("superlu", "ldlt"))
     goal_tolerance_m: float = _setting(0.3, "a goal is reached within this distance", "m",
                                        lo=0.01, hi=5.0)
     goal_timeout_s: float = _setting(120.0, "a goal not reached by then is given up", "s",

@@ -10,6 +10,7 @@ from acslam_env.geometry import compose, wrap_angle
 from acslam_env.simulation import MAP_CORRECTION_TOLERANCE_CELLS
 from acslam_env.slam import LogOddsMap
 from acslam_env.slam.graph_slam import GraphSLAM, SlamSpec, odometry_covariance
+from acslam_env.slam.pose_graph import POSE_GRAPH_SOLVERS
 
 ALPHAS = (0.01, 0.002, 0.03, 0.004)
 
@@ -144,3 +145,22 @@ def test_infos_report_ate_and_closures():
     errors = np.concatenate([r.slam.trajectory_error_m() for r in env.sim.robots])
     assert infos["robot_0"]["team_ate_m"] == pytest.approx(np.sqrt(np.mean(errors**2)))
     assert infos["robot_1"]["ate_m"] > 0.0
+
+
+def test_the_pose_graph_solver_setting_reaches_the_optimiser():
+    """``pose_graph_solver`` (EnvConfig) is the solver of every optimisation: ldlt drives the
+    loop to the SuperLU run's poses within the solvers' rounding; a name it lacks is an error."""
+    assert EnvConfig.__dataclass_fields__["pose_graph_solver"].metadata["choices"] == \
+        POSE_GRAPH_SOLVERS
+    assert EnvConfig().pose_graph_solver == "superlu"
+    poses = {}
+    for solver in POSE_GRAPH_SOLVERS:
+        spec = SlamSpec.from_config(EnvConfig(pose_graph_solver=solver))
+        assert spec.pose_graph_solver == solver
+        slam = GraphSLAM(spec, np.zeros(3))
+        _drive(slam, np.zeros(3), _square_loop(), np.random.default_rng(3))
+        assert slam.optimizations > 0
+        poses[solver] = slam.graph.poses.copy()
+    np.testing.assert_allclose(poses["ldlt"], poses["superlu"], atol=1e-6)
+    with pytest.raises(ValueError, match="pose_graph_solver"):
+        EnvConfig.from_kwargs(pose_graph_solver="cholmod")

@@ -8,6 +8,7 @@ import scipy.sparse as sp
 
 from acslam_env.geometry import compose, relative, wrap_angle
 from acslam_env.slam.pose_graph import (
+    _LDLT,
     OptimizationResult,
     PoseGraph,
     _jacobians,
@@ -286,3 +287,40 @@ def test_damped_system_is_scipys_sum(unconstrained):
     np.testing.assert_array_equal(M.indptr, ref.indptr)
     np.testing.assert_array_equal(M.indices, ref.indices)
     assert M.data.tobytes() == ref.data.tobytes()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ldlt_reaches_superlus_chi2_deterministically(seed):
+    """The compiled LDLᵀ reaches the SuperLU solution's χ² within 1e-6 relative on noisy laps
+    with loop closures (across the lap and back to the start), and two solves give the same
+    bits."""
+    truth = np.concatenate([square_loop(), square_loop()[1:]])  # two laps
+    rng = np.random.default_rng(seed)
+    odometry = relative(truth[:-1], truth[1:]) + rng.normal(0.0, SIGMA_ODO, (len(truth) - 1, 3))
+    closures = [*CLOSURES, (78, 0), (60, 20), (45, 5)]
+    noise = rng.normal(0.0, SIGMA_LOOP, (len(closures), 3))
+    results, poses = [], []
+    for solver in ("superlu", "ldlt", "ldlt"):
+        g = graph_from(truth, odometry, closures, noise)
+        results.append(g.optimize(solver=solver))
+        poses.append(g.poses.copy())
+    superlu, ldlt, again = results
+    assert superlu.converged and superlu.final_chi2 < 0.01 * superlu.initial_chi2
+    assert abs(ldlt.final_chi2 - superlu.final_chi2) <= 1e-6 * superlu.final_chi2
+    assert ldlt == again and poses[1].tobytes() == poses[2].tobytes()
+
+
+def test_ldlt_rejects_a_system_that_is_not_positive_definite():
+    """A failed factorisation is a rejected step (λ raised), as SuperLU's singular one is."""
+    pattern = _SystemPattern(np.array([0]), np.array([1]), 2)
+    solver = _LDLT(pattern)
+    assert len(pattern.indices) == 9  # node 1's dense 3x3 block
+    data = -np.eye(3).ravel()  # -I, column by column
+    assert solver.solve(data, 0.0, np.ones(3)) is None
+    assert np.allclose(solver.solve(-data, 0.0, np.ones(3)), np.ones(3))
+
+
+def test_an_unknown_solver_is_an_error():
+    g = _random_graph(5, 0, seed=0)
+    with pytest.raises(ValueError, match="solver"):
+        g.optimize(solver="cholmod")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from acslam_env.slam.pose_graph import PoseGraph
-from evaluate.pose_graph_backends import compare, recording_optimize
+from evaluate.pose_graph_backends import compare, compare_solvers, recording_optimize
 from evaluate.slam_benchmark import synthetic_graph
 
 
@@ -46,3 +46,14 @@ def test_gtsam_batch_lm_reaches_our_optimum():
     # x, y, θ: the optima differ by far less than 1 % of χ²).
     assert abs(result["gtsam_lm"]["chi2_ratio"][0] - 1.0) < 0.01
     assert result["isam2"]["chi2_ratio"][0] < 1.5
+
+
+def test_the_solver_comparison_scores_every_solver_against_superlu():
+    graph = synthetic_graph(nodes=400, closures=20, seed=3)
+    with recording_optimize() as problems:
+        graph.optimize(tolerance=1e-5)
+    result = compare_solvers(problems, ("superlu", "ldlt", "superlu_reused"))
+    assert result["superlu"]["chi2_rel"].tolist() == [0.0] * len(problems)
+    for name in ("ldlt", "superlu_reused"):
+        assert (result[name]["chi2_rel"] < 1e-6).all()
+        assert result[name]["deterministic"].all() and (result[name]["time_s"] > 0).all()

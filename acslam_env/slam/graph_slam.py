@@ -74,6 +74,7 @@ class SlamSpec:
     loop_closure_separation: int
     scan_match_std_xy_m: float
     scan_match_std_yaw_rad: float
+    pose_graph_solver: str
     odometry_alphas: tuple[float, float, float, float]
     lidar_beams: int
     lidar_fov_rad: float
@@ -297,7 +298,7 @@ class GraphSLAM:
         if spec.mode == "perfect":
             return False
         before = self.graph.poses[:, :2].copy()
-        self.graph.optimize(tolerance=OPTIMIZE_TOLERANCE)
+        self.graph.optimize(tolerance=OPTIMIZE_TOLERANCE, solver=self.spec.pose_graph_solver)
         self.optimizations += 1
         self.last_correction_m = float(np.hypot(*(self.graph.poses[:, :2] - before).T).max())
         self.pose = self.graph.poses[-1].copy()  # no odometry since this keyframe yet

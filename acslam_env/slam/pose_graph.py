@@ -218,18 +218,23 @@ class PoseGraph:
         """χ² = Σ e_ijᵀ Ω_ij e_ij at the current poses (dimensionless)."""
         return _chi2(self.errors(), self.edge_info)
 
-    def optimize(self, max_iterations: int = 20, tolerance: float = 1e-6) -> OptimizationResult:
+    def optimize(self, max_iterations: int = 20, tolerance: float = 1e-6,
+                 solver: str = "superlu") -> OptimizationResult:
         """Minimise χ² by sparse Levenberg–Marquardt; updates ``poses`` in place.
 
         Each iteration linearises every edge at the current poses (Grisetti et al., Eqs. 28-31),
         assembles the sparse system H Δx = -b without node 0 (the gauge), damps it as
-        (H + λ I) Δx = -b, solves it with SuperLU, and accepts the step when χ² decreases
+        (H + λ I) Δx = -b, solves it with ``solver``, and accepts the step when χ² decreases
         (λ then shrinks, Nielsen's rule), otherwise rejects it and raises λ.
 
         Args:
             max_iterations: most linear solves (accepted or rejected steps), >= 1.
             tolerance: stop when an accepted step lowers χ² by less than ``tolerance`` · χ², or
                 when the largest step component is below ``tolerance`` (m or rad), > 0.
+            solver: the linear solver (``POSE_GRAPH_SOLVERS``): ``"superlu"``, SciPy's SuperLU,
+                ordered and factorised afresh at every iteration; ``"ldlt"``, a compiled sparse
+                LDLᵀ in the graph's node order whose symbolic analysis is done once per call
+                (``_LDLT``; the same χ² to about 1e-9 relative, not the same bits).
 
         Returns:
             An ``OptimizationResult``.
@@ -240,6 +245,8 @@ class PoseGraph:
             raise ConfigError(f"max_iterations must be >= 1, got {max_iterations}")
         if not (np.isfinite(tolerance) and tolerance > 0):
             raise ConfigError(f"tolerance must be a positive number, got {tolerance!r}")
+        if solver not in _LINEAR_SOLVERS:
+            raise ConfigError(f"solver must be one of {tuple(_LINEAR_SOLVERS)}, got {solver!r}")
 
         poses = self.poses  # a view: the update below writes into the graph
         ei, ej, ez, info = self.edge_i, self.edge_j, self.edge_z, self.edge_info
@@ -250,6 +257,7 @@ class PoseGraph:
 
         # The sparsity of H is the graph's: worked out once, not at every relinearisation.
         pattern = _SystemPattern(ei, ej, self._num_nodes)
+        linear = _LINEAR_SOLVERS[solver](pattern)
         lam = None
         nu = 2.0
         iterations = 0
@@ -267,7 +275,7 @@ class PoseGraph:
                 relinearise = False
             lam = max(lam, lam_min)
             iterations += 1
-            dx = _solve_spd(pattern.damped(h_data, lam), -b)
+            dx = linear.solve(h_data, lam, -b)
             if dx is None:
                 lam *= nu
                 nu *= 2.0
@@ -619,6 +627,138 @@ def _solve_spd(M: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray | None:
         return None
     x = lu.solve(rhs)
     return x if np.isfinite(x).all() else None
+
+
+# -------------------------------------------------------------------- the linear solvers
+#
+# Each is made once per ``optimize`` call from the pattern of H (its structure is the graph's)
+# and then solves (H + λ I) Δx = rhs at every Levenberg-Marquardt iteration: ``solve`` returns
+# None where the damped matrix is not numerically positive definite (λ is then raised).
+
+
+class _SuperLU:
+    """SciPy's SuperLU on H + λ I as SciPy's sparse sum makes it (``_solve_spd``): a fresh
+    ordering and factorisation at every iteration."""
+
+    def __init__(self, pattern: _SystemPattern) -> None:
+        self.pattern = pattern
+
+    def solve(self, h_data: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray | None:
+        return _solve_spd(self.pattern.damped(h_data, lam), rhs)
+
+
+class _LDLT:
+    """Sparse LDLᵀ of H + λ I in compiled code, its symbolic analysis done once per call.
+
+    The up-looking algorithm of T. A. Davis, "Algorithm 849: A concise sparse Cholesky
+    factorization package", ACM TOMS 31(4), 2005 (LDL; QDLDL is the same): the elimination
+    tree and the column counts of L come from H's structure alone, so every iteration does the
+    numeric factorisation only. The ordering is the graph's own (node order, i.e. the order the
+    keyframes were added): a chain whose closures fill in only the columns between their two
+    ends, no ordering to compute, and the same for a graph that has grown. Sequential and
+    pivot-free, so two solves of one system give the same bits.
+    """
+
+    def __init__(self, pattern: _SystemPattern) -> None:
+        upper = pattern.indices <= pattern.column  # H is symmetric: its upper triangle, by column
+        self.upper = np.flatnonzero(upper)
+        self.size = pattern.size
+        self.ap = np.zeros(self.size + 1, dtype=np.int64)
+        np.cumsum(np.bincount(pattern.column[upper], minlength=self.size), out=self.ap[1:])
+        self.ai = pattern.indices[upper].astype(np.int64)
+        # The diagonal closes each column of the upper triangle (rows are sorted).
+        self.diagonal = self.ap[1:] - 1
+        self.parent, self.lp = _ldl_symbolic(self.size, self.ap, self.ai)
+
+    def solve(self, h_data: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray | None:
+        ax = h_data[self.upper]
+        ax[self.diagonal] += lam
+        x, ok = _ldl_solve(self.size, self.ap, self.ai, ax, self.parent, self.lp, rhs)
+        return x if ok and np.isfinite(x).all() else None
+
+
+_LINEAR_SOLVERS = {"superlu": _SuperLU, "ldlt": _LDLT}
+POSE_GRAPH_SOLVERS = tuple(_LINEAR_SOLVERS)
+
+
+@njit(cache=True)
+def _ldl_symbolic(n, ap, ai):  # pragma: no cover - compiled
+    """The elimination tree (``parent``, -1 at a root) and L's column pointers (``lp``) of the
+    symmetric matrix whose upper triangle is (ap, ai) by column (Davis's ``ldl_symbolic``)."""
+    parent = np.full(n, -1, dtype=np.int64)
+    flag = np.empty(n, dtype=np.int64)
+    lnz = np.zeros(n, dtype=np.int64)
+    for k in range(n):
+        flag[k] = k
+        for p in range(ap[k], ap[k + 1]):
+            i = ai[p]
+            while i < k and flag[i] != k:  # walk from i up the tree to k
+                if parent[i] == -1:
+                    parent[i] = k
+                lnz[i] += 1
+                flag[i] = k
+                i = parent[i]
+    lp = np.zeros(n + 1, dtype=np.int64)
+    for k in range(n):
+        lp[k + 1] = lp[k] + lnz[k]
+    return parent, lp
+
+
+@njit(cache=True)
+def _ldl_solve(n, ap, ai, ax, parent, lp, rhs):  # pragma: no cover - compiled
+    """x with A x = rhs by A = L D Lᵀ (Davis's ``ldl_numeric``, then the three triangular
+    solves); ok is False where a pivot D_kk is not positive (A not positive definite)."""
+    li = np.empty(lp[n], dtype=np.int64)
+    lx = np.empty(lp[n])
+    d = np.empty(n)
+    y = np.zeros(n)
+    pattern = np.empty(n, dtype=np.int64)
+    flag = np.empty(n, dtype=np.int64)
+    lnz = np.zeros(n, dtype=np.int64)
+    x = np.empty(n)
+    for k in range(n):
+        # The nonzero pattern of row k of L: the tree walks from A's column k, in top order.
+        top = n
+        flag[k] = k
+        for p in range(ap[k], ap[k + 1]):
+            i = ai[p]
+            y[i] += ax[p]
+            length = 0
+            while flag[i] != k:
+                pattern[length] = i
+                length += 1
+                flag[i] = k
+                i = parent[i]
+            while length > 0:
+                top -= 1
+                length -= 1
+                pattern[top] = pattern[length]
+        d[k] = y[k]
+        y[k] = 0.0
+        for t in range(top, n):
+            i = pattern[t]
+            yi = y[i]
+            y[i] = 0.0
+            end = lp[i] + lnz[i]
+            for p in range(lp[i], end):
+                y[li[p]] -= lx[p] * yi
+            l_ki = yi / d[i]
+            d[k] -= l_ki * yi
+            li[end] = k
+            lx[end] = l_ki
+            lnz[i] += 1
+        if not d[k] > 0.0:
+            return x, False
+    x[:] = rhs
+    for j in range(n):  # L z = rhs
+        for p in range(lp[j], lp[j + 1]):
+            x[li[p]] -= lx[p] * x[j]
+    for j in range(n):  # D w = z
+        x[j] /= d[j]
+    for j in range(n - 1, -1, -1):  # Lᵀ x = w
+        for p in range(lp[j], lp[j + 1]):
+            x[j] -= lx[p] * x[li[p]]
+    return x, True
 
 
 # -------------------------------------------------------------------- helpers
