@@ -117,9 +117,10 @@ def test_checker_catches_a_broken_invariant(checked_env, breakage, words):
         rewards = {a: math.inf for a in rewards}
     elif breakage == "unequal_reward":
         rewards["robot_1"] += 1.0
-    elif breakage == "coverage_down":
+    elif breakage == "coverage_down":  # a 5 pp fall, beyond the checker's 2 % a step
+        checker.coverage = 0.5
         for info in infos.values():
-            info["coverage"] = checker.coverage - 0.01
+            info["coverage"] = 0.45
     elif breakage == "time_stuck":
         for info in infos.values():
             info["time_s"] = checker.time_s
