@@ -141,8 +141,8 @@ class EnvConfig:
         0.005, "noise (std) of a loop closure's measured rotation", "rad", lo=1e-7, hi=1.0)
     pose_graph_solver: str = _setting(
         "superlu", "linear solver of the pose graph's Levenberg-Marquardt steps "
-        "(acslam_env.slam.pose_graph.POSE_GRAPH_SOLVERS): superlu (SciPy's SuperLU, ordered and "
-        "factorised afresh at every step) or ldlt (a compiled sparse LDLᵀ, its ordering and "
+        "(acslam_env.slam.linear_solvers): superlu (SciPy's SuperLU, ordered and factorised "
+        "afresh at every step) or ldlt (a compiled sparse LDLᵀ, its ordering and "
         "symbolic analysis once per optimisation: the same χ² to 1e-9 relative, not "
         "the same bits)", choices=("superlu", "ldlt"))
     goal_tolerance_m: float = _setting(0.3, "a goal is reached within this distance", "m",

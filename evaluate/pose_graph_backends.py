@@ -46,8 +46,9 @@ import scipy.sparse.linalg as spla
 
 import acslam_env
 import policies
-from acslam_env.slam import pose_graph
-from acslam_env.slam.pose_graph import PoseGraph, _chi2, _edge_errors, _SystemPattern
+from acslam_env.slam import linear_solvers
+from acslam_env.slam.normal_equations import SystemPattern, chi2_of, edge_errors
+from acslam_env.slam.pose_graph import PoseGraph
 from evaluate.episode import make_coordinator
 
 
@@ -74,7 +75,7 @@ class Problem:
 
     def chi2(self, poses: np.ndarray) -> float:
         """χ² of ``poses`` under this problem's edges (our error, ``PoseGraph.chi2``)."""
-        return _chi2(_edge_errors(poses, self.edge_i, self.edge_j, self.edge_z), self.edge_info)
+        return chi2_of(edge_errors(poses, self.edge_i, self.edge_j, self.edge_z), self.edge_info)
 
 
 @contextlib.contextmanager
@@ -175,7 +176,7 @@ class _SuperLUReused:
     """SuperLU with the column permutation of its first factorisation kept: later iterations
     factorise the permuted matrix in natural order (the ordering computed once per call)."""
 
-    def __init__(self, pattern: _SystemPattern) -> None:
+    def __init__(self, pattern: SystemPattern) -> None:
         self.pattern, self.perm = pattern, None
 
     def solve(self, h_data: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray | None:
@@ -200,7 +201,7 @@ class _QDLDL:
     """qdldl: AMD ordering and symbolic analysis at the first iteration, ``update`` (numeric
     refactorisation only) at the later ones."""
 
-    def __init__(self, pattern: _SystemPattern) -> None:
+    def __init__(self, pattern: SystemPattern) -> None:
         self.pattern, self.solver = pattern, None
 
     def solve(self, h_data: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray | None:
@@ -223,7 +224,7 @@ class _QDLDL:
 class _Cholespy:
     """cholespy (CHOLMOD's supernodal Cholesky): analysed and factorised at every iteration."""
 
-    def __init__(self, pattern: _SystemPattern) -> None:
+    def __init__(self, pattern: SystemPattern) -> None:
         self.pattern = pattern
 
     def solve(self, h_data: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray | None:
@@ -263,12 +264,12 @@ def compare_solvers(problems: list[Problem],
     relative to superlu's) and ``deterministic`` (a second solve gives the same poses, bit for
     bit). ``solvers``: default, ours (``POSE_GRAPH_SOLVERS``) and the installed measured ones."""
     if solvers is None:
-        solvers = pose_graph.POSE_GRAPH_SOLVERS + tuple(
+        solvers = linear_solvers.POSE_GRAPH_SOLVERS + tuple(
             name for name, (_, package) in _MEASURED_SOLVERS.items()
             if importlib.util.find_spec(package) is not None)
     extra = {name: _MEASURED_SOLVERS[name][0] for name in solvers if name in _MEASURED_SOLVERS}
     out = {name: {"time_s": [], "chi2_rel": [], "deterministic": []} for name in solvers}
-    with mock.patch.dict(pose_graph._LINEAR_SOLVERS, extra):
+    with mock.patch.dict(linear_solvers.LINEAR_SOLVERS, extra):
         for p in problems:
             reference = None
             for name in dict.fromkeys(("superlu", *solvers)):  # superlu first: the reference

@@ -10,7 +10,7 @@ from acslam_env.geometry import compose, wrap_angle
 from acslam_env.simulation import MAP_CORRECTION_TOLERANCE_CELLS
 from acslam_env.slam import LogOddsMap
 from acslam_env.slam.graph_slam import GraphSLAM, SlamSpec, odometry_covariance
-from acslam_env.slam.pose_graph import POSE_GRAPH_SOLVERS
+from acslam_env.slam.linear_solvers import POSE_GRAPH_SOLVERS
 
 ALPHAS = (0.01, 0.002, 0.03, 0.004)
 

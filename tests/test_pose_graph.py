@@ -7,14 +7,9 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from acslam_env.geometry import compose, relative, wrap_angle
-from acslam_env.slam.pose_graph import (
-    _LDLT,
-    OptimizationResult,
-    PoseGraph,
-    _jacobians,
-    _linear_system,
-    _SystemPattern,
-)
+from acslam_env.slam.linear_solvers import LDLT
+from acslam_env.slam.normal_equations import SystemPattern, jacobians, linear_system
+from acslam_env.slam.pose_graph import OptimizationResult, PoseGraph
 
 # Wheel odometry per 0.5 m step, and a scan matcher's loop closures, as standard deviations
 # [m, m, rad]; the informations are Ω = Σ⁻¹ of exactly that noise.
@@ -84,7 +79,7 @@ def test_noisy_square_is_recovered_to_the_noise_level():
         assert result.converged
         assert result.final_chi2 < result.initial_chi2
         mse_opt.append(np.mean(position_error(g, truth) ** 2))
-        H, _ = _linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info)
+        H, _ = linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info)
         # Diagonal of H⁻¹ by Cholesky solves (covariance recovery in a test of 117 unknowns).
         cov_diag = np.diag(
             scipy.linalg.cho_solve(scipy.linalg.cho_factor(H.toarray()), np.eye(H.shape[0]))
@@ -219,7 +214,7 @@ def _reference_system(g: PoseGraph) -> tuple[sp.csc_matrix, np.ndarray]:
     triplet list through SciPy's COO -> CSC conversion, ``einsum`` and ``bincount`` for b."""
     poses, ei, ej, ez, info = g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info
     n = len(poses) - 1
-    A, B = _jacobians(poses, ei, ej, ez)
+    A, B = jacobians(poses, ei, ej, ez)
     oa, ob = info @ A, info @ B
     At, Bt = A.transpose(0, 2, 1), B.transpose(0, 2, 1)
     blocks = np.stack([At @ oa, At @ ob, Bt @ oa, Bt @ ob], axis=1)
@@ -262,7 +257,7 @@ def test_compiled_system_is_numpys_bit_for_bit(nodes, loops, loop_nodes):
     many closures on a few nodes (columns long enough that SciPy sorts them with introsort, not
     insertion sort), repeated edges, and over 910 edges (einsum's χ² partial sums)."""
     g = _random_graph(nodes, loops, seed=nodes + loops, loop_nodes=loop_nodes)
-    H, b = _linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info)
+    H, b = linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info)
     ref_h, ref_b = _reference_system(g)
     np.testing.assert_array_equal(H.indptr, ref_h.indptr)
     np.testing.assert_array_equal(H.indices, ref_h.indices)
@@ -278,8 +273,8 @@ def test_damped_system_is_scipys_sum(unconstrained):
     """H + λ I on the pattern is SciPy's sparse sum: λ on the diagonal (stored also where no
     edge touches a node), exact zeros dropped (the last node's H_jj has some)."""
     g = _random_graph(40, 5, seed=1, unconstrained=unconstrained)
-    pattern = _SystemPattern(g.edge_i, g.edge_j, g.num_nodes)
-    H, _ = _linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info, pattern)
+    pattern = SystemPattern(g.edge_i, g.edge_j, g.num_nodes)
+    H, _ = linear_system(g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info, pattern)
     lam = 1e-3
     ref_h, _ = _reference_system(g)
     ref = ref_h + lam * sp.identity(ref_h.shape[0], format="csc")
@@ -312,8 +307,8 @@ def test_ldlt_reaches_superlus_chi2_deterministically(seed):
 
 def test_ldlt_rejects_a_system_that_is_not_positive_definite():
     """A failed factorisation is a rejected step (λ raised), as SuperLU's singular one is."""
-    pattern = _SystemPattern(np.array([0]), np.array([1]), 2)
-    solver = _LDLT(pattern)
+    pattern = SystemPattern(np.array([0]), np.array([1]), 2)
+    solver = LDLT(pattern)
     assert len(pattern.indices) == 9  # node 1's dense 3x3 block
     data = -np.eye(3).ravel()  # -I, column by column
     assert solver.solve(data, 0.0, np.ones(3)) is None
