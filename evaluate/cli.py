@@ -26,10 +26,21 @@ a report.
 Every subcommand takes ``--help``.
 
 PRESET is ``quick`` (the default, a few minutes) or ``paper`` (the paper's protocol); see
-``evaluate.presets``. Options given override the preset's values. The same command run again
-resumes: episodes already in ``OUT/episodes.jsonl`` are skipped. A folder holds one sweep: a
-different sweep (other maps, robots, coordinations, methods, seeds, time or env settings) run
-into it is refused, naming what differs, unless ``--append`` is given.
+``evaluate.presets``. Options given override the preset's values. A method is NAME, NAME:PATH
+(a trained model: ``rl:models/x.zip``) or NAME:KEY=VALUE[,KEY=VALUE...] (keywords of
+``policies.make``, VALUE read as JSON, else as a string: ``mags:candidates=merged``,
+``acslam:max_pts=5,per_unk=0.6``).
+
+Output: ``--out``, or by default ``out/evaluate/PRESET`` for the preset's own sweep and
+``out/evaluate/PRESET-MAPS-HASH`` for any other (HASH: of the sweep's identity), so two
+different sweeps never share a default folder. The same command run again resumes: episodes
+already in ``OUT/episodes.jsonl`` are skipped. A folder holds one sweep: a different sweep
+(other maps, robots, coordinations, methods, seeds, time or env settings) run into an --out
+that holds another is refused, naming what differs, unless ``--append`` is given.
+
+Exit status: 0 every episode of the sweep ran; 1 the output could not be written; 2 a bad
+setting or command line; 3 some episodes of the sweep failed (recorded in episodes.jsonl,
+left out of the report); 4 every episode failed; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -44,16 +55,19 @@ from pathlib import Path
 from acslam_env.cli_errors import run_command
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ACSlamError, ConfigError
-from evaluate.jobs import COORDINATIONS, IDENTITY_OPTIONS, build_jobs, load_maps
-from evaluate.presets import PRESETS, get_preset
-from evaluate.store import OutputError
-from evaluate.sweep import BACKENDS, run_sweep
 
-# Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0).
-MODULE_SUBCOMMANDS = {**{name: f"evaluate.{name}" for name in (
+from .jobs import COORDINATIONS, IDENTITY_OPTIONS, build_jobs, load_maps, sweep_identity
+from .presets import PRESETS, get_preset
+from .store import EpisodeLog, OutputError, default_out_dir
+from .sweep import BACKENDS, run_sweep
+
+# Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0),
+# named under this package's name as imported (evaluate, or acslam_evaluate once installed).
+MODULE_SUBCOMMANDS = {**{name: f"{__package__}.{name}" for name in (
     "bench", "demo", "replay", "soak", "slam_benchmark", "pose_graph_backends",
-    "loop_closure_frames")}, "maps": "evaluate.floor_plans"}
+    "loop_closure_frames")}, "maps": f"{__package__}.floor_plans"}
 SUBCOMMANDS = ("report", *MODULE_SUBCOMMANDS)
+EXIT_SOME_FAILED, EXIT_ALL_FAILED = 3, 4  # some / every episode of the sweep failed
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -62,13 +76,22 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("preset", nargs="?", default="quick", choices=tuple(PRESETS),
                         help="sweep preset (default: quick)")
-    parser.add_argument("--maps", nargs="+", help="preset names or map_server yaml paths")
-    parser.add_argument("--robots", nargs="+", type=int, help="robot counts")
-    parser.add_argument("--coordination", nargs="+", choices=COORDINATIONS)
+    quick = get_preset("quick")
+    parser.add_argument("--maps", nargs="+", help="preset names or map_server yaml paths "
+                        f"(default: the preset's; quick: {' '.join(quick.maps)})")
+    parser.add_argument("--robots", nargs="+", type=int, help="robot counts (default: the "
+                        f"preset's; quick: {' '.join(map(str, quick.robots))})")
+    parser.add_argument("--coordination", nargs="+", choices=COORDINATIONS,
+                        help="default: the preset's; quick: " + " ".join(quick.coordination))
     parser.add_argument("--methods", nargs="+",
-                        help="coordinators: NAME or NAME:PATH (policies.make(NAME, path=PATH))")
-    parser.add_argument("--seeds", type=int, help="number of seeds (0 .. N-1)")
-    parser.add_argument("--time", type=float, dest="time_s", help="simulated seconds per episode")
+                        help="coordinators: NAME, NAME:PATH (policies.make(NAME, path=PATH)) "
+                             "or NAME:KEY=VALUE[,KEY=VALUE] (policies.make(NAME, KEY=VALUE), "
+                             "e.g. mags:candidates=merged; default: the preset's; quick: "
+                             f"{' '.join(quick.methods)})")
+    parser.add_argument("--seeds", type=int, help="number of seeds (0 .. N-1; default: the "
+                        f"preset's; quick: {quick.seeds})")
+    parser.add_argument("--time", type=float, dest="time_s", help="simulated seconds per "
+                        f"episode (default: the preset's; quick: {quick.time_s:g})")
     parser.add_argument("--env", nargs="+", metavar="NAME=VALUE",
                         help="env settings for every episode (acslam_env.parallel_env keywords; "
                              "VALUE read as JSON, else as a string), over the preset's, e.g. "
@@ -82,7 +105,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--ray-address", help="Ray cluster address (default: start Ray locally)")
     parser.add_argument("--retry-failed", action="store_true",
                         help="run again the episodes recorded as failed")
-    parser.add_argument("--out", type=Path, help="output folder (default: out/evaluate/PRESET)")
+    parser.add_argument("--out", type=Path, help="output folder (default: out/evaluate/PRESET "
+                        "for the preset's own sweep, else out/evaluate/PRESET-MAPS-HASH)")
     parser.add_argument("--append", action="store_true",
                         help="run this sweep into an --out that holds another sweep (without "
                              "it, that is an error); the report keeps their rows apart")
@@ -109,7 +133,7 @@ def _subcommand(name: str, rest: list[str]) -> int:
                                                  "DIR/episodes.jsonl.")
     parser.add_argument("dir", type=Path)
     args = parser.parse_args(rest)
-    from evaluate.report import build_report
+    from .report import build_report
 
     return run_command(lambda: print(f"report: {build_report(args.dir)}"))
 
@@ -126,7 +150,7 @@ def _run_module(module_name: str, rest: list[str]) -> int | None:
 
 
 def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
-    from evaluate.report import build_report
+    from .report import build_report
 
     preset = get_preset(args.preset)
     maps = args.maps or list(preset.maps)
@@ -140,7 +164,9 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
                       preset.seeds if args.seeds is None else args.seeds,
                       preset.time_s if args.time_s is None else args.time_s,
                       {**preset.env, **parse_env_settings(args.env or [])})
-    out = args.out or Path("out") / "evaluate" / preset.name
+    out = args.out or default_out_dir(preset.name, sweep_identity(jobs), sweep_identity(
+        build_jobs(list(preset.maps), preset.robots, preset.coordination, preset.methods,
+                   preset.seeds, preset.time_s, dict(preset.env))))
     given = [flag for name, flag in IDENTITY_OPTIONS.items() if getattr(args, name) is not None]
     about = {"preset": preset.name, "options_given": given, "argv": argv,
              "map_errors": map_errors}
@@ -156,4 +182,18 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
           "done", file=sys.stderr)
     path = build_report(out)
     print(f"report: {path}")
-    return 0
+    return _failure_status(jobs, out)
+
+
+def _failure_status(jobs: Sequence, out: Path) -> int:
+    """0, or ``EXIT_SOME_FAILED`` / ``EXIT_ALL_FAILED`` (with an error line) when some / every
+    episode of the sweep is recorded as failed in ``out``."""
+    records = EpisodeLog(out).read().records
+    failed = sum(records.get(job.key, {}).get("status") != "ok" for job in jobs)
+    if not failed:
+        return 0
+    every = failed == len(jobs)
+    print(f"error: {'every one' if every else f'{failed}'} of the sweep's {len(jobs)} episodes "
+          f"failed (their errors are in {out / 'episodes.jsonl'}; --retry-failed runs them "
+          "again)", file=sys.stderr)
+    return EXIT_ALL_FAILED if every else EXIT_SOME_FAILED

@@ -55,8 +55,9 @@ from acslam_env import metrics
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.world import paper_area_m2
-from evaluate import probes
-from evaluate.paper_numbers import points_reduction
+
+from . import probes
+from .paper_numbers import points_reduction
 
 SAMPLE_PERIOD_S = 10.0  # simulated seconds between coverage samples
 COVERAGE_LEVELS = (0.5, 0.9)  # for T50 and T90

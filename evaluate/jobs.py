@@ -17,7 +17,8 @@ from acslam_env.config import EnvConfig
 from acslam_env.env import load_world
 from acslam_env.errors import ACSlamError, ConfigError
 from acslam_env.world import OccupancyGrid, presets
-from evaluate.episode import Job, jsonable, parse_method
+
+from .episode import Job, jsonable, parse_method
 
 COORDINATIONS = ("sync", "async")
 # Env settings each job sets itself, and the option that gives them.

@@ -12,8 +12,9 @@ import numpy as np
 import acslam_env
 import policies
 from acslam_env.rendering import draw_robot_map
-from evaluate import probes
-from evaluate.demo import NearestCandidate
+
+from . import probes
+from .demo import NearestCandidate
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -16,14 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from evaluate.paper_numbers import (
+from .paper_numbers import (
     PAPER_BASELINES,
     PAPER_NUMBERS,
     PAPER_REDUCTION,
     per_unk_usage,
     rad_usage,
 )
-from evaluate.records import (
+from .records import (
     Key,
     management_records,
     mean_of,
@@ -32,8 +32,8 @@ from evaluate.records import (
     setting_keys,
     values_of,
 )
-from evaluate.statistics import ALPHA, VERDICT_TEXT, can_be_significant, compare, smallest_p
-from evaluate.tables import markdown_table
+from .statistics import ALPHA, VERDICT_TEXT, can_be_significant, compare, smallest_p
+from .tables import markdown_table
 
 
 def baseline(groups: dict[Key, list[dict]], setting: tuple, paper_name: str) -> str | None:

@@ -34,7 +34,8 @@ import numpy as np
 import acslam_env
 import policies
 from acslam_env.slam.pose_graph import PoseGraph, _chi2, _edge_errors
-from evaluate.episode import make_coordinator
+
+from .episode import make_coordinator
 
 
 @dataclass(frozen=True)

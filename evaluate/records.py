@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from acslam_env.config import EnvConfig
-from evaluate.paper_numbers import PAPER_ORDER, points_reduction
-from evaluate.statistics import finite
-from evaluate.store import SWEEP_FILE, EpisodeLog
+
+from .paper_numbers import PAPER_ORDER, points_reduction
+from .statistics import finite
+from .store import SWEEP_FILE, EpisodeLog
 
 # Every env setting's default, through JSON as records hold them.
 _SETTING_DEFAULTS = json.loads(json.dumps(

@@ -1,6 +1,6 @@
 """``python -m evaluate replay``: a GIF or MP4 of one episode, from the env's ``rgb_array`` frames.
 
-    python -m evaluate replay --map aws_hospital --robots 3 --method acslam --seed 0 \
+    python -m evaluate replay --map aws_hospital --robots 3 --method acslam --seed 0 \\
         --time 600 --out out/replay/hospital.gif [--fps 8] [--period 5] [--max-side 480]
 
 One frame per decision step (``env.render()`` after each ``step``: the merged map, the robots'
@@ -144,7 +144,7 @@ def record(out: Path, map: str = "aws_hospital", robots: int = 3, method: str = 
             .gif nor .mp4, or an MP4 without imageio-ffmpeg.
         OSError: ``out`` cannot be written.
     """
-    from evaluate.episode import make_coordinator
+    from .episode import make_coordinator
 
     out = Path(out)
     if out.suffix.lower() not in FORMATS:

@@ -18,13 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from evaluate import plots
-from evaluate.episode import FINAL_METRICS
-from evaluate.jobs import IDENTITY_OPTIONS, describe_values
-from evaluate.paper_comparison import claims, paper_comparison
-from evaluate.records import Key, group, load, method_order
-from evaluate.store import EpisodeLog, slug, truth_file
-from evaluate.tables import (
+from . import plots
+from .episode import FINAL_METRICS
+from .jobs import IDENTITY_OPTIONS, describe_values
+from .paper_comparison import claims, paper_comparison
+from .records import Key, group, load, method_order
+from .store import EpisodeLog, slug, truth_file
+from .tables import (
     coverage_table,
     management_tables,
     mann_whitney_table,
@@ -225,7 +225,16 @@ def compute_line(records: Sequence[dict]) -> str:
         start = datetime.fromisoformat(t["started_at"]).timestamp()
         intervals.append((start, start + t["wall_s"]))
     processes = {(t.get("host"), t.get("pid")) for t in timings}
-    return (f"Compute: {sum(walls) / 3600:.2f} h of worker time ({np.median(walls):.0f} s "
+    return (f"Compute: {duration_text(sum(walls))} of worker time ({np.median(walls):.0f} s "
             f"median, {min(walls):.0f}-{max(walls):.0f} s per episode) in "
-            f"{len(processes)} worker processes; {busy_time_s(intervals) / 3600:.2f} h of wall "
-            "time while episodes ran.")
+            f"{len(processes)} worker processes; {duration_text(busy_time_s(intervals))} of "
+            "wall time while episodes ran.")
+
+
+def duration_text(seconds: float) -> str:
+    """A duration in the unit that reads best: ``42 s``, ``12.5 min``, ``3.20 h``."""
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 2 * 3600:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.2f} h"

@@ -11,7 +11,7 @@ D-optimality criterion on a 2000-node graph.
 Dead reckoning against Open Karto's sequential scan matcher, 3 robots of ``frontier`` on the
 AWS hospital for 600 s (issue 15)::
 
-    python -m evaluate slam_benchmark --maps aws_hospital --robots 3 --time 600 --seeds 3 \
+    python -m evaluate slam_benchmark --maps aws_hospital --robots 3 --time 600 --seeds 3 \\
         --method frontier --slam pose_graph --keyframe-edges odometry scan_match --no-timings
 """
 
@@ -29,8 +29,9 @@ import policies
 from acslam_env.geometry import compose, relative, wrap_angle
 from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.slam.pose_graph import PoseGraph
-from evaluate.demo import NearestCandidate
-from evaluate.episode import make_coordinator
+
+from .demo import NearestCandidate
+from .episode import make_coordinator
 
 
 def episode(map_name: str, slam: str, robots: int, time_s: float, seed: int,

@@ -43,7 +43,8 @@ import policies
 from acslam_env.testing import COVERAGE_DROP_TOLERANCE, InvariantError, check_episode_invariants
 from acslam_env.world import generate_floorplan
 from acslam_env.world.map_loader import save_map
-from evaluate.bench.common import peak_rss_mib
+
+from .bench.common import peak_rss_mib
 
 # Worlds of the mixed schedule: (kind, free area [m²]) of a procedural plan written to a yaml,
 # or (preset, None) for a preset with a fresh map_seed.

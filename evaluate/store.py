@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import json
 import os
 import platform
@@ -41,8 +42,9 @@ import numpy as np
 
 from acslam_env.errors import ACSlamError
 from acslam_env.rendering import map_image
-from evaluate.episode import Job, code_version
-from evaluate.jobs import identity_differences, map_label, sweep_identity
+
+from .episode import Job, code_version
+from .jobs import identity_differences, map_label, sweep_identity
 
 try:
     import fcntl
@@ -192,6 +194,20 @@ def write_map_png(path: Path, cells: np.ndarray) -> None:
         raise OutputError(f"cannot write {path} in {path.parent}: {err}") from err
     if not ok:
         raise OutputError(f"cannot write {path} in {path.parent}: OpenCV could not write it")
+
+
+def default_out_dir(preset: str, identity: dict[str, Any],
+                    preset_identity: dict[str, Any]) -> Path:
+    """The output folder of a sweep given no ``--out``: ``out/evaluate/PRESET`` when it is the
+    preset's own sweep (``identity == preset_identity``), else ``out/evaluate/PRESET-MAPS-HASH``
+    (HASH: 8 hex digits of the identity), so two different sweeps never share a folder and the
+    same sweep run again finds its own."""
+    root = Path("out") / "evaluate"
+    if identity == preset_identity:
+        return root / preset
+    digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:8]
+    maps = slug("+".join(map_label(m) for m in identity["maps"]))[:40].rstrip("_+")
+    return root / f"{preset}-{maps}-{digest}"
 
 
 def slug(text: str) -> str:

@@ -24,8 +24,9 @@ from typing import Any
 import numpy as np
 
 from acslam_env.errors import ConfigError
-from evaluate.episode import Job, failed_record, run_job
-from evaluate.store import EpisodeLog, FolderLock, claim_folder, map_file, truth_file, write_map_png
+
+from .episode import Job, failed_record, run_job
+from .store import EpisodeLog, FolderLock, claim_folder, map_file, truth_file, write_map_png
 
 MAX_ATTEMPTS = 3  # tries of an episode whose worker process died
 BACKENDS = ("local", "ray")
@@ -199,8 +200,8 @@ def _run_ray(jobs: Sequence[Job], on_result: OnResult, address: str | None,
     except ImportError:
         raise ConfigError("--backend ray needs the 'ray' package, which is not installed: "
                           "pip install ray (or pip install -e '.[ray]')") from None
-    # The cluster's nodes need acslam-env installed; the evaluate package (not installed, run
-    # from a checkout) travels with the job.
+    # The cluster's nodes need acslam-env installed; this package (evaluate/, from a checkout
+    # or installed as acslam_evaluate) travels with the job under its name as imported.
     ray.init(address=address, ignore_reinit_error=True,
              runtime_env={"py_modules": [str(Path(__file__).resolve().parent)]})
     remote = ray.remote(max_retries=MAX_ATTEMPTS - 1)(run_job)

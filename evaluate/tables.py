@@ -11,8 +11,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from evaluate.paper_numbers import per_unk_usage, rad_usage
-from evaluate.records import (
+from .paper_numbers import per_unk_usage, rad_usage
+from .records import (
     Key,
     count_timed_out,
     management_records,
@@ -22,7 +22,7 @@ from evaluate.records import (
     setting_keys,
     values_of,
 )
-from evaluate.statistics import (
+from .statistics import (
     ALPHA,
     compare,
     finite,

@@ -45,8 +45,8 @@ def test_errors_found_while_training_are_one_line_too(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["ppo", "--resume", "--out", str(out)]) == 2
     assert capsys.readouterr().err == (
-        f"error: --resume: {str(out)!r} has no settings.json and checkpoints/model_*.zip of an "
-        "earlier run; train without --resume first\n")
+        f"error: --resume: {str(out)!r} holds no run (no settings.json); train without --resume "
+        "first\n")
     assert main(["ppo", "--map", "small", "--env", "slam=exact", "--out", str(out)]) == 2
     assert capsys.readouterr().err == (
         "error: setting 'slam' is 'exact'; allowed: pose_graph, odometry, perfect\n")

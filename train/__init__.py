@@ -1,6 +1,6 @@
 """Training RL coordinators for acslam_env with Stable-Baselines3, run from a checkout:
 
-    python -m train ppo|central --map PRESET_OR_YAML ... --robots N --coordination sync|async \
+    python -m train ppo|central --map PRESET_OR_YAML ... --robots N --coordination sync|async \\
         --timesteps T --seed S --out DIR [--resume]
     python -m train plot DIR [--png FILE]
 
@@ -16,14 +16,19 @@ The output folder holds ``settings.json``, ``model.zip`` (loads as
 ``episodes.csv`` (training episodes), ``progress.csv`` and ``learning_curve.png``.
 ``python -m train --help`` lists every setting (``python -m train plot --help`` the plot's).
 A bad setting prints one ``error: ...`` line and exits with status 2, as ``python -m evaluate``
-does. Needs the rl extra: ``pip install -e ".[rl]"``.
+does. An ``--out`` that holds a run is refused, naming what differs, unless ``--resume`` (the
+same run, from its latest checkpoint; the final model is one) or ``--overwrite`` (its files
+deleted first) is given (``train.run_folder``). Needs the rl extra: ``pip install -e ".[rl]"``.
+After a ``pip install``, ``acslam-train`` runs this from any directory (this package installs
+as ``acslam_train``, never as a top-level ``train``).
 """
 
 import sys
 
 from acslam_env.cli_errors import run_command
 from acslam_env.errors import ConfigError
-from train.settings import Settings, parse
+
+from .settings import Settings, parse
 
 __all__ = ["Settings", "main", "parse"]
 
@@ -44,10 +49,11 @@ def main(argv: list[str] | None = None) -> int:
 def _train(args: list[str]) -> None:
     settings, given = parse(args)
     try:
-        from train.run import train
+        from .run import train
     except ImportError as err:
         raise ConfigError(f"python -m train needs the rl extra (torch, stable-baselines3, "
-                          f"sb3-contrib, supersuit): pip install -e '.[rl]' ({err})") from err
+                          f"sb3-contrib, supersuit): pip install 'acslam-env[rl]' (from a checkout: "
+                          f"pip install -e '.[rl]'; {err})") from err
     train(settings, given)
 
 
@@ -65,7 +71,7 @@ def _plot(args: list[str]) -> int:
     parsed = parser.parse_args(args)
 
     def plot() -> None:
-        from train.plot import plot_run
+        from .plot import plot_run
 
         try:
             print(plot_run(parsed.dir, parsed.png))

@@ -20,9 +20,10 @@ from stable_baselines3.common.logger import Logger
 
 import policies
 from policies.rl import RLCoordinator, save
-from train.envs import env_steps
-from train.evaluation import EpisodeResult, evaluation_episode, evaluation_jobs
-from train.settings import Settings
+
+from .envs import env_steps
+from .evaluation import EpisodeResult, evaluation_episode, evaluation_jobs
+from .settings import Settings
 
 # SB3's logger keys -> CleanRL's (sign: the entropy is logged, not SB3's entropy loss).
 _NAMES: dict[str, tuple[str, float]] = {
@@ -169,11 +170,16 @@ class Checkpoints(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
             self._next += self.every
-            path = self.folder / f"model_{self.num_timesteps:010d}.zip"
+            path = checkpoint_path(self.folder, self.num_timesteps)
             wall = time.perf_counter() - self._start_wall + self.wall_offset_s
             save(self.model, path, {**self.metadata, "timesteps": self.num_timesteps,
                                     "wall_s": wall})
         return True
+
+
+def checkpoint_path(folder: Path, timesteps: int) -> Path:
+    """``folder/model_<timesteps>.zip``, zero-padded so that names sort by timesteps."""
+    return folder / f"model_{timesteps:010d}.zip"
 
 
 def latest_checkpoint(folder: Path) -> Path | None:

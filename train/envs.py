@@ -24,7 +24,8 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
 
 from acslam_env.wrappers import CentralEnv, MultiMapEnv, sb3_vec_env
-from train.settings import Settings
+
+from .settings import Settings
 
 
 def multi_map_env(settings: Settings) -> MultiMapEnv:

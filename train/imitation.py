@@ -40,8 +40,9 @@ from policies.management import (
     manage_frontiers,
     spread_update,
 )
-from train.envs import multi_map_env
-from train.settings import Settings
+
+from .envs import multi_map_env
+from .settings import Settings
 
 DATASET_ID = "acslam/central-hand-points/acslam-v0"
 

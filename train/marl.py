@@ -42,7 +42,8 @@ collectors of ``train.ray_rollouts``.
 Output (``--out``): ``policy.pt`` (``{"actor": state_dict, "critic": state_dict}``),
 ``settings.json`` (these settings and the spaces the networks were built for) and
 ``progress.csv`` (one row per batch: frames, frames/s, mean episode return, final coverage,
-losses). ``load_actor(out)`` rebuilds the trained actor.
+losses). ``load_actor(out)`` rebuilds the trained actor. An --out that holds a run already is
+refused, naming what differs, unless ``--overwrite`` (there is no resume).
 
 Needs the ``marl`` extra (``pip install -e ".[marl]"``: torchrl, tensordict; torch comes with
 them).
@@ -76,7 +77,9 @@ from acslam_env.cli_errors import run_command
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.wrappers import FlatLayout, MultiMapEnv
-from train.settings import field_docs
+
+from .run_folder import claim, setting_differences
+from .settings import field_docs
 
 __all__ = [
     "GROUP",
@@ -163,7 +166,10 @@ class MarlSettings:
     seed: int = 0
     """seed of the run (env episodes, network initialisation, sampling in this process)"""
     out: str = "runs/marl"
-    """output folder: policy.pt, settings.json, progress.csv"""
+    """output folder: policy.pt, settings.json, progress.csv; one that holds them already is
+    refused (train.run_folder) unless --overwrite"""
+    overwrite: bool = False
+    """delete policy.pt, settings.json and progress.csv in --out first, and train afresh"""
 
     def validate(self) -> None:
         """Raise ``ConfigError`` (a ``ValueError``) naming a bad setting."""
@@ -356,6 +362,7 @@ def train(settings: MarlSettings, make_collector: Callable[..., Any] = local_col
     return its path."""
     settings.validate()
     out = Path(settings.out)
+    claim(out, MARL_FILES, settings.overwrite, _differences(settings, out))
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(settings.seed)  # TorchRL's modules initialise from torch's generator
     torch.set_num_threads(settings.torch_threads)
@@ -389,6 +396,19 @@ def train(settings: MarlSettings, make_collector: Callable[..., Any] = local_col
 
 
 # --------------------------------------------------------------------------------- output
+MARL_FILES = ("policy.pt", "settings.json", "progress.csv")  # what save() writes
+
+
+def _differences(settings: MarlSettings, out: Path) -> list[str] | None:
+    """How ``settings`` differ from the run's in ``out`` (None: no readable settings.json)."""
+    try:
+        saved = json.loads((out / "settings.json").read_text())["settings"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return setting_differences(dataclasses.asdict(settings), saved,
+                               ignored=("out", "overwrite"))
+
+
 def save(out: Path, settings: MarlSettings, env: TransformedEnv, actor: nn.Module,
          critic: nn.Module, rows: list[dict[str, Any]]) -> None:
     """``policy.pt``, ``settings.json`` and ``progress.csv`` in ``out``."""
@@ -437,7 +457,10 @@ def parser(cls: type = MarlSettings, prog: str = "python -m train.marl",
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         flag = "--" + f.name.replace("_", "-")
-        if isinstance(default, list):
+        if isinstance(default, bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
+                           help=docs.get(f.name))
+        elif isinstance(default, list):
             p.add_argument(flag, nargs="*" if f.name == "env" else "+", default=default,
                            help=docs.get(f.name))
         else:

@@ -59,8 +59,9 @@ from torchrl.modules import ProbabilisticActor
 
 from acslam_env.cli_errors import run_command
 from acslam_env.errors import ConfigError
-from train import marl
-from train.marl import COLLECTOR_KWARGS, MarlSettings, make_env, train
+
+from . import marl
+from .marl import COLLECTOR_KWARGS, MarlSettings, make_env, train
 
 __all__ = ["RaySettings", "main", "ray_collector", "run", "start_ray", "worker_env",
            "worker_seed"]

@@ -3,15 +3,22 @@
     python -m train ppo --map procedural --robots 3 --timesteps 100000 --out runs/ppo
     python -m train central --map procedural hospital:random --coordination sync --out runs/c
     python -m train ppo --out runs/ppo --resume --timesteps 200000   # continue to 200k
-    python -m train central --map open_plan:random office:random@600+slam --robots 2 3 4 \
+    python -m train ppo --out runs/ppo --overwrite                     # start runs/ppo afresh
+    python -m train central --map open_plan:random office:random@600+slam --robots 2 3 4 \\
         --curriculum-fraction 0.5 --out runs/curriculum
+
+One run per folder (``train.run_folder``): an --out that holds a run is refused unless
+``--resume`` continues it or ``--overwrite`` deletes its files first. The final model is a
+resume point: it is also saved as the last checkpoint (``checkpoints/model_<timesteps>.zip``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import re
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -26,16 +33,19 @@ from stable_baselines3.common.utils import LinearSchedule
 from acslam_env.errors import ConfigError
 from policies.rl import load_model, read_metadata, save
 from policies.rl_policy import CandidatePolicy, MaskableCandidatePolicy
-from train.callbacks import (
+
+from .callbacks import (
     Checkpoints,
     CleanRLLogger,
     Curriculum,
     EpisodeLog,
     Evaluation,
+    checkpoint_path,
     latest_checkpoint,
 )
-from train.envs import make_vec_env
-from train.settings import Settings
+from .envs import make_vec_env
+from .run_folder import TRAIN_FILES, claim, cut_logs, kept_progress, setting_differences
+from .settings import Settings
 
 ALGORITHMS = {"ppo": (PPO, CandidatePolicy), "central": (MaskablePPO, MaskableCandidatePolicy)}
 
@@ -92,15 +102,23 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     """Train as ``settings`` say; returns the path of the final ``model.zip``.
 
     With ``settings.resume`` the run in ``settings.out`` continues from its latest checkpoint
-    with the settings saved there (only ``timesteps`` may be given anew: the new total).
+    with the settings saved there (only ``timesteps`` may be given anew: the new total), its CSV
+    logs cut back to that checkpoint. Otherwise ``settings.out`` must hold no run, unless
+    ``settings.overwrite`` (its files are deleted first). Everything is checked before anything
+    is written.
     """
     out = Path(settings.out)
     checkpoint, wall_offset = None, 0.0
+    settings.validate()
     if settings.resume:
         settings, checkpoint, name = _resumed(settings, out, given or set())
+        settings.validate()
     else:
+        _require_bc(settings)
+        claim(out, TRAIN_FILES, settings.overwrite, _differences(settings, out),
+              resume_hint=" or --resume to continue it (with its saved settings; --timesteps "
+                          "may raise the total)")
         name = run_name(settings)
-    settings.validate()
     out.mkdir(parents=True, exist_ok=True)
     (out / "settings.json").write_text(json.dumps(
         {"run_name": name, "settings": dataclasses.asdict(settings)}, indent=2))
@@ -114,6 +132,7 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
         # Fresh episodes, not the first run's again.
         venv.seed(settings.seed + model.num_timesteps)
         wall_offset = float(read_metadata(checkpoint).get("wall_s", 0.0))
+        cut_logs(out, model.num_timesteps)
         print(f"[train] resuming {name} from {checkpoint} ({model.num_timesteps} timesteps)")
     else:
         lr = (LinearSchedule(settings.learning_rate, 0.0, 1.0) if settings.anneal_lr
@@ -128,7 +147,7 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
 
     # --- warm start: clone acslam's choices (policy and value) before PPO
     if checkpoint is None and settings.bc_episodes:
-        from train.imitation import clone, record
+        from .imitation import clone, record
 
         dataset = record(settings, settings.bc_episodes, out / "minari")
         stats = clone(model.policy, dataset, settings.gamma, settings.bc_epochs,
@@ -142,7 +161,11 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     # --- logging: TensorBoard (charts/, losses/, eval/) and a CSV of the same scalars
     tb = out / "tb" / name
     tb.mkdir(parents=True, exist_ok=True)
+    kept_columns, kept_rows = kept_progress(out, model.num_timesteps) if checkpoint else ([], "")
     formats = [TensorBoardOutputFormat(str(tb)), CSVOutputFormat(str(out / "progress.csv"))]
+    if kept_rows:  # SB3's writer starts the file anew: give it back the rows to the checkpoint
+        formats[1].file.write(kept_rows)
+        formats[1].keys = kept_columns
     model.set_logger(CleanRLLogger(str(tb), formats))
     formats[0].writer.add_text("hyperparameters", hyperparameter_table(settings))
     formats[0].writer.flush()
@@ -167,10 +190,11 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     wall = time.perf_counter() - start + wall_offset
     path = save(model, out / "model.zip", {**metadata, "timesteps": model.num_timesteps,
                                            "wall_s": wall})
+    shutil.copyfile(path, checkpoint_path(out / "checkpoints", model.num_timesteps))
     venv.close()
     print(f"[train] {model.num_timesteps} timesteps in {wall:.0f} s; model: {path}")
     try:
-        from train.plot import plot_run
+        from .plot import plot_run
 
         print(f"[train] learning curve: {plot_run(out)}")
     except ImportError as err:
@@ -178,14 +202,39 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     return path
 
 
+def _require_bc(settings: Settings) -> None:
+    """--bc-episodes needs Minari (the ``bc`` extra): say so before anything runs."""
+    if settings.bc_episodes and importlib.util.find_spec("minari") is None:
+        raise ConfigError("--bc-episodes records its dataset with Minari, which is not "
+                          "installed: pip install 'acslam-env[bc]' (from a checkout: "
+                          "pip install -e '.[bc]')")
+
+
+def _differences(settings: Settings, out: Path) -> list[str] | None:
+    """How ``settings`` differ from those of the run in ``out`` (None: it has no readable
+    settings.json)."""
+    try:
+        saved = Settings.from_saved(json.loads((out / "settings.json").read_text())["settings"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return setting_differences(dataclasses.asdict(settings), dataclasses.asdict(saved),
+                               ignored=("out", "resume", "overwrite"))
+
+
 def _resumed(settings: Settings, out: Path,
              given: set[str]) -> tuple[Settings, Path, str]:
     """The saved settings of the run in ``out``, its latest checkpoint and its run name."""
     saved = out / "settings.json"
+    if not saved.is_file():
+        raise ConfigError(f"--resume: {str(out)!r} holds no run (no settings.json); train "
+                          "without --resume first")
     checkpoint = latest_checkpoint(out / "checkpoints")
-    if not saved.is_file() or checkpoint is None:
-        raise ConfigError(f"--resume: {str(out)!r} has no settings.json and checkpoints/"
-                          "model_*.zip of an earlier run; train without --resume first")
+    if checkpoint is None:
+        raise ConfigError(f"--resume: {str(out)!r} holds a run (settings.json) but no "
+                          "checkpoint to continue from (checkpoints/model_*.zip): it stopped "
+                          "before its first one (--checkpoint-every; the final model is a "
+                          "checkpoint too, so a finished run always has one). Start it again "
+                          "with --overwrite")
     record = json.loads(saved.read_text())
     resumed = Settings.from_saved(record["settings"])
     ignored = sorted(given - {"timesteps", "resume", "out", "algorithm"})
@@ -194,7 +243,7 @@ def _resumed(settings: Settings, out: Path,
               f"{', '.join('--' + k.replace('_', '-') for k in ignored)}")
     if "timesteps" in given:
         resumed.timesteps = settings.timesteps
-    resumed.resume = True
+    resumed.resume, resumed.overwrite = True, False
     if resumed.algorithm != settings.algorithm:
         raise ConfigError(f"--resume: the run in {str(out)!r} trained {resumed.algorithm!r}, "
                           f"not {settings.algorithm!r}")

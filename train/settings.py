@@ -18,7 +18,7 @@ from typing import Any
 
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
-from acslam_env.wrappers.multi_map import REWARDS
+from acslam_env.wrappers.multi_map import REWARDS, parse_map_spec
 
 ALGORITHM_NAMES = ("ppo", "central")
 # Names a settings.json held before a setting was renamed, read as today's
@@ -52,8 +52,13 @@ class Settings:
     """output folder: settings.json, model.zip, checkpoints/, tb/ (TensorBoard), eval.csv,
     episodes.csv, baselines.csv, progress.csv, learning_curve.png"""
     resume: bool = False
-    """continue from the latest checkpoint in --out with its saved settings (--timesteps may
-    raise the total)"""
+    """continue the run in --out from its latest checkpoint (the final model.zip is one too),
+    with its saved settings (--timesteps may raise the total); its CSV logs are cut back to
+    that checkpoint"""
+    overwrite: bool = False
+    """delete the files of the run in --out (settings.json, model.zip, checkpoints/, tb/, the
+    CSV logs, ...) and train afresh; without it (or --resume) an --out holding a run is
+    refused"""
     max_time_s: float = 300.0
     """episode length [s] of simulated time (max_time_s)"""
     max_candidates: int = 32
@@ -193,6 +198,15 @@ class Settings:
                               "central training with --hand-points")
         if not self.map:
             raise ConfigError("--map needs at least one map spec")
+        if self.resume and self.overwrite:
+            raise ConfigError("--resume continues the run in --out, --overwrite deletes it: "
+                              "give one of them")
+        for option, specs in (("--map", self.map), ("--eval-maps", self.eval_maps)):
+            for spec in specs:
+                try:
+                    parse_map_spec(spec)
+                except ConfigError as err:
+                    raise ConfigError(f"{option}: {err}") from None
         self.env_settings()
 
     def env_settings(self) -> dict[str, Any]:

@@ -76,12 +76,12 @@ One module per section (``lidar``, ``mapping``, ``sim`` with ``profiler``, ``dec
 ``figures`` and ``episodes`` (the timed episode); ``runner`` runs them in order.
 """
 
-from evaluate.bench.common import FULL, QUICK, SECTIONS, Budget, machine_info
-from evaluate.bench.episodes import EpisodeStats, timed_episode, warm_up
-from evaluate.bench.figures import Figure, Report, Target
-from evaluate.bench.profiler import SHARE_PARTS, Profiler
-from evaluate.bench.runner import SECTION_FUNCTIONS, main, run
-from evaluate.bench.willow import child_main
+from .common import FULL, QUICK, SECTIONS, Budget, machine_info
+from .episodes import EpisodeStats, timed_episode, warm_up
+from .figures import Figure, Report, Target
+from .profiler import SHARE_PARTS, Profiler
+from .runner import SECTION_FUNCTIONS, main, run
+from .willow import child_main
 
 __all__ = [
     "FULL",

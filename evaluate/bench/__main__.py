@@ -1,5 +1,5 @@
 import sys
 
-from evaluate.bench import main
+from . import main
 
 sys.exit(main())

@@ -7,16 +7,16 @@ import math
 
 import numpy as np
 
-from evaluate import probes
-from evaluate.bench.common import (
+from .. import probes
+from .common import (
     SIM_MAP,
     SIM_ROBOTS,
     TARGET_ACSLAM_LATENCY_MS,
     Budget,
     coordinators,
 )
-from evaluate.bench.episodes import timed_episode
-from evaluate.bench.figures import Figure, Report, Target
+from .episodes import timed_episode
+from .figures import Figure, Report, Target
 
 
 def bench_decisions(budget: Budget, report: Report) -> None:

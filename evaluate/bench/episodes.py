@@ -9,9 +9,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from evaluate import probes
-from evaluate.bench.common import CHEAP_COORDINATOR, SEED, Budget, coordinators, make_env
-from evaluate.bench.figures import Report
+from .. import probes
+from .common import CHEAP_COORDINATOR, SEED, Budget, coordinators, make_env
+from .figures import Report
 
 
 @dataclass

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from acslam_env.sensors.lidar import reference_first_hit_cells
-from evaluate.bench.common import (
+
+from .common import (
     LIDAR_BEAMS,
     LIDAR_RANGE_M,
     SEED,
@@ -17,7 +18,7 @@ from evaluate.bench.common import (
     median,
     timed,
 )
-from evaluate.bench.figures import Figure, Report
+from .figures import Figure, Report
 
 
 def lidar_setup():

@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 
-from evaluate.bench.common import LIDAR_BEAMS, LIDAR_RANGE_M, SIM_MAP, Budget, free_poses, median
-from evaluate.bench.figures import Figure, Report
-from evaluate.bench.lidar import lidar_setup
+from .common import LIDAR_BEAMS, LIDAR_RANGE_M, SIM_MAP, Budget, free_poses, median
+from .figures import Figure, Report
+from .lidar import lidar_setup
 
 
 def bench_mapping(budget: Budget, report: Report) -> None:

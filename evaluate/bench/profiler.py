@@ -10,10 +10,10 @@ import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator, Sequence
 
-from evaluate import probes
-from evaluate.bench.common import SIM_MAP, SIM_ROBOTS, Budget
-from evaluate.bench.episodes import timed_episode
-from evaluate.bench.figures import Figure, Report
+from .. import probes
+from .common import SIM_MAP, SIM_ROBOTS, Budget
+from .episodes import timed_episode
+from .figures import Figure, Report
 
 # Parts of the time shares: key (a stage of ``probes.STAGES``, whose callables are timed, but
 # for the coordinator: its ``act``), label. Exclusive times.

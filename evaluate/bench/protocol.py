@@ -16,17 +16,17 @@ from __future__ import annotations
 
 import itertools
 
-from evaluate.bench.common import SEED, TARGET_PROTOCOL_WALL_S, Budget
-from evaluate.bench.figures import Figure, Report, Target
+from .common import SEED, TARGET_PROTOCOL_WALL_S, Budget
+from .figures import Figure, Report, Target
 
 PRESET = "paper"
 WORKERS = 2
 
 
 def bench_protocol(budget: Budget, report: Report) -> None:
-    from evaluate.episode import Job, run_job
-    from evaluate.jobs import map_label
-    from evaluate.presets import get_preset
+    from ..episode import Job, run_job
+    from ..jobs import map_label
+    from ..presets import get_preset
 
     preset = get_preset(PRESET)
     sample_s = min(budget.protocol_time_s, preset.time_s)

@@ -9,13 +9,14 @@ decisions/s = decisions / wall time of the steps (process start and the first re
 from __future__ import annotations
 
 import functools
+import importlib
 import multiprocessing
 import time
 from typing import Any
 
 import numpy as np
 
-from evaluate.bench.common import (
+from .common import (
     SEED,
     SIM_MAP,
     SIM_ROBOTS,
@@ -24,17 +25,20 @@ from evaluate.bench.common import (
     Budget,
     all_cores,
 )
-from evaluate.bench.figures import Figure, Report, Target
+from .figures import Figure, Report, Target
 
 VEC_ENVS = 2
+# train/ beside evaluate/, as imported: train.settings from a checkout, acslam_train.settings
+# once installed (pyproject.toml's package-dir maps acslam_evaluate and acslam_train).
+TRAIN_SETTINGS = __package__.replace("evaluate.bench", "train.settings")
 
 
 def central_env(time_s: float):
     """The central wrapper of ``python -m train central`` (its default settings) on ``SIM_MAP``
     with ``time_s`` [s] episodes; module level, so that ``SubprocVecEnv`` can pickle it."""
     from acslam_env.wrappers import CentralEnv, MultiMapEnv
-    from train.settings import Settings
 
+    Settings = importlib.import_module(TRAIN_SETTINGS).Settings
     settings = Settings(algorithm="central", map=[SIM_MAP], robots=SIM_ROBOTS, max_time_s=time_s)
     return CentralEnv(MultiMapEnv(settings.map, reward=settings.reward,
                                   **settings.env_settings()))

@@ -11,7 +11,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from evaluate.bench.common import (
+from .common import (
     FULL,
     QUICK,
     SECTIONS,
@@ -21,16 +21,16 @@ from evaluate.bench.common import (
     machine_info,
     one_core,
 )
-from evaluate.bench.decisions import bench_decisions
-from evaluate.bench.episodes import warm_up
-from evaluate.bench.figures import Report
-from evaluate.bench.lidar import bench_lidar
-from evaluate.bench.mapping import bench_mapping
-from evaluate.bench.protocol import bench_protocol
-from evaluate.bench.rl import bench_rl
-from evaluate.bench.scaling import bench_scaling
-from evaluate.bench.sim import bench_sim
-from evaluate.bench.willow import bench_willow
+from .decisions import bench_decisions
+from .episodes import warm_up
+from .figures import Report
+from .lidar import bench_lidar
+from .mapping import bench_mapping
+from .protocol import bench_protocol
+from .rl import bench_rl
+from .scaling import bench_scaling
+from .sim import bench_sim
+from .willow import bench_willow
 
 SECTION_FUNCTIONS: dict[str, Callable[[Budget, Report], None]] = {
     "lidar": bench_lidar, "mapping": bench_mapping, "sim": bench_sim,
@@ -69,7 +69,7 @@ def run(quick: bool = False, sections: Sequence[str] = SECTIONS,
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m evaluate bench", description=sys.modules["evaluate.bench"].__doc__,
+        prog="python -m evaluate bench", description=sys.modules[__package__].__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true",
                         help="fewer runs, shorter episodes (under a minute; the CI smoke test)")

@@ -8,15 +8,15 @@ from typing import Any
 
 import numpy as np
 
-from evaluate.bench.common import (
+from .common import (
     SIM_ROBOTS,
     TARGET_MAP_RATIO,
     TARGET_ROBOTS_RATIO,
     Budget,
     median,
 )
-from evaluate.bench.episodes import timed_episode
-from evaluate.bench.figures import Figure, Report, Target
+from .episodes import timed_episode
+from .figures import Figure, Report, Target
 
 SCALING_ROBOTS = (1, 2, 4, 8, 16)
 SCALING_ROBOTS_MAP = "office"

@@ -3,7 +3,7 @@ the share of time of each part (``evaluate.bench.profiler``)."""
 
 from __future__ import annotations
 
-from evaluate.bench.common import (
+from .common import (
     CHEAP_COORDINATOR,
     SIM_MAP,
     SIM_ROBOTS,
@@ -12,9 +12,9 @@ from evaluate.bench.common import (
     Budget,
     median,
 )
-from evaluate.bench.episodes import timed_episode
-from evaluate.bench.figures import Figure, Report, Target
-from evaluate.bench.profiler import bench_shares
+from .episodes import timed_episode
+from .figures import Figure, Report, Target
+from .profiler import bench_shares
 
 
 def bench_sim(budget: Budget, report: Report) -> None:

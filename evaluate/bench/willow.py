@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from evaluate.bench.common import (
+from .common import (
     REPO_ROOT,
     SEED,
     TARGET_WILLOW_PEAK_MIB,
@@ -23,10 +23,11 @@ from evaluate.bench.common import (
     median,
     peak_rss_mib,
 )
-from evaluate.bench.episodes import timed_episode
-from evaluate.bench.figures import Figure, Report, Target
+from .episodes import timed_episode
+from .figures import Figure, Report, Target
 
-CHILD_CODE = ("import sys; from evaluate.bench.willow import child_main; "
+# This package's name as imported (evaluate from a checkout, acslam_evaluate once installed).
+CHILD_CODE = (f"import sys; from {__package__}.willow import child_main; "
               "sys.exit(child_main(sys.argv[1:]))")
 
 
