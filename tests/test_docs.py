@@ -89,6 +89,37 @@ def test_models_table_lists_every_model():
     assert listed == shipped
 
 
+def test_every_model_has_an_evaluation_command_with_its_settings():
+    """docs/training.md gives, for each models/*.zip, a ready python -m evaluate command whose
+    robots, coordination, time and env settings are those the model was trained with."""
+    import shlex
+
+    from policies.rl import read_metadata
+
+    page = _page("training.md").replace("\\\n", " ")
+    commands = {}
+    for line in page.splitlines():
+        words = shlex.split(line) if line.startswith("python -m evaluate ") else []
+        for word in words:
+            if word.startswith("rl:models/"):
+                commands[word.removeprefix("rl:models/")] = words
+    assert set(commands) == {path.name for path in (ROOT / "models").glob("*.zip")}
+    for name, words in commands.items():
+        settings = read_metadata(ROOT / "models" / name)["settings"]
+
+        def after(flag, words=words):
+            rest = words[words.index(flag) + 1:]
+            return next(iter([rest[:i] for i, w in enumerate(rest) if w.startswith("--")]),
+                        rest)
+
+        assert after("--robots") == [str(settings["num_robots"])], name
+        assert after("--coordination") == [settings["coordination"]], name
+        assert float(after("--time")[0]) == settings["max_time_s"], name
+        env = dict(item.split("=", 1) for item in after("--env"))
+        assert int(env.pop("max_candidates")) == settings["max_candidates"], name
+        assert env == ({"profile": settings["profile"]} if "profile" in settings else {}), name
+
+
 def test_paper_preset_methods_are_the_documented_ones():
     methods = PRESETS["paper"].methods
     listed = ", ".join(f"`{m}`" for m in methods[:-1]) + f" and `{methods[-1]}`"

@@ -19,7 +19,7 @@ from evaluate import cli
 from evaluate.episode import Job, parse_method, run_job
 from evaluate.jobs import build_jobs
 from evaluate.paper_comparison import claims, paper_comparison
-from evaluate.report import busy_time_s, compute_line
+from evaluate.report import busy_time_s, compute_line, duration_text
 from evaluate.statistics import mann_whitney, summary
 from evaluate.store import EpisodeLog, OutputError
 from evaluate.sweep import run_sweep
@@ -269,7 +269,7 @@ def test_wall_time_of_a_resumed_sweep_leaves_out_the_gap():
                for s, w, pid in [(0, 10.0, 1), (5, 10.0, 2), (20, 5.0, 3)]]
     line = compute_line(records)
     assert "in 3 worker processes" in line
-    assert f"{25 / 3600:.2f} h of worker time" in line and f"{20 / 3600:.2f} h of wall" in line
+    assert "25 s of worker time" in line and "20 s of wall time" in line  # not "0.01 h"
 
 
 def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
@@ -379,3 +379,7 @@ def test_management_usage_and_reduction():
     assert rad_usage([1.0, 1.25, 1.5, 2.0]) == pytest.approx(
         {"1.00": 0.25, "1.25": 0.25, ">=1.50": 0.5})
     assert all(math.isnan(v) for v in rad_usage([]).values())
+
+
+def test_durations_read_in_seconds_minutes_or_hours():
+    assert [duration_text(s) for s in (42, 750, 11520)] == ["42 s", "12.5 min", "3.20 h"]

@@ -52,8 +52,8 @@ def _train(args: list[str]) -> None:
         from .run import train
     except ImportError as err:
         raise ConfigError(f"python -m train needs the rl extra (torch, stable-baselines3, "
-                          f"sb3-contrib, supersuit): pip install 'acslam-env[rl]' (from a checkout: "
-                          f"pip install -e '.[rl]'; {err})") from err
+                          f"sb3-contrib, supersuit): pip install 'acslam-env[rl]' (from a "
+                          f"checkout: pip install -e '.[rl]'; {err})") from err
     train(settings, given)
 
 
