@@ -12,7 +12,8 @@ import numpy as np
 import acslam_env
 import policies
 from acslam_env.rendering import draw_robot_map
-from evaluate import probes
+
+from . import probes
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -49,7 +49,8 @@ import policies
 from acslam_env.slam import linear_solvers
 from acslam_env.slam.normal_equations import SystemPattern, chi2_of, edge_errors
 from acslam_env.slam.pose_graph import PoseGraph
-from evaluate.episode import make_coordinator
+
+from .episode import make_coordinator
 
 
 @dataclass(frozen=True)

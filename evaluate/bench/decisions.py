@@ -10,16 +10,16 @@ import math
 
 import numpy as np
 
-from evaluate import probes
-from evaluate.bench.common import (
+from .. import probes
+from .common import (
     SIM_MAP,
     SIM_ROBOTS,
     TARGET_ACSLAM_LATENCY_MS,
     Budget,
     coordinators,
 )
-from evaluate.bench.episodes import EpisodeStats, timed_episode
-from evaluate.bench.figures import Figure, Report, Target
+from .episodes import EpisodeStats, timed_episode
+from .figures import Figure, Report, Target
 
 COARSE_PLANNER_RESOLUTION_M = 0.2  # the coarse grid compared with the map's own (0.05 m)
 

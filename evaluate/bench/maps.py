@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from evaluate.bench.common import SIM_MAP, SIM_ROBOTS, Budget, median
-from evaluate.bench.episodes import timed_episode
-from evaluate.bench.figures import Figure, Report
+from .common import SIM_MAP, SIM_ROBOTS, Budget, median
+from .episodes import timed_episode
+from .figures import Figure, Report
 
 
 def _merge_and_frontiers_s(sim: Any, incremental: bool) -> tuple[float, float]:
