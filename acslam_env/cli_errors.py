@@ -17,12 +17,15 @@ Exit statuses:
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 
 from acslam_env.errors import ACSlamError
 
-__all__ = ["EXIT_INTERRUPTED", "EXIT_OUTPUT", "EXIT_USAGE", "run_command"]
+__all__ = [
+    "EXIT_INTERRUPTED", "EXIT_OUTPUT", "EXIT_USAGE", "program_name", "run_command",
+]
 
 EXIT_OUTPUT, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
@@ -54,6 +57,13 @@ def run_command(command: Callable[[], int | None], *,
             raise
         print(f"\n{interrupted}", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def program_name(module: str) -> str:
+    """How the user called the command, for its usage line: the console script
+    (``acslam-evaluate``, ``acslam-train``) or ``python -m MODULE`` from a checkout."""
+    script = os.path.basename(sys.argv[0]) if sys.argv else ""
+    return script if script.startswith("acslam-") else f"python -m {module}"
 
 
 def _print_error(message: object) -> None:

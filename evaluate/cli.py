@@ -52,7 +52,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from acslam_env.cli_errors import run_command
+from acslam_env.cli_errors import program_name, run_command
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ACSlamError, ConfigError
 
@@ -72,7 +72,7 @@ EXIT_SOME_FAILED, EXIT_ALL_FAILED = 3, 4  # some / every episode of the sweep fa
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m evaluate", description=__doc__,
+        prog=program_name("evaluate"), description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("preset", nargs="?", default="quick", choices=tuple(PRESETS),
                         help="sweep preset (default: quick)")
@@ -128,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _subcommand(name: str, rest: list[str]) -> int:
     if name in MODULE_SUBCOMMANDS:
         return run_command(lambda: _run_module(MODULE_SUBCOMMANDS[name], rest))
-    parser = argparse.ArgumentParser(prog="python -m evaluate report",
+    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} report",
                                      description="Rebuild DIR/report.md and its figures from "
                                                  "DIR/episodes.jsonl.")
     parser.add_argument("dir", type=Path)

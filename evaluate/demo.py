@@ -12,6 +12,7 @@ import cv2
 
 import acslam_env
 import policies
+from acslam_env.cli_errors import program_name
 
 
 def run(map_name: str, robots: int, time_s: float, seed: int, out: Path) -> None:
@@ -41,7 +42,7 @@ def run(map_name: str, robots: int, time_s: float, seed: int, out: Path) -> None
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m evaluate demo", description=__doc__)
+    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} demo", description=__doc__)
     parser.add_argument("--map", default="small", help="preset name or map_server yaml")
     parser.add_argument("--robots", type=int, default=2)
     parser.add_argument("--time", type=float, default=300.0, help="simulated seconds")

@@ -12,12 +12,13 @@ from pathlib import Path
 import cv2
 
 import acslam_env
+from acslam_env.cli_errors import program_name
 from acslam_env.rendering import map_image
 from acslam_env.world import load_world
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m evaluate maps", description=__doc__)
+    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} maps", description=__doc__)
     parser.add_argument("maps", nargs="*", help="preset names or map_server yaml paths")
     parser.add_argument("--out", type=Path, default=Path("out") / "floor_plans")
     args = parser.parse_args(argv)

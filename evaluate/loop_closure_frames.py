@@ -11,13 +11,14 @@ import numpy as np
 
 import acslam_env
 import policies
+from acslam_env.cli_errors import program_name
 from acslam_env.rendering import draw_robot_map
 
 from . import probes
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m evaluate loop_closure_frames",
+    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} loop_closure_frames",
                                      description=__doc__)
     parser.add_argument("--map", default="hospital")
     parser.add_argument("--robots", type=int, default=3)

@@ -46,6 +46,7 @@ import scipy.sparse.linalg as spla
 
 import acslam_env
 import policies
+from acslam_env.cli_errors import program_name
 from acslam_env.slam import linear_solvers
 from acslam_env.slam.normal_equations import SystemPattern, chi2_of, edge_errors
 from acslam_env.slam.pose_graph import PoseGraph
@@ -291,7 +292,7 @@ def compare_solvers(problems: list[Problem],
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m evaluate pose_graph_backends",
+    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} pose_graph_backends",
                                      description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--map", default="willow_garage", help="map name or map_server yaml")

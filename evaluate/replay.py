@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 import acslam_env
-from acslam_env.cli_errors import run_command
+from acslam_env.cli_errors import program_name, run_command
 from acslam_env.errors import ConfigError
 from acslam_env.rendering import CANDIDATE_COLOUR, LOOP_EDGE_COLOUR, ROBOT_COLOURS
 
@@ -199,7 +199,7 @@ def record(out: Path, map: str = "aws_hospital", robots: int = 3, method: str = 
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m evaluate replay", description=__doc__,
+    p = argparse.ArgumentParser(prog=f"{program_name('evaluate')} replay", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--map", default="aws_hospital",
                    help="map name (acslam_env.presets()) or map_server yaml (default: "

@@ -26,6 +26,7 @@ import numpy as np
 
 import acslam_env
 import policies
+from acslam_env.cli_errors import program_name
 from acslam_env.geometry import compose, relative, wrap_angle
 from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.slam.pose_graph import PoseGraph
@@ -94,7 +95,7 @@ def median_s(fn, runs: int = 5) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m evaluate slam_benchmark",
+    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} slam_benchmark",
                                      description=__doc__)
     parser.add_argument("--maps", nargs="*", default=["hospital", "willow_garage"],
                         help="map names or map_server yaml paths")

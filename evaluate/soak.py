@@ -40,6 +40,7 @@ import numpy as np
 
 import acslam_env
 import policies
+from acslam_env.cli_errors import program_name
 from acslam_env.testing import COVERAGE_DROP_TOLERANCE, InvariantError, check_episode_invariants
 from acslam_env.world import generate_floorplan
 from acslam_env.world.map_loader import save_map
@@ -298,7 +299,7 @@ def summary(report: SoakReport, warmup: int, bound_mb: float) -> tuple[str, bool
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m evaluate soak",
+    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} soak",
                                      description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=30, help="number of episodes")

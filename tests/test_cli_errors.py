@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 from acslam_env.cli_errors import EXIT_INTERRUPTED, EXIT_OUTPUT, EXIT_USAGE, run_command
@@ -66,3 +68,12 @@ def test_ray_rollouts_bad_settings_exit_with_status_2(capsys):
     assert ray_rollouts.main(["--workers", "3", "--frames-per-batch", "200"]) == EXIT_USAGE
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "multiple of --workers" in err
+
+
+def test_the_usage_line_names_the_command_the_user_typed(monkeypatch):
+    from acslam_env.cli_errors import program_name
+
+    monkeypatch.setattr(sys, "argv", ["/venv/bin/acslam-evaluate", "--help"])
+    assert program_name("evaluate") == "acslam-evaluate"
+    monkeypatch.setattr(sys, "argv", ["/repo/evaluate/__main__.py", "--help"])
+    assert program_name("evaluate") == "python -m evaluate"

@@ -25,7 +25,7 @@ as ``acslam_train``, never as a top-level ``train``).
 
 import sys
 
-from acslam_env.cli_errors import run_command
+from acslam_env.cli_errors import program_name, run_command
 from acslam_env.errors import ConfigError
 
 from .settings import Settings, parse
@@ -62,7 +62,7 @@ def _plot(args: list[str]) -> int:
     from pathlib import Path
 
     parser = argparse.ArgumentParser(
-        prog="python -m train plot",
+        prog=f"{program_name('train')} plot",
         description="Draw the learning curve of a python -m train output folder (its eval.csv, "
                     "episodes.csv and baselines.csv) to DIR/learning_curve.png.")
     parser.add_argument("dir", type=Path, help="the output folder of a run (--out)")

@@ -57,7 +57,7 @@ from torchrl.collectors.distributed import RayCollector
 from torchrl.envs import TransformedEnv
 from torchrl.modules import ProbabilisticActor
 
-from acslam_env.cli_errors import run_command
+from acslam_env.cli_errors import program_name, run_command
 from acslam_env.errors import ConfigError
 
 from . import marl
@@ -158,7 +158,7 @@ def run(settings: RaySettings) -> Path:
 
 def parse(argv: list[str] | None = None) -> RaySettings:
     """Settings from the command line (validated)."""
-    return marl.parse(argv, RaySettings, prog="python -m train.ray_rollouts",
+    return marl.parse(argv, RaySettings, prog=program_name("train.ray_rollouts"),
                       description="IPPO / MAPPO on acslam_env, rollouts from Ray actors "
                                   "(TorchRL's RayCollector), the PPO update in this process.")
 

@@ -16,6 +16,7 @@ import textwrap
 from dataclasses import dataclass, field
 from typing import Any
 
+from acslam_env.cli_errors import program_name
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.wrappers.multi_map import REWARDS, parse_map_spec
@@ -237,7 +238,7 @@ def field_docs(cls: type) -> dict[str, str]:
 def parser() -> argparse.ArgumentParser:
     """The command line of ``python -m train ppo|central``."""
     p = argparse.ArgumentParser(
-        prog="python -m train",
+        prog=program_name("train"),
         description="Train an RL coordinator on acslam_env (Stable-Baselines3). "
                     "`python -m train plot DIR` draws a run's learning curve.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)

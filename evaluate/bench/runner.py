@@ -11,6 +11,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from acslam_env.cli_errors import program_name
+
 from .common import (
     FULL,
     QUICK,
@@ -70,7 +72,7 @@ def run(quick: bool = False, sections: Sequence[str] = SECTIONS,
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m evaluate bench", description=sys.modules[__package__].__doc__,
+        prog=f"{program_name('evaluate')} bench", description=sys.modules[__package__].__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true",
                         help="fewer runs, shorter episodes (under a minute; the CI smoke test)")
