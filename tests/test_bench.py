@@ -154,3 +154,23 @@ def test_a_child_s_peak_memory_is_its_own_not_its_parent_s():
     assert ballast.sum() > 0
     assert inherited >= 300  # the quirk the figure must not read
     assert 5 < own < 250  # Python, NumPy, OpenCV and the package, not the parent's 300 MiB
+
+
+def test_env_settings_reach_every_bench_env_and_a_bad_one_is_refused(capsys):
+    from evaluate.bench import common, runner
+    from evaluate.cli import main as evaluate_main
+
+    common.set_env_overrides({"planner_resolution_m": 0.2})
+    try:
+        env = common.make_env("small", 2, 10.0)
+        assert env.unwrapped.config.planner_resolution_m == 0.2
+        # A section's own setting wins over the run's.
+        env = common.make_env("small", 2, 10.0, planner_resolution_m=None)
+        assert env.unwrapped.config.planner_resolution_m is None
+    finally:
+        common.set_env_overrides({})
+    assert common.env_overrides() == {}
+    assert runner._parser().parse_args(["--env", "pose_graph_solver=ldlt"]).env == [
+        "pose_graph_solver=ldlt"]
+    assert evaluate_main(["bench", "--only", "lidar", "--env", "no_such_setting=1"]) == 2
+    assert "no_such_setting" in capsys.readouterr().err

@@ -189,12 +189,28 @@ def free_poses(world, count: int, rng: np.random.Generator) -> np.ndarray:
     return np.stack([x, y, rng.uniform(-np.pi, np.pi, size=count)], axis=1)
 
 
+# Env settings every env of this run takes (``--env NAME=VALUE``), so that one setting's speed
+# is measured against the defaults with the same benchmark; a section's own settings win.
+_ENV_OVERRIDES: dict[str, Any] = {}
+
+
+def set_env_overrides(settings: dict[str, Any]) -> None:
+    """The ``--env`` settings of this run (checked by building an env at once)."""
+    _ENV_OVERRIDES.clear()
+    _ENV_OVERRIDES.update(settings)
+
+
+def env_overrides() -> dict[str, Any]:
+    return dict(_ENV_OVERRIDES)
+
+
 def make_env(map_spec: str, robots: int, time_s: float, **settings: Any):
-    """The benchmark's env: ``slam="pose_graph"``, ``time_s`` [s] of simulated time."""
+    """The benchmark's env: ``slam="pose_graph"``, ``time_s`` [s] of simulated time, the run's
+    ``--env`` settings, then ``settings``."""
     import acslam_env
 
     return acslam_env.parallel_env(map=map_spec, num_robots=robots, slam="pose_graph",
-                                   max_time_s=time_s, **settings)
+                                   max_time_s=time_s, **{**_ENV_OVERRIDES, **settings})
 
 
 def coordinators() -> list[str]:

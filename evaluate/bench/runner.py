@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from acslam_env.cli_errors import program_name
+from acslam_env.cli_settings import parse_env_settings
 
 from .common import (
     FULL,
@@ -22,6 +23,7 @@ from .common import (
     load_average,
     machine_info,
     one_core,
+    set_env_overrides,
 )
 from .decisions import bench_decisions
 from .episodes import warm_up
@@ -42,8 +44,15 @@ SECTION_FUNCTIONS: dict[str, Callable[[Budget, Report], None]] = {
 
 
 def run(quick: bool = False, sections: Sequence[str] = SECTIONS,
-        out: Callable[[str], None] = print, willow_map: Path = WILLOW_YAML) -> dict[str, Any]:
-    """Run the benchmark; returns the JSON object (see the module docstring)."""
+        out: Callable[[str], None] = print, willow_map: Path = WILLOW_YAML,
+        env: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run the benchmark; returns the JSON object (see the module docstring). ``env``: settings
+    every env of the run takes (``--env``)."""
+    import acslam_env
+
+    env = dict(env or {})
+    acslam_env.parallel_env(**env)  # a bad setting fails here, before any figure
+    set_env_overrides(env)
     budget = QUICK if quick else FULL
     report = Report(quick, out)
     started = time.perf_counter()
@@ -51,7 +60,8 @@ def run(quick: bool = False, sections: Sequence[str] = SECTIONS,
         machine = machine_info(cpu)
         out(f"acslam-env benchmark{' (--quick: shortened figures are marked *)' if quick else ''}"
             f"\n  {machine['cpu']}, {machine['cores']} cores, pinned to cpu {cpu}; python "
-            f"{machine['python']}, numpy {machine['numpy']}, numba {machine['numba']}")
+            f"{machine['python']}, numpy {machine['numpy']}, numba {machine['numba']}"
+            + (f"\n  env settings: {' '.join(f'{k}={v}' for k, v in env.items())}" if env else ""))
         if set(sections) - {"lidar", "mapping", "willow"}:
             warm_up(budget, report)
         for name in SECTIONS:
@@ -65,7 +75,7 @@ def run(quick: bool = False, sections: Sequence[str] = SECTIONS,
         f"{machine['load_average_at_end']} at the end ({machine['cores']} cores; the benchmark "
         "itself accounts for about 1, more means other work shared the machine)")
     return {"benchmark": "acslam-env bench", "quick": quick, "machine": machine,
-            "settings": asdict(budget), "sections": list(sections), "total_s": total,
+            "env": env, "settings": asdict(budget), "sections": list(sections), "total_s": total,
             "figures": {k: f.to_json() for k, f in report.figures.items()},
             "missing": report.missing, "share_by_method": report.methods}
 
@@ -81,13 +91,19 @@ def _parser() -> argparse.ArgumentParser:
                         help=f"run only these sections ({', '.join(SECTIONS)})")
     parser.add_argument("--willow-map", type=Path, default=WILLOW_YAML, metavar="YAML",
                         help="map of the 1200 s episode (default: %(default)s)")
+    parser.add_argument("--env", nargs="+", default=[], metavar="NAME=VALUE",
+                        help="env settings every episode of the sim, decisions, maps, scaling "
+                             "and willow sections takes, to measure a setting against the "
+                             "defaults, e.g. --env planner_resolution_m=0.2 "
+                             "pose_graph_solver=ldlt (a section's own settings win)")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m evaluate bench ARGS``; returns the exit status."""
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    result = run(quick=args.quick, sections=args.only or SECTIONS, willow_map=args.willow_map)
+    result = run(quick=args.quick, sections=args.only or SECTIONS, willow_map=args.willow_map,
+                 env=parse_env_settings(args.env))
     if args.json is not None:
         try:
             args.json.parent.mkdir(parents=True, exist_ok=True)

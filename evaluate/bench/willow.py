@@ -19,9 +19,11 @@ from .common import (
     TARGET_WILLOW_WALL_S,
     WILLOW_YAML,
     Budget,
+    env_overrides,
     make_env,
     median,
     peak_rss_mib,
+    set_env_overrides,
 )
 from .episodes import timed_episode
 from .figures import Figure, Report, Target
@@ -39,6 +41,7 @@ def child_main(argv: Sequence[str]) -> int:
     import policies
 
     spec = json.loads(argv[0])
+    set_env_overrides(spec["env"])
     if spec["warmup_time_s"] > 0:
         timed_episode("small", spec["robots"], spec["warmup_time_s"],
                     coordinator=spec["coordinator"], done_coverage=0.99)
@@ -78,7 +81,8 @@ def bench_willow(budget: Budget, report: Report, yaml_path: Path = WILLOW_YAML) 
                    f"{' (shortened: --quick; targets not judged)' if short else ''}, "
                    "in a child process")
     spec = {"map": str(yaml_path), "robots": 3, "time_s": budget.willow_time_s,
-            "coordinator": "acslam", "seed": SEED, "warmup_time_s": budget.warmup_time_s}
+            "coordinator": "acslam", "seed": SEED, "warmup_time_s": budget.warmup_time_s,
+            "env": env_overrides()}
     results: list[dict[str, Any]] = []
     note = ""
     if not yaml_path.exists():
