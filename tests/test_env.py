@@ -40,7 +40,9 @@ def test_aec_api():
 
 def test_render(monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    render_test(lambda render_mode=None: acslam_env.env(render_mode=render_mode, **SHORT))
+    # render_test tries render_mode='human' too, which on Agg says it shows nothing.
+    with pytest.warns(UserWarning, match="render_mode='human' shows nothing"):
+        render_test(lambda render_mode=None: acslam_env.env(render_mode=render_mode, **SHORT))
 
 
 @pytest.mark.parametrize("robots", [1, 2, 3])

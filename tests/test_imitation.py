@@ -55,6 +55,9 @@ def test_the_expert_hands_the_management_count_and_takes_the_best_reward():
     np.testing.assert_array_equal(expert.assigned_xy_m[0], base.decision.candidates.xy_m[goal])
 
 
+# minari's DataCollector drops its TemporaryDirectory objects (rmtree, not cleanup()): a
+# ResourceWarning, shown only under -W default.
+@pytest.mark.filterwarnings("ignore:Implicitly cleaning up <TemporaryDirectory:ResourceWarning")
 def test_a_recorded_minari_dataset_is_cloned_by_the_policy(tmp_path):
     from sb3_contrib import MaskablePPO
 

@@ -19,10 +19,12 @@ from acslam_env.world import (
     generate_floorplan,
     sample_start_poses,
 )
-from acslam_env.world.map_loader import save_map
+from acslam_env.world.map_loader import MapSanityWarning, save_map
 from evaluate import soak
 
 RES = 0.05
+# What load_map says of a map with no outer wall (acslam_env.world.map_loader).
+NO_OUTER_WALL = "touches the image's border"
 # See tests/test_soak.py: coverage dips by a little when scans from drifted poses remap cells.
 COVERAGE_DROP_TOLERANCE = soak.DEFAULT_COVERAGE_DROP_TOLERANCE
 
@@ -151,7 +153,8 @@ def test_a_map_that_is_all_free_is_explored_to_its_edge(tmp_path):
     # No wall at all: the map's edge is the only boundary (the lidar and the robots treat
     # it as a wall).
     grid = OccupancyGrid(np.zeros((240, 320), dtype=np.int8), RES)
-    env, checker = episode(map_file(tmp_path, grid), num_robots=2, max_time_s=200.0)
+    with pytest.warns(MapSanityWarning, match=NO_OUTER_WALL):
+        env, checker = episode(map_file(tmp_path, grid), num_robots=2, max_time_s=200.0)
     assert checker.terminated and checker.coverage > 0.95
     assert env.unwrapped.sim.time_s < 200.0
 
@@ -159,8 +162,9 @@ def test_a_map_that_is_all_free_is_explored_to_its_edge(tmp_path):
 def test_a_coarse_all_free_map_far_from_the_origin(tmp_path):
     # 0.5 m cells, 20 x 15 m, its corner at (-5000, 12345) m: frames far from (0, 0).
     grid = OccupancyGrid(np.zeros((30, 40), dtype=np.int8), 0.5, (-5000.0, 12345.0))
-    env, checker = episode(map_file(tmp_path, grid), "acslam", num_robots=2,
-                           max_time_s=100.0)
+    with pytest.warns(MapSanityWarning, match=NO_OUTER_WALL):
+        env, checker = episode(map_file(tmp_path, grid), "acslam", num_robots=2,
+                               max_time_s=100.0)
     assert checker.coverage > 0.9
     x, y = env.unwrapped.sim.robots[0].true_pose[:2]
     assert -5000.0 < x < -4980.0 and 12345.0 < y < 12360.0
@@ -202,7 +206,8 @@ def test_a_procedural_office_of_8000_m2(tmp_path):
     (np.zeros((30, 30), dtype=np.int8), 0.005),  # 15 cm of floor
 ])
 def test_maps_smaller_than_a_robot_are_a_clear_error_at_reset(tmp_path, cells, resolution_m):
-    path = map_file(tmp_path, OccupancyGrid(cells, resolution_m))
+    walled = np.pad(cells, 1, constant_values=OCCUPIED)
+    path = map_file(tmp_path, OccupancyGrid(walled, resolution_m))
     with pytest.raises(acslam_env.ConfigError, match="room for a robot"):
         acslam_env.parallel_env(map=path, num_robots=1).reset(seed=0)
 

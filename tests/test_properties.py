@@ -55,6 +55,8 @@ grids = st.integers(1, 24).flatmap(lambda h: st.integers(1, 24).flatmap(
 finite = st.floats(allow_nan=False, allow_infinity=False)
 
 
+# Random grids are mostly free to their border, which the sanity check rightly warns about.
+@pytest.mark.filterwarnings("ignore::acslam_env.world.MapSanityWarning")
 @FAST
 @given(cells=grids, resolution=st.floats(1e-4, 100.0), ox=st.floats(-1e7, 1e7),
        oy=st.floats(-1e7, 1e7))
@@ -122,6 +124,8 @@ def problems(meta: dict) -> list[str]:
     return bad
 
 
+# Random negate, thresholds and modes can read IMAGE's walls as free space: the check warns.
+@pytest.mark.filterwarnings("ignore::acslam_env.world.MapSanityWarning")
 @settings(max_examples=300, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())

@@ -224,7 +224,14 @@ def test_coverage_time_return_is_the_time_weighted_coverage_gain():
     assert expected > 0 and total == pytest.approx(expected, abs=1e-9)
 
 
+# The candidate and self features are unbounded on purpose (lengths and positions in m);
+# gymnasium's check_env calls infinite bounds "probably too low / too high".
+UNBOUNDED_FEATURES = pytest.mark.filterwarnings(
+    "ignore:.*A Box observation space (minimum|maximum) value is:UserWarning")
+
+
 @pytest.mark.parametrize("coordination", ["sync", "async"])
+@UNBOUNDED_FEATURES
 def test_central_env_passes_check_env_and_always_has_an_action(coordination):
     env = CentralEnv(MultiMapEnv(["small"], reward="coverage", coordination=coordination,
                                  **FAST))
@@ -264,6 +271,7 @@ def test_handed_rows_take_the_most_unknown_reachable_points_ties_by_path():
         np.testing.assert_array_equal(mask, np.arange(32) < allowed_counts)
 
 
+@UNBOUNDED_FEATURES
 def test_handing_points_charges_the_server_per_point_and_waits_for_its_answer():
     env = CentralEnv(hand_points=True, map="small", num_robots=2, max_time_s=120.0,
                      profile="ahmed2024", slam="perfect", lidar_beams=90)

@@ -58,6 +58,12 @@ TINY_EXPECTED = np.array(
     ],
     dtype=np.int8,
 )
+# TINY inside a border of unknown (205, a wall): a sane map, for tests about anything but pixels.
+TINY_WALLED = np.pad(TINY, 1, constant_values=205)
+# The loader's pixel tests read images a few pixels wide, free to their border: the sanity
+# check warns on such a map by design (its own tests are in tests/test_map_sanity.py).
+READS_A_TINY_IMAGE = pytest.mark.filterwarnings(
+    "ignore:map .*touches the image's border:acslam_env.world.MapSanityWarning")
 
 
 def write_pgm(path: Path, image: np.ndarray) -> None:
@@ -96,6 +102,7 @@ def write_map(
 # --- map loader ---------------------------------------------------------------------------
 
 
+@READS_A_TINY_IMAGE
 def test_tiny_map_cells_origin_and_resolution(tmp_path: Path) -> None:
     grid = load_map(write_map(tmp_path))
     assert grid.cells.dtype == np.int8
@@ -116,6 +123,7 @@ def test_tiny_map_cells_origin_and_resolution(tmp_path: Path) -> None:
     np.testing.assert_allclose(grid.cell_to_world(np.array([0, 0])), [-0.75, 2.25])
 
 
+@READS_A_TINY_IMAGE
 def test_wall_in_top_image_row_lands_in_last_grid_row(tmp_path: Path) -> None:
     image = np.full((5, 3), 254, dtype=np.uint8)
     image[0, :] = 0
@@ -124,6 +132,7 @@ def test_wall_in_top_image_row_lands_in_last_grid_row(tmp_path: Path) -> None:
     assert np.all(grid.cells[:-1] == FREE)
 
 
+@READS_A_TINY_IMAGE
 def test_negate_inverts_the_reading(tmp_path: Path) -> None:
     # negate: p = v / 255, free when v / 255 < 0.196, i.e. v <= 49: only the 0 pixels (the whole
     # top image row and the bottom-right pixel) are free.
@@ -134,6 +143,7 @@ def test_negate_inverts_the_reading(tmp_path: Path) -> None:
     np.testing.assert_array_equal(grid.cells, expected)
 
 
+@READS_A_TINY_IMAGE
 def test_explicit_trinary_and_scale_modes_agree_on_grey(tmp_path: Path) -> None:
     # Scale only differs from trinary in the unknown band, which a ground truth makes a wall.
     trinary = load_map(write_map(tmp_path, name="a", mode="trinary"))
@@ -142,6 +152,7 @@ def test_explicit_trinary_and_scale_modes_agree_on_grey(tmp_path: Path) -> None:
     np.testing.assert_array_equal(scale.cells, TINY_EXPECTED)
 
 
+@READS_A_TINY_IMAGE
 def test_raw_mode_reads_percent(tmp_path: Path) -> None:
     # raw: the pixel is the occupancy in percent, free when v / 100 < 0.196: 0, 10 and 19 are
     # free, 20 (0.2), 100 and 255 (unknown) are walls.
@@ -150,6 +161,7 @@ def test_raw_mode_reads_percent(tmp_path: Path) -> None:
     np.testing.assert_array_equal(grid.cells[0], [F, F, F, W, W, W])
 
 
+@READS_A_TINY_IMAGE
 def test_colour_and_alpha_images(tmp_path: Path) -> None:
     # BGR: (0, 255, 255) mean 170, p = 85 / 255 = 0.33: wall; (255, 255, 200) mean 236,
     # p = 0.075: free; grey 254: free.
@@ -170,11 +182,11 @@ def test_colour_and_alpha_images(tmp_path: Path) -> None:
 
 
 def test_absolute_image_path(tmp_path: Path) -> None:
-    write_pgm(tmp_path / "abs.pgm", TINY)
+    write_pgm(tmp_path / "abs.pgm", TINY_WALLED)
     sub = tmp_path / "sub"
     sub.mkdir()
     grid = load_map(write_map(sub, pixels=None, image_name=str(tmp_path / "abs.pgm")))
-    np.testing.assert_array_equal(grid.cells, TINY_EXPECTED)
+    np.testing.assert_array_equal(grid.cells, np.pad(TINY_EXPECTED, 1, constant_values=W))
 
 
 def test_missing_yaml_names_the_path(tmp_path: Path) -> None:
@@ -261,7 +273,7 @@ def test_shipped_maps_load_by_name_with_their_free_area(name: str, free_m2: floa
 
 
 def test_load_world_takes_names_str_and_pathlike_paths(tmp_path: Path) -> None:
-    path = write_map(tmp_path)
+    path = write_map(tmp_path, pixels=TINY_WALLED)
     for given in (path, str(path)):
         np.testing.assert_array_equal(load_world(given).cells, load_map(path).cells)
     np.testing.assert_array_equal(load_world("hospital", map_seed=3).cells,

@@ -192,6 +192,7 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
                                            "wall_s": wall})
     shutil.copyfile(path, checkpoint_path(out / "checkpoints", model.num_timesteps))
     venv.close()
+    model.logger.close()  # progress.csv and the TensorBoard file
     print(f"[train] {model.num_timesteps} timesteps in {wall:.0f} s; model: {path}")
     try:
         from .plot import plot_run
