@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
 from typing import Any
 
@@ -274,7 +275,7 @@ class EnvConfig:
         ]
 
 
-def _check(name: str, value: Any, default: Any, meta: dict) -> None:
+def _check(name: str, value: Any, default: Any, meta: Mapping[str, Any]) -> None:
     if value is None:
         if meta["optional"]:
             return

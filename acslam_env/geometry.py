@@ -6,14 +6,19 @@ A pose ``a`` of frame B in frame A maps points of B into A: p_A = R(a.yaw) p_B +
 from __future__ import annotations
 
 import math
+from typing import overload
 
 import numpy as np
 
 _TWO_PI = 2.0 * math.pi
 
 
+@overload
+def wrap_angle(angle_rad: float) -> float: ...
+@overload
+def wrap_angle(angle_rad: np.ndarray) -> np.ndarray: ...
 def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray | float:
-    """Angle(s) wrapped to [-pi, pi)."""
+    """Angle(s) wrapped to [-pi, pi): a float (NumPy scalar) for a float, an array for an array."""
     return (np.asarray(angle_rad) + np.pi) % (2.0 * np.pi) - np.pi
 
 

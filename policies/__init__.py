@@ -79,10 +79,10 @@ __all__ = [
     "scripted",
 ]
 
-_REGISTRY: dict[str, type] = {}
+_REGISTRY: dict[str, type[CoordinatorProtocol]] = {}
 
 
-def register(name: str, cls: type) -> None:
+def register(name: str, cls: type[CoordinatorProtocol]) -> None:
     """Make ``cls`` (a ``Coordinator`` subclass, or any class with ``reset(env)`` and
     ``act(observations, infos)``) available to ``make`` under ``name``."""
     if not isinstance(name, str) or not name:
@@ -116,7 +116,7 @@ def scripted() -> tuple[str, ...]:
     return tuple(name for name in available() if not _required(_REGISTRY[name]))
 
 
-def make(name: str, **params: Any) -> Coordinator:
+def make(name: str, **params: Any) -> CoordinatorProtocol:
     """A new coordinator ``name`` with ``params`` for its constructor.
 
     Raises:
@@ -143,13 +143,13 @@ def make(name: str, **params: Any) -> Coordinator:
     return cls(**params)
 
 
-def _required(cls: type) -> tuple[str, ...]:
+def _required(cls: type[CoordinatorProtocol]) -> tuple[str, ...]:
     """The constructor's parameters that have no default."""
     signature = inspect.signature(cls.__init__).parameters
     return tuple(p for p in _parameters(cls) if signature[p].default is inspect.Parameter.empty)
 
 
-def _parameters(cls: type) -> tuple[str, ...]:
+def _parameters(cls: type[CoordinatorProtocol]) -> tuple[str, ...]:
     """The constructor's parameter names (``*args`` / ``**kwargs`` left out)."""
     kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
     return tuple(name for name, p in inspect.signature(cls.__init__).parameters.items()

@@ -200,7 +200,7 @@ def paper_compat_scores(map_image: np.ndarray, truth_image: np.ndarray,
     from skimage.metrics import structural_similarity
 
     truth = np.asarray(truth_image, dtype=np.uint8)
-    image = np.asarray(map_image, dtype=np.uint8)
+    image: np.ndarray = np.asarray(map_image, dtype=np.uint8)
     if crop_known:
         image = np.ascontiguousarray(known_bounding_box(image))
     if image.shape != truth.shape:

@@ -121,7 +121,7 @@ def graph_cache(graph: PoseGraph, loop_closures: bool = False) -> GraphCache:
     ``loop_closures``."""
     if graph.num_nodes == 0:
         raise ValueError("the pose graph has no nodes")
-    weights = edge_weight(graph.edge_info) if graph.num_edges else np.zeros(0)
+    weights = np.atleast_1d(edge_weight(graph.edge_info)) if graph.num_edges else np.zeros(0)
     log_tree = log_spanning_tree_count(graph.num_nodes, graph.edge_i, graph.edge_j, weights)
     return GraphCache(weights, log_tree,
                       first_edge_information(graph) if loop_closures else None)

@@ -45,9 +45,9 @@ def footprint_overlap_area(x1: np.ndarray, y1: np.ndarray, theta1: np.ndarray,
     (Sutherland-Hodgman), its area by the shoelace formula. The footprint's own area is
     4 · ½ · 6² · sin 45° = 50.9 m².
     """
-    args = [np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1))
-            for a in (x1, y1, theta1, x2, y2, theta2)]
-    return _overlap_kernel(*args, _FOOTPRINT)
+    xa, ya, ta, xb, yb, tb = (np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1))
+                              for a in (x1, y1, theta1, x2, y2, theta2))
+    return _overlap_kernel(xa, ya, ta, xb, yb, tb, _FOOTPRINT)
 
 
 @njit(cache=True)

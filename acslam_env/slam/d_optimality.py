@@ -142,7 +142,7 @@ def graph_d_optimality(graph: PoseGraph) -> float:
     """``d_optimality`` of a ``PoseGraph``, each edge weighted by ``edge_weight`` of its Ω."""
     if graph.num_nodes == 0:
         raise ValueError("the pose graph has no nodes")
-    weights = edge_weight(graph.edge_info) if graph.num_edges else np.zeros(0)
+    weights = np.atleast_1d(edge_weight(graph.edge_info)) if graph.num_edges else np.zeros(0)
     return d_optimality(graph.num_nodes, graph.edge_i, graph.edge_j, weights)
 
 

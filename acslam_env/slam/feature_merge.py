@@ -64,17 +64,17 @@ _CONF_BETA = 0.3
 
 
 def _orb(max_features: int) -> cv2.Feature2D:
-    return cv2.ORB_create(nfeatures=max_features)
+    return cv2.ORB.create(nfeatures=max_features)
 
 
 def _akaze(max_features: int) -> cv2.Feature2D:
     # AKAZE has no feature cap; map_merge uses cv::AKAZE::create() as is.
     del max_features
-    return cv2.AKAZE_create()
+    return cv2.AKAZE_create()  # type: ignore[attr-defined]  # absent from OpenCV 5's stubs
 
 
 def _sift(max_features: int) -> cv2.Feature2D:
-    return cv2.SIFT_create(nfeatures=max_features)
+    return cv2.SIFT.create(nfeatures=max_features)
 
 
 # name -> (factory, descriptor norm). AKAZE is in OpenCV 4's main modules but not in every
@@ -87,9 +87,9 @@ _DETECTOR_TABLE = {
     "sift": (_sift, cv2.NORM_L2),
 }
 _AVAILABLE = {
-    "orb": hasattr(cv2, "ORB_create"),
+    "orb": hasattr(cv2, "ORB"),
     "akaze": hasattr(cv2, "AKAZE_create"),
-    "sift": hasattr(cv2, "SIFT_create"),
+    "sift": hasattr(cv2, "SIFT"),
 }
 DETECTORS: tuple[str, ...] = tuple(name for name in _DETECTOR_TABLE if _AVAILABLE[name])
 """The feature detectors this OpenCV build offers, in order of preference."""
@@ -129,7 +129,7 @@ def _pixel_to_metres(grid: OccupancyGrid, uv: np.ndarray) -> np.ndarray:
 
 
 def _keypoint_uv(
-    keypoints: Sequence[cv2.KeyPoint], finder: cv2.Feature2D, detector: str
+    keypoints: Sequence[cv2.KeyPoint], finder: cv2.Feature2D
 ) -> np.ndarray:
     """Keypoint positions (N, 2) as (col, row) [px] of the full-resolution image.
 
@@ -140,7 +140,7 @@ def _keypoint_uv(
     translation error). It is added back here.
     """
     uv = np.array([kp.pt for kp in keypoints], np.float64).reshape(-1, 2)
-    if detector == "orb":
+    if isinstance(finder, cv2.ORB):
         octave = np.array([kp.octave for kp in keypoints], np.float64)
         uv += (0.5 * (finder.getScaleFactor() ** octave - 1.0))[:, None]
     return uv
@@ -241,8 +241,8 @@ def estimate_relative_pose(
     if len(pairs) < _MIN_MATCHES:
         return None
     idx = np.asarray(pairs, np.int64)
-    uv_oth = _keypoint_uv(kp_oth, finder, detector)[idx[:, 0]]
-    uv_ref = _keypoint_uv(kp_ref, finder, detector)[idx[:, 1]]
+    uv_oth = _keypoint_uv(kp_oth, finder)[idx[:, 0]]
+    uv_ref = _keypoint_uv(kp_ref, finder)[idx[:, 1]]
 
     cv2.setRNGSeed(int(rng_seed))
     M, inlier_mask = cv2.estimateAffinePartial2D(

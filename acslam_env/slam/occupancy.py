@@ -157,10 +157,10 @@ class LogOddsMap:
                 self.integrate(placed[k], angles_rad, ranges, hits)
             self.version = version
             return placed
-        for k in moved:
-            ranges, hits = scans[k]
-            self.integrate(old[k], angles_rad, ranges, hits, sign=-1)
-            self.integrate(new[k], angles_rad, ranges, hits)
+        for i in moved:
+            ranges, hits = scans[i]
+            self.integrate(old[i], angles_rad, ranges, hits, sign=-1)
+            self.integrate(new[i], angles_rad, ranges, hits)
         return placed
 
     def to_grid(self) -> OccupancyGrid:

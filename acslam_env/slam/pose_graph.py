@@ -262,6 +262,7 @@ class PoseGraph:
                 lam_min = _LAMBDA_MIN_FRACTION * scale
                 eye = sp.identity(H.shape[0], format="csc")
                 relinearise = False
+            assert lam is not None  # set by the first relinearisation
             lam = max(lam, lam_min)
             iterations += 1
             dx = _solve_spd(H + lam * eye, -b)

@@ -119,7 +119,7 @@ def save_map(grid: OccupancyGrid, path: str | os.PathLike) -> Path:
     yaml_path = Path(path)
     image_path = yaml_path.with_suffix(".pgm")
     # Any value other than FREE and UNKNOWN is a wall.
-    pixels = np.zeros(grid.cells.shape, dtype=np.uint8)
+    pixels = np.zeros(grid.shape, dtype=np.uint8)
     pixels[grid.cells == FREE] = 254
     pixels[grid.cells == UNKNOWN] = 205
     meta = {

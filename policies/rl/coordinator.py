@@ -31,9 +31,10 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from gymnasium import spaces
 
 from acslam_env.wrappers import FlatLayout, flat_space
 from acslam_env.wrappers.central import (
@@ -47,6 +48,9 @@ from acslam_env.wrappers.central import (
 from policies.base import Coordinator, Infos, Observations, allowed_candidates
 from policies.rl.errors import ModelMismatchError
 from policies.rl.model_file import EXTRA_HINT, is_torchrl_output, load_model, read_marl_metadata
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["RLCoordinator"]
 
@@ -83,10 +87,10 @@ class RLCoordinator(Coordinator):
             except ImportError as err:
                 raise ImportError(f"rl: loading {self.path!r} needs torch: {EXTRA_HINT} (or "
                                   "the marl extra)") from err
-            self.model = load_actor(policy, device=device)
+            self.model: Any = load_actor(policy, device=device)  # or SB3's PPO / MaskablePPO
         else:
             self.model, self.metadata = load_model(path, device=device)
-        self._generator = None
+        self._generator: torch.Generator | None = None
 
     @classmethod
     def from_model(cls, model: Any, deterministic: bool = True, seed: int = 0) -> RLCoordinator:
@@ -232,7 +236,8 @@ class RLCoordinator(Coordinator):
         vector and scores its K + 1 actions."""
         env = self.env
         cfg = env.config
-        size = flat_space(env.observation_space(env.possible_agents[0]))["observation"].shape[0]
+        flat = flat_space(env.observation_space(env.possible_agents[0]))
+        size = cast(spaces.Box, flat["observation"]).shape[0]
         model_k, model_size = self.model.actions - 1, self.model.observation_size
         problems = []
         if model_k != cfg.max_candidates:

@@ -123,7 +123,7 @@ def load_model(path: str | os.PathLike, device: str = "cpu") -> tuple[Any, dict[
             from err
     algorithm = MaskablePPO if record["algorithm"] == "MaskablePPO" else PPO
     try:
-        model = algorithm.load(path, device=device,
+        model = algorithm.load(Path(path), device=device,
                                custom_objects=_network_class(path, record["algorithm"]))
     except Exception as err:  # SB3 raises many types for a damaged or foreign zip
         raise ModelFileError(f"rl: {str(path)!r} could not be loaded as a "

@@ -46,7 +46,7 @@ which also applies the env's ``action_masks()`` on top of the observation's mask
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
@@ -54,7 +54,7 @@ from gymnasium import spaces
 from sb3_contrib.common.maskable.distributions import MaskableDistribution
 from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from stable_baselines3.common.distributions import Distribution
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
@@ -208,7 +208,7 @@ class CandidateScorer(nn.Module):
                                         nn.Linear(hidden, 1))
         # Near-uniform first policy over the candidates (small last layers, as SB3's orthogonal
         # init with gain 0.01), WAIT unlikely (WAIT_PRIOR_LOGIT).
-        for head in (self.psi[-1], self.wait_head, self.hand_head):
+        for head in (cast(nn.Linear, self.psi[-1]), self.wait_head, self.hand_head):
             if head is not None:
                 nn.init.orthogonal_(head.weight, gain=0.01)
                 nn.init.zeros_(head.bias)
@@ -243,7 +243,7 @@ class CandidateScorer(nn.Module):
         if self.hand_head is not None:  # phase 0 scores the counts
             counts = th.full_like(logits, MASKED_LOGIT)
             counts[:, : self.hand_counts] = self.hand_head(context)
-            logits = th.where(phase > 0.5, logits, counts)
+            logits = th.where(obs["phase"] > 0.5, logits, counts)
         permitted = mask[:, : logits.shape[1]] > 0.5
         # A row with nothing allowed (only a terminal observation can have one) stays
         # unmasked: uniform-ish rather than NaN.
@@ -270,30 +270,41 @@ def _check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -
                          f"'self' and 'action_mask' (an acslam env), got {observation_space}")
     if not isinstance(action_space, spaces.Discrete):
         raise ValueError(f"the candidate policy needs a Discrete action space, got {action_space}")
-    k = observation_space["candidates"].shape[0]
+    k = _candidate_count(observation_space)
     if action_space.n not in (k, k + 1):
         raise ValueError(f"action space Discrete({action_space.n}) fits neither K = {k} "
                          f"candidates nor K + 1 (with WAIT)")
     return action_space.n == k + 1
 
 
-class _CandidateMixin:
+def _candidate_count(observation_space: spaces.Dict) -> int:
+    """K, the rows of the observation's ``candidates`` table; ValueError when it is no Box."""
+    candidates = observation_space["candidates"]
+    if not isinstance(candidates, spaces.Box):
+        raise ValueError(f"the candidate policy needs a Box 'candidates' table, got {candidates}")
+    return candidates.shape[0]
+
+
+class _CandidateMixin(BasePolicy):
     """What both policy classes share: build the scorer, and run it for SB3's four entry
     points (forward, evaluate_actions, get_distribution, predict_values)."""
 
     scorer: CandidateScorer
     observation_space: spaces.Dict
+    hidden: int
 
     def _build(self, lr_schedule) -> None:  # replaces SB3's mlp_extractor / action_net
         has_wait = _check_spaces(self.observation_space, self.action_space)
         keys = self.observation_space.spaces
         hand_counts = 0
         if "phase" in keys:
-            hand_counts = len(counts_for(keys["candidates"].shape[0]))
+            hand_counts = len(counts_for(_candidate_count(self.observation_space)))
         self.scorer = CandidateScorer(has_wait, "map" in keys, self.hidden,
                                       use_server="server" in keys, hand_counts=hand_counts)
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1),
-                                              **self.optimizer_kwargs)
+        # SB3 types optimizer_class as type[Optimizer], whose __init__ takes no lr (SB3 ignores
+        # the same call).
+        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 
     def _scores(self, obs: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
         prepared = preprocess_obs(obs, self.observation_space,

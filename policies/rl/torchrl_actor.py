@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import os
+from typing import cast
 
 import numpy as np
 import torch
@@ -50,8 +51,8 @@ class MarlActor:
     def __init__(self, net: nn.Sequential, device: str | torch.device = "cpu") -> None:
         self.device = torch.device(device)
         self.net = net.to(self.device).eval()
-        self.observation_size = int(net[0].in_features)
-        self.actions = int(net[-1].out_features)
+        self.observation_size = cast(nn.Linear, net[0]).in_features
+        self.actions = cast(nn.Linear, net[-1]).out_features
 
     def probabilities(self, observation: np.ndarray, mask: np.ndarray) -> torch.Tensor:
         """(B, K + 1) action probabilities of ``observation`` (B, O), 0 wherever ``mask``
