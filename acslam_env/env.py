@@ -78,7 +78,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import cv2
 import numpy as np
@@ -95,6 +95,10 @@ from acslam_env.server import Server
 from acslam_env.simulation import Decision, Event, Simulation
 from acslam_env.slam.d_optimality import graph_d_optimality
 from acslam_env.world import FREE, OCCUPIED, load_world
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+    from matplotlib.image import AxesImage
 
 CANDIDATE_FEATURES = len(CandidateColumn)
 SELF_FEATURES = 8
@@ -121,9 +125,9 @@ class ACSlamEnv(ParallelEnv):
         self.server = Server(self.sim, self.possible_agents)
         self.agents: list[str] = []
         self._np_random: np.random.Generator | None = None
-        self._window = None
+        self._window: tuple[Figure, AxesImage] | None = None  # render_mode="human"
         k = self.config.max_candidates
-        obs = {
+        obs: dict[str, spaces.Space] = {
             "candidates": spaces.Box(-np.inf, np.inf, (k, CANDIDATE_FEATURES), np.float32),
             "self": spaces.Box(-np.inf, np.inf, (SELF_FEATURES,), np.float32),
             "action_mask": spaces.Box(0, 1, (k + 1,), np.int8),
@@ -325,8 +329,8 @@ class ACSlamEnv(ParallelEnv):
             table[:n, C.UNKNOWN] = dec.unknown_fraction
             others = [j for j in range(len(sim.robots)) if j != index]
             table[:n, C.ROBOT_M] = _nearest(xy, [sim.robots[j].est_world_pose[:2] for j in others])
-            table[:n, C.GOAL_M] = _nearest(xy, [sim.robots[j].goal_world_xy_m for j in others
-                                         if not sim.robots[j].idle])
+            goals = [sim.robots[j].goal_world_xy_m for j in others]  # None: an idle robot
+            table[:n, C.GOAL_M] = _nearest(xy, [goal for goal in goals if goal is not None])
             table[:n, C.OWN] = dec.candidates.seen_by[:, index]
         goal_dx = goal_dy = 0.0
         if not robot.idle:

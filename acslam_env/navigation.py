@@ -78,7 +78,8 @@ class Navigator:
         local_xy = transform_points(inverse(robot.world_from_local), goals_world_xy)
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
         start_rc = grid.world_to_cell(robot.est_pose[:2])
-        start = tuple(int(v) for v in np.clip(start_rc, 0, np.array(grid.cells.shape) - 1))
+        start_r, start_c = (int(v) for v in np.clip(start_rc, 0, np.array(grid.cells.shape) - 1))
+        start = (start_r, start_c)
         cells = grid.cells
         offset = (box[0], box[1])
         if self.config.planner_window_m is not None:
@@ -122,7 +123,9 @@ class Navigator:
         Returns (cost, cells, offset, start, goals_rc) of the window, the offset and cells in
         the robot's full map and the window."""
         res = grid.resolution_m
-        half_cells = 0.5 * self.config.planner_window_m / res
+        window_m = self.config.planner_window_m
+        assert window_m is not None  # plan() cuts a window only when one is set
+        half_cells = 0.5 * window_m / res
         # The robot's position in the crop's cell units; cell (r, c) has its centre at
         # (c + 0.5, r + 0.5).
         p = (np.asarray(robot.est_pose[:2], dtype=np.float64) - grid.origin_xy_m) / res
@@ -135,7 +138,7 @@ class Navigator:
         r0, c0 = min(r0, start[0]), min(c0, start[1])
         r1, c1 = max(r1, start[0] + 1), max(c1, start[1] + 1)
         outside = np.any(np.abs(local_xy.reshape(-1, 2) - robot.est_pose[:2])
-                         > 0.5 * self.config.planner_window_m, axis=1)
+                         > 0.5 * window_m, axis=1)
         goals = goals_rc - (r0, c0)
         goals[outside] = -_FAR_CELLS
         return (cost[r0:r1, c0:c1], grid.cells[r0:r1, c0:c1], (offset[0] + r0, offset[1] + c0),
@@ -168,8 +171,7 @@ class Navigator:
 
     def path_rc(self, plan: Plan, k: int) -> np.ndarray:
         """(P, 2) cells (of the plan's crop) of the path to candidate ``k``, start first."""
-        return planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]),
-                                     plan.start_rc)
+        return planning.extract_path(plan.parent, plan.reached_rc[k], plan.start_rc)
 
     def assign(self, robot: Robot, plan: Plan, k: int, goal_world_xy: np.ndarray,
                released_s: float) -> bool:
@@ -205,10 +207,12 @@ class Navigator:
     def replan(self, robot: Robot, now_s: float) -> bool:
         """A new path to ``robot``'s goal, keeping the goal's clocks (it is the same goal);
         False when the goal is no longer reachable."""
-        plan = self.plan(robot, robot.goal_world_xy_m[None, :])
+        goal_xy_m = robot.goal_world_xy_m
+        assert goal_xy_m is not None  # only a robot with a goal replans
+        plan = self.plan(robot, goal_xy_m[None, :])
         started, progress_s = robot.goal_started_s, robot.last_progress_s
         # A robot the server has not released yet stays held until then.
-        if not self.assign(robot, plan, 0, robot.goal_world_xy_m, max(now_s, robot.released_s)):
+        if not self.assign(robot, plan, 0, goal_xy_m, max(now_s, robot.released_s)):
             return False
         robot.goal_started_s, robot.last_progress_s = started, progress_s
         return True

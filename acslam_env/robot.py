@@ -61,10 +61,11 @@ class RobotSpec:
 
     @classmethod
     def from_config(cls, config: EnvConfig) -> RobotSpec:
+        a1, a2, a3, a4 = config.odometry_alphas
         return cls(radius_m=config.robot_radius_m, max_speed_mps=config.max_speed_mps,
                    max_turn_rate_radps=config.max_turn_rate_radps, lookahead_m=LOOKAHEAD_M,
                    goal_tolerance_m=config.goal_tolerance_m,
-                   odometry_alphas=tuple(config.odometry_alphas))
+                   odometry_alphas=(a1, a2, a3, a4))
 
 
 def follow_path(
@@ -242,7 +243,7 @@ class Robot:
         self, now_s: float, goal_timeout_s: float, stuck_timeout_s: float
     ) -> GoalOutcome | None:
         """The outcome of the current goal at ``now_s``, or None while it is still under way."""
-        if self.idle:
+        if self.goal_xy_m is None:  # idle
             return None
         if float(np.hypot(*(self.goal_xy_m - self.est_pose[:2]))) <= self.spec.goal_tolerance_m:
             return GoalOutcome.REACHED

@@ -91,8 +91,15 @@ class Server:
         self.config = sim.config
         self.agents = list(agents)
         self._index = {agent: i for i, agent in enumerate(self.agents)}
-        self.decision: Decision | None = None
+        self._decision: Decision | None = None
         self._reset_clock()
+
+    @property
+    def decision(self) -> Decision:
+        """The decision point the robots are at; RuntimeError before ``reset``."""
+        if self._decision is None:
+            raise RuntimeError("the server has no decision point before reset()")
+        return self._decision
 
     def _reset_clock(self) -> None:
         self._busy_s = 0.0  # committed work, up to the last fold
@@ -119,8 +126,8 @@ class Server:
     def reset(self) -> Decision:
         """Start the episode's serving (after ``sim.reset``): the first decision point."""
         self._reset_clock()
-        self.decision = self.sim.decide()
-        return self.decision
+        self._decision = self.sim.decide()
+        return self._decision
 
     def agent_index(self, agent: str) -> int:
         try:
@@ -250,8 +257,8 @@ class Server:
                                                            or self._retarget_due):
                     retarget, self._retarget_due = self._retarget_due, False
                     break
-        self.decision = sim.decide(retarget)
-        return self.decision
+        self._decision = sim.decide(retarget)
+        return self._decision
 
     # -------------------------------------------------------------------- services
     def merged_map(self) -> OccupancyGrid:

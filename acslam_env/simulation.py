@@ -229,9 +229,11 @@ class Simulation:
         robot.scan_poses = list(placed)
 
     def _finish_goal(self, robot: Robot, outcome: GoalOutcome, **detail) -> None:
+        goal_xy_m = robot.goal_world_xy_m
+        assert goal_xy_m is not None  # only a robot with a goal finishes one
         self.events.append(Event(self.time_s, robot.index, outcome.value,
-                                 {"goal_xy_m": robot.goal_world_xy_m.tolist(), **detail}))
-        self.finished_goals_xy_m.append(robot.goal_world_xy_m)
+                                 {"goal_xy_m": goal_xy_m.tolist(), **detail}))
+        self.finished_goals_xy_m.append(goal_xy_m)
         robot.clear_goal()
         robot.slam.request_keyframe()
 

@@ -120,12 +120,13 @@ class InvariantChecker:
     def fail(self, what: str) -> None:
         raise InvariantError(f"{self.label}, step {self.steps}: {what}")
 
-    def after_reset(self, obs: dict, infos: dict) -> None:
+    def after_reset(self, obs: Mapping[str, Mapping[str, Any]],
+                    infos: Mapping[str, Mapping[str, Any]]) -> None:
         self._check_obs(obs, ended=False)
         self._check_infos(infos)
         self._check_poses()
 
-    def before_step(self, obs: dict, actions: dict) -> None:
+    def before_step(self, obs: Mapping[str, Any], actions: Mapping[str, int]) -> None:
         """The coordinator's actions: one per live agent, allowed by its mask."""
         if set(actions) - set(obs):
             self.fail(f"actions for agents without observations: {sorted(set(actions) - set(obs))}")
@@ -174,7 +175,7 @@ class InvariantChecker:
         self.terminated = terminated
 
     # ------------------------------------------------------------------------ helpers
-    def _check_obs(self, obs: dict, ended: bool) -> None:
+    def _check_obs(self, obs: Mapping[str, Mapping[str, Any]], ended: bool) -> None:
         sim = self.env.sim
         retarget = self.env.decision.retarget
         idle = []
@@ -215,7 +216,7 @@ class InvariantChecker:
             self.fail("every robot is idle and no mask allows a candidate, yet the episode "
                       "goes on")
 
-    def _check_infos(self, infos: dict) -> None:
+    def _check_infos(self, infos: Mapping[str, Mapping[str, Any]]) -> None:
         for agent, info in infos.items():
             for key in ("coverage", "explored_m2", "time_s", "ate_m", "team_ate_m"):
                 if not math.isfinite(info[key]):

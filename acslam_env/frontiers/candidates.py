@@ -79,6 +79,7 @@ class FrontierList:
         elif not self.rrt:
             return self._xy_m, self._radius_px
         grid = self._grid
+        assert grid is not None  # made at the first call (no map has version -1)
         points, radius = [self._opencv[0]], [self._opencv[1]]
         if self.rrt:
             found = [d.step(grid, robot_xy_m, rrt_iterations) for d in self.rrt]
@@ -167,10 +168,10 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
         d2 = ((xy_all[order, None, :] - done[None]) ** 2).sum(axis=-1).min(axis=1)
         order = order[d2 >= config.blacklist_radius_m**2]
     if config.candidate_merge == "exact":
-        unique, seen = _exact_merge(xy_all[order], src_all[order], robots)
-        unique = order[unique]
+        merged, seen = _exact_merge(xy_all[order], src_all[order], robots)
+        merged = order[merged]
         rows = _reserved_rows(seen, config.max_candidates)
-        keep = unique[rows]
+        keep = merged[rows]
         return Candidates(xy_all[keep], rad_all[keep], seen[rows])
     unique: list[int] = []  # first point of each merged group, in the table's order
     seen_by: list[np.ndarray] = []

@@ -80,14 +80,14 @@ def _placed_rewards(robot: Robot, navigator: Navigator, plan: Plan, num_points: 
     lmap = robot.map
     origin = lmap.crop_origin(*plan.offset_rc)
     paths: list[tuple[int, np.ndarray, np.ndarray]] = []
-    for k in np.flatnonzero(np.isfinite(plan.lengths_m)):
+    for k in np.flatnonzero(np.isfinite(plan.lengths_m)).tolist():
         path_rc = navigator.path_rc(plan, k)
         if len(path_rc) == 0:
             continue
         path_xy = cell_to_world(path_rc, lmap.resolution_m, origin)  # the robot's frame
         nodes_xy = path_xy[path_node_indices(path_xy, spec.path_points_per_node,
                                              spec.node_spacing_m)]
-        paths.append((int(k), path_xy, nodes_xy))
+        paths.append((k, path_xy, nodes_xy))
     rewards = np.full(num_points, -np.inf)
     if not paths:
         return rewards, 0, 0

@@ -141,4 +141,6 @@ class MapMerger:
             found = estimate_relative_pose(reference, seen(maps[i]),
                                            confidence_threshold=self.config.merge_confidence)
             if found is not None:
-                self.merge_from_local[i] = compose(self.merge_from_local[0], found.pose)
+                anchor = self.merge_from_local[0]
+                assert anchor is not None  # robot_0's frame is known from the start
+                self.merge_from_local[i] = compose(anchor, found.pose)

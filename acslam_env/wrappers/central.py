@@ -82,7 +82,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -122,7 +122,7 @@ def central_observation_space(max_candidates: int, obs_map_crop_px: int = 0,
                               hand_points: bool = False) -> spaces.Dict:
     """The observation space of ``CentralEnv`` for K = ``max_candidates`` and crop side P."""
     k = max_candidates
-    obs = {
+    obs: dict[str, spaces.Space] = {
         "candidates": spaces.Box(-np.inf, np.inf, (k, CANDIDATE_FEATURES), np.float32),
         "self": spaces.Box(-np.inf, np.inf, (SELF_FEATURES,), np.float32),
         "action_mask": spaces.Box(0, 1, (k,), np.int8),
@@ -171,7 +171,7 @@ def served_observation(obs: Mapping[str, np.ndarray], index: int, num_robots: in
         d = np.sqrt(((candidates_xy_m[:, None, :] - pending[None]) ** 2).sum(-1)).min(axis=1)
         current = table[:n, CandidateColumn.GOAL_M]
         table[:n, CandidateColumn.GOAL_M] = np.where(current < 0, d, np.minimum(current, d))
-    out = {
+    out: dict[str, np.ndarray] = {
         "candidates": table,
         "self": np.asarray(obs["self"], dtype=np.float32).copy(),
         "action_mask": np.asarray(obs["action_mask"][:-1], dtype=np.int8).copy(),
@@ -279,8 +279,9 @@ class CentralEnv(gym.Env):
         ActionError: an action that is not an integer in [0, K).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"],
-                                          "render_fps": 4}
+    # Not a ClassVar: gymnasium.Env declares metadata an instance attribute.
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"],  # noqa: RUF012
+                                "render_fps": 4}
 
     def __init__(self, env: ParallelEnv | None = None, hand_points: bool = False,
                  **settings: Any) -> None:
@@ -407,6 +408,7 @@ class CentralEnv(gym.Env):
     def _hand(self, action: int) -> tuple[dict[str, np.ndarray], float, bool, bool, dict]:
         """Phase 0: the served robot hands ``HAND_COUNTS[action]`` points to the server."""
         agent = self._served
+        assert agent is not None  # not done: a robot is served
         counts = hand_counts(self.max_candidates)
         allowed = self._reachable(agent)
         # A masked count hands what it can: every reachable point.

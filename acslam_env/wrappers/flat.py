@@ -31,7 +31,7 @@ env.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -109,7 +109,7 @@ def flat_space(space: spaces.Space) -> spaces.Dict:
     for key in _PARTS:
         if key not in space.spaces:
             continue
-        part = space.spaces[key]
+        part = cast(spaces.Box, space.spaces[key])  # the env's parts are Boxes
         scale = _MAP_SCALE if key == "map" else 1.0
         lows.append(np.asarray(part.low, dtype=np.float32).ravel() * np.float32(scale))
         highs.append(np.asarray(part.high, dtype=np.float32).ravel() * np.float32(scale))
