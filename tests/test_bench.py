@@ -34,7 +34,7 @@ EXPECTED = [
     *(f"scaling.map.{a}" for a in (150, 1200, 2000, 8000)), "scaling.map_ratio",
     "rl.central_decisions_per_s", "rl.central_vec_decisions_per_s", "protocol.paper_wall_s",
 ]
-# The speed issue's targets: (figure, op, value).
+# The speed targets the benchmark's figures must meet: (figure, op, value).
 TARGETS = [
     ("sim.robot_ticks_per_s", ">=", 5000.0),
     ("sim.episode_robot_ticks_per_s", ">=", 3000.0),

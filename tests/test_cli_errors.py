@@ -1,5 +1,7 @@
 """One helper turns errors into ``error: ...`` lines and exit statuses for every command line
-(``acslam_env.cli_errors``): its rules, and each command line that had none of its own test."""
+(``acslam_env.cli_errors``): its rules, and the failures of ``evaluate report`` (a folder
+without episodes: status 1), ``evaluate maps`` (an unknown map: 2) and ``train.ray_rollouts``
+(bad settings: 2)."""
 
 from __future__ import annotations
 

@@ -7,12 +7,12 @@ runs one thread), and unpinned with one OpenCV, OpenMP, BLAS and numba thread, e
 PYTHONHASHSEED. Their records
 (metrics, coverage series, per-robot figures, management records) must be bit-identical.
 
-Before the exact distance transform of :mod:`acslam_env.world.distance`, the planner's costs came
-from ``cv2.distanceTransform(DIST_L2, DIST_MASK_PRECISE)``, whose one-thread path (taken under
-``taskset -c 0`` or ``cv2.setNumThreads(1)``) gives float32 distances off by up to 1.4e-5 cells,
-differently for the same values at different buffer alignments; the clearance costs then broke
-path ties differently, and these episodes diverged. The exact costs equal, bit for bit, what the
-several-thread path gave.
+The planner's costs come from the exact distance transform of :mod:`acslam_env.world.distance`
+for this reason: ``cv2.distanceTransform(DIST_L2, DIST_MASK_PRECISE)``'s one-thread path (taken
+under ``taskset -c 0`` or ``cv2.setNumThreads(1)``) gives float32 distances off by up to 1.4e-5
+cells, differently for the same values at different buffer alignments, so the clearance costs
+would break path ties differently and these episodes would diverge. The exact costs equal, bit
+for bit, what OpenCV's several-thread path gives.
 """
 
 from __future__ import annotations

@@ -182,7 +182,7 @@ def test_a_full_table_keeps_a_fair_share_of_each_robots_own_frontiers():
     # The order stays the table's: the 27 contours by x, then the RRT points by x.
     np.testing.assert_array_equal(table.xy_m[:27], big[:27])
     np.testing.assert_array_equal(table.xy_m[27:], small)
-    # When everything fits, nothing is reserved: the first rows in order, as before.
+    # When everything fits, nothing is reserved: every row, in the table's order.
     roomy = candidate_table([big, small], [np.full(40, 9.0), np.zeros(5)], [],
                             _table_config(max_candidates=64, candidate_merge_radius_m=0.5,
                                           blacklist_radius_m=0.0))
@@ -201,5 +201,5 @@ def test_reserved_rows_by_hand():
     # Robot 0 takes row 0; robot 1's first unchosen row is 1 (shared); robot 2 takes row 5.
     np.testing.assert_array_equal(_reserved_rows(seen, 3), [0, 1, 5])
     np.testing.assert_array_equal(_reserved_rows(seen, 6), np.arange(6))
-    # 4 rows: quota 1 each as before, and one more row by the order (row 2).
+    # 4 rows: quota 1 each as with 3 rows, and one more row by the order (row 2).
     np.testing.assert_array_equal(_reserved_rows(seen, 4), [0, 1, 2, 5])

@@ -49,7 +49,7 @@ def test_known_poses():
 
 
 def test_other_inputs_keep_the_array_path():
-    # Lists and integer arrays are converted as before; batches broadcast.
+    # Lists and integer arrays take the array path (as float64); batches broadcast.
     assert np.array_equal(compose([1, 2, 0], [1, 0, 0]), np.array([2.0, 2.0, 0.0]))
     assert np.array_equal(compose(np.array([1, 2, 0]), np.array([1, 0, 0])),
                           np.array([2.0, 2.0, 0.0]))

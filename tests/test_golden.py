@@ -1,11 +1,12 @@
 """Golden episodes: a fixed set of short episodes replays bit-identically.
 
-The fixture was recorded before the architecture change (the server over the simulation) and
-guards every behaviour-neutral change since: the metrics, the coverage series, the per-robot
-figures and the management records of each episode must equal the recorded ones exactly.
+``tests/golden/episodes.json`` holds, for 24 episodes (two presets, sync and async, frontier,
+MAGS and AC-SLAM, seeds 0 and 1; 3 robots, 90 s), the metrics, the coverage series, the
+per-robot figures and the management records; each replay must equal them exactly, so a
+behaviour-neutral change is checked to be one.
 
-A metric or series added since the recording is not compared (it is new, not changed); every
-recorded one must be there, equal. A change that is meant to alter behaviour re-records the
+A metric or series the fixture does not hold is not compared (it is new, not changed); every
+one it holds must be there, equal. A change that is meant to alter behaviour re-records the
 fixture, and says why in its commit:
 
     GOLDEN_RECORD=1 python -m pytest tests/test_golden.py
@@ -54,6 +55,6 @@ if os.environ.get("GOLDEN_RECORD") == "1":
 def test_episode_replays_the_recorded_one(job: Job) -> None:
     expected = json.loads(FIXTURE.read_text())[job.key]
     replayed = _replay(job)
-    for name in ("metrics", "series"):  # names added since the recording are left out
+    for name in ("metrics", "series"):  # names the fixture does not hold are left out
         replayed[name] = {k: v for k, v in replayed[name].items() if k in expected[name]}
     assert replayed == expected

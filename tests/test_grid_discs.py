@@ -1,6 +1,7 @@
-"""``world.grid.disc_offsets``, the one "cells within a radius": each caller's rule, stated by
-hand (the code each caller had before it used the shared function), gives the same offsets in
-the same order, over a sweep of radii that lands on the boundaries."""
+"""``world.grid.disc_offsets``, the one "cells within a radius": each caller's rule, written out
+here by hand (planning's goal disc and inflation, the frontier filter's discs, the footprint
+kernel), gives the same offsets in the same order, over a sweep of radii that lands on the
+boundaries."""
 
 from __future__ import annotations
 
@@ -66,17 +67,17 @@ def test_goal_disc_rule(g):
     """planning.paths' goal disc: dr² + dc² <= g², for an integer radius g [cells]."""
     dr, dc = _square(g)
     keep = dr**2 + dc**2 <= g * g
-    old = np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
-    new = disc_offsets(g)
-    assert new.dtype == old.dtype and np.array_equal(new, old)
+    by_hand = np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
+    shared = disc_offsets(g)
+    assert shared.dtype == by_hand.dtype and np.array_equal(shared, by_hand)
 
 
 def test_inflation_rule():
     """planning.costmap.inflation_offsets: float32 centre distances <= the radius plus the
-    tolerance (the cost map's rule). The old code also cut the disc to a box of
-    floor(radius + tolerance) in float64: that differs only where the radius plus the tolerance
-    lies within float32 rounding below an integer n, where the cost map blocks the cells at
-    distance n and the old offsets left them out; the shared rule agrees with the cost map."""
+    tolerance (the cost map's rule), with no box cut. Cutting the disc to a box of
+    floor(radius + tolerance) in float64 differs only where the radius plus the tolerance lies
+    within float32 rounding below an integer n: there the cost map blocks the cells at distance
+    n and the box-cut offsets leave them out. The sweep reaches that case."""
     differed = 0
     for radius_m, res in _radii_m():
         radius_cells = radius_m / res
@@ -85,11 +86,11 @@ def test_inflation_rule():
         dist_cells = np.sqrt((dr**2 + dc**2).astype(np.float64)).astype(np.float32)
         keep = dist_cells <= np.float32(radius_cells + RADIUS_EPS_CELLS)
         in_box = (np.abs(dr) <= g) & (np.abs(dc) <= g)
-        old = np.stack([dr[keep & in_box], dc[keep & in_box]], axis=1).astype(np.int64)
-        new = inflation_offsets(float(radius_m), float(res))
-        assert not new.flags.writeable
-        assert np.array_equal(new, np.stack([dr[keep], dc[keep]], axis=1)), (radius_m, res)
-        if not np.array_equal(new, old):
+        box_cut = np.stack([dr[keep & in_box], dc[keep & in_box]], axis=1).astype(np.int64)
+        shared = inflation_offsets(float(radius_m), float(res))
+        assert not shared.flags.writeable
+        assert np.array_equal(shared, np.stack([dr[keep], dc[keep]], axis=1)), (radius_m, res)
+        if not np.array_equal(shared, box_cut):
             differed += 1
             assert np.floor(np.float32(radius_cells + RADIUS_EPS_CELLS)) == g + 1, (radius_m, res)
     assert differed  # the sweep reaches that case
@@ -116,9 +117,9 @@ def test_unknown_fraction_rule():
         r = int(np.ceil(radius_m / res))
         dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
         disc = (dx**2 + dy**2) * res**2 <= radius_m**2
-        old = np.stack([dy[disc], dx[disc]], axis=1)
-        new = disc_offsets(radius_m, cell_size=res)
-        assert new.dtype == old.dtype and np.array_equal(new, old), (radius_m, res)
+        by_hand = np.stack([dy[disc], dx[disc]], axis=1)
+        shared = disc_offsets(radius_m, cell_size=res)
+        assert shared.dtype == by_hand.dtype and np.array_equal(shared, by_hand), (radius_m, res)
 
 
 def test_inscribed_rule():
@@ -129,9 +130,9 @@ def test_inscribed_rule():
         g = int(np.floor(radius_cells + RADIUS_EPS_CELLS))
         dy, dx = np.mgrid[-g : g + 1, -g : g + 1]
         disc = dx**2 + dy**2 <= (radius_cells + RADIUS_EPS_CELLS) ** 2
-        old = np.stack([dy[disc], dx[disc]], axis=1)
-        new = disc_offsets(radius_m / res + RADIUS_EPS_CELLS)
-        assert new.dtype == old.dtype and np.array_equal(new, old), (radius_m, res)
+        by_hand = np.stack([dy[disc], dx[disc]], axis=1)
+        shared = disc_offsets(radius_m / res + RADIUS_EPS_CELLS)
+        assert shared.dtype == by_hand.dtype and np.array_equal(shared, by_hand), (radius_m, res)
 
 
 def test_footprint_kernel_rule():
@@ -143,10 +144,11 @@ def test_footprint_kernel_rule():
         gap = np.maximum(np.abs(offsets) - 0.5, 0.0)
         dist2 = gap[:, None] ** 2 + gap[None, :] ** 2
         r_cells = radius_m / res
-        old = dist2 < r_cells**2 - 1e-9
-        old[k, k] = True
-        new = disc_kernel(radius_m, res)
-        assert new.dtype == np.uint8 and np.array_equal(new, old.astype(np.uint8)), (radius_m, res)
+        by_hand = dist2 < r_cells**2 - 1e-9
+        by_hand[k, k] = True
+        shared = disc_kernel(radius_m, res)
+        assert shared.dtype == np.uint8, (radius_m, res)
+        assert np.array_equal(shared, by_hand.astype(np.uint8)), (radius_m, res)
 
 
 def test_float32_distances_take_no_slack():

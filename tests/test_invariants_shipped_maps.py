@@ -19,8 +19,8 @@ SHIPPED = ("willow_garage", "aws_hospital", "aws_bookstore", "aws_small_house")
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_the_readme_call_passes_on_every_shipped_map(name):
-    # The README's call, shortened to 240 s (Willow Garage's first dip, which failed the old
-    # zero tolerance, comes within the first ten decisions).
+    # The README's call, shortened to 240 s (Willow Garage's first coverage dip, which a zero
+    # tolerance would fail, comes within the first ten decisions).
     env = acslam_env.parallel_env(map=name, max_time_s=240.0)
     checker = check_episode_invariants(env, policies.make("frontier"), seed=0)
     assert checker.steps >= 1 and 0.0 < checker.coverage <= 1.0
@@ -36,5 +36,5 @@ def test_a_fall_beyond_the_tolerance_names_it_with_readable_digits():
     with pytest.raises(InvariantError) as raised:
         checker._check_infos({"robot_0": info})
     message = str(raised.value)
-    # 0.047153 - 0.047124 = 2.9e-05: the old message printed it as "0.0000".
+    # 0.047153 - 0.047124 = 2.9e-05: four fixed decimals would print it as "0.0000".
     assert "by 2.9e-05, 0.0029 percentage points; tolerance 0" in message

@@ -1,5 +1,7 @@
-"""Worlds nobody tested: each gives a working episode (every invariant of ``acslam_env.testing``
-held at every step, the end by ``max_time_s``) or a clear error at reset, never a hang."""
+"""Edge-case worlds (closed rooms, corridors narrower than the start clearance, maps all free
+or smaller than a robot, halls longer than the lidar range, starts off the map or on one spot):
+each gives a working episode (every invariant of ``acslam_env.testing`` held at every step, the
+end by ``max_time_s``) or a clear error at reset, never a hang."""
 
 from __future__ import annotations
 
@@ -110,8 +112,8 @@ def test_a_start_outside_the_map_is_a_clear_error_at_reset(tmp_path):
 
 
 def test_a_map_of_corridors_narrower_than_the_start_clearance_still_gets_a_start(tmp_path):
-    # 0.7 m wide: room for a 0.2 m robot, but no cell 0.5 m from both walls. The seeded start
-    # used to fail with "lower clearance_m", which is no setting of the env.
+    # 0.7 m wide: room for a 0.2 m robot, but no cell 0.5 m from both walls (the default anchor
+    # clearance), so the anchor needs no clearance beyond the robot's radius.
     grid = plan((2.0, 11.0), [(0.5, 0.5, 1.2, 10.5)])
     poses = sample_start_poses(grid, 2, np.random.default_rng(0), 0.2)
     mask = center_free_mask(grid, 0.2)

@@ -208,8 +208,8 @@ def test_bad_nodes_and_settings_raise_value_error():
 
 
 def _coo_reference_system(g: PoseGraph) -> sp.csc_matrix:
-    """H as the triplet list and SciPy's COO -> CSC conversion make it (the assembly before
-    ``_SystemPattern``)."""
+    """H as the triplet list and SciPy's COO -> CSC conversion make it: the plain assembly,
+    which ``_SystemPattern``'s precomputed sparsity must reproduce."""
     poses, ei, ej, ez, info = g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info
     n = len(poses) - 1
     A, B = _jacobians(poses, ei, ej, ez)

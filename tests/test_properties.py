@@ -319,7 +319,8 @@ INF_OK = {f.name for f in fields(EnvConfig) if f.metadata["inf_ok"]}
 @FAST
 @given(name=st.sampled_from(REAL), value=st.integers(2**1024, 10**400))
 def test_an_int_beyond_the_float_range_is_no_real_setting(name, value):
-    # It passed the range check once, and overflowed in the simulation's float arithmetic.
+    # Such an int passes a range check by comparison, but overflows in the simulation's float
+    # arithmetic.
     with pytest.raises(ConfigError, match=f"'{name}' must be a finite number"):
         EnvConfig.from_kwargs(**{name: value})
 

@@ -1,4 +1,4 @@
-"""Sweeps that cannot mix, crash safety and honest statistics (issue 14), on tiny sweeps: the
+"""Sweeps that cannot mix, crash safety and honest statistics, on tiny sweeps: the
 ``small`` preset, 2 robots, async, 20 simulated seconds, one seed or a few."""
 
 import errno
@@ -67,7 +67,7 @@ def test_a_different_sweep_is_refused_naming_what_differs_unless_appended(tmp_pa
     assert cli.main([*args, "--time", "20"]) == 0
     before = (out / "episodes.jsonl").read_bytes()
     capsys.readouterr()
-    # The issue's case: the same folder, another time.
+    # The same folder, another --time: refused, naming the difference; nothing is written.
     assert cli.main([*args, "--time", "10"]) == 2
     err = capsys.readouterr().err
     assert "--time: 10 s here, 20 s in the folder" in err
@@ -341,8 +341,8 @@ def test_tables_i_and_ii_leave_out_timed_out_requests_when_asked():
     assert pooled(managed, "per_unk", answered_only=True) == [60.0, 50.0, 40.0]
     assert pooled(managed, "rad_m", answered_only=True) == [1.0, 1.25, 1.5]
     assert count_timed_out(managed) == 2
-    # Records written before the merge timeout existed have no such list: nothing timed out.
-    old = [{"per_unk": [60.0, 50.0], "rad_m": [1.0, 1.0]}]
-    assert pooled(old, "per_unk", answered_only=True) == [60.0, 50.0]
-    assert count_timed_out(old) == 0
+    # A record without a merge_timeout list counts every request as answered, none timed out.
+    no_list = [{"per_unk": [60.0, 50.0], "rad_m": [1.0, 1.0]}]
+    assert pooled(no_list, "per_unk", answered_only=True) == [60.0, 50.0]
+    assert count_timed_out(no_list) == 0
 

@@ -141,7 +141,8 @@ def test_a_curriculum_run_draws_its_first_episodes_at_level_zero(tmp_path):
 
 def test_a_settings_json_written_before_the_algorithm_rename_still_resumes(tmp_path,
                                                                            monkeypatch):
-    """Runs saved ``"way"`` for what is now ``algorithm``: ``--resume`` reads it as that."""
+    """A run's settings.json with the key ``"way"`` (``algorithm``'s earlier name):
+    ``--resume`` reads it as ``algorithm``."""
     import json
 
     pytest.importorskip("sb3_contrib")
