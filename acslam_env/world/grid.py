@@ -46,7 +46,7 @@ class OccupancyGrid:
     @property
     def shape(self) -> tuple[int, int]:
         """(rows, cols) = (cells along y, cells along x)."""
-        return self.cells.shape  # type: ignore[return-value]
+        return self.cells.shape  # type: ignore[return-value]  # 2-D, checked at construction
 
     @property
     def size_m(self) -> tuple[float, float]:
