@@ -107,7 +107,8 @@ class Navigator:
         local_xy = transform_points(inverse(robot.world_from_local), goals_world_xy)
         goals_rc = grid.world_to_cell(local_xy).reshape(-1, 2)
         start_rc = grid.world_to_cell(robot.est_pose[:2])
-        start = tuple(int(v) for v in np.clip(start_rc, 0, np.array(grid.cells.shape) - 1))
+        start_r, start_c = (int(v) for v in np.clip(start_rc, 0, np.array(grid.cells.shape) - 1))
+        start = (start_r, start_c)
         cells = grid.cells
         offset = (box[0], box[1])
         if self.config.planner_window_m is not None:
@@ -151,6 +152,7 @@ class Navigator:
         start escaped): one search that stops when every goal is reached (or the reachable
         space is exhausted; goals in other regions are left out beforehand)."""
         f = self.coarse_factor
+        assert f is not None  # called only with planner_resolution_m set
         goals = np.asarray(goals_rc, dtype=np.int64).reshape(-1, 2)
         coarse_start = (start[0] // f, start[1] // f)
         lengths, reached, _, parent = planning.path_lengths_m(
@@ -170,7 +172,9 @@ class Navigator:
         Returns (cost, cells, offset, start, goals_rc) of the window, the offset and cells in
         the robot's full map and the window."""
         res = grid.resolution_m
-        half_cells = 0.5 * self.config.planner_window_m / res
+        window_m = self.config.planner_window_m
+        assert window_m is not None  # plan() cuts a window only when one is set
+        half_cells = 0.5 * window_m / res
         # The robot's position in the crop's cell units; cell (r, c) has its centre at
         # (c + 0.5, r + 0.5).
         p = (np.asarray(robot.est_pose[:2], dtype=np.float64) - grid.origin_xy_m) / res
@@ -183,7 +187,7 @@ class Navigator:
         r0, c0 = min(r0, start[0]), min(c0, start[1])
         r1, c1 = max(r1, start[0] + 1), max(c1, start[1] + 1)
         outside = np.any(np.abs(local_xy.reshape(-1, 2) - robot.est_pose[:2])
-                         > 0.5 * self.config.planner_window_m, axis=1)
+                         > 0.5 * window_m, axis=1)
         goals = goals_rc - (r0, c0)
         goals[outside] = -_FAR_CELLS
         return (cost[r0:r1, c0:c1], grid.cells[r0:r1, c0:c1], (offset[0] + r0, offset[1] + c0),
@@ -218,8 +222,7 @@ class Navigator:
         """(P, 2) cells (of the plan's crop) of the path to candidate ``k``, start first; for a
         plan ranked on the coarse grid, its coarse path drawn on the fine grid
         (``planning.refine_path``)."""
-        path = planning.extract_path(plan.parent, tuple(int(v) for v in plan.reached_rc[k]),
-                                     plan.start_rc)
+        path = planning.extract_path(plan.parent, _cell(plan.reached_rc[k]), plan.start_rc)
         if plan.fine is None:
             return path
         return planning.refine_path(path, plan.fine.factor, plan.fine.start_rc,
@@ -244,8 +247,7 @@ class Navigator:
             _, reached, _, parent = planning.path_lengths_m(
                 fine.cost, fine.start_rc, fine.goals_rc[k:k + 1], lmap.resolution_m,
                 self.goal_radius_cells)
-            path_rc = planning.extract_path(parent, tuple(int(v) for v in reached[0]),
-                                            fine.start_rc)
+            path_rc = planning.extract_path(parent, _cell(reached[0]), fine.start_rc)
             if len(path_rc) == 0:
                 local = transform_points(inverse(robot.world_from_local),
                                          np.asarray(goal_world_xy, dtype=np.float64)[None])
@@ -279,10 +281,12 @@ class Navigator:
     def replan(self, robot: Robot, now_s: float) -> bool:
         """A new path to ``robot``'s goal, keeping the goal's clocks (it is the same goal);
         False when the goal is no longer reachable."""
-        plan = self.plan(robot, robot.goal_world_xy_m[None, :])
+        goal_xy_m = robot.goal_world_xy_m
+        assert goal_xy_m is not None  # only a robot with a goal replans
+        plan = self.plan(robot, goal_xy_m[None, :])
         started, progress_s = robot.goal_started_s, robot.last_progress_s
         # A robot the server has not released yet stays held until then.
-        if not self.assign(robot, plan, 0, robot.goal_world_xy_m, max(now_s, robot.released_s)):
+        if not self.assign(robot, plan, 0, goal_xy_m, max(now_s, robot.released_s)):
             return False
         robot.goal_started_s, robot.last_progress_s = started, progress_s
         return True
@@ -302,3 +306,8 @@ def _coarse_factor(planner_resolution_m: float | None, resolution_m: float) -> i
             f"multiple (1, 2, 3, ...) of the map's resolution, {resolution_m} m (e.g. "
             f"{2 * resolution_m:g} or {4 * resolution_m:g})")
     return factor
+
+
+def _cell(rc: np.ndarray) -> tuple[int, int]:
+    """A (row, col) array as a pair of ints."""
+    return int(rc[0]), int(rc[1])

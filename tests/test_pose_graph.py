@@ -210,8 +210,8 @@ def test_bad_nodes_and_settings_raise_value_error():
 
 
 def _reference_system(g: PoseGraph) -> tuple[sp.csc_matrix, np.ndarray]:
-    """H and b as NumPy made them before the compiled kernels: stacked ``@`` of the blocks, the
-    triplet list through SciPy's COO -> CSC conversion, ``einsum`` and ``bincount`` for b."""
+    """H and b by the NumPy formulas the compiled kernels reproduce: stacked ``@`` of the blocks,
+    the triplet list through SciPy's COO -> CSC conversion, ``einsum`` and ``bincount`` for b."""
     poses, ei, ej, ez, info = g.poses, g.edge_i, g.edge_j, g.edge_z, g.edge_info
     n = len(poses) - 1
     A, B = jacobians(poses, ei, ej, ez)

@@ -95,7 +95,7 @@ class LDLT:
         return x if np.isfinite(x).all() else None
 
 
-LINEAR_SOLVERS = {"superlu": SuperLU, "ldlt": LDLT}
+LINEAR_SOLVERS: dict[str, type[SuperLU] | type[LDLT]] = {"superlu": SuperLU, "ldlt": LDLT}
 POSE_GRAPH_SOLVERS = tuple(LINEAR_SOLVERS)
 
 

@@ -103,9 +103,9 @@ class _MapWarp:
         self._world = world
         self._frame: bytes | None = None
         self._matrix = np.eye(3)  # local pixel from world pixel, and its inverse
-        self._world_px_from_local_px = np.eye(3)
+        self._world_px_from_local_px: np.ndarray = np.eye(3)
         self._source: np.ndarray | None = None
-        self.warped = np.zeros(world.shape, dtype=np.float32)
+        self.warped: np.ndarray = np.zeros(world.shape, dtype=np.float32)
 
     def update(self, local: LogOddsMap, world_from_local: np.ndarray
                ) -> tuple[int, int, int, int] | None:
@@ -239,4 +239,6 @@ class MapMerger:
             found = estimate_relative_pose(reference, seen(maps[i]),
                                            confidence_threshold=self.config.merge_confidence)
             if found is not None:
-                self.merge_from_local[i] = compose(self.merge_from_local[0], found.pose)
+                anchor = self.merge_from_local[0]
+                assert anchor is not None  # robot_0's frame is known from the start
+                self.merge_from_local[i] = compose(anchor, found.pose)

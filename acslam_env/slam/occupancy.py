@@ -104,7 +104,8 @@ class ChangedBox:
 
     def take(self, version: int) -> Box | None:
         """The box up to map version ``version`` (None: no cell changed), and start afresh."""
-        box = tuple(self._box) if self._version == version else (0, 0, *self._shape)
+        r0, c0, r1, c1 = self._box if self._version == version else (0, 0, *self._shape)
+        box = (int(r0), int(c0), int(r1), int(c1))
         self._box = [self._shape[0], self._shape[1], 0, 0]
         self._version = version
         return box if box[0] < box[2] and box[1] < box[3] else None
@@ -232,12 +233,13 @@ class LogOddsMap:
             # Every cell that had evidence, or has now, lies in the seen box.
             rebuilt = self.version
             self.version = version
-            self._changed(tuple(int(v) for v in self.seen_box), rebuilt)
+            r0, c0, r1, c1 = (int(v) for v in self.seen_box)
+            self._changed((r0, c0, r1, c1), rebuilt)
             return placed
-        for k in moved:
-            ranges, hits = scans[k]
-            self.integrate(old[k], angles_rad, ranges, hits, sign=-1)
-            self.integrate(new[k], angles_rad, ranges, hits)
+        for i in moved:
+            ranges, hits = scans[i]
+            self.integrate(old[i], angles_rad, ranges, hits, sign=-1)
+            self.integrate(new[i], angles_rad, ranges, hits)
         return placed
 
     def to_grid(self) -> OccupancyGrid:

@@ -269,6 +269,7 @@ class PoseGraph:
                     lam = _LAMBDA_INIT_FRACTION * scale
                 lam_min = _LAMBDA_MIN_FRACTION * scale
                 relinearise = False
+            assert lam is not None  # set by the first relinearisation
             lam = max(lam, lam_min)
             iterations += 1
             dx = linear.solve(h_data, lam, -b)
