@@ -1,8 +1,8 @@
 """acslam-env: multi-robot active collaborative SLAM as a PettingZoo environment.
 
-    import acslam_env
-    env = acslam_env.parallel_env(map="hospital", num_robots=3, coordination="async")
-    obs, infos = env.reset(seed=0)
+import acslam_env
+env = acslam_env.parallel_env(map="hospital", num_robots=3, coordination="async")
+obs, infos = env.reset(seed=0)
 """
 
 from acslam_env.config import EnvConfig

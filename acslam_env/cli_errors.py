@@ -24,15 +24,23 @@ from collections.abc import Callable
 from acslam_env.errors import ACSlamError
 
 __all__ = [
-    "EXIT_INTERRUPTED", "EXIT_OUTPUT", "EXIT_USAGE", "program_name", "run_command",
+    "EXIT_INTERRUPTED",
+    "EXIT_OUTPUT",
+    "EXIT_USAGE",
+    "program_name",
+    "run_command",
 ]
 
 EXIT_OUTPUT, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
 
-def run_command(command: Callable[[], int | None], *,
-                output: tuple[type[BaseException], ...] = (),
-                output_context: str = "", interrupted: str | None = None) -> int:
+def run_command(
+    command: Callable[[], int | None],
+    *,
+    output: tuple[type[BaseException], ...] = (),
+    output_context: str = "",
+    interrupted: str | None = None,
+) -> int:
     """Run ``command()`` and return its exit status (None counts as 0); an error it raises
     becomes one ``error: ...`` line on stderr and the status the module docstring gives.
 

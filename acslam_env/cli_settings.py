@@ -33,8 +33,9 @@ def parse_env_settings(items: Iterable[str], option: str = "--env") -> dict[str,
     for item in items:
         name, sep, text = item.partition("=")
         if not sep or not name:
-            raise ConfigError(f"{option} {item!r}: expected NAME=VALUE, e.g. unknown_cost=3 or "
-                              f"slam=perfect")
+            raise ConfigError(
+                f"{option} {item!r}: expected NAME=VALUE, e.g. unknown_cost=3 or slam=perfect"
+            )
         try:
             settings[name] = json.loads(text)
         except ValueError:

@@ -117,8 +117,9 @@ class ACSlamEnv(ParallelEnv):
     def __init__(self, **settings: Any) -> None:
         self.config = EnvConfig.from_kwargs(**settings)
         self.render_mode = self.config.render_mode
-        self.world = load_world(self.config.map, self.config.map_seed,
-                                self.config.map_area_m2, self.config.map_style)
+        self.world = load_world(
+            self.config.map, self.config.map_seed, self.config.map_area_m2, self.config.map_style
+        )
         self.possible_agents = [f"robot_{i}" for i in range(self.config.num_robots)]
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.sim = Simulation(self.config, self.world)
@@ -144,7 +145,9 @@ class ACSlamEnv(ParallelEnv):
         robot_low, robot_high = [0.0, 0.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0], [1.0] * 8
         self.state_space = spaces.Box(
             np.array([0.0] * (s * s) + robot_low * n, dtype=np.float32),
-            np.array([1.0] * (s * s) + robot_high * n, dtype=np.float32), dtype=np.float32)
+            np.array([1.0] * (s * s) + robot_high * n, dtype=np.float32),
+            dtype=np.float32,
+        )
         self._headless_warned = False
 
     # ----------------------------------------------------------------------- spaces
@@ -193,8 +196,10 @@ class ACSlamEnv(ParallelEnv):
         if not self.agents:
             raise ActionError("the episode is over: call reset() before step()")
         if not isinstance(actions, Mapping):
-            raise ActionError(f"step() takes a dict {{agent: action}} for every live agent "
-                              f"({', '.join(self.agents)}), got {type(actions).__name__}")
+            raise ActionError(
+                f"step() takes a dict {{agent: action}} for every live agent "
+                f"({', '.join(self.agents)}), got {type(actions).__name__}"
+            )
         previous = self.decision
         events = self.server.serve(self._requests(actions))
         self.server.advance()
@@ -202,14 +207,18 @@ class ACSlamEnv(ParallelEnv):
         self.sim.events = []
         distance = self._team_distance_m()
         log_d_opt = self._team_log_d_optimality()
-        reward = (self.decision.explored_m2 - previous.explored_m2
-                  - self.config.reward_travel_weight * (distance - self._distance_m)
-                  + self.config.reward_uncertainty_weight * (log_d_opt - self._log_d_opt))
+        reward = (
+            self.decision.explored_m2
+            - previous.explored_m2
+            - self.config.reward_travel_weight * (distance - self._distance_m)
+            + self.config.reward_uncertainty_weight * (log_d_opt - self._log_d_opt)
+        )
         self._distance_m, self._log_d_opt = distance, log_d_opt
 
         explored = self.decision.coverage >= self.config.done_coverage
         stuck = all(r.idle for r in self.sim.robots) and not any(
-            np.isfinite(plan.lengths_m).any() for plan in self.decision.plans.values())
+            np.isfinite(plan.lengths_m).any() for plan in self.decision.plans.values()
+        )
         terminated = explored or stuck
         truncated = not terminated and self.sim.time_s >= self.config.max_time_s - 1e-9
         obs = self._observations()
@@ -240,8 +249,18 @@ class ACSlamEnv(ParallelEnv):
             pose = robot.est_world_pose
             xy = (pose[:2] - origin) / size
             goal = xy if robot.idle else (robot.goal_world_xy_m - origin) / size
-            robots.append([xy[0], xy[1], np.cos(pose[2]), np.sin(pose[2]), goal[0], goal[1],
-                           float(robot.idle), share])
+            robots.append(
+                [
+                    xy[0],
+                    xy[1],
+                    np.cos(pose[2]),
+                    np.sin(pose[2]),
+                    goal[0],
+                    goal[1],
+                    float(robot.idle),
+                    share,
+                ]
+            )
         state = np.concatenate([image.ravel(), np.ravel(robots)]).astype(np.float32)
         return np.clip(state, self.state_space.low, self.state_space.high)
 
@@ -268,8 +287,10 @@ class ACSlamEnv(ParallelEnv):
         n_actions = self.config.max_candidates + 1
         missing = [agent for agent in self.agents if agent not in actions]
         if missing:
-            raise ActionError(f"no action for live agent(s) {', '.join(missing)}: give every "
-                              f"live agent an action (WAIT = {self.wait_action})")
+            raise ActionError(
+                f"no action for live agent(s) {', '.join(missing)}: give every "
+                f"live agent an action (WAIT = {self.wait_action})"
+            )
         requests: dict[int, int] = {}
         for agent, action in actions.items():
             index = self.agent_index(agent)
@@ -278,11 +299,15 @@ class ACSlamEnv(ParallelEnv):
             if isinstance(action, np.ndarray) and action.shape == ():
                 action = action.item()
             if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
-                raise ActionError(f"action for {agent!r} must be an integer in "
-                                  f"[0, {n_actions - 1}], got {action!r}")
+                raise ActionError(
+                    f"action for {agent!r} must be an integer in "
+                    f"[0, {n_actions - 1}], got {action!r}"
+                )
             if not 0 <= action < n_actions:
-                raise ActionError(f"action {action} for {agent!r} is out of range; valid: "
-                                  f"[0, {n_actions - 1}] ({n_actions - 1} = WAIT)")
+                raise ActionError(
+                    f"action {action} for {agent!r} is out of range; valid: "
+                    f"[0, {n_actions - 1}] ({n_actions - 1} = WAIT)"
+                )
             if action != self.wait_action:
                 requests[index] = int(action)
         return requests
@@ -295,8 +320,7 @@ class ACSlamEnv(ParallelEnv):
         sparse factorisation per robot)."""
         if self.config.reward_uncertainty_weight == 0:
             return 0.0
-        return float(sum(np.log(graph_d_optimality(robot.slam.graph))
-                         for robot in self.sim.robots))
+        return float(sum(np.log(graph_d_optimality(robot.slam.graph)) for robot in self.sim.robots))
 
     def _mask(self, index: int) -> np.ndarray:
         mask = np.zeros(self.config.max_candidates + 1, dtype=np.int8)
@@ -336,8 +360,19 @@ class ACSlamEnv(ParallelEnv):
         if not robot.idle:
             g = robot.goal_world_xy_m - pose[:2]
             goal_dx, goal_dy = c * g[0] + s * g[1], -s * g[0] + c * g[1]
-        own = np.array([float(robot.idle), pose[0], pose[1], c, s, goal_dx, goal_dy,
-                        sim.time_s / cfg.max_time_s], dtype=np.float32)
+        own = np.array(
+            [
+                float(robot.idle),
+                pose[0],
+                pose[1],
+                c,
+                s,
+                goal_dx,
+                goal_dy,
+                sim.time_s / cfg.max_time_s,
+            ],
+            dtype=np.float32,
+        )
         obs = {"candidates": table, "self": own, "action_mask": self._mask(index)}
         if cfg.obs_map_crop_px > 0:
             obs["map"] = self._map_crop(pose)
@@ -352,13 +387,21 @@ class ACSlamEnv(ParallelEnv):
         center = merged.world_to_cell(pose[:2])
         # Rotate so the heading points to the crop's top (row p-1 before the flip below, row 0
         # after it).
-        m = cv2.getRotationMatrix2D((float(center[1]), float(center[0])),
-                                    np.degrees(pose[2]) - 90.0,
-                                    px_per_m * merged.resolution_m)
+        m = cv2.getRotationMatrix2D(
+            (float(center[1]), float(center[0])),
+            np.degrees(pose[2]) - 90.0,
+            px_per_m * merged.resolution_m,
+        )
         m[0, 2] += p / 2 - center[1]
         m[1, 2] += p / 2 - center[0]
-        crop = cv2.warpAffine(image, m, (p, p), flags=cv2.INTER_NEAREST,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=128)
+        crop = cv2.warpAffine(
+            image,
+            m,
+            (p, p),
+            flags=cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=128,
+        )
         return crop[::-1][None].copy()
 
     def _infos(self, events: list[Event]) -> dict[str, dict]:
@@ -377,7 +420,8 @@ class ACSlamEnv(ParallelEnv):
                 "map_merged": self.sim.merger.merge_from_local[index] is not None,
                 "events": [
                     {"time_s": e.time_s, "kind": e.kind, **e.detail}
-                    for e in events if e.robot == index
+                    for e in events
+                    if e.robot == index
                 ],
                 "candidates_xy_m": dec.candidates.xy_m.copy(),
             }
@@ -396,9 +440,12 @@ class ACSlamEnv(ParallelEnv):
         if backend in backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE):
             # No window can open (no display): say so once, and do not sleep every step.
             if not self._headless_warned:
-                warnings.warn(f"render_mode='human' shows nothing: matplotlib's backend is "
-                              f"{backend!r} (no display). Use render_mode='rgb_array' to get "
-                              "frames, or run where a display is available.", stacklevel=3)
+                warnings.warn(
+                    f"render_mode='human' shows nothing: matplotlib's backend is "
+                    f"{backend!r} (no display). Use render_mode='rgb_array' to get "
+                    "frames, or run where a display is available.",
+                    stacklevel=3,
+                )
                 self._headless_warned = True
             return
         if self._window is None:

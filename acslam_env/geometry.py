@@ -45,8 +45,7 @@ def _wrap(angle_rad: float) -> float:
     return (angle_rad + math.pi) % _TWO_PI - math.pi
 
 
-def _compose_floats(a0: float, a1: float, a2: float,
-                    b0: float, b1: float, b2: float) -> np.ndarray:
+def _compose_floats(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> np.ndarray:
     c, s = math.cos(a2), math.sin(a2)
     return np.array((a0 + c * b0 - s * b1, a1 + s * b0 + c * b1, _wrap(a2 + b2)))
 

@@ -76,10 +76,15 @@ class Plan:
 
     def rows(self, rows: np.ndarray) -> Plan:
         """The same search, for the candidates ``rows`` only."""
-        fine = None if self.fine is None else replace(self.fine,
-                                                      goals_rc=self.fine.goals_rc[rows])
-        return Plan(self.offset_rc, self.start_rc, self.parent, self.lengths_m[rows],
-                    self.reached_rc[rows], fine)
+        fine = None if self.fine is None else replace(self.fine, goals_rc=self.fine.goals_rc[rows])
+        return Plan(
+            self.offset_rc,
+            self.start_rc,
+            self.parent,
+            self.lengths_m[rows],
+            self.reached_rc[rows],
+            fine,
+        )
 
 
 class Navigator:
@@ -90,7 +95,8 @@ class Navigator:
         self.config = config
         self.inflation_m = config.robot_radius_m + PLAN_MARGIN_M
         self.goal_radius_cells = int(
-            np.ceil((config.robot_radius_m + config.goal_tolerance_m) / resolution_m))
+            np.ceil((config.robot_radius_m + config.goal_tolerance_m) / resolution_m)
+        )
         self.coarse_factor = _coarse_factor(config.planner_resolution_m, resolution_m)
 
     def plan(self, robot: Robot, goals_world_xy: np.ndarray) -> Plan:
@@ -113,41 +119,64 @@ class Navigator:
         offset = (box[0], box[1])
         if self.config.planner_window_m is not None:
             cost, cells, offset, start, goals_rc = self._window(
-                robot, grid, cost, offset, start, local_xy, goals_rc)
+                robot, grid, cost, offset, start, local_xy, goals_rc
+            )
             if len(goals_rc) and (goals_rc == -_FAR_CELLS).all():  # every goal outside
-                return Plan(offset, start, np.full(cost.shape, -1, np.int32),
-                            np.full(len(goals_rc), np.inf), np.full((len(goals_rc), 2), -1))
+                return Plan(
+                    offset,
+                    start,
+                    np.full(cost.shape, -1, np.int32),
+                    np.full(len(goals_rc), np.inf),
+                    np.full((len(goals_rc), 2), -1),
+                )
         if self.coarse_factor is not None and len(goals_rc) >= 2:
-            cost = planning.escape_start(cost, cells, start,
-                                         self.inflation_m / lmap.resolution_m + 1.0,
-                                         1.0 + PLAN_CLEARANCE_COST)
+            cost = planning.escape_start(
+                cost,
+                cells,
+                start,
+                self.inflation_m / lmap.resolution_m + 1.0,
+                1.0 + PLAN_CLEARANCE_COST,
+            )
             return self._coarse_plan(cost, offset, start, goals_rc, lmap.resolution_m)
         key = (lmap.version, box, offset, cost.shape, start)
         cached = robot.search_cache
         if cached is not None and cached[0] == key and cached[1] is not None:
             lengths, reached, _, parent = planning.path_lengths_from_tree(
-                cached[1], goals_rc, lmap.resolution_m, self.goal_radius_cells)
+                cached[1], goals_rc, lmap.resolution_m, self.goal_radius_cells
+            )
             return Plan(offset, start, parent, lengths, reached)
-        cost = planning.escape_start(cost, cells, start,
-                                     self.inflation_m / lmap.resolution_m + 1.0,
-                                     1.0 + PLAN_CLEARANCE_COST)
+        cost = planning.escape_start(
+            cost,
+            cells,
+            start,
+            self.inflation_m / lmap.resolution_m + 1.0,
+            1.0 + PLAN_CLEARANCE_COST,
+        )
         if len(goals_rc) >= 2 and cached is not None and cached[0] == key:
             # The robot asks again from where it stood on the same map (it waits for the
             # server): search the whole map once, and read the next answers from that search.
             robot.search_cache = (key, planning.search_tree(cost, start))
             lengths, reached, _, parent = planning.path_lengths_from_tree(
-                robot.search_cache[1], goals_rc, lmap.resolution_m, self.goal_radius_cells)
+                robot.search_cache[1], goals_rc, lmap.resolution_m, self.goal_radius_cells
+            )
             return Plan(offset, start, parent, lengths, reached)
         # One goal (an A* search), or the first ask from here: a search that stops when every
         # goal is reached.
         lengths, reached, _, parent = planning.path_lengths_m(
-            cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells)
+            cost, start, goals_rc, lmap.resolution_m, self.goal_radius_cells
+        )
         if len(goals_rc) >= 2:
             robot.search_cache = (key, None)
         return Plan(offset, start, parent, lengths, reached)
 
-    def _coarse_plan(self, cost: np.ndarray, offset: tuple[int, int], start: tuple[int, int],
-                     goals_rc: np.ndarray, resolution_m: float) -> Plan:
+    def _coarse_plan(
+        self,
+        cost: np.ndarray,
+        offset: tuple[int, int],
+        start: tuple[int, int],
+        goals_rc: np.ndarray,
+        resolution_m: float,
+    ) -> Plan:
         """The candidates ranked on the coarse grid of ``cost`` (the crop's or window's, the
         start escaped): one search that stops when every goal is reached (or the reachable
         space is exhausted; goals in other regions are left out beforehand)."""
@@ -156,14 +185,24 @@ class Navigator:
         goals = np.asarray(goals_rc, dtype=np.int64).reshape(-1, 2)
         coarse_start = (start[0] // f, start[1] // f)
         lengths, reached, _, parent = planning.path_lengths_m(
-            planning.pool_cost(cost, f), coarse_start, planning.coarse_cells(goals, f),
-            f * resolution_m, -(-self.goal_radius_cells // f))
-        return Plan(offset, coarse_start, parent, lengths, reached,
-                    FineGrid(cost, start, goals, f))
+            planning.pool_cost(cost, f),
+            coarse_start,
+            planning.coarse_cells(goals, f),
+            f * resolution_m,
+            -(-self.goal_radius_cells // f),
+        )
+        return Plan(offset, coarse_start, parent, lengths, reached, FineGrid(cost, start, goals, f))
 
-    def _window(self, robot: Robot, grid: OccupancyGrid, cost: np.ndarray,
-                offset: tuple[int, int], start: tuple[int, int], local_xy: np.ndarray,
-                goals_rc: np.ndarray) -> tuple:
+    def _window(
+        self,
+        robot: Robot,
+        grid: OccupancyGrid,
+        cost: np.ndarray,
+        offset: tuple[int, int],
+        start: tuple[int, int],
+        local_xy: np.ndarray,
+        goals_rc: np.ndarray,
+    ) -> tuple:
         """The crop's costs cut to the planner's window (``planner_window_m``): the cells whose
         centres lie within half its side of the robot's estimated position along x and along y
         (the crop's axes, its map's), as move_base's rolling window centred on the robot. Goals
@@ -186,12 +225,18 @@ class Navigator:
         # The start stays in the window (it is, unless the pose lies off its own crop).
         r0, c0 = min(r0, start[0]), min(c0, start[1])
         r1, c1 = max(r1, start[0] + 1), max(c1, start[1] + 1)
-        outside = np.any(np.abs(local_xy.reshape(-1, 2) - robot.est_pose[:2])
-                         > 0.5 * window_m, axis=1)
+        outside = np.any(
+            np.abs(local_xy.reshape(-1, 2) - robot.est_pose[:2]) > 0.5 * window_m, axis=1
+        )
         goals = goals_rc - (r0, c0)
         goals[outside] = -_FAR_CELLS
-        return (cost[r0:r1, c0:c1], grid.cells[r0:r1, c0:c1], (offset[0] + r0, offset[1] + c0),
-                (start[0] - r0, start[1] - c0), goals)
+        return (
+            cost[r0:r1, c0:c1],
+            grid.cells[r0:r1, c0:c1],
+            (offset[0] + r0, offset[1] + c0),
+            (start[0] - r0, start[1] - c0),
+            goals,
+        )
 
     def plan_grid(self, robot: Robot) -> OccupancyGrid:
         """The classified crop of ``robot``'s map that ``plan`` searches now: the one cached with
@@ -203,19 +248,33 @@ class Navigator:
             return cached[1]
         return lmap.crop_grid(box)
 
-    def _traversal_cost(self, cells: np.ndarray, box: tuple[int, int, int, int],
-                        cached: tuple | None, resolution_m: float) -> np.ndarray:
+    def _traversal_cost(
+        self,
+        cells: np.ndarray,
+        box: tuple[int, int, int, int],
+        cached: tuple | None,
+        resolution_m: float,
+    ) -> np.ndarray:
         """``planning.traversal_cost`` of the crop ``cells`` at ``box``, updated from the
         robot's cached costs of an earlier version when that crop lies inside this one (the
         same costs, bit for bit: ``planning.updated_traversal_cost``)."""
-        settings = (self.inflation_m, resolution_m, self.config.unknown_cost, PLAN_CLEARANCE_M,
-                    PLAN_CLEARANCE_COST)
+        settings = (
+            self.inflation_m,
+            resolution_m,
+            self.config.unknown_cost,
+            PLAN_CLEARANCE_M,
+            PLAN_CLEARANCE_COST,
+        )
         if cached is not None:
             (_, (r0, c0, r1, c1)), old_grid, old_cost = cached
             if box[0] <= r0 and box[1] <= c0 and r1 <= box[2] and c1 <= box[3]:
                 return planning.updated_traversal_cost(
-                    cells, old_grid.cells, old_cost, *settings,
-                    previous_offset_rc=(r0 - box[0], c0 - box[1]))
+                    cells,
+                    old_grid.cells,
+                    old_cost,
+                    *settings,
+                    previous_offset_rc=(r0 - box[0], c0 - box[1]),
+                )
         return planning.traversal_cost(cells, *settings)
 
     def path_rc(self, plan: Plan, k: int) -> np.ndarray:
@@ -225,11 +284,13 @@ class Navigator:
         path = planning.extract_path(plan.parent, _cell(plan.reached_rc[k]), plan.start_rc)
         if plan.fine is None:
             return path
-        return planning.refine_path(path, plan.fine.factor, plan.fine.start_rc,
-                                    plan.fine.cost.shape)
+        return planning.refine_path(
+            path, plan.fine.factor, plan.fine.start_rc, plan.fine.cost.shape
+        )
 
-    def assign(self, robot: Robot, plan: Plan, k: int, goal_world_xy: np.ndarray,
-               released_s: float) -> bool:
+    def assign(
+        self, robot: Robot, plan: Plan, k: int, goal_world_xy: np.ndarray, released_s: float
+    ) -> bool:
         """Send ``robot`` along ``plan`` to candidate ``k`` from ``released_s`` on; False when
         the candidate is unreachable.
 
@@ -245,16 +306,23 @@ class Navigator:
         else:
             fine = plan.fine
             _, reached, _, parent = planning.path_lengths_m(
-                fine.cost, fine.start_rc, fine.goals_rc[k:k + 1], lmap.resolution_m,
-                self.goal_radius_cells)
+                fine.cost,
+                fine.start_rc,
+                fine.goals_rc[k : k + 1],
+                lmap.resolution_m,
+                self.goal_radius_cells,
+            )
             path_rc = planning.extract_path(parent, _cell(reached[0]), fine.start_rc)
             if len(path_rc) == 0:
-                local = transform_points(inverse(robot.world_from_local),
-                                         np.asarray(goal_world_xy, dtype=np.float64)[None])
+                local = transform_points(
+                    inverse(robot.world_from_local),
+                    np.asarray(goal_world_xy, dtype=np.float64)[None],
+                )
                 robot.set_goal(local[0], goal_world_xy, np.zeros((0, 2)), released_s)
                 return True
-        waypoints = planning.path_to_waypoints_m(path_rc, lmap.resolution_m,
-                                                 lmap.crop_origin(*plan.offset_rc))
+        waypoints = planning.path_to_waypoints_m(
+            path_rc, lmap.resolution_m, lmap.crop_origin(*plan.offset_rc)
+        )
         robot.set_goal(waypoints[-1], goal_world_xy, waypoints, released_s)
         return True
 
@@ -275,8 +343,9 @@ class Navigator:
         r1, c1 = np.minimum(path_rc.max(axis=0) + pad + 1, (rows, cols))
         obstacle = lmap.evidence[r0:r1, c0:c1] > OCC_ABOVE
         # The first waypoints sit under the robot, which may brush a wall while turning.
-        return planning.path_meets_inflation(obstacle, (path_rc - (r0, c0))[2:],
-                                             self.config.robot_radius_m, lmap.resolution_m)
+        return planning.path_meets_inflation(
+            obstacle, (path_rc - (r0, c0))[2:], self.config.robot_radius_m, lmap.resolution_m
+        )
 
     def replan(self, robot: Robot, now_s: float) -> bool:
         """A new path to ``robot``'s goal, keeping the goal's clocks (it is the same goal);
@@ -292,7 +361,6 @@ class Navigator:
         return True
 
 
-
 def _coarse_factor(planner_resolution_m: float | None, resolution_m: float) -> int | None:
     """Fine cells per coarse cell side for ``planner_resolution_m`` on a map of
     ``resolution_m``; None when it is None. A ConfigError unless it is a whole multiple."""
@@ -304,7 +372,8 @@ def _coarse_factor(planner_resolution_m: float | None, resolution_m: float) -> i
         raise ConfigError(
             f"setting 'planner_resolution_m' is {planner_resolution_m} m; it must be a whole "
             f"multiple (1, 2, 3, ...) of the map's resolution, {resolution_m} m (e.g. "
-            f"{2 * resolution_m:g} or {4 * resolution_m:g})")
+            f"{2 * resolution_m:g} or {4 * resolution_m:g})"
+        )
     return factor
 
 

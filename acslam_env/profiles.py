@@ -66,81 +66,118 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         "frontier_min_unknown_m2": (0.0, "acslam_env default: no information-gain filter"),
         "frontier_unknown_radius_m": (1.0, "acslam_env default (inactive: 0 m² minimum)"),
         "frontier_costmap_threshold": (0, "acslam_env default: no costmap filter"),
-        "candidate_merge": ("radius", "acslam_env default: points within "
-                            "candidate_merge_radius_m (0.5 m) become one"),
+        "candidate_merge": (
+            "radius",
+            "acslam_env default: points within candidate_merge_radius_m (0.5 m) become one",
+        ),
         "frontier_detectors": (("opencv",), "acslam_env default: the OpenCV detector only"),
-        "start_layout": ("seeded", "acslam_env default: start poses drawn close together from "
-                         "the reset seed (start_spread_m)"),
+        "start_layout": (
+            "seeded",
+            "acslam_env default: start poses drawn close together from "
+            "the reset seed (start_spread_m)",
+        ),
         "unknown_cost": (2.0, "acslam_env default: unknown cells passable at twice the cost"),
-        "planner_window_m": (None, "acslam_env default: the planner sees the robot's whole "
-                             "map"),
+        "planner_window_m": (None, "acslam_env default: the planner sees the robot's whole map"),
         "hallucination_node_spacing_m": (
-            None, "acslam_env default: one hallucinated node per 100 path points of the map's "
-            "grid (PLAN_POINT_TH_ counted on this grid)"),
+            None,
+            "acslam_env default: one hallucinated node per 100 path points of the map's "
+            "grid (PLAN_POINT_TH_ counted on this grid)",
+        ),
         "hallucination_loop_closures": (
-            False, "acslam_env default: the hallucinated chain alone, no closures"),
+            False,
+            "acslam_env default: the hallucinated chain alone, no closures",
+        ),
         "keyframe_edges": ("odometry", "acslam_env default: dead reckoning between keyframes"),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
-            6.7, f"{_REF}, Server and timing: fit of seconds per request against points per "
-            "request on the public 3-robot server-bound runs, about 6.7 s fixed"),
+            6.7,
+            f"{_REF}, Server and timing: fit of seconds per request against points per "
+            "request on the public 3-robot server-bound runs, about 6.7 s fixed",
+        ),
         "server_time_per_point_s": (
-            2.4, f"{_REF}, Server and timing: the same fit's slope, 2.41 s per point on Willow "
+            2.4,
+            f"{_REF}, Server and timing: the same fit's slope, 2.41 s per point on Willow "
             "Garage, 2.37 s on the hospital; 2.4, the value both give at the precision of the "
-            "6.7 s intercept (set 2.41 or 2.37 explicitly for one map)"),
+            "6.7 s intercept (set 2.41 or 2.37 explicitly for one map)",
+        ),
         "server_capacity": (
-            1, f"{_REF}, Server and timing: one request at a time, the manager holds the server "
+            1,
+            f"{_REF}, Server and timing: one request at a time, the manager holds the server "
             "until the robot's reward matrix is back (async manager.py); paper III-C: the server "
-            "is used once at a time"),
-        "server_period_s": (
-            1.0, f"{_REF}, Server and timing: the controller loop's 1 Hz rate"),
+            "is used once at a time",
+        ),
+        "server_period_s": (1.0, f"{_REF}, Server and timing: the controller loop's 1 Hz rate"),
         "controller_overhead_s": (
-            1.5, f"{_REF}, Server and timing: controller loop overheads, sleep(1) and a 0.5 s "
-            "delay per cycle (the 1 Hz rate is server_period_s)"),
+            1.5,
+            f"{_REF}, Server and timing: controller loop overheads, sleep(1) and a 0.5 s "
+            "delay per cycle (the 1 Hz rate is server_period_s)",
+        ),
         "merge_timeout_share": (
-            0.85, f"{_REF}, Server and timing: 80-90 % of the requests whose input list has "
-            ">= 50 points time out; 0.85, the middle of that range"),
+            0.85,
+            f"{_REF}, Server and timing: 80-90 % of the requests whose input list has "
+            ">= 50 points time out; 0.85, the middle of that range",
+        ),
         "merge_timeout_min_points": (
-            50, f"{_REF}, Server and timing: the >= 50-point lists of that share"),
+            50,
+            f"{_REF}, Server and timing: the >= 50-point lists of that share",
+        ),
         "merge_timeout_s": (
-            2.5, f"{_REF}, Server and timing: the merge-points client times out at 2.5 s and "
-            "returns an empty list (logged with RAD = PER_UNK = 0)"),
+            2.5,
+            f"{_REF}, Server and timing: the merge-points client times out at 2.5 s and "
+            "returns an empty list (logged with RAD = PER_UNK = 0)",
+        ),
         "max_candidates": (
-            128, f"{_REF}, Frontier candidates: the server concatenates every robot's list with "
-            "no cap, lists of 27-50 points (median) up to about 100; 128 holds them all"),
+            128,
+            f"{_REF}, Frontier candidates: the server concatenates every robot's list with "
+            "no cap, lists of 27-50 points (median) up to about 100; 128 holds them all",
+        ),
         "max_speed_mps": (
-            0.35, f"{_REF}, Robots and navigation: TrajectoryPlannerROS (the DWA line is "
+            0.35,
+            f"{_REF}, Robots and navigation: TrajectoryPlannerROS (the DWA line is "
             "commented out in move_baseSafe.launch), max 0.35 m/s in trajectory_planner.yaml; "
-            "the paper (III) names DWA, whose file says 0.2 m/s: the code ran the figures"),
-        "goal_timeout_s": (
-            90.0, f"{_REF}, Server and timing: sendGoal waits up to 90 s"),
-        "goal_tolerance_m": (
-            0.25, f"{_REF}, Robots and navigation: goal tolerance about 0.25 m"),
+            "the paper (III) names DWA, whose file says 0.2 m/s: the code ran the figures",
+        ),
+        "goal_timeout_s": (90.0, f"{_REF}, Server and timing: sendGoal waits up to 90 s"),
+        "goal_tolerance_m": (0.25, f"{_REF}, Robots and navigation: goal tolerance about 0.25 m"),
         "lidar_range_m": (
-            12.0, f"{_REF}, Robots and navigation: lidar of the robot model, about 12 m"),
-        "lidar_beams": (
-            720, f"{_REF}, Robots and navigation: lidar of the robot model, 720 beams"),
+            12.0,
+            f"{_REF}, Robots and navigation: lidar of the robot model, about 12 m",
+        ),
+        "lidar_beams": (720, f"{_REF}, Robots and navigation: lidar of the robot model, 720 beams"),
         "frontier_cluster_bandwidth_m": (
-            1.5, f"{_REF}, Frontier candidates: the filter node clusters points with MeanShift "
-            "(bandwidth 1.5 m)"),
+            1.5,
+            f"{_REF}, Frontier candidates: the filter node clusters points with MeanShift "
+            "(bandwidth 1.5 m)",
+        ),
         "frontier_min_unknown_m2": (
-            0.45, f"{_REF}, Frontier candidates: the filter drops points with less than "
-            "0.45 m² of unknown within 1 m"),
+            0.45,
+            f"{_REF}, Frontier candidates: the filter drops points with less than "
+            "0.45 m² of unknown within 1 m",
+        ),
         "frontier_unknown_radius_m": (
-            1.0, f"{_REF}, Frontier candidates: the same line's 'within 1 m', read as a disc "
-            "(the square window the reference names is PER_UNK's, in server_merge.py)"),
+            1.0,
+            f"{_REF}, Frontier candidates: the same line's 'within 1 m', read as a disc "
+            "(the square window the reference names is PER_UNK's, in server_merge.py)",
+        ),
         "frontier_costmap_threshold": (
-            70, f"{_REF}, Frontier candidates: the filter drops points on costmap cells >= 70 "
-            "(here: obstacle cells and cells within robot_radius_m of one)"),
+            70,
+            f"{_REF}, Frontier candidates: the filter drops points on costmap cells >= 70 "
+            "(here: obstacle cells and cells within robot_radius_m of one)",
+        ),
         "candidate_merge": (
-            "exact", f"{_REF}, Frontier candidates: the server concatenates every robot's "
-            "list and removes exact duplicates only"),
+            "exact",
+            f"{_REF}, Frontier candidates: the server concatenates every robot's "
+            "list and removes exact duplicates only",
+        ),
         "frontier_detectors": (
-            ("opencv", "rrt_global", "rrt_local"), f"{_REF}, Frontier candidates: OpenCV "
-            "detector plus global and local RRT detectors (graph_dopt.launch)"),
+            ("opencv", "rrt_global", "rrt_local"),
+            f"{_REF}, Frontier candidates: OpenCV "
+            "detector plus global and local RRT detectors (graph_dopt.launch)",
+        ),
         "start_layout": (
-            "paper", f"{_REF}, Robots and navigation: start poses in the Gazebo world frame, "
+            "paper",
+            f"{_REF}, Robots and navigation: start poses in the Gazebo world frame, "
             "hospital (1, 8), (-10, 0 or 2), (10, 0); Willow Garage (-6, 0), (-6, 6), (7, -7); "
             "yaw 0 (the launch files). Robot i at the i-th (up to 3 robots) on willow_garage and "
             "aws_hospital, seeded elsewhere. Hospital: (-10, 2), the async launch file's and "
@@ -148,30 +185,41 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "(acslam_env.world.PAPER_START_POSES says why). The paper's runs started from these "
             "same poses: under ahmed2024 the seeds of an episode on those maps differ only "
             "through the seeded noise (odometry, lidar, scan matching, the RRT detectors' "
-            "draws), not through start poses"),
+            "draws), not through start poses",
+        ),
         "unknown_cost": (
-            math.inf, f"{_REF}, Robots and navigation: global planner navfn, unknown space not "
+            math.inf,
+            f"{_REF}, Robots and navigation: global planner navfn, unknown space not "
             "allowed (NavfnROS allow_unknown: false, base_global_planner_params.yaml); the "
             "controller's makePlan is the same planner, so the reward's paths avoid it too; "
-            "frontier goals are still reached at a free cell within the goal tolerance"),
+            "frontier goals are still reached at a free cell within the goal tolerance",
+        ),
         "planner_window_m": (
-            45.0, f"{_REF}, Robots and navigation: a 45 m rolling window (Server and timing: "
+            45.0,
+            f"{_REF}, Robots and navigation: a 45 m rolling window (Server and timing: "
             "make_plan on a 45 x 45 m global costmap); points more than 22.5 m from the robot "
-            "along x or y are unreachable, for goals and for the reward (-inf)"),
+            "along x or y are unreachable, for goals and for the reward (-inf)",
+        ),
         "hallucination_node_spacing_m": (
-            0.5, f"{_REF}, Reward: one node per 100 plan points (PLAN_POINT_TH_) of navfn's "
+            0.5,
+            f"{_REF}, Reward: one node per 100 plan points (PLAN_POINT_TH_) of navfn's "
             "plan on the 0.01 m costmap; navfn's calcPath steps half a cell along the "
             "gradient (pathStep = 0.5 in navfn.cpp), so 100 points are 0.5 m of path (the "
-            "reference's 'about 1 m' counts one point per cell)"),
+            "reference's 'about 1 m' counts one point per cell)",
+        ),
         "hallucination_loop_closures": (
-            True, f"{_REF}, Reward: loop-closure edges where the share of occupied cells "
+            True,
+            f"{_REF}, Reward: loop-closure edges where the share of occupied cells "
             "around the path exceeds 3 % (hallucinateGraph, controller_graphD.py: "
-            "find_overlapping_neighbors(id_new, 2.0), LC_info_i > 0.03)"),
+            "find_overlapping_neighbors(id_new, 2.0), LC_info_i > 0.03)",
+        ),
         "keyframe_edges": (
-            "scan_match", f"{_REF}, SLAM: Open Karto matches every scan against the recent ones "
+            "scan_match",
+            f"{_REF}, SLAM: Open Karto matches every scan against the recent ones "
             "(sequential scan matcher), so a keyframe edge is a scan match, not dead reckoning "
             "(acslam_env.slam.scan_matching: Open Karto's fine search steps, 0.01 m and 0.2°, "
-            "from its Mapper.cpp defaults)"),
+            "from its Mapper.cpp defaults)",
+        ),
     },
 }
 

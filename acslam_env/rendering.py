@@ -21,8 +21,14 @@ if TYPE_CHECKING:
     from acslam_env.simulation import Simulation
 
 ROBOT_COLOURS = [  # RGB, colour-blind friendly (Okabe & Ito)
-    (0, 114, 178), (213, 94, 0), (0, 158, 115), (204, 121, 167), (86, 180, 233),
-    (230, 159, 0), (240, 228, 66), (0, 0, 0),
+    (0, 114, 178),
+    (213, 94, 0),
+    (0, 158, 115),
+    (204, 121, 167),
+    (86, 180, 233),
+    (230, 159, 0),
+    (240, 228, 66),
+    (0, 0, 0),
 ]
 CANDIDATE_COLOUR = (255, 140, 0)
 LOOP_EDGE_COLOUR = (220, 0, 0)
@@ -42,8 +48,13 @@ def _canvas(grid: OccupancyGrid):
     grey = map_image(grid.cells)
     grey[grey == 128] = 200
     scale = max(1, int(np.ceil(MIN_FRAME_SIDE_PX / min(grey.shape))))
-    frame = cv2.resize(cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB), None, fx=scale, fy=scale,
-                       interpolation=cv2.INTER_NEAREST)
+    frame = cv2.resize(
+        cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB),
+        None,
+        fx=scale,
+        fy=scale,
+        interpolation=cv2.INTER_NEAREST,
+    )
 
     def px(xy: np.ndarray) -> np.ndarray:
         """Points (N, 2) of the grid's frame -> pixel (x, y), before the final flip."""
@@ -98,12 +109,19 @@ def draw_frame(sim: Simulation, merged: OccupancyGrid, candidates_xy_m: np.ndarr
         true = robot.true_pose
         centre = tuple(int(v) for v in px(true[:2])[0])
         cv2.circle(frame, centre, radius_px, colour, -1, lineType=cv2.LINE_AA)
-        tip = true[:2] + 2.0 * sim.config.robot_radius_m * np.array([np.cos(true[2]),
-                                                                     np.sin(true[2])])
+        tip = true[:2] + 2.0 * sim.config.robot_radius_m * np.array(
+            [np.cos(true[2]), np.sin(true[2])]
+        )
         cv2.line(frame, centre, tuple(int(v) for v in px(tip)[0]), colour, 2)
         est = robot.est_world_pose
-        cv2.circle(frame, tuple(int(v) for v in px(est[:2])[0]), radius_px + 2, colour, 1,
-                   lineType=cv2.LINE_AA)
+        cv2.circle(
+            frame,
+            tuple(int(v) for v in px(est[:2])[0]),
+            radius_px + 2,
+            colour,
+            1,
+            lineType=cv2.LINE_AA,
+        )
     for p in px(candidates_xy_m):
         cv2.circle(frame, (int(p[0]), int(p[1])), max(2, scale), CANDIDATE_COLOUR, -1)
     return np.ascontiguousarray(frame[::-1])

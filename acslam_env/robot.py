@@ -62,10 +62,14 @@ class RobotSpec:
     @classmethod
     def from_config(cls, config: EnvConfig) -> RobotSpec:
         a1, a2, a3, a4 = config.odometry_alphas
-        return cls(radius_m=config.robot_radius_m, max_speed_mps=config.max_speed_mps,
-                   max_turn_rate_radps=config.max_turn_rate_radps, lookahead_m=LOOKAHEAD_M,
-                   goal_tolerance_m=config.goal_tolerance_m,
-                   odometry_alphas=(a1, a2, a3, a4))
+        return cls(
+            radius_m=config.robot_radius_m,
+            max_speed_mps=config.max_speed_mps,
+            max_turn_rate_radps=config.max_turn_rate_radps,
+            lookahead_m=LOOKAHEAD_M,
+            goal_tolerance_m=config.goal_tolerance_m,
+            odometry_alphas=(a1, a2, a3, a4),
+        )
 
 
 def follow_path(
@@ -105,8 +109,11 @@ def unicycle_step(pose: np.ndarray, v_mps: float, w_radps: float, dt_s: float) -
     th_new = th + w_radps * dt_s
     r = v_mps / w_radps
     return np.array(
-        [x + r * (math.sin(th_new) - math.sin(th)), y - r * (math.cos(th_new) - math.cos(th)),
-         float(wrap_angle(th_new))]
+        [
+            x + r * (math.sin(th_new) - math.sin(th)),
+            y - r * (math.cos(th_new) - math.cos(th)),
+            float(wrap_angle(th_new)),
+        ]
     )
 
 
@@ -155,9 +162,16 @@ class Robot:
         distance_m: total true distance travelled [m].
     """
 
-    def __init__(self, index: int, true_pose: np.ndarray, spec: RobotSpec, slam: GraphSLAM,
-                 local_map: LogOddsMap, frontiers: FrontierList,
-                 scan_overlap: Callable[[np.ndarray, np.ndarray], bool]) -> None:
+    def __init__(
+        self,
+        index: int,
+        true_pose: np.ndarray,
+        spec: RobotSpec,
+        slam: GraphSLAM,
+        local_map: LogOddsMap,
+        frontiers: FrontierList,
+        scan_overlap: Callable[[np.ndarray, np.ndarray], bool],
+    ) -> None:
         self.index = index
         self.spec = spec
         self.true_pose = np.asarray(true_pose, dtype=np.float64).copy()

@@ -30,8 +30,9 @@ class CoordinatorProtocol(Protocol):
 
     def reset(self, env: ParallelEnv) -> None: ...
 
-    def act(self, observations: Mapping[str, Mapping[str, Any]],
-            infos: Mapping[str, Mapping[str, Any]]) -> dict[str, int]: ...
+    def act(
+        self, observations: Mapping[str, Mapping[str, Any]], infos: Mapping[str, Mapping[str, Any]]
+    ) -> dict[str, int]: ...
 
 
 @dataclass(frozen=True)
@@ -105,8 +106,12 @@ class EpisodeOutcome:
         return self.last.truncated
 
 
-def run_episode(env: ParallelEnv, coordinator: CoordinatorProtocol, seed: int | None,
-                listeners: Iterable[Listener] = ()) -> EpisodeOutcome:
+def run_episode(
+    env: ParallelEnv,
+    coordinator: CoordinatorProtocol,
+    seed: int | None,
+    listeners: Iterable[Listener] = (),
+) -> EpisodeOutcome:
     """Run one episode of ``coordinator`` on ``env`` (a ParallelEnv of acslam_env, wrappers
     allowed), reset with ``seed``, to its end.
 

@@ -151,8 +151,9 @@ class Server:
         per_robot: dict[int, float] = {}
         for index, seconds in self._charges:
             if index not in per_robot:
-                per_robot[index] = (self.config.server_time_per_request_s
-                                    if index in self._evaluating else 0.0)
+                per_robot[index] = (
+                    self.config.server_time_per_request_s if index in self._evaluating else 0.0
+                )
             per_robot[index] += seconds
         t = max(self._busy_s, self.sim.time_s)
         if self.config.coordination == "sync":
@@ -202,8 +203,9 @@ class Server:
         requesting = self._fold()
         release_s = max(now, self._busy_s)
         overhead_s = self.config.controller_overhead_s
-        capacity = (self.config.server_capacity if self.config.coordination == "async"
-                    else len(sim.robots))
+        capacity = (
+            self.config.server_capacity if self.config.coordination == "async" else len(sim.robots)
+        )
         events, self._events = self._events, []
         for index in sorted(requests):
             k, robot = requests[index], sim.robots[index]
@@ -211,8 +213,7 @@ class Server:
                 continue
             plan = decision.plans.get(index)
             if plan is None or not k < len(plan.lengths_m) or not np.isfinite(plan.lengths_m[k]):
-                events.append(Event(now, index, RequestOutcome.INVALID_ACTION.value,
-                                    {"action": k}))
+                events.append(Event(now, index, RequestOutcome.INVALID_ACTION.value, {"action": k}))
                 continue
             goal = decision.candidates.xy_m[k]
             previous = None if robot.idle else robot.goal_world_xy_m
@@ -221,16 +222,25 @@ class Server:
             if capacity == 0:
                 events.append(Event(now, index, RequestOutcome.DEFERRED.value, {"action": k}))
                 continue
-            sim.navigator.assign(robot, plan, k, goal,
-                                 release_s + (overhead_s if index in requesting else 0.0))
+            sim.navigator.assign(
+                robot, plan, k, goal, release_s + (overhead_s if index in requesting else 0.0)
+            )
             capacity -= 1
             if previous is None:
-                events.append(Event(now, index, RequestOutcome.GOAL_ASSIGNED.value,
-                                    {"goal_xy_m": goal.tolist()}))
+                events.append(
+                    Event(
+                        now, index, RequestOutcome.GOAL_ASSIGNED.value, {"goal_xy_m": goal.tolist()}
+                    )
+                )
             else:
-                events.append(Event(now, index, RequestOutcome.GOAL_RETARGETED.value,
-                                    {"goal_xy_m": goal.tolist(),
-                                     "previous_goal_xy_m": previous.tolist()}))
+                events.append(
+                    Event(
+                        now,
+                        index,
+                        RequestOutcome.GOAL_RETARGETED.value,
+                        {"goal_xy_m": goal.tolist(), "previous_goal_xy_m": previous.tolist()},
+                    )
+                )
         return events
 
     def advance(self) -> Decision:
@@ -253,8 +263,7 @@ class Server:
                 self.next_retarget_s = (np.floor(sim.time_s / retarget_s + 1e-9) + 1) * retarget_s
             if sim.time_s + 1e-9 >= self.next_cycle_s:
                 self.next_cycle_s = (np.floor(sim.time_s / period + 1e-9) + 1) * period
-                if sim.time_s + 1e-9 >= self._busy_s and (sim.decision_due()
-                                                           or self._retarget_due):
+                if sim.time_s + 1e-9 >= self._busy_s and (sim.decision_due() or self._retarget_due):
                     retarget, self._retarget_due = self._retarget_due, False
                     break
         self._decision = sim.decide(retarget)
@@ -298,15 +307,15 @@ class Server:
                 self.long_merge_requests += 1
                 k = self.long_merge_requests
                 share = cfg.merge_timeout_share
-                timed_out = (math.ceil(k * share - 1e-9)
-                             > math.ceil((k - 1) * share - 1e-9))
+                timed_out = math.ceil(k * share - 1e-9) > math.ceil((k - 1) * share - 1e-9)
             self._merge_outcome = timed_out
         if not timed_out:
             return rows
         self.merge_timeouts += 1
         self._charges.append((index, cfg.merge_timeout_s))
-        self._events.append(Event(self.sim.time_s, index, RequestOutcome.MERGE_TIMEOUT.value,
-                                  {"points": len(rows)}))
+        self._events.append(
+            Event(self.sim.time_s, index, RequestOutcome.MERGE_TIMEOUT.value, {"points": len(rows)})
+        )
         return rows[:0]
 
     def own_candidates(self, agent: str) -> np.ndarray:
@@ -369,17 +378,20 @@ class Server:
             ActionError: an unknown agent.
         """
         spec = reward.RewardSpec(
-            variant=variant, info_radius_m=info_radius_m,
+            variant=variant,
+            info_radius_m=info_radius_m,
             node_spacing_m=self.config.hallucination_node_spacing_m,
-            loop_closures=self.config.hallucination_loop_closures)
+            loop_closures=self.config.hallucination_loop_closures,
+        )
         index = self.agent_index(agent)
         started = time.perf_counter()
         xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
         out = np.empty((0, 3))
         if len(xy):
             robot = self.sim.robots[index]
-            result = reward.reward_matrix(robot, self.sim.navigator, self._plan(index, xy), xy,
-                                          spec)
+            result = reward.reward_matrix(
+                robot, self.sim.navigator, self._plan(index, xy), xy, spec
+            )
             out = result.matrix
             self.hallucinated_nodes += result.hallucinated_nodes
             self.hallucinated_closures += result.hallucinated_closures

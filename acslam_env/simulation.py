@@ -105,8 +105,15 @@ class Simulation:
         self.tick_listeners: list[Callable[[Simulation], None]] = []
         self.robot_spec = RobotSpec.from_config(config)
         self.slam_spec = SlamSpec.from_config(config)
-        self.lidar = Lidar(world, LidarSpec(config.lidar_beams, config.lidar_fov_rad,
-                                            config.lidar_range_m, config.lidar_noise_std_m))
+        self.lidar = Lidar(
+            world,
+            LidarSpec(
+                config.lidar_beams,
+                config.lidar_fov_rad,
+                config.lidar_range_m,
+                config.lidar_noise_std_m,
+            ),
+        )
         # Where the robot's centre may be without its disc touching a wall (ground truth).
         self.center_free = center_free_mask(world, config.robot_radius_m)
         self.navigator = Navigator(config, world.resolution_m)
@@ -126,10 +133,17 @@ class Simulation:
         starts = self._start_poses(rng)
         self.reachable = reachable_free_mask(self.world, starts[:, :2], cfg.robot_radius_m)
         self.robots = [
-            Robot(i, pose, self.robot_spec, GraphSLAM(self.slam_spec, pose),
-                  self._new_local_map(pose), FrontierList(cfg, rng),
-                  ScanOverlap(pose.copy(), 0.5 * cfg.lidar_range_m, self.lidar))
-            for i, pose in enumerate(starts)]
+            Robot(
+                i,
+                pose,
+                self.robot_spec,
+                GraphSLAM(self.slam_spec, pose),
+                self._new_local_map(pose),
+                FrontierList(cfg, rng),
+                ScanOverlap(pose.copy(), 0.5 * cfg.lidar_range_m, self.lidar),
+            )
+            for i, pose in enumerate(starts)
+        ]
         self.merger = MapMerger(cfg, self.world, starts)
         self.time_s = 0.0
         self.events = []
@@ -150,8 +164,9 @@ class Simulation:
         elif cfg.start_layout == "paper":
             starts = paper_start_poses(cfg.map, cfg.num_robots)
         if starts is None:
-            return sample_start_poses(self.world, cfg.num_robots, rng, cfg.robot_radius_m,
-                                      spread_m=cfg.start_spread_m)
+            return sample_start_poses(
+                self.world, cfg.num_robots, rng, cfg.robot_radius_m, spread_m=cfg.start_spread_m
+            )
         validate_start_poses(self.world, starts, cfg.robot_radius_m)
         return starts
 
@@ -179,8 +194,11 @@ class Simulation:
         if self.time_s >= self._next_replan_check_s:
             self._next_replan_check_s += REPLAN_CHECK_PERIOD_S
             for robot in self.robots:
-                if (not robot.idle and self.navigator.blocked(robot)
-                        and not self.navigator.replan(robot, self.time_s)):
+                if (
+                    not robot.idle
+                    and self.navigator.blocked(robot)
+                    and not self.navigator.replan(robot, self.time_s)
+                ):
                     self._finish_goal(robot, GoalOutcome.ABORTED, reason="unreachable")
         for robot in self.robots:
             outcome = robot.goal_status(self.time_s, cfg.goal_timeout_s, cfg.stuck_timeout_s)
@@ -205,10 +223,12 @@ class Simulation:
         if not due:
             return
         ranges, hits, true_ranges = self.lidar.scan_with_truth(
-            np.array([robot.true_pose for robot in due]), self.rng)
+            np.array([robot.true_pose for robot in due]), self.rng
+        )
         for j, robot in enumerate(due):
-            optimised = robot.slam.add_scan(ranges[j], hits[j], self.rng, robot.scan_overlap,
-                                            true_ranges[j])
+            optimised = robot.slam.add_scan(
+                ranges[j], hits[j], self.rng, robot.scan_overlap, true_ranges[j]
+            )
             pose = robot.slam.keyframe_pose.copy()  # the keyframe's pose before any correction
             # The stored scan (float32 ranges), so that moving it later takes out exactly the
             # cells put in now.
@@ -222,17 +242,25 @@ class Simulation:
     def correct_map(self, robot: Robot) -> None:
         """Move ``robot``'s keyframe scans to their optimised poses (those that moved by more
         than ``MAP_CORRECTION_TOLERANCE_CELLS`` at the lidar's range)."""
-        placed = robot.map.move_scans(self.lidar.angles_rad, robot.slam.keyframe_scans,
-                                      np.array(robot.scan_poses), robot.slam.graph.poses,
-                                      MAP_CORRECTION_TOLERANCE_CELLS * robot.map.resolution_m,
-                                      self.config.lidar_range_m, complete=True)
+        placed = robot.map.move_scans(
+            self.lidar.angles_rad,
+            robot.slam.keyframe_scans,
+            np.array(robot.scan_poses),
+            robot.slam.graph.poses,
+            MAP_CORRECTION_TOLERANCE_CELLS * robot.map.resolution_m,
+            self.config.lidar_range_m,
+            complete=True,
+        )
         robot.scan_poses = list(placed)
 
     def _finish_goal(self, robot: Robot, outcome: GoalOutcome, **detail) -> None:
         goal_xy_m = robot.goal_world_xy_m
         assert goal_xy_m is not None  # only a robot with a goal finishes one
-        self.events.append(Event(self.time_s, robot.index, outcome.value,
-                                 {"goal_xy_m": goal_xy_m.tolist(), **detail}))
+        self.events.append(
+            Event(
+                self.time_s, robot.index, outcome.value, {"goal_xy_m": goal_xy_m.tolist(), **detail}
+            )
+        )
         self.finished_goals_xy_m.append(goal_xy_m)
         robot.clear_goal()
         robot.slam.request_keyframe()
@@ -250,20 +278,28 @@ class Simulation:
         The askable robots: the idle ones (at a retarget point in sync mode only when every
         robot is idle: a sync robot waits for the others), and at a retarget point every busy
         one."""
-        merged = OccupancyGrid(classify(self.merged_logodds()), self.world.resolution_m,
-                               self.world.origin_xy_m)
+        merged = OccupancyGrid(
+            classify(self.merged_logodds()), self.world.resolution_m, self.world.origin_xy_m
+        )
         candidates = self.candidates()
-        plans = {r.index: self.navigator.plan(r, candidates.xy_m)
-                 for r in self.robots if r.idle or retarget}
+        plans = {
+            r.index: self.navigator.plan(r, candidates.xy_m)
+            for r in self.robots
+            if r.idle or retarget
+        }
         ask_idle = not retarget or self.decision_due()
-        askable = frozenset(r.index for r in self.robots
-                            if (ask_idle if r.idle else retarget))
+        askable = frozenset(r.index for r in self.robots if (ask_idle if r.idle else retarget))
         return Decision(
-            merged=merged, candidates=candidates, plans=plans,
+            merged=merged,
+            candidates=candidates,
+            plans=plans,
             unknown_fraction=unknown_fraction(merged, candidates.xy_m, self.config.info_radius_m),
             explored_m2=metrics.explored_area_m2(merged.cells, merged.resolution_m),
-            coverage=metrics.coverage(merged.cells, self.reachable), time_s=self.time_s,
-            retarget=retarget, askable=askable)
+            coverage=metrics.coverage(merged.cells, self.reachable),
+            time_s=self.time_s,
+            retarget=retarget,
+            askable=askable,
+        )
 
     def merged_logodds(self) -> np.ndarray:
         """The merged evidence, after re-estimating the frames when that is due."""
@@ -271,8 +307,7 @@ class Simulation:
 
     def merged_logodds_in_current_frames(self) -> np.ndarray:
         """The merged evidence with the frames as they stand (reads state only: for probes)."""
-        return self.merger.merged_logodds_in_current_frames(
-            [robot.map for robot in self.robots])
+        return self.merger.merged_logodds_in_current_frames([robot.map for robot in self.robots])
 
     def candidates(self) -> Candidates:
         """Every robot's frontier list in the world frame, merged (``candidate_table``)."""
@@ -288,5 +323,7 @@ class Simulation:
     def ate_m(self) -> tuple[list[float], float]:
         """Each robot's keyframe ATE [m], and the team's (RMS over all keyframes)."""
         errors = [robot.slam.trajectory_error_m() for robot in self.robots]
-        return ([metrics.absolute_trajectory_error_m(e) for e in errors],
-                metrics.absolute_trajectory_error_m(np.concatenate(errors)))
+        return (
+            [metrics.absolute_trajectory_error_m(e) for e in errors],
+            metrics.absolute_trajectory_error_m(np.concatenate(errors)),
+        )

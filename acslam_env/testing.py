@@ -83,8 +83,9 @@ class InvariantChecker:
     ``terminated``, ``coverage_drops`` ((step, drop) pairs).
     """
 
-    def __init__(self, env, label: str = "episode",
-                 coverage_drop_tolerance: float = COVERAGE_DROP_TOLERANCE) -> None:
+    def __init__(
+        self, env, label: str = "episode", coverage_drop_tolerance: float = COVERAGE_DROP_TOLERANCE
+    ) -> None:
         self.env = env.unwrapped
         self.label = label
         self.coverage_drop_tolerance = coverage_drop_tolerance
@@ -113,15 +114,21 @@ class InvariantChecker:
             self.after_reset(transition.observations, transition.infos)
         else:
             self.before_step(self._last_obs, transition.actions)
-            self.after_step(transition.observations, transition.rewards,
-                            transition.terminations, transition.truncations, transition.infos)
+            self.after_step(
+                transition.observations,
+                transition.rewards,
+                transition.terminations,
+                transition.truncations,
+                transition.infos,
+            )
         self._last_obs = transition.observations
 
     def fail(self, what: str) -> None:
         raise InvariantError(f"{self.label}, step {self.steps}: {what}")
 
-    def after_reset(self, obs: Mapping[str, Mapping[str, Any]],
-                    infos: Mapping[str, Mapping[str, Any]]) -> None:
+    def after_reset(
+        self, obs: Mapping[str, Mapping[str, Any]], infos: Mapping[str, Mapping[str, Any]]
+    ) -> None:
         self._check_obs(obs, ended=False)
         self._check_infos(infos)
         self._check_poses()
@@ -132,18 +139,23 @@ class InvariantChecker:
             self.fail(f"actions for agents without observations: {sorted(set(actions) - set(obs))}")
         for agent, action in actions.items():
             mask = obs[agent]["action_mask"]
-            if not (isinstance(action, int | np.integer) and 0 <= action < len(mask)
-                    and mask[action]):
-                self.fail(f"{agent}'s action {action!r} is not allowed by its mask "
-                          f"{np.flatnonzero(mask).tolist()}")
+            if not (
+                isinstance(action, int | np.integer) and 0 <= action < len(mask) and mask[action]
+            ):
+                self.fail(
+                    f"{agent}'s action {action!r} is not allowed by its mask "
+                    f"{np.flatnonzero(mask).tolist()}"
+                )
 
     def after_step(self, obs, rewards, terminations, truncations, infos) -> None:
         self.steps += 1
         agents = set(rewards)
         if set(terminations) != agents or set(truncations) != agents or set(infos) != agents:
             self.fail("rewards, terminations, truncations and infos name different agents")
-        if len({bool(v) for v in terminations.values()}) > 1 or \
-                len({bool(v) for v in truncations.values()}) > 1:
+        if (
+            len({bool(v) for v in terminations.values()}) > 1
+            or len({bool(v) for v in truncations.values()}) > 1
+        ):
             self.fail(f"agents disagree on the end: {terminations}, {truncations}")
         terminated = any(terminations.values())
         truncated = any(truncations.values())
@@ -192,17 +204,19 @@ class InvariantChecker:
             allowed = np.flatnonzero(mask[:-1])
             robot = sim.robots[self.env.agent_index(agent)]
             if bool(o["self"][0] > 0.5) != robot.idle:
-                self.fail(f"{agent}: obs['self'] idle flag {o['self'][0]} but robot idle = "
-                          f"{robot.idle}")
+                self.fail(
+                    f"{agent}: obs['self'] idle flag {o['self'][0]} but robot idle = {robot.idle}"
+                )
             if robot.idle:
                 idle.append(agent)
             elif len(allowed) and not retarget:
                 self.fail(f"{agent} is busy but its mask allows candidates {allowed.tolist()}")
             table = o["candidates"]
-            if len(allowed) and (np.any(table[allowed, 0] != 1.0)
-                                 or np.any(table[allowed, 3] < 0)):
-                self.fail(f"{agent}: the mask allows an invalid or unreachable candidate: "
-                          f"{table[allowed][:, [0, 3]].tolist()}")
+            if len(allowed) and (np.any(table[allowed, 0] != 1.0) or np.any(table[allowed, 3] < 0)):
+                self.fail(
+                    f"{agent}: the mask allows an invalid or unreachable candidate: "
+                    f"{table[allowed][:, [0, 3]].tolist()}"
+                )
             any_choice |= bool(len(allowed))
         if ended or not obs:
             return
@@ -213,8 +227,7 @@ class InvariantChecker:
         # After reset the env cannot end the episode yet (PettingZoo's reset does not
         # terminate): a team that sees no candidate there ends at its first step.
         if len(idle) == len(obs) and not any_choice and self.steps > 0:
-            self.fail("every robot is idle and no mask allows a candidate, yet the episode "
-                      "goes on")
+            self.fail("every robot is idle and no mask allows a candidate, yet the episode goes on")
 
     def _check_infos(self, infos: Mapping[str, Mapping[str, Any]]) -> None:
         for agent, info in infos.items():
@@ -233,9 +246,11 @@ class InvariantChecker:
             drop = self.coverage - coverage
             self.coverage_drops.append((self.steps, drop))
             if drop > self.coverage_drop_tolerance:
-                self.fail(f"coverage decreased from {self.coverage:.6f} to {coverage:.6f} "
-                          f"(by {drop:.3g}, {100 * drop:.3g} percentage points; tolerance "
-                          f"{self.coverage_drop_tolerance:g})")
+                self.fail(
+                    f"coverage decreased from {self.coverage:.6f} to {coverage:.6f} "
+                    f"(by {drop:.3g}, {100 * drop:.3g} percentage points; tolerance "
+                    f"{self.coverage_drop_tolerance:g})"
+                )
         if self.steps and time_s <= self.time_s:
             self.fail(f"time did not advance: {self.time_s} s -> {time_s} s")
         if time_s > self.max_time_s + self.dt_s + _TIME_EPS_S:
@@ -247,17 +262,24 @@ class InvariantChecker:
         for robot in self.env.sim.robots:
             pose = robot.true_pose
             if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(robot.est_pose))):
-                self.fail(f"robot {robot.index}: pose not finite: true {pose}, "
-                          f"estimated {robot.est_pose}")
+                self.fail(
+                    f"robot {robot.index}: pose not finite: true {pose}, estimated {robot.est_pose}"
+                )
             r, c = world.world_to_cell(pose[:2])
             if not (world.contains((r, c)) and self.disc_free[r, c]):
-                self.fail(f"robot {robot.index}: true pose ({pose[0]:.3f}, {pose[1]:.3f}) m is "
-                          f"outside the map or its disc touches a wall")
+                self.fail(
+                    f"robot {robot.index}: true pose ({pose[0]:.3f}, {pose[1]:.3f}) m is "
+                    f"outside the map or its disc touches a wall"
+                )
 
 
-def check_episode_invariants(env, coordinator, seed: int | None = 0, label: str = "episode",
-                             coverage_drop_tolerance: float = COVERAGE_DROP_TOLERANCE,
-                             ) -> InvariantChecker:
+def check_episode_invariants(
+    env,
+    coordinator,
+    seed: int | None = 0,
+    label: str = "episode",
+    coverage_drop_tolerance: float = COVERAGE_DROP_TOLERANCE,
+) -> InvariantChecker:
     """Run one episode of ``coordinator`` on ``env`` under the ``InvariantChecker``.
 
     Args:

@@ -83,18 +83,28 @@ def render() -> str:
     lines = [HEADER, "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for f in fields(EnvConfig):
         meta = f.metadata
-        profile_cells = [_value(settings[f.name][0]) if f.name in settings else ""
-                         for settings in others.values()]
-        row = [f"`{f.name}`", f"`{f.type}`", meta["unit"], _value(f.default), *profile_cells,
-               _allowed(meta), meta["doc"]]
+        profile_cells = [
+            _value(settings[f.name][0]) if f.name in settings else ""
+            for settings in others.values()
+        ]
+        row = [
+            f"`{f.name}`",
+            f"`{f.type}`",
+            meta["unit"],
+            _value(f.default),
+            *profile_cells,
+            _allowed(meta),
+            meta["doc"],
+        ]
         lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Write docs/settings.md from EnvConfig.")
-    parser.add_argument("--check", action="store_true",
-                        help="exit 1 when the page is not current, writing nothing")
+    parser.add_argument(
+        "--check", action="store_true", help="exit 1 when the page is not current, writing nothing"
+    )
     args = parser.parse_args(argv)
     text = render()
     if args.check:

@@ -63,53 +63,114 @@ from .sweep import BACKENDS, run_sweep
 
 # Subcommands that are a module's ``main(argv)`` (it returns the exit status, or None for 0),
 # named under this package's name as imported (evaluate, or acslam_evaluate once installed).
-MODULE_SUBCOMMANDS = {**{name: f"{__package__}.{name}" for name in (
-    "bench", "demo", "replay", "soak", "slam_benchmark", "pose_graph_backends",
-    "loop_closure_frames")}, "maps": f"{__package__}.floor_plans"}
+MODULE_SUBCOMMANDS = {
+    **{
+        name: f"{__package__}.{name}"
+        for name in (
+            "bench",
+            "demo",
+            "replay",
+            "soak",
+            "slam_benchmark",
+            "pose_graph_backends",
+            "loop_closure_frames",
+        )
+    },
+    "maps": f"{__package__}.floor_plans",
+}
 SUBCOMMANDS = ("report", *MODULE_SUBCOMMANDS)
 EXIT_SOME_FAILED, EXIT_ALL_FAILED = 3, 4  # some / every episode of the sweep failed
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog=program_name("evaluate"), description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("preset", nargs="?", default="quick", choices=tuple(PRESETS),
-                        help="sweep preset (default: quick)")
+        prog=program_name("evaluate"),
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "preset",
+        nargs="?",
+        default="quick",
+        choices=tuple(PRESETS),
+        help="sweep preset (default: quick)",
+    )
     quick = get_preset("quick")
-    parser.add_argument("--maps", nargs="+", help="preset names or map_server yaml paths "
-                        f"(default: the preset's; quick: {' '.join(quick.maps)})")
-    parser.add_argument("--robots", nargs="+", type=int, help="robot counts (default: the "
-                        f"preset's; quick: {' '.join(map(str, quick.robots))})")
-    parser.add_argument("--coordination", nargs="+", choices=COORDINATIONS,
-                        help="default: the preset's; quick: " + " ".join(quick.coordination))
-    parser.add_argument("--methods", nargs="+",
-                        help="coordinators: NAME, NAME:PATH (policies.make(NAME, path=PATH)) "
-                             "or NAME:KEY=VALUE[,KEY=VALUE] (policies.make(NAME, KEY=VALUE), "
-                             "e.g. mags:candidates=merged; default: the preset's; quick: "
-                             f"{' '.join(quick.methods)})")
-    parser.add_argument("--seeds", type=int, help="number of seeds (0 .. N-1; default: the "
-                        f"preset's; quick: {quick.seeds})")
-    parser.add_argument("--time", type=float, dest="time_s", help="simulated seconds per "
-                        f"episode (default: the preset's; quick: {quick.time_s:g})")
-    parser.add_argument("--env", nargs="+", metavar="NAME=VALUE",
-                        help="env settings for every episode (acslam_env.parallel_env keywords; "
-                             "VALUE read as JSON, else as a string), over the preset's, e.g. "
-                             "--env unknown_cost=3 "
-                             "'frontier_detectors=[\"opencv\",\"rrt_global\"]'")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
-                        help="worker processes (0: run in this process); with --backend ray "
-                             "the most episodes in flight (default: %(default)s)")
-    parser.add_argument("--backend", choices=BACKENDS, default="local",
-                        help="local worker processes, or a Ray cluster (pip install ray)")
+    parser.add_argument(
+        "--maps",
+        nargs="+",
+        help="preset names or map_server yaml paths "
+        f"(default: the preset's; quick: {' '.join(quick.maps)})",
+    )
+    parser.add_argument(
+        "--robots",
+        nargs="+",
+        type=int,
+        help=f"robot counts (default: the preset's; quick: {' '.join(map(str, quick.robots))})",
+    )
+    parser.add_argument(
+        "--coordination",
+        nargs="+",
+        choices=COORDINATIONS,
+        help="default: the preset's; quick: " + " ".join(quick.coordination),
+    )
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        help="coordinators: NAME, NAME:PATH (policies.make(NAME, path=PATH)) "
+        "or NAME:KEY=VALUE[,KEY=VALUE] (policies.make(NAME, KEY=VALUE), "
+        "e.g. mags:candidates=merged; default: the preset's; quick: "
+        f"{' '.join(quick.methods)})",
+    )
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        help=f"number of seeds (0 .. N-1; default: the preset's; quick: {quick.seeds})",
+    )
+    parser.add_argument(
+        "--time",
+        type=float,
+        dest="time_s",
+        help=f"simulated seconds per episode (default: the preset's; quick: {quick.time_s:g})",
+    )
+    parser.add_argument(
+        "--env",
+        nargs="+",
+        metavar="NAME=VALUE",
+        help="env settings for every episode (acslam_env.parallel_env keywords; "
+        "VALUE read as JSON, else as a string), over the preset's, e.g. "
+        "--env unknown_cost=3 "
+        '\'frontier_detectors=["opencv","rrt_global"]\'',
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="worker processes (0: run in this process); with --backend ray "
+        "the most episodes in flight (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="local worker processes, or a Ray cluster (pip install ray)",
+    )
     parser.add_argument("--ray-address", help="Ray cluster address (default: start Ray locally)")
-    parser.add_argument("--retry-failed", action="store_true",
-                        help="run again the episodes recorded as failed")
-    parser.add_argument("--out", type=Path, help="output folder (default: out/evaluate/PRESET "
-                        "for the preset's own sweep, else out/evaluate/PRESET-MAPS-HASH)")
-    parser.add_argument("--append", action="store_true",
-                        help="run this sweep into an --out that holds another sweep (without "
-                             "it, that is an error); the report keeps their rows apart")
+    parser.add_argument(
+        "--retry-failed", action="store_true", help="run again the episodes recorded as failed"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        help="output folder (default: out/evaluate/PRESET "
+        "for the preset's own sweep, else out/evaluate/PRESET-MAPS-HASH)",
+    )
+    parser.add_argument(
+        "--append",
+        action="store_true",
+        help="run this sweep into an --out that holds another sweep (without "
+        "it, that is an error); the report keeps their rows apart",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -120,17 +181,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0] in SUBCOMMANDS:
         return _subcommand(argv[0], argv[1:])
     args = _parser().parse_args(argv)
-    return run_command(lambda: _sweep(args, argv), output=(OutputError,),
-                       interrupted="interrupted: the finished episodes are kept; run the same "
-                                   "command again to resume.")
+    return run_command(
+        lambda: _sweep(args, argv),
+        output=(OutputError,),
+        interrupted="interrupted: the finished episodes are kept; run the same "
+        "command again to resume.",
+    )
 
 
 def _subcommand(name: str, rest: list[str]) -> int:
     if name in MODULE_SUBCOMMANDS:
         return run_command(lambda: _run_module(MODULE_SUBCOMMANDS[name], rest))
-    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} report",
-                                     description="Rebuild DIR/report.md and its figures from "
-                                                 "DIR/episodes.jsonl.")
+    parser = argparse.ArgumentParser(
+        prog=f"{program_name('evaluate')} report",
+        description="Rebuild DIR/report.md and its figures from DIR/episodes.jsonl.",
+    )
     parser.add_argument("dir", type=Path)
     args = parser.parse_args(rest)
     from .report import build_report
@@ -159,27 +224,53 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         print(f"map {problem['map']!r} left out: {problem['error']}", file=sys.stderr)
     if not worlds:
         raise ACSlamError("no map loaded; nothing to run (see the reasons above)")
-    jobs = build_jobs([m for m in maps if m in worlds], args.robots or preset.robots,
-                      args.coordination or preset.coordination, args.methods or preset.methods,
-                      preset.seeds if args.seeds is None else args.seeds,
-                      preset.time_s if args.time_s is None else args.time_s,
-                      {**preset.env, **parse_env_settings(args.env or [])})
-    out = args.out or default_out_dir(preset.name, sweep_identity(jobs), sweep_identity(
-        build_jobs(list(preset.maps), preset.robots, preset.coordination, preset.methods,
-                   preset.seeds, preset.time_s, dict(preset.env))))
+    jobs = build_jobs(
+        [m for m in maps if m in worlds],
+        args.robots or preset.robots,
+        args.coordination or preset.coordination,
+        args.methods or preset.methods,
+        preset.seeds if args.seeds is None else args.seeds,
+        preset.time_s if args.time_s is None else args.time_s,
+        {**preset.env, **parse_env_settings(args.env or [])},
+    )
+    out = args.out or default_out_dir(
+        preset.name,
+        sweep_identity(jobs),
+        sweep_identity(
+            build_jobs(
+                list(preset.maps),
+                preset.robots,
+                preset.coordination,
+                preset.methods,
+                preset.seeds,
+                preset.time_s,
+                dict(preset.env),
+            )
+        ),
+    )
     given = [flag for name, flag in IDENTITY_OPTIONS.items() if getattr(args, name) is not None]
-    about = {"preset": preset.name, "options_given": given, "argv": argv,
-             "map_errors": map_errors}
-    print(f"{len(jobs)} episodes ({preset.name}) into {out}, {args.workers} worker(s)",
-          file=sys.stderr)
-    summary = run_sweep(jobs, out, workers=args.workers, backend=args.backend,
-                        ray_address=args.ray_address, retry_failed=args.retry_failed,
-                        progress=not args.no_progress,
-                        log=lambda text: print(text, file=sys.stderr), append=args.append,
-                        about=about,
-                        truths={j.map_label: worlds[j.map].cells for j in jobs})
-    print(f"{summary.ran} episodes run ({summary.failed} failed), {summary.skipped} already "
-          "done", file=sys.stderr)
+    about = {"preset": preset.name, "options_given": given, "argv": argv, "map_errors": map_errors}
+    print(
+        f"{len(jobs)} episodes ({preset.name}) into {out}, {args.workers} worker(s)",
+        file=sys.stderr,
+    )
+    summary = run_sweep(
+        jobs,
+        out,
+        workers=args.workers,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        retry_failed=args.retry_failed,
+        progress=not args.no_progress,
+        log=lambda text: print(text, file=sys.stderr),
+        append=args.append,
+        about=about,
+        truths={j.map_label: worlds[j.map].cells for j in jobs},
+    )
+    print(
+        f"{summary.ran} episodes run ({summary.failed} failed), {summary.skipped} already done",
+        file=sys.stderr,
+    )
     path = build_report(out)
     print(f"report: {path}")
     return _failure_status(jobs, out)
@@ -193,7 +284,10 @@ def _failure_status(jobs: Sequence, out: Path) -> int:
     if not failed:
         return 0
     every = failed == len(jobs)
-    print(f"error: {'every one' if every else f'{failed}'} of the sweep's {len(jobs)} episodes "
-          f"failed (their errors are in {out / 'episodes.jsonl'}; --retry-failed runs them "
-          "again)", file=sys.stderr)
+    print(
+        f"error: {'every one' if every else f'{failed}'} of the sweep's {len(jobs)} episodes "
+        f"failed (their errors are in {out / 'episodes.jsonl'}; --retry-failed runs them "
+        "again)",
+        file=sys.stderr,
+    )
     return EXIT_ALL_FAILED if every else EXIT_SOME_FAILED

@@ -16,8 +16,9 @@ from acslam_env.cli_errors import program_name
 
 
 def run(map_name: str, robots: int, time_s: float, seed: int, out: Path) -> None:
-    env = acslam_env.parallel_env(map=map_name, num_robots=robots, max_time_s=time_s,
-                                  render_mode="rgb_array")
+    env = acslam_env.parallel_env(
+        map=map_name, num_robots=robots, max_time_s=time_s, render_mode="rgb_array"
+    )
     start = time.perf_counter()
     next_report_s = [0.0]
 
@@ -25,8 +26,10 @@ def run(map_name: str, robots: int, time_s: float, seed: int, out: Path) -> None
         """A line about every tenth of the episode, at the decisions it goes on from."""
         info = next(iter(transition.infos.values()), None)
         if env.agents and info is not None and info["time_s"] >= next_report_s[0]:
-            print(f"  t = {info['time_s']:6.0f} s   coverage {info['coverage']:6.1%}   "
-                  f"explored {info['explored_m2']:7.1f} m²")
+            print(
+                f"  t = {info['time_s']:6.0f} s   coverage {info['coverage']:6.1%}   "
+                f"explored {info['explored_m2']:7.1f} m²"
+            )
             next_report_s[0] += max(time_s / 10, 1.0)
 
     outcome = policies.run_episode(env, policies.make("nearest"), seed, listeners=[progress])
@@ -35,9 +38,11 @@ def run(map_name: str, robots: int, time_s: float, seed: int, out: Path) -> None
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"demo_{Path(map_name).stem}_{robots}robots_seed{seed}.png"
     cv2.imwrite(str(path), cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
-    print(f"{map_name}, {robots} robots, seed {seed}: coverage {info['coverage']:.1%} "
-          f"({info['explored_m2']:.0f} m² explored) after {info['time_s']:.0f} s simulated, "
-          f"{steps} decisions, {time.perf_counter() - start:.1f} s wall")
+    print(
+        f"{map_name}, {robots} robots, seed {seed}: coverage {info['coverage']:.1%} "
+        f"({info['explored_m2']:.0f} m² explored) after {info['time_s']:.0f} s simulated, "
+        f"{steps} decisions, {time.perf_counter() - start:.1f} s wall"
+    )
     print(f"final merged map: {path}")
 
 

@@ -64,15 +64,20 @@ COVERAGE_LEVELS = (0.5, 0.9)  # for T50 and T90
 
 # The paper scripts' measures recorded on its maps only (the maps with a fixed area).
 PAPER_MAP_METRICS = {  # name: meaning [unit]
-    "coverage_paper": ("the paper script's coverage: free + occupied area of the merged map / "
-                       "the map's fixed area (2071.95 m² Willow Garage, 1243.37 m² hospital); "
-                       "not clipped, can exceed 1 [share]"),
-    "ssim_paper_compat_cropped": ("the paper script's SSIM, the merged map cropped to its known "
-                                  "bounding box before the resize, as the script's saved map "
-                                  "[no unit]"),
+    "coverage_paper": (
+        "the paper script's coverage: free + occupied area of the merged map / "
+        "the map's fixed area (2071.95 m² Willow Garage, 1243.37 m² hospital); "
+        "not clipped, can exceed 1 [share]"
+    ),
+    "ssim_paper_compat_cropped": (
+        "the paper script's SSIM, the merged map cropped to its known "
+        "bounding box before the resize, as the script's saved map "
+        "[no unit]"
+    ),
     "rmse_paper_compat_cropped": "the paper script's 'RMSE', so cropped [grey levels, 0-255]",
-    "alignment_error_paper_compat_cropped": ("the paper script's AE, so cropped [paper script "
-                                             "units]"),
+    "alignment_error_paper_compat_cropped": (
+        "the paper script's AE, so cropped [paper script units]"
+    ),
 }
 
 FINAL_METRICS = {  # name: meaning [unit]
@@ -89,10 +94,14 @@ FINAL_METRICS = {  # name: meaning [unit]
     "acceptance_index": "Birk & Carpin acceptance index",
     "ssim_paper_compat": "the paper script's SSIM [no unit]",
     "rmse_paper_compat": "the paper script's 'RMSE' [grey levels, 0-255]",
-    "alignment_error_paper_compat": ("the paper script's AE [sum over pixels of uint8 grey-level "
-                                     "differences: paper script units]"),
-    **{name: f"{meaning} (only on willow_garage and aws_hospital)"
-       for name, meaning in PAPER_MAP_METRICS.items()},
+    "alignment_error_paper_compat": (
+        "the paper script's AE [sum over pixels of uint8 grey-level "
+        "differences: paper script units]"
+    ),
+    **{
+        name: f"{meaning} (only on willow_garage and aws_hospital)"
+        for name, meaning in PAPER_MAP_METRICS.items()
+    },
     "team_ate_m": "RMS keyframe position error of all robots [m]",
     "loop_closures": "loop closures of all robots",
     "points_evaluated": "frontier points the server evaluated",
@@ -140,9 +149,15 @@ class Job:
         keys of its earlier records stay as they were; ``explore_lite``'s keys gained
         ``retarget_period_s`` when it began to retarget, so a resumed sweep runs its episodes
         again instead of keeping records of the method without retargeting."""
-        fields = {"map": self.map_label, "robots": self.robots,
-                  "coordination": self.coordination, "method": self.method, "seed": self.seed,
-                  "time_s": self.time_s, "env": jsonable(self.env_settings)}
+        fields = {
+            "map": self.map_label,
+            "robots": self.robots,
+            "coordination": self.coordination,
+            "method": self.method,
+            "seed": self.seed,
+            "time_s": self.time_s,
+            "env": jsonable(self.env_settings),
+        }
         return json.dumps(fields, sort_keys=True, separators=(",", ":"))
 
     @property
@@ -166,8 +181,10 @@ def parse_method(spec: str) -> tuple[str, dict[str, Any]]:
     otherwise -> (name, {"path": ARG}) (``rl:runs/ppo/model.zip``)."""
     name, sep, arg = spec.partition(":")
     if not name or (sep and not arg):
-        raise ConfigError(f"method {spec!r}: expected NAME, NAME:KEY=VALUE,... or NAME:PATH, "
-                          "e.g. acslam, mags:candidates=merged or rl:runs/ppo/model.zip")
+        raise ConfigError(
+            f"method {spec!r}: expected NAME, NAME:KEY=VALUE,... or NAME:PATH, "
+            "e.g. acslam, mags:candidates=merged or rl:runs/ppo/model.zip"
+        )
     if not sep:
         return name, {}
     parts = arg.split(",")
@@ -227,7 +244,8 @@ class _CoverageProbe:
         self.explored_m2.append(explored_m2)
         if self.area_m2 is not None:
             self.coverage_paper.append(
-                metrics.coverage_paper(cells, sim.world.resolution_m, self.area_m2))
+                metrics.coverage_paper(cells, sim.world.resolution_m, self.area_m2)
+            )
         self._next_s = (math.floor(time_s / self.period_s + 1e-9) + 1) * self.period_s
 
 
@@ -238,17 +256,22 @@ def run_job(job: Job) -> tuple[dict[str, Any], np.ndarray | None]:
     error, so one bad episode does not stop a sweep.
     """
     started = time.perf_counter()
-    timing = {"started_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-              "host": platform.node(), "pid": os.getpid()}
-    record: dict[str, Any] = {"key": job.key, "job": job.as_dict(), "status": "ok",
-                              "error": None}
+    timing = {
+        "started_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "host": platform.node(),
+        "pid": os.getpid(),
+    }
+    record: dict[str, Any] = {"key": job.key, "job": job.as_dict(), "status": "ok", "error": None}
     merged_cells = None
     try:
         body, merged_cells = _simulate(job)
         record.update(body)
     except Exception as err:  # a failed episode is data for the report, not a crash
-        record.update(status="failed", error=f"{type(err).__name__}: {err}",
-                      traceback=traceback.format_exc(limit=8))
+        record.update(
+            status="failed",
+            error=f"{type(err).__name__}: {err}",
+            traceback=traceback.format_exc(limit=8),
+        )
     record.setdefault("settings", {}).update(time_s=job.time_s, code_version=code_version())
     timing["wall_s"] = time.perf_counter() - started
     record["timing"] = timing
@@ -256,9 +279,13 @@ def run_job(job: Job) -> tuple[dict[str, Any], np.ndarray | None]:
 
 
 def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
-    env = acslam_env.parallel_env(map=job.map, num_robots=job.robots,
-                                  coordination=job.coordination, max_time_s=job.time_s,
-                                  **job.env_settings)
+    env = acslam_env.parallel_env(
+        map=job.map,
+        num_robots=job.robots,
+        coordination=job.coordination,
+        max_time_s=job.time_s,
+        **job.env_settings,
+    )
     coordinator = make_coordinator(job.method, job.seed)
     sim = env.unwrapped.sim
     area_m2 = paper_area_m2(env.unwrapped.config.map)
@@ -283,9 +310,10 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
     c = np.asarray(probe.coverage)
     management = None
     if hasattr(coordinator, "decisions"):
-        management = {name: [d[name] for d in coordinator.decisions]
-                      for name in ("points_before", "points_after", "per_unk", "rad_m",
-                                   "merge_timeout")}
+        management = {
+            name: [d[name] for d in coordinator.decisions]
+            for name in ("points_before", "points_after", "per_unk", "rad_m", "merge_timeout")
+        }
     server = env.unwrapped.server
     final = {
         "coverage": metrics.coverage(merged.cells, sim.reachable),
@@ -302,28 +330,34 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
         "reward_calls": server.reward_calls,
         "requests": server.requests,
         "merge_timeouts": server.merge_timeouts,
-        "points_reduction": (points_reduction(management["points_before"],
-                                              management["points_after"])
-                             if management else None),
+        "points_reduction": (
+            points_reduction(management["points_before"], management["points_after"])
+            if management
+            else None
+        ),
         "decisions": decisions,
         "time_s": float(sim.time_s),
     }
-    series = {"time_s": probe.time_s, "coverage": probe.coverage,
-              "explored_m2": probe.explored_m2}
+    series = {"time_s": probe.time_s, "coverage": probe.coverage, "explored_m2": probe.explored_m2}
     if area_m2 is not None:  # the paper's maps: its scripts' measures
-        final["coverage_paper"] = metrics.coverage_paper(merged.cells, merged.resolution_m,
-                                                         area_m2)
-        cropped = metrics.paper_compat_scores(metrics.map_saver_image(merged.cells),
-                                              metrics.map_saver_image(world.cells),
-                                              crop_known=True)
+        final["coverage_paper"] = metrics.coverage_paper(merged.cells, merged.resolution_m, area_m2)
+        cropped = metrics.paper_compat_scores(
+            metrics.map_saver_image(merged.cells),
+            metrics.map_saver_image(world.cells),
+            crop_known=True,
+        )
         final.update({f"{name}_cropped": value for name, value in cropped.items()})
         series["coverage_paper"] = probe.coverage_paper
     body = {
-        "settings": {"env": dataclasses.asdict(env.unwrapped.config),
-                     "method_env": {name: value
-                                    for name, value in method_env_settings(job.method).items()
-                                    if name not in job.env},
-                     "method": _parameters(coordinator)},
+        "settings": {
+            "env": dataclasses.asdict(env.unwrapped.config),
+            "method_env": {
+                name: value
+                for name, value in method_env_settings(job.method).items()
+                if name not in job.env
+            },
+            "method": _parameters(coordinator),
+        },
         "metrics": final,
         "series": series,
         "management": management,
@@ -357,9 +391,16 @@ def jsonable(value: Any) -> Any:
 
 def failed_record(job: Job, error: str, **timing: Any) -> dict[str, Any]:
     """The record of an episode that produced none itself (its worker died, say)."""
-    return jsonable({"key": job.key, "job": job.as_dict(), "status": "failed", "error": error,
-                     "settings": {"time_s": job.time_s, "code_version": code_version()},
-                     "timing": timing})
+    return jsonable(
+        {
+            "key": job.key,
+            "job": job.as_dict(),
+            "status": "failed",
+            "error": error,
+            "settings": {"time_s": job.time_s, "code_version": code_version()},
+            "timing": timing,
+        }
+    )
 
 
 @functools.cache
@@ -369,8 +410,14 @@ def code_version() -> str:
     root = Path(__file__).resolve().parent.parent
     if (root / ".git").exists():
         try:
-            described = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=root,
-                                       capture_output=True, text=True, timeout=30, check=True)
+            described = subprocess.run(
+                ["git", "describe", "--always", "--dirty"],
+                cwd=root,
+                capture_output=True,
+                text=True,
+                timeout=30,
+                check=True,
+            )
         except (OSError, subprocess.SubprocessError):
             pass  # no git, or not a repository after all: fall back to the package version
         else:

@@ -22,8 +22,12 @@ from .episode import Job, jsonable, parse_method
 
 COORDINATIONS = ("sync", "async")
 # Env settings each job sets itself, and the option that gives them.
-JOB_SETTINGS = {"map": "--maps", "num_robots": "--robots", "coordination": "--coordination",
-                "max_time_s": "--time"}
+JOB_SETTINGS = {
+    "map": "--maps",
+    "num_robots": "--robots",
+    "coordination": "--coordination",
+    "max_time_s": "--time",
+}
 
 
 # ------------------------------------------------------------------------------- the grid
@@ -45,9 +49,15 @@ def load_maps(specs: Sequence[str]) -> tuple[dict[str, OccupancyGrid], list[dict
     return worlds, errors
 
 
-def build_jobs(maps: Sequence[str], robots: Sequence[int], coordination: Sequence[str],
-               methods: Sequence[str], seeds: int, time_s: float,
-               env: dict[str, Any] | None = None) -> list[Job]:
+def build_jobs(
+    maps: Sequence[str],
+    robots: Sequence[int],
+    coordination: Sequence[str],
+    methods: Sequence[str],
+    seeds: int,
+    time_s: float,
+    env: dict[str, Any] | None = None,
+) -> list[Job]:
     """Every combination, in a stable order (seed by seed); the first seed of each setting
     saves its map.
 
@@ -55,8 +65,12 @@ def build_jobs(maps: Sequence[str], robots: Sequence[int], coordination: Sequenc
         ConfigError: an empty axis, a robot count below 1, a coordination other than sync or
             async, an unknown method, seeds < 1, time_s <= 0, or two maps with one label.
     """
-    for name, axis in (("maps", maps), ("robots", robots), ("coordination", coordination),
-                       ("methods", methods)):
+    for name, axis in (
+        ("maps", maps),
+        ("robots", robots),
+        ("coordination", coordination),
+        ("methods", methods),
+    ):
         if not axis:
             raise ConfigError(f"--{name} is empty: give at least one value")
     if seeds < 1:
@@ -77,25 +91,49 @@ def build_jobs(maps: Sequence[str], robots: Sequence[int], coordination: Sequenc
     for spec in methods:
         name, _ = parse_method(spec)
         if name not in policies.available():
-            raise ConfigError(f"--methods {spec!r}: unknown coordinator {name!r}; available: "
-                              f"{', '.join(policies.available())}")
+            raise ConfigError(
+                f"--methods {spec!r}: unknown coordinator {name!r}; available: "
+                f"{', '.join(policies.available())}"
+            )
     labels = Counter(map_label(m) for m in maps)
     twice = [label for label, n in labels.items() if n > 1]
     if twice:
-        raise ConfigError(f"--maps: two maps share the name {twice[0]!r}; give each map once, "
-                          "with distinct file names")
+        raise ConfigError(
+            f"--maps: two maps share the name {twice[0]!r}; give each map once, "
+            "with distinct file names"
+        )
     first_seed = 0
     # Seeds outermost: a sweep stopped early holds every setting with about as many seeds.
-    return [Job(m, map_label(m), int(r), c, method, seed, float(time_s), dict(env),
-                save_map=seed == first_seed)
-            for seed in range(seeds) for m in maps for r in robots for c in coordination
-            for method in methods]
+    return [
+        Job(
+            m,
+            map_label(m),
+            int(r),
+            c,
+            method,
+            seed,
+            float(time_s),
+            dict(env),
+            save_map=seed == first_seed,
+        )
+        for seed in range(seeds)
+        for m in maps
+        for r in robots
+        for c in coordination
+        for method in methods
+    ]
 
 
 # -------------------------------------------------------------------- the sweep identity
-IDENTITY_OPTIONS = {"maps": "--maps", "robots": "--robots", "coordination": "--coordination",
-                    "methods": "--methods", "seeds": "--seeds", "time_s": "--time",
-                    "env": "--env"}
+IDENTITY_OPTIONS = {
+    "maps": "--maps",
+    "robots": "--robots",
+    "coordination": "--coordination",
+    "methods": "--methods",
+    "seeds": "--seeds",
+    "time_s": "--time",
+    "env": "--env",
+}
 
 
 def map_identity(spec: str) -> str:
@@ -108,13 +146,15 @@ def sweep_identity(jobs: Sequence[Job]) -> dict[str, Any]:
     robot counts, coordinations, methods, seeds, time [s], env settings), each sorted, so the
     order options were given in does not matter. The code version is not part of it."""
     envs = {json.dumps(jsonable(j.env), sort_keys=True): j.env for j in jobs}
-    return {"maps": sorted({map_identity(j.map) for j in jobs}),
-            "robots": sorted({j.robots for j in jobs}),
-            "coordination": sorted({j.coordination for j in jobs}),
-            "methods": sorted({j.method for j in jobs}),
-            "seeds": sorted({j.seed for j in jobs}),
-            "time_s": sorted({float(j.time_s) for j in jobs}),
-            "env": [jsonable(envs[k]) for k in sorted(envs)]}
+    return {
+        "maps": sorted({map_identity(j.map) for j in jobs}),
+        "robots": sorted({j.robots for j in jobs}),
+        "coordination": sorted({j.coordination for j in jobs}),
+        "methods": sorted({j.method for j in jobs}),
+        "seeds": sorted({j.seed for j in jobs}),
+        "time_s": sorted({float(j.time_s) for j in jobs}),
+        "env": [jsonable(envs[k]) for k in sorted(envs)],
+    }
 
 
 def describe_values(name: str, values: list[Any]) -> str:
@@ -124,8 +164,10 @@ def describe_values(name: str, values: list[Any]) -> str:
     if name == "time_s":
         return ", ".join(f"{v:g} s" for v in values)
     if name == "env":
-        texts = [", ".join(f"{k}={json.dumps(v)}" for k, v in sorted(env.items())) or "defaults"
-                 for env in values]
+        texts = [
+            ", ".join(f"{k}={json.dumps(v)}" for k, v in sorted(env.items())) or "defaults"
+            for env in values
+        ]
         return "; ".join(texts)
     if name == "maps":
         return ", ".join(map_label(v) if v in presets() else v for v in values)
@@ -134,6 +176,9 @@ def describe_values(name: str, values: list[Any]) -> str:
 
 def identity_differences(here: dict[str, Any], there: dict[str, Any]) -> list[str]:
     """``"time_s: 20 s here, 300 s in the folder"`` for each option that differs."""
-    return [f"{IDENTITY_OPTIONS.get(name, name)}: {describe_values(name, here.get(name, []))} "
-            f"here, {describe_values(name, there.get(name, []))} in the folder"
-            for name in IDENTITY_OPTIONS if here.get(name) != there.get(name)]
+    return [
+        f"{IDENTITY_OPTIONS.get(name, name)}: {describe_values(name, here.get(name, []))} "
+        f"here, {describe_values(name, there.get(name, []))} in the folder"
+        for name in IDENTITY_OPTIONS
+        if here.get(name) != there.get(name)
+    ]

@@ -18,8 +18,9 @@ from . import probes
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} loop_closure_frames",
-                                     description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog=f"{program_name('evaluate')} loop_closure_frames", description=__doc__
+    )
     parser.add_argument("--map", default="hospital")
     parser.add_argument("--robots", type=int, default=3)
     parser.add_argument("--time", type=float, default=600.0)
@@ -27,8 +28,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("out"))
     args = parser.parse_args(argv)
 
-    env = acslam_env.parallel_env(map=args.map, num_robots=args.robots, max_time_s=args.time,
-                                  slam="pose_graph")
+    env = acslam_env.parallel_env(
+        map=args.map, num_robots=args.robots, max_time_s=args.time, slam="pose_graph"
+    )
     sim = env.unwrapped.sim
     best = {"shift_m": 0.0}
 
@@ -41,8 +43,13 @@ def main(argv: list[str] | None = None) -> None:
             shift = sim.robots[index].slam.last_correction_m
             placed = move_scans(lmap, *args, **kwargs)
             if shift > best["shift_m"]:
-                best.update(shift_m=shift, robot=index, time_s=sim.time_s, before=before,
-                            after=draw_robot_map(sim, index))
+                best.update(
+                    shift_m=shift,
+                    robot=index,
+                    time_s=sim.time_s,
+                    before=before,
+                    after=draw_robot_map(sim, index),
+                )
             return placed
 
         return moved
@@ -54,15 +61,19 @@ def main(argv: list[str] | None = None) -> None:
         return
     # The corrected map's seen box may differ from the drifted one: pad both to one height.
     height = max(best["before"].shape[0], best["after"].shape[0])
-    panels = [np.pad(p, ((0, height - p.shape[0]), (0, 0), (0, 0)), constant_values=255)
-              for p in (best["before"], best["after"])]
+    panels = [
+        np.pad(p, ((0, height - p.shape[0]), (0, 0), (0, 0)), constant_values=255)
+        for p in (best["before"], best["after"])
+    ]
     gap = np.full((height, 8, 3), 255, np.uint8)
     side_by_side = np.hstack([panels[0], gap, panels[1]])
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"loop_closure_{Path(args.map).stem}.png"
     cv2.imwrite(str(path), cv2.cvtColor(side_by_side, cv2.COLOR_RGB2BGR))
-    print(f"robot_{best['robot']} at t = {best['time_s']:.0f} s: the closure moved keyframes by "
-          f"up to {best['shift_m']:.2f} m; before | after: {path}")
+    print(
+        f"robot_{best['robot']} at t = {best['time_s']:.0f} s: the closure moved keyframes by "
+        f"up to {best['shift_m']:.2f} m; before | after: {path}"
+    )
 
 
 if __name__ == "__main__":

@@ -52,8 +52,10 @@ from policies.management import PAPER_MANAGEMENT
 PAPER_REDUCTION = (0.65, 0.85)  # the paper's reported cut of frontier points
 # The paper's two baselines, each as its public code ran it first, then this package's own
 # version (mags on each robot's own frontiers; frontier: Yamauchi's nearest frontier).
-PAPER_BASELINES = {"mags": ("mags:candidates=merged", "mags"),
-                   "frontier": ("explore_lite", "frontier")}
+PAPER_BASELINES = {
+    "mags": ("mags:candidates=merged", "mags"),
+    "frontier": ("explore_lite", "frontier"),
+}
 PAPER_ORDER = ("acslam", *PAPER_BASELINES["mags"], *PAPER_BASELINES["frontier"])
 _TOL = 1e-6  # management levels are sums of the step sizes: compare with a tolerance
 
@@ -84,8 +86,9 @@ def points_reduction(points_before: Sequence[float], points_after: Sequence[floa
     return 1.0 - float(np.sum(points_after)) / before if before > 0 else float("nan")
 
 
-def _usage(values: Sequence[float], levels: np.ndarray, labels: list[str],
-           sign: float) -> dict[str, float]:
+def _usage(
+    values: Sequence[float], levels: np.ndarray, labels: list[str], sign: float
+) -> dict[str, float]:
     """Shares of ``values`` at each of ``levels``, the last level open-ended (≥ along ``sign``)."""
     v = sign * np.asarray(values, dtype=np.float64)
     lv = sign * levels
@@ -96,16 +99,24 @@ def _usage(values: Sequence[float], levels: np.ndarray, labels: list[str],
     return dict(zip(labels, (float(s) for s in shares), strict=True))
 
 
-def per_unk_usage(per_unk: Sequence[float], start: float = PAPER_MANAGEMENT.per_unk,
-                  step: float = PAPER_MANAGEMENT.per_unk_step, levels: int = 3) -> dict[str, float]:
+def per_unk_usage(
+    per_unk: Sequence[float],
+    start: float = PAPER_MANAGEMENT.per_unk,
+    step: float = PAPER_MANAGEMENT.per_unk_step,
+    levels: int = 3,
+) -> dict[str, float]:
     """Share of requests per final PER_UNK [%]: keys "60", "50", "<=40" for the defaults."""
     values = start - step * np.arange(levels)
     labels = [f"{v:g}" for v in values[:-1]] + [f"<={values[-1]:g}"]
     return _usage(per_unk, values, labels, sign=-1.0)
 
 
-def rad_usage(rad_m: Sequence[float], start_m: float = PAPER_MANAGEMENT.rad_m,
-              step_m: float = PAPER_MANAGEMENT.rad_step_m, levels: int = 3) -> dict[str, float]:
+def rad_usage(
+    rad_m: Sequence[float],
+    start_m: float = PAPER_MANAGEMENT.rad_m,
+    step_m: float = PAPER_MANAGEMENT.rad_step_m,
+    levels: int = 3,
+) -> dict[str, float]:
     """Share of requests per final RAD [m]: keys "1.00", "1.25", ">=1.50" for the defaults."""
     values = start_m + step_m * np.arange(levels)
     labels = [f"{v:.2f}" for v in values[:-1]] + [f">={values[-1]:.2f}"]

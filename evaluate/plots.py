@@ -26,8 +26,7 @@ def _pyplot():
     try:
         import matplotlib
     except ImportError as err:
-        raise ImportError("the report's figures need matplotlib: "
-                          "pip install -e '.[eval]'") from err
+        raise ImportError("the report's figures need matplotlib: pip install -e '.[eval]'") from err
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -35,20 +34,28 @@ def _pyplot():
 
 
 def _colours(methods: Sequence[str]) -> dict[str, Any]:
-    palette = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#56B4E9", "#E69F00", "#F0E442",
-               "#000000"]
+    palette = [
+        "#0072B2",
+        "#D55E00",
+        "#009E73",
+        "#CC79A7",
+        "#56B4E9",
+        "#E69F00",
+        "#F0E442",
+        "#000000",
+    ]
     return {m: palette[i % len(palette)] for i, m in enumerate(methods)}
 
 
 def resample(records: Sequence[dict[str, Any]], grid_s: np.ndarray) -> np.ndarray:
     """(N, T) coverage of each record on ``grid_s``: linear between samples, the final value
     held after an episode that ended early."""
-    return np.array([np.interp(grid_s, r["series"]["time_s"], r["series"]["coverage"])
-                     for r in records])
+    return np.array(
+        [np.interp(grid_s, r["series"]["time_s"], r["series"]["coverage"]) for r in records]
+    )
 
 
-def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
-                       path: Path) -> None:
+def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str], path: Path) -> None:
     """``groups``: (map, robots, coordination, variant, method) -> records (``report.group``;
     the variant names the settings that differ, "" when none do)."""
     plt = _pyplot()
@@ -56,9 +63,12 @@ def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
     map_labels = sorted({k[0] for k in groups})
     robot_counts = sorted({k[1] for k in groups})
     panels = sorted({(k[0], k[1]) for k in groups})
-    fig, axes = plt.subplots(len(map_labels), len(robot_counts),
-                             figsize=(5.5 * len(robot_counts), 3.8 * len(map_labels)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(map_labels),
+        len(robot_counts),
+        figsize=(5.5 * len(robot_counts), 3.8 * len(map_labels)),
+        squeeze=False,
+    )
     colours = _colours(methods)
     for ax in axes.flat:
         ax.set_visible(False)
@@ -72,10 +82,16 @@ def coverage_over_time(groups: dict[tuple, list[dict]], methods: Sequence[str],
             grid = np.arange(0.0, end_s + SERIES_STEP_S / 2, SERIES_STEP_S)
             cov = 100 * resample(records, grid)
             mean, std = cov.mean(axis=0), cov.std(axis=0)
-            ax.plot(grid, mean, LINESTYLES.get(coordination, ":"), color=colours[method],
-                    label=f"{method} ({coordination}" + (f", {variant})" if variant else ")"))
-            ax.fill_between(grid, mean - std, mean + std, color=colours[method], alpha=0.15,
-                            linewidth=0)
+            ax.plot(
+                grid,
+                mean,
+                LINESTYLES.get(coordination, ":"),
+                color=colours[method],
+                label=f"{method} ({coordination}" + (f", {variant})" if variant else ")"),
+            )
+            ax.fill_between(
+                grid, mean - std, mean + std, color=colours[method], alpha=0.15, linewidth=0
+            )
         ax.set_title(f"{map_label}, {robots} robots")
         ax.set_xlabel("simulated time [s]")
         ax.set_ylabel("coverage [%]")
@@ -92,8 +108,7 @@ def final_coverage(groups: dict[tuple, list[dict]], methods: Sequence[str], path
     settings = sorted({k[:-1] for k in groups})
     colours = _colours(methods)
     width = 0.8 / max(len(methods), 1)
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.4 * len(settings) * max(len(methods), 1) / 2),
-                                    4.0))
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.4 * len(settings) * max(len(methods), 1) / 2), 4.0))
     for j, method in enumerate(methods):
         means, stds, xs = [], [], []
         for i, setting in enumerate(settings):
@@ -106,8 +121,10 @@ def final_coverage(groups: dict[tuple, list[dict]], methods: Sequence[str], path
             xs.append(i + (j - (len(methods) - 1) / 2) * width)
         ax.bar(xs, means, width, yerr=stds, capsize=3, color=colours[method], label=method)
     ax.set_xticks(range(len(settings)))
-    ax.set_xticklabels([f"{m}\n{r}R {c[0].upper()}" + (f"\n{v}" if v else "")
-                        for m, r, c, v in settings], fontsize=8)
+    ax.set_xticklabels(
+        [f"{m}\n{r}R {c[0].upper()}" + (f"\n{v}" if v else "") for m, r, c, v in settings],
+        fontsize=8,
+    )
     ax.set_ylabel("final coverage [%]")
     ax.set_ylim(0, 100)
     ax.grid(axis="y", alpha=0.3)
@@ -130,50 +147,74 @@ def frontier_points(groups: dict[tuple, list[dict]], path: Path) -> bool:
         before = [p for m in managed for p in m["points_before"]] or [0]
         after = [p for m in managed for p in m["points_after"]] or [0]
         per_map.setdefault(key[0], []).append(
-            (f"{key[1]}R {key[2][0].upper()}" + (f" [{key[3]}]" if key[3] else "")
-             + f"\n{key[4]}", before, after))
+            (
+                f"{key[1]}R {key[2][0].upper()}"
+                + (f" [{key[3]}]" if key[3] else "")
+                + f"\n{key[4]}",
+                before,
+                after,
+            )
+        )
     if not per_map:
         return False
     width = max(len(v) for v in per_map.values())
-    fig, axes = plt.subplots(1, len(per_map), figsize=(max(4.0, 1.3 * width) * len(per_map), 4.0),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        1, len(per_map), figsize=(max(4.0, 1.3 * width) * len(per_map), 4.0), squeeze=False
+    )
     colours = {"before": "#999999", "after": "#0072B2"}
     for ax, (map_label, settings) in zip(axes.flat, per_map.items(), strict=True):
         for i, (_, before, after) in enumerate(settings):
             for part, values, dx in (("before", before, -0.2), ("after", after, 0.2)):
-                box = ax.boxplot([values], positions=[i + dx], widths=0.35, patch_artist=True,
-                                 showfliers=True, flierprops={"markersize": 3})
+                box = ax.boxplot(
+                    [values],
+                    positions=[i + dx],
+                    widths=0.35,
+                    patch_artist=True,
+                    showfliers=True,
+                    flierprops={"markersize": 3},
+                )
                 box["boxes"][0].set_facecolor(colours[part])
         ax.set_xticks(range(len(settings)))
         ax.set_xticklabels([label for label, _, _ in settings], fontsize=8)
         ax.set_title(map_label)
         ax.set_ylabel("frontier points per request")
         ax.grid(axis="y", alpha=0.3)
-    fig.legend([plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()],
-               [f"{part} management" for part in colours], fontsize=8, loc="lower center",
-               ncol=2)
+    fig.legend(
+        [plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()],
+        [f"{part} management" for part in colours],
+        fontsize=8,
+        loc="lower center",
+        ncol=2,
+    )
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
 
 
-def merged_maps(out_dir: Path, map_label: str, truth_png: str | None,
-                rows: Sequence[tuple[str, dict[str, str]]], methods: Sequence[str],
-                path: Path) -> None:
+def merged_maps(
+    out_dir: Path,
+    map_label: str,
+    truth_png: str | None,
+    rows: Sequence[tuple[str, dict[str, str]]],
+    methods: Sequence[str],
+    path: Path,
+) -> None:
     """One row per setting, one column per method, the ground truth in the first column of
     the first row. ``rows``: (setting label, {method: PNG path relative to ``out_dir``})."""
     plt = _pyplot()
     lead = 1 if truth_png else 0
-    fig, axes = plt.subplots(len(rows), lead + len(methods),
-                             figsize=(3.2 * (lead + len(methods)), 3.0 * len(rows)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(rows),
+        lead + len(methods),
+        figsize=(3.2 * (lead + len(methods)), 3.0 * len(rows)),
+        squeeze=False,
+    )
     for ax in axes.flat:
         ax.set_axis_off()
 
     def show(ax, title: str, file: str) -> None:
-        ax.imshow(plt.imread(out_dir / file), cmap="gray", vmin=0, vmax=1,
-                  interpolation="nearest")
+        ax.imshow(plt.imread(out_dir / file), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
         ax.set_title(title, fontsize=8)
 
     if truth_png:

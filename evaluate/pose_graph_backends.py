@@ -86,14 +86,25 @@ def recording_optimize() -> Iterator[list[Problem]]:
     problems: list[Problem] = []
     optimize = PoseGraph.optimize
 
-    def recorded(graph: PoseGraph, max_iterations: int = 20, tolerance: float = 1e-6,
-                 solver: str = "superlu"):
+    def recorded(
+        graph: PoseGraph, max_iterations: int = 20, tolerance: float = 1e-6, solver: str = "superlu"
+    ):
         before = graph.poses.copy()
         start = time.perf_counter()
         result = optimize(graph, max_iterations, tolerance, solver)
-        problems.append(Problem(id(graph), before, graph.poses.copy(), graph.edge_i.copy(),
-                                graph.edge_j.copy(), graph.edge_z.copy(), graph.edge_info.copy(),
-                                tolerance, time.perf_counter() - start))
+        problems.append(
+            Problem(
+                id(graph),
+                before,
+                graph.poses.copy(),
+                graph.edge_i.copy(),
+                graph.edge_j.copy(),
+                graph.edge_z.copy(),
+                graph.edge_info.copy(),
+                tolerance,
+                time.perf_counter() - start,
+            )
+        )
         return result
 
     PoseGraph.optimize = recorded
@@ -103,8 +114,9 @@ def recording_optimize() -> Iterator[list[Problem]]:
         PoseGraph.optimize = optimize
 
 
-def episode_problems(map_name: str, robots: int, time_s: float, method: str,
-                     seed: int) -> list[Problem]:
+def episode_problems(
+    map_name: str, robots: int, time_s: float, method: str, seed: int
+) -> list[Problem]:
     """The optimisation problems of one episode, in the order it solved them."""
     env = acslam_env.parallel_env(map=map_name, num_robots=robots, max_time_s=time_s)
     with recording_optimize() as problems:
@@ -115,9 +127,14 @@ def episode_problems(map_name: str, robots: int, time_s: float, method: str,
 def _factors(gtsam, problem: Problem, first_edge: int = 0):
     graph = gtsam.NonlinearFactorGraph()
     for k in range(first_edge, len(problem.edge_i)):
-        graph.add(gtsam.BetweenFactorPose2(
-            int(problem.edge_i[k]), int(problem.edge_j[k]), gtsam.Pose2(*problem.edge_z[k]),
-            gtsam.noiseModel.Gaussian.Information(problem.edge_info[k])))
+        graph.add(
+            gtsam.BetweenFactorPose2(
+                int(problem.edge_i[k]),
+                int(problem.edge_j[k]),
+                gtsam.Pose2(*problem.edge_z[k]),
+                gtsam.noiseModel.Gaussian.Information(problem.edge_info[k]),
+            )
+        )
     return graph
 
 
@@ -236,8 +253,9 @@ class _Cholespy:
         data[self.pattern.diagonal] += lam
         p = self.pattern
         try:
-            chol = CholeskySolverD(p.size, p.indptr.astype(np.int32), p.indices, data,
-                                   MatrixType.CSC)
+            chol = CholeskySolverD(
+                p.size, p.indptr.astype(np.int32), p.indices, data, MatrixType.CSC
+            )
         except (ValueError, RuntimeError):
             return None
         x = np.zeros_like(rhs)
@@ -245,8 +263,11 @@ class _Cholespy:
         return x if np.isfinite(x).all() else None
 
 
-_MEASURED_SOLVERS = {"superlu_reused": (_SuperLUReused, "scipy"), "qdldl": (_QDLDL, "qdldl"),
-                     "cholespy": (_Cholespy, "cholespy")}
+_MEASURED_SOLVERS = {
+    "superlu_reused": (_SuperLUReused, "scipy"),
+    "qdldl": (_QDLDL, "qdldl"),
+    "cholespy": (_Cholespy, "cholespy"),
+}
 
 
 def _rebuilt(problem: Problem) -> PoseGraph:
@@ -254,21 +275,25 @@ def _rebuilt(problem: Problem) -> PoseGraph:
     graph = PoseGraph()
     for pose in problem.before:
         graph.add_node(pose)
-    for i, j, z, info in zip(problem.edge_i, problem.edge_j, problem.edge_z,
-                             problem.edge_info, strict=True):
+    for i, j, z, info in zip(
+        problem.edge_i, problem.edge_j, problem.edge_z, problem.edge_info, strict=True
+    ):
         graph.add_edge(int(i), int(j), z, info)
     return graph
 
 
-def compare_solvers(problems: list[Problem],
-                    solvers: tuple[str, ...] | None = None) -> dict[str, dict[str, np.ndarray]]:
+def compare_solvers(
+    problems: list[Problem], solvers: tuple[str, ...] | None = None
+) -> dict[str, dict[str, np.ndarray]]:
     """Per linear solver: ``time_s`` of each problem's ``optimize``, ``chi2_rel`` (its final χ²
     relative to superlu's) and ``deterministic`` (a second solve gives the same poses, bit for
     bit). ``solvers``: default, ours (``POSE_GRAPH_SOLVERS``) and the installed measured ones."""
     if solvers is None:
         solvers = linear_solvers.POSE_GRAPH_SOLVERS + tuple(
-            name for name, (_, package) in _MEASURED_SOLVERS.items()
-            if importlib.util.find_spec(package) is not None)
+            name
+            for name, (_, package) in _MEASURED_SOLVERS.items()
+            if importlib.util.find_spec(package) is not None
+        )
     extra = {name: _MEASURED_SOLVERS[name][0] for name in solvers if name in _MEASURED_SOLVERS}
     out = {name: {"time_s": [], "chi2_rel": [], "deterministic": []} for name in solvers}
     with mock.patch.dict(linear_solvers.LINEAR_SOLVERS, extra):
@@ -292,39 +317,52 @@ def compare_solvers(problems: list[Problem],
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} pose_graph_backends",
-                                     description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog=f"{program_name('evaluate')} pose_graph_backends",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--map", default="willow_garage", help="map name or map_server yaml")
     parser.add_argument("--time", type=float, default=1200.0, help="simulated seconds")
     parser.add_argument("--robots", type=int, default=3)
     parser.add_argument("--method", default="acslam", help="coordinator (a method spec)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--solvers", action="store_true",
-                        help="compare the exact linear solvers (compare_solvers), not GTSAM")
+    parser.add_argument(
+        "--solvers",
+        action="store_true",
+        help="compare the exact linear solvers (compare_solvers), not GTSAM",
+    )
     args = parser.parse_args(argv)
     if not args.solvers and importlib.util.find_spec("gtsam") is None:
         parser.error("needs GTSAM's Python package: pip install gtsam")
 
     problems = episode_problems(args.map, args.robots, args.time, args.method, args.seed)
     nodes = max((len(p.before) for p in problems), default=0)
-    print(f"{args.map}, {args.robots} robots, {args.method}, {args.time:g} s, seed {args.seed}: "
-          f"{len(problems)} optimisations, graphs of up to {nodes} nodes\n")
+    print(
+        f"{args.map}, {args.robots} robots, {args.method}, {args.time:g} s, seed {args.seed}: "
+        f"{len(problems)} optimisations, graphs of up to {nodes} nodes\n"
+    )
     if args.solvers:
-        print("| solver | total [s] | median [ms] | χ² rel. to superlu: median | max | "
-              "deterministic |")
+        print(
+            "| solver | total [s] | median [ms] | χ² rel. to superlu: median | max | "
+            "deterministic |"
+        )
         print("|---|---|---|---|---|---|")
         for name, r in compare_solvers(problems).items():
             t, q = r["time_s"], r["chi2_rel"]
-            print(f"| {name} | {t.sum():.3f} | {1e3 * np.median(t):.2f} | {np.median(q):.1e} | "
-                  f"{q.max():.1e} | {bool(r['deterministic'].all())} |")
+            print(
+                f"| {name} | {t.sum():.3f} | {1e3 * np.median(t):.2f} | {np.median(q):.1e} | "
+                f"{q.max():.1e} | {bool(r['deterministic'].all())} |"
+            )
         return
     print("| back end | total [s] | median [ms] | χ² / ours: median | p90 | max |")
     print("|---|---|---|---|---|---|")
     for name, r in compare(problems).items():
         t, q = r["time_s"], r["chi2_ratio"]
-        print(f"| {name} | {t.sum():.2f} | {1e3 * np.median(t):.2f} | {np.median(q):.4f} | "
-              f"{np.percentile(q, 90):.4f} | {q.max():.4f} |")
+        print(
+            f"| {name} | {t.sum():.2f} | {1e3 * np.median(t):.2f} | {np.median(q):.4f} | "
+            f"{np.percentile(q, 90):.4f} | {q.max():.4f} |"
+        )
 
 
 if __name__ == "__main__":

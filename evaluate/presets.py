@@ -54,14 +54,25 @@ class SweepPreset:
 PAPER_METHODS = ("frontier", "mags", "acslam")
 
 PRESETS: dict[str, SweepPreset] = {
-    "quick": SweepPreset("quick", maps=("hospital",), robots=(3,),
-                         coordination=("sync", "async"), methods=PAPER_METHODS, seeds=3,
-                         time_s=300.0),
-    "paper": SweepPreset("paper", maps=("willow_garage", "aws_hospital"), robots=(2, 3),
-                         coordination=("sync", "async"),
-                         methods=("frontier", "explore_lite", "mags", "mags:candidates=merged",
-                                  "acslam"), seeds=15,
-                         time_s=1200.0, env={"profile": "ahmed2024"}),
+    "quick": SweepPreset(
+        "quick",
+        maps=("hospital",),
+        robots=(3,),
+        coordination=("sync", "async"),
+        methods=PAPER_METHODS,
+        seeds=3,
+        time_s=300.0,
+    ),
+    "paper": SweepPreset(
+        "paper",
+        maps=("willow_garage", "aws_hospital"),
+        robots=(2, 3),
+        coordination=("sync", "async"),
+        methods=("frontier", "explore_lite", "mags", "mags:candidates=merged", "acslam"),
+        seeds=15,
+        time_s=1200.0,
+        env={"profile": "ahmed2024"},
+    ),
 }
 
 
@@ -70,5 +81,6 @@ def get_preset(name: str) -> SweepPreset:
     try:
         return PRESETS[name]
     except KeyError:
-        raise ConfigError(f"unknown sweep preset {name!r}; valid presets: "
-                          f"{', '.join(PRESETS)}") from None
+        raise ConfigError(
+            f"unknown sweep preset {name!r}; valid presets: {', '.join(PRESETS)}"
+        ) from None

@@ -39,21 +39,35 @@ STAGES: dict[str, tuple[str, ...]] = {
     "map_rebuild": ("acslam_env.slam.occupancy.LogOddsMap.move_scans",),
     "merge": ("acslam_env.slam.merge.MapMerger.merged_logodds",),
     "frontiers": ("acslam_env.simulation.Simulation.candidates",),
-    "planning": ("acslam_env.navigation.Navigator.plan",
-                 "acslam_env.navigation.Navigator.assign",
-                 "acslam_env.navigation.Navigator.blocked",
-                 "acslam_env.navigation.Navigator.replan",
-                 "acslam_env.planning.costmap.traversal_cost",
-                 "acslam_env.planning.paths.path_is_blocked"),
-    "server": tuple(f"acslam_env.server.Server.{name}" for name in (
-        "reward_matrix", "path_lengths_m", "merged_map", "merged_points", "own_candidates",
-        "estimated_pose")),
-    "slam_front_end": ("acslam_env.slam.graph_slam.GraphSLAM.update",
-                       "acslam_env.slam.graph_slam.GraphSLAM.add_scan"),
+    "planning": (
+        "acslam_env.navigation.Navigator.plan",
+        "acslam_env.navigation.Navigator.assign",
+        "acslam_env.navigation.Navigator.blocked",
+        "acslam_env.navigation.Navigator.replan",
+        "acslam_env.planning.costmap.traversal_cost",
+        "acslam_env.planning.paths.path_is_blocked",
+    ),
+    "server": tuple(
+        f"acslam_env.server.Server.{name}"
+        for name in (
+            "reward_matrix",
+            "path_lengths_m",
+            "merged_map",
+            "merged_points",
+            "own_candidates",
+            "estimated_pose",
+        )
+    ),
+    "slam_front_end": (
+        "acslam_env.slam.graph_slam.GraphSLAM.update",
+        "acslam_env.slam.graph_slam.GraphSLAM.add_scan",
+    ),
     "tick_other": ("acslam_env.simulation.Simulation.tick",),
-    "decision_other": ("acslam_env.frontiers.unknown_fraction",
-                       "acslam_env.metrics.explored_area_m2",
-                       "acslam_env.metrics.coverage"),
+    "decision_other": (
+        "acslam_env.frontiers.unknown_fraction",
+        "acslam_env.metrics.explored_area_m2",
+        "acslam_env.metrics.coverage",
+    ),
     # private: the env has no public observation / info builders
     "env_other": ("acslam_env.env.ACSlamEnv._observations", "acslam_env.env.ACSlamEnv._infos"),
 }
@@ -81,16 +95,22 @@ def resolve(path: str) -> tuple[Any, str, Callable] | None:
         owner = getattr(owner, part, None)
         if owner is None:
             return None
-    found = owner.__dict__.get(attribute) if isinstance(owner, type) else getattr(
-        owner, attribute, None)
+    found = (
+        owner.__dict__.get(attribute)
+        if isinstance(owner, type)
+        else getattr(owner, attribute, None)
+    )
     if not callable(found):
         return None
     return owner, attribute, found
 
 
 @contextlib.contextmanager
-def wrapped(stages: Iterable[str], wrap: Callable[[str, Callable], Callable],
-            missing: list[str] | None = None) -> Iterator[set[str]]:
+def wrapped(
+    stages: Iterable[str],
+    wrap: Callable[[str, Callable], Callable],
+    missing: list[str] | None = None,
+) -> Iterator[set[str]]:
     """Replace every callable of ``stages`` by ``wrap(stage, original)`` until exit.
 
     A method is replaced on its class (every instance sees it); a module-level function in its
@@ -112,9 +132,13 @@ def wrapped(stages: Iterable[str], wrap: Callable[[str, Callable], Callable],
                 replacement = wrap(stage, original)
                 owners = [owner]
                 if not isinstance(owner, type):
-                    owners += [m for name, m in list(sys.modules.items())
-                               if name.split(".")[0] in _BOUND_IN and m is not owner
-                               and getattr(m, attribute, None) is original]
+                    owners += [
+                        m
+                        for name, m in list(sys.modules.items())
+                        if name.split(".")[0] in _BOUND_IN
+                        and m is not owner
+                        and getattr(m, attribute, None) is original
+                    ]
                 for holder in owners:
                     undo.append((holder, attribute, original))
                     setattr(holder, attribute, replacement)
@@ -141,8 +165,11 @@ def coverage_sample(sim: Any, cells: np.ndarray | None = None) -> tuple[float, f
     """
     if cells is None:
         cells = merged_cells(sim)
-    return (float(sim.time_s), metrics.coverage(cells, sim.reachable),
-            metrics.explored_area_m2(cells, sim.world.resolution_m))
+    return (
+        float(sim.time_s),
+        metrics.coverage(cells, sim.reachable),
+        metrics.explored_area_m2(cells, sim.world.resolution_m),
+    )
 
 
 def known_in_world(sim: Any) -> np.ndarray:
@@ -152,7 +179,18 @@ def known_in_world(sim: Any) -> np.ndarray:
     ``sim.robots``' ``map`` and ``world_from_local``.
     """
     world = sim.world
-    return np.stack([
-        classify(warp_to_world(robot.map, robot.world_from_local, world.shape,
-                               world.resolution_m, world.origin_xy_m)) != UNKNOWN
-        for robot in sim.robots])
+    return np.stack(
+        [
+            classify(
+                warp_to_world(
+                    robot.map,
+                    robot.world_from_local,
+                    world.shape,
+                    world.resolution_m,
+                    world.origin_xy_m,
+                )
+            )
+            != UNKNOWN
+            for robot in sim.robots
+        ]
+    )

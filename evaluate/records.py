@@ -26,8 +26,9 @@ from .statistics import finite
 from .store import SWEEP_FILE, EpisodeLog
 
 # Every env setting's default, through JSON as records hold them.
-_SETTING_DEFAULTS = json.loads(json.dumps(
-    {f.name: f.default for f in dataclasses.fields(EnvConfig)}, default=list))
+_SETTING_DEFAULTS = json.loads(
+    json.dumps({f.name: f.default for f in dataclasses.fields(EnvConfig)}, default=list)
+)
 # Settings that are axes of every table, not variants.
 AXES = ("map", "num_robots", "coordination", "max_time_s")
 # An env setting the episode's method declared (``settings.method_env``): not a variant.
@@ -68,9 +69,14 @@ def _env_settings(record: dict) -> dict[str, str]:
         # setting's default keeps the behaviour it had), so it does not split the rows.
         env = {**_SETTING_DEFAULTS, **env}
     own = settings.get("method_env") or {}
-    return {"time_s": f"{job['time_s']:g}",
-            **{k: DECLARED if k in own else json.dumps(v, sort_keys=True)
-               for k, v in env.items() if k not in AXES}}
+    return {
+        "time_s": f"{job['time_s']:g}",
+        **{
+            k: DECLARED if k in own else json.dumps(v, sort_keys=True)
+            for k, v in env.items()
+            if k not in AXES
+        },
+    }
 
 
 def _method_settings(record: dict) -> dict[str, str]:
@@ -79,13 +85,11 @@ def _method_settings(record: dict) -> dict[str, str]:
     return {k: json.dumps(v, sort_keys=True) for k, v in params.items() if k != "seed"}
 
 
-def _varying(records: Sequence[dict], settings_of: Callable[[dict], dict[str, str]]
-             ) -> list[str]:
+def _varying(records: Sequence[dict], settings_of: Callable[[dict], dict[str, str]]) -> list[str]:
     """The names of the settings whose values are not the same in all ``records``."""
     settings = [settings_of(r) for r in records]
     names = set().union(*settings) if settings else set()
-    varying = [n for n in names
-               if len({s.get(n, "?") for s in settings} - {DECLARED}) > 1]
+    varying = [n for n in names if len({s.get(n, "?") for s in settings} - {DECLARED}) > 1]
     return sorted(varying, key=lambda n: (n != "time_s", n))
 
 
@@ -108,8 +112,13 @@ def group(records: Sequence[dict]) -> dict[Key, list[dict]]:
         method = job["method"]
         if param_names[method]:
             method += f" ({_describe(_method_settings(record), param_names[method])})"
-        key = (job["map_label"], job["robots"], job["coordination"],
-               _describe(_env_settings(record), env_names), method)
+        key = (
+            job["map_label"],
+            job["robots"],
+            job["coordination"],
+            _describe(_env_settings(record), env_names),
+            method,
+        )
         keyed.append((key, job["seed"], record))
     groups: dict[Key, list[dict]] = defaultdict(list)
     for key, _, record in sorted(keyed, key=lambda item: item[:2]):
@@ -142,9 +151,12 @@ def pooled(managed: Sequence[dict], name: str, answered_only: bool = False) -> l
     merge-points call timed out (they are logged with PER_UNK = RAD = 0, as the real runs)."""
     if not answered_only:
         return [v for m in managed for v in m[name]]
-    return [v for m in managed
-            for v, out in zip(m[name], m.get("merge_timeout") or [False] * len(m[name]),
-                              strict=True) if not out]
+    return [
+        v
+        for m in managed
+        for v, out in zip(m[name], m.get("merge_timeout") or [False] * len(m[name]), strict=True)
+        if not out
+    ]
 
 
 def count_timed_out(managed: Sequence[dict]) -> int:
@@ -159,5 +171,4 @@ def management_records(records: Sequence[dict]) -> list[dict]:
 def points_cut(managed: Sequence[dict]) -> float | None:
     """Share of the points management removed, pooled over requests; None without points."""
     before = pooled(managed, "points_before")
-    return (points_reduction(before, pooled(managed, "points_after"))
-            if sum(before) else None)
+    return points_reduction(before, pooled(managed, "points_after")) if sum(before) else None

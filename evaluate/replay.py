@@ -52,21 +52,24 @@ class Replay:
     wall_s: float
 
 
-def annotate(frame: np.ndarray, time_s: float, coverage: float, label: str,
-             max_side_px: int) -> np.ndarray:
+def annotate(
+    frame: np.ndarray, time_s: float, coverage: float, label: str, max_side_px: int
+) -> np.ndarray:
     """``frame`` scaled to at most ``max_side_px`` on its longer side, under a banner of two
     lines: the time [s] and coverage, then ``label``."""
     h, w = frame.shape[:2]
     if max(h, w) > max_side_px:
         f = max_side_px / max(h, w)
-        frame = cv2.resize(frame, (max(1, round(w * f)), max(1, round(h * f))),
-                           interpolation=cv2.INTER_AREA)
+        frame = cv2.resize(
+            frame, (max(1, round(w * f)), max(1, round(h * f))), interpolation=cv2.INTER_AREA
+        )
     lines = (f"t = {time_s:4.0f} s   coverage {coverage:5.1%}", label)
     w = frame.shape[1]
     font = cv2.FONT_HERSHEY_SIMPLEX
     # The largest font (up to 0.5) that fits each line in the frame's width.
-    scale = min(0.5, *(0.5 * (w - 8) / max(1, cv2.getTextSize(t, font, 0.5, 1)[0][0])
-                       for t in lines))
+    scale = min(
+        0.5, *(0.5 * (w - 8) / max(1, cv2.getTextSize(t, font, 0.5, 1)[0][0]) for t in lines)
+    )
     line_h = max(8, round(22 * scale / 0.5))
     banner = np.full((line_h * len(lines) + 6, w, 3), _BANNER_RGB, dtype=np.uint8)
     for i, text in enumerate(lines):
@@ -86,24 +89,42 @@ class _GifWriter:
         self._duration_ms = 1000.0 / fps
         self._frames: list[Any] = []
         self._durations: list[int] = []
-        colours = [*ROBOT_COLOURS, CANDIDATE_COLOUR, LOOP_EDGE_COLOUR, _BANNER_RGB, _TEXT_RGB,
-                   *[(g, g, g) for g in (200, 128, 64, 160, 230)]]
-        cube = [(r, g, b) for r in range(0, 256, 51) for g in range(0, 256, 51)
-                for b in range(0, 256, 51)]
+        colours = [
+            *ROBOT_COLOURS,
+            CANDIDATE_COLOUR,
+            LOOP_EDGE_COLOUR,
+            _BANNER_RGB,
+            _TEXT_RGB,
+            *[(g, g, g) for g in (200, 128, 64, 160, 230)],
+        ]
+        cube = [
+            (r, g, b)
+            for r in range(0, 256, 51)
+            for g in range(0, 256, 51)
+            for b in range(0, 256, 51)
+        ]
         flat = [c for rgb in (colours + cube)[:256] for c in rgb]
         self._palette = Image.new("P", (1, 1))
         self._palette.putpalette(flat + [0] * (768 - len(flat)))
 
     def add(self, frame: np.ndarray, repeat: int = 1) -> None:
-        image = self._image.fromarray(frame).quantize(palette=self._palette,
-                                                      dither=self._image.Dither.NONE)
+        image = self._image.fromarray(frame).quantize(
+            palette=self._palette, dither=self._image.Dither.NONE
+        )
         self._frames.append(image)
         self._durations.append(round(self._duration_ms * repeat))
 
     def close(self) -> None:
         first, *rest = self._frames
-        first.save(self._path, save_all=True, append_images=rest, duration=self._durations,
-                   loop=0, optimize=False, disposal=1)
+        first.save(
+            self._path,
+            save_all=True,
+            append_images=rest,
+            duration=self._durations,
+            loop=0,
+            optimize=False,
+            disposal=1,
+        )
 
 
 class _Mp4Writer:
@@ -114,10 +135,13 @@ class _Mp4Writer:
             import imageio.v2 as imageio
             import imageio_ffmpeg  # noqa: F401  (the ffmpeg binary imageio uses)
         except ImportError as err:
-            raise ConfigError(f"an MP4 needs imageio and imageio-ffmpeg: pip install "
-                              f"'acslam-env[video]' (or write a .gif) ({err})") from err
-        self._writer = imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
-                                          pixelformat="yuv420p", macro_block_size=2)
+            raise ConfigError(
+                f"an MP4 needs imageio and imageio-ffmpeg: pip install "
+                f"'acslam-env[video]' (or write a .gif) ({err})"
+            ) from err
+        self._writer = imageio.get_writer(
+            path, fps=fps, codec="libx264", quality=7, pixelformat="yuv420p", macro_block_size=2
+        )
         self._shape: tuple[int, int] | None = None
 
     def add(self, frame: np.ndarray, repeat: int = 1) -> None:
@@ -133,10 +157,20 @@ class _Mp4Writer:
         self._writer.close()
 
 
-def record(out: Path, map: str = "aws_hospital", robots: int = 3, method: str = "acslam",
-           seed: int = 0, time_s: float = 600.0, coordination: str = "async", fps: float = 8.0,
-           period_s: float = 0.0, max_side_px: int = 480, env: dict[str, Any] | None = None,
-           progress: Callable[[str], None] | None = None) -> Replay:
+def record(
+    out: Path,
+    map: str = "aws_hospital",
+    robots: int = 3,
+    method: str = "acslam",
+    seed: int = 0,
+    time_s: float = 600.0,
+    coordination: str = "async",
+    fps: float = 8.0,
+    period_s: float = 0.0,
+    max_side_px: int = 480,
+    env: dict[str, Any] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Replay:
     """Run one episode of ``method`` and write its video to ``out`` (see the module docstring).
 
     Raises:
@@ -148,8 +182,9 @@ def record(out: Path, map: str = "aws_hospital", robots: int = 3, method: str = 
 
     out = Path(out)
     if out.suffix.lower() not in FORMATS:
-        raise ConfigError(f"--out {str(out)!r}: the video's name must end in "
-                          f"{' or '.join(FORMATS)}")
+        raise ConfigError(
+            f"--out {str(out)!r}: the video's name must end in {' or '.join(FORMATS)}"
+        )
     if not fps > 0:
         raise ConfigError(f"--fps must be > 0, got {fps}")
     if period_s < 0:
@@ -157,8 +192,14 @@ def record(out: Path, map: str = "aws_hospital", robots: int = 3, method: str = 
     if max_side_px < 64:
         raise ConfigError(f"--max-side must be >= 64 [px], got {max_side_px}")
     start = time.perf_counter()
-    envir = acslam_env.parallel_env(map=map, num_robots=robots, coordination=coordination,
-                                    max_time_s=time_s, render_mode="rgb_array", **(env or {}))
+    envir = acslam_env.parallel_env(
+        map=map,
+        num_robots=robots,
+        coordination=coordination,
+        max_time_s=time_s,
+        render_mode="rgb_array",
+        **(env or {}),
+    )
     coordinator = make_coordinator(method, seed)
     label = f"{Path(str(map)).stem}, {robots} robots, {method}, seed {seed}"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -169,8 +210,7 @@ def record(out: Path, map: str = "aws_hospital", robots: int = 3, method: str = 
 
     def capture(infos: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
         info = next(iter(infos.values()))
-        return annotate(envir.render(), info["time_s"], info["coverage"], label,
-                        max_side_px), info
+        return annotate(envir.render(), info["time_s"], info["coverage"], label, max_side_px), info
 
     # A frame is written once the next one is taken, so that the last can be held.
     frame, info = capture(infos)
@@ -187,43 +227,81 @@ def record(out: Path, map: str = "aws_hospital", robots: int = 3, method: str = 
         if period_s > 0:
             next_s = (np.floor(now_s / period_s + 1e-9) + 1) * period_s
         if progress is not None and now_s >= report_s:
-            progress(f"  t = {now_s:6.0f} s   coverage {info['coverage']:6.1%}   "
-                     f"{frames} frames")
+            progress(f"  t = {now_s:6.0f} s   coverage {info['coverage']:6.1%}   {frames} frames")
             report_s += max(time_s / 10, 1.0)
     writer.add(frame, repeat=max(1, round(HOLD_LAST_S * fps)))
     frames += 1
     writer.close()
     envir.close()
-    return Replay(out, frames, decisions, float(info["time_s"]), float(info["coverage"]),
-                  time.perf_counter() - start)
+    return Replay(
+        out,
+        frames,
+        decisions,
+        float(info["time_s"]),
+        float(info["coverage"]),
+        time.perf_counter() - start,
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=f"{program_name('evaluate')} replay", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--map", default="aws_hospital",
-                   help="map name (acslam_env.presets()) or map_server yaml (default: "
-                        "%(default)s)")
+    p = argparse.ArgumentParser(
+        prog=f"{program_name('evaluate')} replay",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--map",
+        default="aws_hospital",
+        help="map name (acslam_env.presets()) or map_server yaml (default: %(default)s)",
+    )
     p.add_argument("--robots", type=int, default=3, help="number of robots (default: 3)")
-    p.add_argument("--method", default="acslam",
-                   help="coordinator: NAME or NAME:PATH, e.g. rl:runs/ppo/model.zip "
-                        "(default: %(default)s)")
+    p.add_argument(
+        "--method",
+        default="acslam",
+        help="coordinator: NAME or NAME:PATH, e.g. rl:runs/ppo/model.zip (default: %(default)s)",
+    )
     p.add_argument("--coordination", choices=("sync", "async"), default="async")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
-    p.add_argument("--time", type=float, default=600.0, dest="time_s",
-                   help="simulated seconds of the episode (default: %(default)s)")
-    p.add_argument("--env", nargs="+", default=[], metavar="NAME=VALUE",
-                   help="more env settings, VALUE read as JSON, e.g. slam=perfect")
-    p.add_argument("--out", type=Path,
-                   help="the video, .gif or .mp4 (default: "
-                        "out/replay/MAP_Nr_METHOD_seedS.gif)")
-    p.add_argument("--fps", type=float, default=8.0, help="frames per second of the video "
-                                                         "(default: %(default)s)")
-    p.add_argument("--period", type=float, default=0.0, dest="period_s",
-                   help="one frame per this many simulated seconds; 0: one per decision step "
-                        "(default: %(default)s)")
-    p.add_argument("--max-side", type=int, default=480, dest="max_side_px",
-                   help="longer side of a frame [px] (default: %(default)s)")
+    p.add_argument(
+        "--time",
+        type=float,
+        default=600.0,
+        dest="time_s",
+        help="simulated seconds of the episode (default: %(default)s)",
+    )
+    p.add_argument(
+        "--env",
+        nargs="+",
+        default=[],
+        metavar="NAME=VALUE",
+        help="more env settings, VALUE read as JSON, e.g. slam=perfect",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        help="the video, .gif or .mp4 (default: out/replay/MAP_Nr_METHOD_seedS.gif)",
+    )
+    p.add_argument(
+        "--fps",
+        type=float,
+        default=8.0,
+        help="frames per second of the video (default: %(default)s)",
+    )
+    p.add_argument(
+        "--period",
+        type=float,
+        default=0.0,
+        dest="period_s",
+        help="one frame per this many simulated seconds; 0: one per decision step "
+        "(default: %(default)s)",
+    )
+    p.add_argument(
+        "--max-side",
+        type=int,
+        default=480,
+        dest="max_side_px",
+        help="longer side of a frame [px] (default: %(default)s)",
+    )
     return p
 
 
@@ -232,17 +310,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     from acslam_env.cli_settings import parse_env_settings
 
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    out = args.out or Path("out/replay") / (f"{Path(args.map).stem}_{args.robots}r_"
-                                            f"{args.method.replace(':', '-').replace('/', '-')}"
-                                            f"_seed{args.seed}.gif")
+    out = args.out or Path("out/replay") / (
+        f"{Path(args.map).stem}_{args.robots}r_"
+        f"{args.method.replace(':', '-').replace('/', '-')}"
+        f"_seed{args.seed}.gif"
+    )
 
     def replay() -> None:
-        result = record(out, map=args.map, robots=args.robots, method=args.method,
-                        seed=args.seed, time_s=args.time_s, coordination=args.coordination,
-                        fps=args.fps, period_s=args.period_s, max_side_px=args.max_side_px,
-                        env=parse_env_settings(args.env), progress=print)
-        print(f"{result.path}: {result.frames} frames of {result.decisions} decisions, "
-              f"{result.time_s:.0f} s simulated, coverage {result.coverage:.1%}, "
-              f"{result.wall_s:.1f} s wall")
+        result = record(
+            out,
+            map=args.map,
+            robots=args.robots,
+            method=args.method,
+            seed=args.seed,
+            time_s=args.time_s,
+            coordination=args.coordination,
+            fps=args.fps,
+            period_s=args.period_s,
+            max_side_px=args.max_side_px,
+            env=parse_env_settings(args.env),
+            progress=print,
+        )
+        print(
+            f"{result.path}: {result.frames} frames of {result.decisions} decisions, "
+            f"{result.time_s:.0f} s simulated, coverage {result.coverage:.1%}, "
+            f"{result.wall_s:.1f} s wall"
+        )
 
     return run_command(replay, output_context=f"cannot write the video {str(out)!r}")

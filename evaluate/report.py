@@ -44,19 +44,22 @@ def build_report(out_dir: Path) -> Path:
     out_dir = Path(out_dir)
     log_path = EpisodeLog(out_dir).path
     if not log_path.exists():
-        raise FileNotFoundError(f"no {log_path.name} in {out_dir}: run a sweep into it first "
-                                "(python -m evaluate --out DIR)")
+        raise FileNotFoundError(
+            f"no {log_path.name} in {out_dir}: run a sweep into it first "
+            "(python -m evaluate --out DIR)"
+        )
     ok, failed, warnings, meta = load(out_dir)
     groups = group(ok)
     methods = method_order([k[-1] for k in groups])
     lines = ["# Evaluation report", "", *what_ran(meta, ok + failed, groups)]
-    lines += [f"{len(ok)} episodes finished, {len(failed)} failed; rebuilt from "
-              f"`{log_path.name}` by `python -m evaluate report {out_dir}`."]
+    lines += [
+        f"{len(ok)} episodes finished, {len(failed)} failed; rebuilt from "
+        f"`{log_path.name}` by `python -m evaluate report {out_dir}`."
+    ]
     lines += [compute_line(ok + failed), ""]
     map_errors = [e for sweep in _sweeps(meta) for e in sweep.get("map_errors", [])]
     for problem in map_errors:
-        lines.append(f"- map `{problem['map']}` did not load and was left out: "
-                     f"{problem['error']}")
+        lines.append(f"- map `{problem['map']}` did not load and was left out: {problem['error']}")
     for warning in warnings:
         lines.append(f"- warning: {warning}")
     if map_errors or warnings:
@@ -67,48 +70,74 @@ def build_report(out_dir: Path) -> Path:
         lines += paper_comparison(groups)
         plots.coverage_over_time(groups, methods, out_dir / "coverage_over_time.png")
         plots.final_coverage(groups, methods, out_dir / "final_coverage.png")
-        lines += ["## Coverage", "",
-                  "Coverage over time (mean ± std over seeds; solid async, dashed sync), as the "
-                  "paper's Figs. 3 and 4:", "", "![coverage over time](coverage_over_time.png)",
-                  "", "Final coverage (Fig. 3):", "", "![final coverage](final_coverage.png)",
-                  "", "Mean ± std [95 % bootstrap interval of the mean] over seeds (with few "
-                  "seeds the interval is narrow: it cannot reach beyond the seeds' own "
-                  "values); T50 / T90 the time to 50 / 90 % coverage, over the seeds that "
-                  "reached it; overlap the share of the known area that more than one robot "
-                  "mapped.", ""]
+        lines += [
+            "## Coverage",
+            "",
+            "Coverage over time (mean ± std over seeds; solid async, dashed sync), as the "
+            "paper's Figs. 3 and 4:",
+            "",
+            "![coverage over time](coverage_over_time.png)",
+            "",
+            "Final coverage (Fig. 3):",
+            "",
+            "![final coverage](final_coverage.png)",
+            "",
+            "Mean ± std [95 % bootstrap interval of the mean] over seeds (with few "
+            "seeds the interval is narrow: it cannot reach beyond the seeds' own "
+            "values); T50 / T90 the time to 50 / 90 % coverage, over the seeds that "
+            "reached it; overlap the share of the known area that more than one robot "
+            "mapped.",
+            "",
+        ]
         lines += coverage_table(groups)
         lines += paper_coverage_table(groups)
-        lines += ["Mann-Whitney U tests of final coverage, each pair of methods per setting:",
-                  "", *mann_whitney_table(groups)]
+        lines += [
+            "Mann-Whitney U tests of final coverage, each pair of methods per setting:",
+            "",
+            *mann_whitney_table(groups),
+        ]
         lines += ["## Frontier management", "", *management_tables(groups)]
         if plots.frontier_points(groups, out_dir / "frontier_points.png"):
             lines += ["![frontier points](frontier_points.png)", ""]
-        lines += ["## Map quality (Table III)", "",
-                  "Against the ground truth in the world frame, over the reachable free area "
-                  "and the walls bounding it (`acslam_env.metrics.map_quality`): SSIM with a "
-                  "7 x 7 uniform window and data range 1 on occupancy values (free 0, unknown "
-                  "0.5, wall 1); RMSE of those values; AE the mean distance from the true walls "
-                  "the map knows to the nearest mapped wall. The `paper_compat` columns repeat "
-                  "the paper's published script (binarised at grey level 100, so unknown "
-                  "counts as free; no registration; uint8 differences that wrap; 'RMSE' the "
-                  "absolute mean difference, shown / 10 as the script prints it) to compare "
-                  "with its Table III, not to rely on. Their units are the script's: SSIM "
-                  "none, 'RMSE' grey levels (0-255), AE a sum of uint8 grey-level differences "
-                  "over the image's pixels (255 for each wall pixel the map has and the truth "
-                  "lacks, 1 for each it misses), which the paper prints on another, unstated "
-                  "scale. The `cropped` columns (on the paper's maps only) crop the merged map "
-                  "to the bounding box of its known cells before the resize, as the script's "
-                  "saved map, whose extent grows with exploration, is; the others compare the "
-                  "whole world-frame map. [–]: no unit.", ""]
+        lines += [
+            "## Map quality (Table III)",
+            "",
+            "Against the ground truth in the world frame, over the reachable free area "
+            "and the walls bounding it (`acslam_env.metrics.map_quality`): SSIM with a "
+            "7 x 7 uniform window and data range 1 on occupancy values (free 0, unknown "
+            "0.5, wall 1); RMSE of those values; AE the mean distance from the true walls "
+            "the map knows to the nearest mapped wall. The `paper_compat` columns repeat "
+            "the paper's published script (binarised at grey level 100, so unknown "
+            "counts as free; no registration; uint8 differences that wrap; 'RMSE' the "
+            "absolute mean difference, shown / 10 as the script prints it) to compare "
+            "with its Table III, not to rely on. Their units are the script's: SSIM "
+            "none, 'RMSE' grey levels (0-255), AE a sum of uint8 grey-level differences "
+            "over the image's pixels (255 for each wall pixel the map has and the truth "
+            "lacks, 1 for each it misses), which the paper prints on another, unstated "
+            "scale. The `cropped` columns (on the paper's maps only) crop the merged map "
+            "to the bounding box of its known cells before the resize, as the script's "
+            "saved map, whose extent grows with exploration, is; the others compare the "
+            "whole world-frame map. [–]: no unit.",
+            "",
+        ]
         lines += map_quality_table(groups)
         lines += _map_figures(out_dir, groups, methods)
     if failed:
         lines += ["## Failed episodes", ""]
-        lines += markdown_table(["map", "robots", "coord.", "method", "seed", "error"],
-                        [[str(r["job"]["map_label"]), str(r["job"]["robots"]),
-                          r["job"]["coordination"], r["job"]["method"], str(r["job"]["seed"]),
-                          str(r.get("error", "")).replace("|", "/").replace("\n", " ")]
-                         for r in failed])
+        lines += markdown_table(
+            ["map", "robots", "coord.", "method", "seed", "error"],
+            [
+                [
+                    str(r["job"]["map_label"]),
+                    str(r["job"]["robots"]),
+                    r["job"]["coordination"],
+                    r["job"]["method"],
+                    str(r["job"]["seed"]),
+                    str(r.get("error", "")).replace("|", "/").replace("\n", " "),
+                ]
+                for r in failed
+            ],
+        )
     lines += ["## Measures", "", *[f"- `{k}`: {v}" for k, v in FINAL_METRICS.items()], ""]
     path = out_dir / "report.md"
     path.write_text("\n".join(lines))
@@ -129,12 +158,17 @@ def _map_figures(out_dir: Path, groups: dict[Key, list[dict]], methods: list[str
             continue
         truth = truth_file(map_label)
         figure = f"maps_{slug(map_label)}.png"
-        plots.merged_maps(out_dir, map_label, truth if (out_dir / truth).exists() else None,
-                          [(f"{robots}R {coordination}" + (f" [{variant}]" if variant else ""),
-                            files)
-                           for (robots, coordination, variant), files in sorted(rows.items())],
-                          [m for m in methods if any(m in f for f in rows.values())],
-                          out_dir / figure)
+        plots.merged_maps(
+            out_dir,
+            map_label,
+            truth if (out_dir / truth).exists() else None,
+            [
+                (f"{robots}R {coordination}" + (f" [{variant}]" if variant else ""), files)
+                for (robots, coordination, variant), files in sorted(rows.items())
+            ],
+            [m for m in methods if any(m in f for f in rows.values())],
+            out_dir / figure,
+        )
         lines += [f"![merged maps, {map_label}]({figure})", ""]
     return lines
 
@@ -147,25 +181,34 @@ def _sweeps(meta: dict[str, Any]) -> list[dict[str, Any]]:
     return [meta] if meta else []
 
 
-def what_ran(meta: dict[str, Any], records: Sequence[dict],
-             groups: dict[Key, list[dict]]) -> list[str]:
+def what_ran(
+    meta: dict[str, Any], records: Sequence[dict], groups: dict[Key, list[dict]]
+) -> list[str]:
     """The header: each sweep's actual options, where they came from, its command; the code
     versions that ran the episodes."""
     lines = []
     sweeps = _sweeps(meta)
     if len(sweeps) > 1:
-        lines += [f"This folder holds {len(sweeps)} sweeps (run into it with `--append`); "
-                  "the tables keep their episodes apart by every setting that differs.", ""]
+        lines += [
+            f"This folder holds {len(sweeps)} sweeps (run into it with `--append`); "
+            "the tables keep their episodes apart by every setting that differs.",
+            "",
+        ]
     for sweep in sweeps:
         identity = sweep.get("identity")
         command = " ".join(["python -m evaluate", *sweep.get("argv", [])])
         if identity is None:
             source = sweep.get("note", "a sweep that recorded no identity")
-            lines.append(f"- {source[0].upper()}{source[1:]} ({sweep.get('episodes', '?')} "
-                         "episodes" + (f"; `{command}`)." if sweep.get("argv") else ")."))
+            lines.append(
+                f"- {source[0].upper()}{source[1:]} ({sweep.get('episodes', '?')} "
+                "episodes" + (f"; `{command}`)." if sweep.get("argv") else ").")
+            )
             continue
-        options = "; ".join(f"{flag.lstrip('-')} {describe_values(name, identity[name])}"
-                            for name, flag in IDENTITY_OPTIONS.items() if name in identity)
+        options = "; ".join(
+            f"{flag.lstrip('-')} {describe_values(name, identity[name])}"
+            for name, flag in IDENTITY_OPTIONS.items()
+            if name in identity
+        )
         given = sweep.get("options_given")
         preset = sweep.get("preset")
         if preset is None:
@@ -178,25 +221,37 @@ def what_ran(meta: dict[str, Any], records: Sequence[dict],
             source = "every option given on the command line"
         else:
             source = f"the `{preset}` preset with {', '.join(given)} given"
-        lines.append(f"- Sweep ({source}): {options}."
-                     + (f" Command: `{command}`." if "argv" in sweep else ""))
-    versions = Counter((r.get("settings") or {}).get("code_version", "not recorded")
-                       for r in records)
+        lines.append(
+            f"- Sweep ({source}): {options}."
+            + (f" Command: `{command}`." if "argv" in sweep else "")
+        )
+    versions = Counter(
+        (r.get("settings") or {}).get("code_version", "not recorded") for r in records
+    )
     if versions:
-        lines.append("- Code: " + "; ".join(f"{v} ({n} episodes)"
-                                            for v, n in sorted(versions.items())) + ".")
-    declared = sorted({(r["job"]["method"], name, json.dumps(value))
-                       for r in records
-                       for name, value in ((r.get("settings") or {}).get("method_env")
-                                           or {}).items()})
+        lines.append(
+            "- Code: " + "; ".join(f"{v} ({n} episodes)" for v, n in sorted(versions.items())) + "."
+        )
+    declared = sorted(
+        {
+            (r["job"]["method"], name, json.dumps(value))
+            for r in records
+            for name, value in ((r.get("settings") or {}).get("method_env") or {}).items()
+        }
+    )
     if declared:
-        lines.append("- Env settings the methods declare and ran with (not set by the sweep): "
-                     + "; ".join(f"{method} `{name}={value}`"
-                                 for method, name, value in declared) + ".")
+        lines.append(
+            "- Env settings the methods declare and ran with (not set by the sweep): "
+            + "; ".join(f"{method} `{name}={value}`" for method, name, value in declared)
+            + "."
+        )
     varies = sorted({k[3] for k in groups if k[3]})
     if varies:
-        lines.append("- Settings that differ between the episodes, kept apart in every table: "
-                     + "; ".join(f"`{v}`" for v in varies) + ".")
+        lines.append(
+            "- Settings that differ between the episodes, kept apart in every table: "
+            + "; ".join(f"`{v}`" for v in varies)
+            + "."
+        )
     return [*lines, ""] if lines else []
 
 
@@ -225,10 +280,12 @@ def compute_line(records: Sequence[dict]) -> str:
         start = datetime.fromisoformat(t["started_at"]).timestamp()
         intervals.append((start, start + t["wall_s"]))
     processes = {(t.get("host"), t.get("pid")) for t in timings}
-    return (f"Compute: {duration_text(sum(walls))} of worker time ({np.median(walls):.0f} s "
-            f"median, {min(walls):.0f}-{max(walls):.0f} s per episode) in "
-            f"{len(processes)} worker processes; {duration_text(busy_time_s(intervals))} of "
-            "wall time while episodes ran.")
+    return (
+        f"Compute: {duration_text(sum(walls))} of worker time ({np.median(walls):.0f} s "
+        f"median, {min(walls):.0f}-{max(walls):.0f} s per episode) in "
+        f"{len(processes)} worker processes; {duration_text(busy_time_s(intervals))} of "
+        "wall time while episodes ran."
+    )
 
 
 def duration_text(seconds: float) -> str:

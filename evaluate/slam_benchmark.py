@@ -34,12 +34,20 @@ from acslam_env.slam.pose_graph import PoseGraph
 from .episode import make_coordinator
 
 
-def episode(map_name: str, slam: str, robots: int, time_s: float, seed: int,
-            method: str = "nearest", **settings) -> dict:
+def episode(
+    map_name: str,
+    slam: str,
+    robots: int,
+    time_s: float,
+    seed: int,
+    method: str = "nearest",
+    **settings,
+) -> dict:
     """One episode's SLAM figures; ``method`` a method spec of the sweeps (``nearest``: each
     robot to its nearest candidate; ``frontier``, ...); ``settings`` go to the env."""
-    env = acslam_env.parallel_env(map=map_name, num_robots=robots, max_time_s=time_s, slam=slam,
-                                  done_coverage=1.0, **settings)
+    env = acslam_env.parallel_env(
+        map=map_name, num_robots=robots, max_time_s=time_s, slam=slam, done_coverage=1.0, **settings
+    )
     coordinator = make_coordinator(method, seed)
     start = time.perf_counter()
     outcome = policies.run_episode(env, coordinator, seed)
@@ -95,31 +103,52 @@ def median_s(fn, runs: int = 5) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} slam_benchmark",
-                                     description=__doc__)
-    parser.add_argument("--maps", nargs="*", default=["hospital", "willow_garage"],
-                        help="map names or map_server yaml paths")
+    parser = argparse.ArgumentParser(
+        prog=f"{program_name('evaluate')} slam_benchmark", description=__doc__
+    )
+    parser.add_argument(
+        "--maps",
+        nargs="*",
+        default=["hospital", "willow_garage"],
+        help="map names or map_server yaml paths",
+    )
     parser.add_argument("--time", type=float, default=1200.0)
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--robots", type=int, default=3)
-    parser.add_argument("--method", default="nearest",
-                        help="coordinator, a method spec: nearest (each robot to its nearest "
-                        "candidate), frontier, acslam, ...")
-    parser.add_argument("--slam", nargs="+", default=["odometry", "pose_graph"],
-                        choices=["odometry", "pose_graph", "perfect"])
-    parser.add_argument("--keyframe-edges", nargs="+", default=["odometry"],
-                        choices=["odometry", "scan_match"],
-                        help="keyframe edge measurements to compare: odometry (dead reckoning) "
-                        "and/or scan_match (Open Karto's sequential scan matcher)")
+    parser.add_argument(
+        "--method",
+        default="nearest",
+        help="coordinator, a method spec: nearest (each robot to its nearest "
+        "candidate), frontier, acslam, ...",
+    )
+    parser.add_argument(
+        "--slam",
+        nargs="+",
+        default=["odometry", "pose_graph"],
+        choices=["odometry", "pose_graph", "perfect"],
+    )
+    parser.add_argument(
+        "--keyframe-edges",
+        nargs="+",
+        default=["odometry"],
+        choices=["odometry", "scan_match"],
+        help="keyframe edge measurements to compare: odometry (dead reckoning) "
+        "and/or scan_match (Open Karto's sequential scan matcher)",
+    )
     parser.add_argument("--profile", default="default", help="env profile (default, ahmed2024)")
-    parser.add_argument("--no-timings", action="store_true",
-                        help="skip the optimiser and D-optimality timings")
+    parser.add_argument(
+        "--no-timings", action="store_true", help="skip the optimiser and D-optimality timings"
+    )
     args = parser.parse_args(argv)
 
-    print(f"{args.robots} robots, {args.method}, {args.time:g} s, profile {args.profile}, "
-          f"seeds 0-{args.seeds - 1}\n")
-    print("| map | slam | keyframe edges | seed | team ATE [m] | loop closures | keyframes | "
-          "coverage | wall [s] |")
+    print(
+        f"{args.robots} robots, {args.method}, {args.time:g} s, profile {args.profile}, "
+        f"seeds 0-{args.seeds - 1}\n"
+    )
+    print(
+        "| map | slam | keyframe edges | seed | team ATE [m] | loop closures | keyframes | "
+        "coverage | wall [s] |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for map_name in args.maps:
         ate = {}
@@ -127,20 +156,34 @@ def main(argv: list[str] | None = None) -> None:
             for slam in args.slam:
                 runs = ate[slam, edges] = []
                 for seed in range(args.seeds):
-                    r = episode(map_name, slam, args.robots, args.time, seed, args.method,
-                                profile=args.profile, keyframe_edges=edges)
+                    r = episode(
+                        map_name,
+                        slam,
+                        args.robots,
+                        args.time,
+                        seed,
+                        args.method,
+                        profile=args.profile,
+                        keyframe_edges=edges,
+                    )
                     runs.append(r["ate_m"])
-                    print(f"| {Path(map_name).stem} | {slam} | {edges} | {seed} | "
-                          f"{r['ate_m']:.3f} | {r['closures']} | {r['keyframes']} | "
-                          f"{r['coverage']:.1%} | {r['wall_s']:.1f} |", flush=True)
+                    print(
+                        f"| {Path(map_name).stem} | {slam} | {edges} | {seed} | "
+                        f"{r['ate_m']:.3f} | {r['closures']} | {r['keyframes']} | "
+                        f"{r['coverage']:.1%} | {r['wall_s']:.1f} |",
+                        flush=True,
+                    )
         for (slam, edges), runs in ate.items():
-            print(f"| {Path(map_name).stem} | {slam} | {edges} | mean | {np.mean(runs):.3f} "
-                  f"| | | | |")
+            print(
+                f"| {Path(map_name).stem} | {slam} | {edges} | mean | {np.mean(runs):.3f} | | | | |"
+            )
         for edges in args.keyframe_edges:
             if {("odometry", edges), ("pose_graph", edges)} <= set(ate):
                 cut = 1 - np.mean(ate["pose_graph", edges]) / np.mean(ate["odometry", edges])
-                print(f"| {Path(map_name).stem} | {edges} edges: mean ATE cut by the pose "
-                      f"graph: {cut:.0%} | | | | | | | |")
+                print(
+                    f"| {Path(map_name).stem} | {edges} edges: mean ATE cut by the pose "
+                    f"graph: {cut:.0%} | | | | | | | |"
+                )
 
     if args.no_timings:
         return
@@ -152,9 +195,11 @@ def main(argv: list[str] | None = None) -> None:
         graph.optimize()
         optimise.append(time.perf_counter() - start)
     dopt = median_s(lambda: graph_d_optimality(graphs[0]))
-    print(f"\n2000-node graph, 100 closures: optimisation {1e3 * statistics.median(optimise):.0f}"
-          f" ms (median of 5 graphs, from dead reckoning), D-optimality {1e3 * dopt:.1f} ms "
-          "(median of 5)")
+    print(
+        f"\n2000-node graph, 100 closures: optimisation {1e3 * statistics.median(optimise):.0f}"
+        f" ms (median of 5 graphs, from dead reckoning), D-optimality {1e3 * dopt:.1f} ms "
+        "(median of 5)"
+    )
 
 
 if __name__ == "__main__":

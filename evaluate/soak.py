@@ -84,9 +84,11 @@ class EpisodeSpec:
     max_time_s: float
 
     def label(self) -> str:
-        return (f"episode {self.index} ({self.world}, map_seed {self.map_seed}, "
-                f"{self.num_robots} robots, {self.coordination}, {self.slam}, "
-                f"{self.coordinator}, seed {self.seed}, {self.max_time_s:g} s)")
+        return (
+            f"episode {self.index} ({self.world}, map_seed {self.map_seed}, "
+            f"{self.num_robots} robots, {self.coordination}, {self.slam}, "
+            f"{self.coordinator}, seed {self.seed}, {self.max_time_s:g} s)"
+        )
 
 
 @dataclass
@@ -124,8 +126,12 @@ def _rounds(values: tuple, n: int, rng: np.random.Generator) -> list:
     return out[:n]
 
 
-def schedule(episodes: int, seed: int = 0, max_time_s: float = DEFAULT_MAX_TIME_S,
-             coordinators: tuple[str, ...] | None = None) -> list[EpisodeSpec]:
+def schedule(
+    episodes: int,
+    seed: int = 0,
+    max_time_s: float = DEFAULT_MAX_TIME_S,
+    coordinators: tuple[str, ...] | None = None,
+) -> list[EpisodeSpec]:
     """The mixed schedule of ``episodes`` episodes (see the module docstring); the schedule of
     fewer episodes is the start of this one."""
     # One generator per axis, so a shorter run is the start of a longer one.
@@ -141,18 +147,41 @@ def schedule(episodes: int, seed: int = 0, max_time_s: float = DEFAULT_MAX_TIME_
         kind, area = worlds[i]
         world = kind if area is None else f"{kind}:{area:g}"
         # The large presets cost most per step with many robots: keep their episodes short.
-        time_s = max_time_s / 2 if area is None and kind != "small" and robots[i] > 4 \
-            else max_time_s
-        specs.append(EpisodeSpec(i, world, seed * 100003 + i, robots[i], coordination[i],
-                                 slam[i], methods[i], seed * 100003 + i, time_s))
+        time_s = (
+            max_time_s / 2 if area is None and kind != "small" and robots[i] > 4 else max_time_s
+        )
+        specs.append(
+            EpisodeSpec(
+                i,
+                world,
+                seed * 100003 + i,
+                robots[i],
+                coordination[i],
+                slam[i],
+                methods[i],
+                seed * 100003 + i,
+                time_s,
+            )
+        )
     return specs
 
 
-def fixed_schedule(episodes: int, world: str, num_robots: int, coordination: str,
-                   coordinator: str, max_time_s: float, seed: int = 0) -> list[EpisodeSpec]:
+def fixed_schedule(
+    episodes: int,
+    world: str,
+    num_robots: int,
+    coordination: str,
+    coordinator: str,
+    max_time_s: float,
+    seed: int = 0,
+) -> list[EpisodeSpec]:
     """``episodes`` episodes of the same settings, seeds ``seed``, ``seed + 1``, ..."""
-    return [EpisodeSpec(i, world, -1, num_robots, coordination, "pose_graph", coordinator,
-                        seed + i, max_time_s) for i in range(episodes)]
+    return [
+        EpisodeSpec(
+            i, world, -1, num_robots, coordination, "pose_graph", coordinator, seed + i, max_time_s
+        )
+        for i in range(episodes)
+    ]
 
 
 def make_env(spec: EpisodeSpec, folder: Path, **settings: Any):
@@ -167,9 +196,15 @@ def make_env(spec: EpisodeSpec, folder: Path, **settings: Any):
     else:
         world = spec.world
         map_seed = None if spec.map_seed < 0 else spec.map_seed
-    env = acslam_env.parallel_env(map=world, map_seed=map_seed, num_robots=spec.num_robots,
-                                  coordination=spec.coordination, slam=spec.slam,
-                                  max_time_s=spec.max_time_s, **settings)
+    env = acslam_env.parallel_env(
+        map=world,
+        map_seed=map_seed,
+        num_robots=spec.num_robots,
+        coordination=spec.coordination,
+        slam=spec.slam,
+        max_time_s=spec.max_time_s,
+        **settings,
+    )
     for path in written:  # loaded: a long run does not fill the disk with plans
         path.unlink()
     return env
@@ -183,7 +218,6 @@ def rss_mb() -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024.0
     raise OSError("no VmRSS in /proc/self/status")
-
 
 
 def memory_growth_mb(report: SoakReport, warmup: int) -> tuple[float, float, float] | None:
@@ -204,8 +238,13 @@ def _on_alarm(signum, frame):
     raise _EpisodeTimeoutError
 
 
-def soak(specs: list[EpisodeSpec], episode_timeout_s: float = 0.0, verbose: bool = False,
-         coverage_drop_tolerance: float = 0.0, out=sys.stdout) -> SoakReport:
+def soak(
+    specs: list[EpisodeSpec],
+    episode_timeout_s: float = 0.0,
+    verbose: bool = False,
+    coverage_drop_tolerance: float = 0.0,
+    out=sys.stdout,
+) -> SoakReport:
     """Run every episode of ``specs`` in this process under the invariant checker.
 
     Args:
@@ -230,11 +269,14 @@ def soak(specs: list[EpisodeSpec], episode_timeout_s: float = 0.0, verbose: bool
                 previous = signal.signal(signal.SIGALRM, _on_alarm)
                 signal.setitimer(signal.ITIMER_REAL, episode_timeout_s)
             try:
-                checker = check_episode_invariants(env, coordinator, spec.seed, spec.label(),
-                                                   coverage_drop_tolerance)
+                checker = check_episode_invariants(
+                    env, coordinator, spec.seed, spec.label(), coverage_drop_tolerance
+                )
             except _EpisodeTimeoutError:
-                raise InvariantError(f"{spec.label()}: still running after "
-                                     f"{episode_timeout_s} s of wall time (a hang?)") from None
+                raise InvariantError(
+                    f"{spec.label()}: still running after "
+                    f"{episode_timeout_s} s of wall time (a hang?)"
+                ) from None
             finally:
                 if episode_timeout_s > 0:
                     signal.setitimer(signal.ITIMER_REAL, 0)
@@ -246,15 +288,26 @@ def soak(specs: list[EpisodeSpec], episode_timeout_s: float = 0.0, verbose: bool
             # The episode's objects go before the memory is read.
             del env, coordinator, checker
             gc.collect()
-            result = EpisodeResult(spec, steps, sim_time_s, time.perf_counter() - t0, coverage,
-                                   terminated, rss_mb(), drops)
+            result = EpisodeResult(
+                spec,
+                steps,
+                sim_time_s,
+                time.perf_counter() - t0,
+                coverage,
+                terminated,
+                rss_mb(),
+                drops,
+            )
             report.episodes.append(result)
             if verbose:
-                print(f"{spec.label()}: {result.steps} steps, {sim_time_s:.0f} s simulated, "
-                      f"coverage {result.coverage:.3f}"
-                      f"{' (terminated)' if result.terminated else ''}, "
-                      f"{result.wall_s:.1f} s wall, RSS {result.rss_mb:.0f} MB", file=out,
-                      flush=True)
+                print(
+                    f"{spec.label()}: {result.steps} steps, {sim_time_s:.0f} s simulated, "
+                    f"coverage {result.coverage:.3f}"
+                    f"{' (terminated)' if result.terminated else ''}, "
+                    f"{result.wall_s:.1f} s wall, RSS {result.rss_mb:.0f} MB",
+                    file=out,
+                    flush=True,
+                )
     report.wall_s = time.perf_counter() - start
     return report
 
@@ -271,16 +324,22 @@ def summary(report: SoakReport, warmup: int, bound_mb: float) -> tuple[str, bool
     ]
     worlds = sorted({e.spec.world for e in report.episodes})
     lines.append(f"worlds: {', '.join(worlds)}")
-    lines.append("robots: " + ", ".join(str(r) for r in
-                                        sorted({e.spec.num_robots for e in report.episodes})))
-    lines.append("coordinators: " + ", ".join(sorted({e.spec.coordinator
-                                                       for e in report.episodes})))
+    lines.append(
+        "robots: " + ", ".join(str(r) for r in sorted({e.spec.num_robots for e in report.episodes}))
+    )
+    lines.append(
+        "coordinators: " + ", ".join(sorted({e.spec.coordinator for e in report.episodes}))
+    )
     lines.append(f"terminated early: {sum(e.terminated for e in report.episodes)} of {n}")
     drops = [(e.spec.slam, d) for e in report.episodes for _, d in e.coverage_drops]
     if drops:
         by_mode = {m: [d for mode, d in drops if mode == m] for m in SLAM}
-        lines.append("coverage decreases (within the tolerance): " + "; ".join(
-            f"{m}: {len(d)} steps, largest {max(d):.4f}" for m, d in by_mode.items() if d))
+        lines.append(
+            "coverage decreases (within the tolerance): "
+            + "; ".join(
+                f"{m}: {len(d)} steps, largest {max(d):.4f}" for m, d in by_mode.items() if d
+            )
+        )
     else:
         lines.append("coverage decreases: none")
     ok = True
@@ -294,37 +353,58 @@ def summary(report: SoakReport, warmup: int, bound_mb: float) -> tuple[str, bool
         lines.append(
             f"memory growth: {delta:+.1f} MB from episode {warmup} ({start:.0f} MB) to "
             f"episode {n} ({end:.0f} MB), {per * 1024:+.1f} kB per episode; bound "
-            f"{bound_mb:g} MB: {'ok' if ok else 'EXCEEDED'}")
+            f"{bound_mb:g} MB: {'ok' if ok else 'EXCEEDED'}"
+        )
     return "\n".join(lines), ok
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=f"{program_name('evaluate')} soak",
-                                     description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog=f"{program_name('evaluate')} soak",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--episodes", type=int, default=30, help="number of episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the schedule and episodes")
-    parser.add_argument("--max-time-s", type=float, default=DEFAULT_MAX_TIME_S,
-                        help="simulated seconds per episode")
-    parser.add_argument("--map", default=None,
-                        help="run every episode on this preset or yaml (seeds vary) instead of "
-                             "the mixed schedule")
+    parser.add_argument(
+        "--max-time-s", type=float, default=DEFAULT_MAX_TIME_S, help="simulated seconds per episode"
+    )
+    parser.add_argument(
+        "--map",
+        default=None,
+        help="run every episode on this preset or yaml (seeds vary) instead of the mixed schedule",
+    )
     parser.add_argument("--robots", type=int, default=2, help="team size with --map")
-    parser.add_argument("--coordination", default="async", choices=COORDINATION,
-                        help="with --map")
+    parser.add_argument("--coordination", default="async", choices=COORDINATION, help="with --map")
     parser.add_argument("--coordinator", default="acslam", help="with --map")
-    parser.add_argument("--warmup", type=int, default=DEFAULT_WARMUP,
-                        help="episodes before the memory growth is measured")
-    parser.add_argument("--memory-bound-mb", type=float, default=DEFAULT_MEMORY_BOUND_MB,
-                        help="largest RSS growth after the warm-up [MB]")
-    parser.add_argument("--episode-timeout-s", type=float, default=900.0,
-                        help="wall-clock limit of one episode [s]; 0: none")
-    parser.add_argument("--coverage-drop-tolerance", type=float,
-                        default=DEFAULT_COVERAGE_DROP_TOLERANCE,
-                        help="largest decrease of the coverage in one step that is counted "
-                             "rather than reported as a broken invariant; 0: none")
-    parser.add_argument("--json", type=Path, default=None,
-                        help="write every episode's figures to this JSON file")
+    parser.add_argument(
+        "--warmup",
+        type=int,
+        default=DEFAULT_WARMUP,
+        help="episodes before the memory growth is measured",
+    )
+    parser.add_argument(
+        "--memory-bound-mb",
+        type=float,
+        default=DEFAULT_MEMORY_BOUND_MB,
+        help="largest RSS growth after the warm-up [MB]",
+    )
+    parser.add_argument(
+        "--episode-timeout-s",
+        type=float,
+        default=900.0,
+        help="wall-clock limit of one episode [s]; 0: none",
+    )
+    parser.add_argument(
+        "--coverage-drop-tolerance",
+        type=float,
+        default=DEFAULT_COVERAGE_DROP_TOLERANCE,
+        help="largest decrease of the coverage in one step that is counted "
+        "rather than reported as a broken invariant; 0: none",
+    )
+    parser.add_argument(
+        "--json", type=Path, default=None, help="write every episode's figures to this JSON file"
+    )
     parser.add_argument("--quiet", action="store_true", help="no line per episode")
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -333,22 +413,46 @@ def main(argv: list[str] | None = None) -> int:
     if args.map is None:
         specs = schedule(args.episodes, args.seed, args.max_time_s)
     else:
-        specs = fixed_schedule(args.episodes, args.map, args.robots, args.coordination,
-                               args.coordinator, args.max_time_s, args.seed)
+        specs = fixed_schedule(
+            args.episodes,
+            args.map,
+            args.robots,
+            args.coordination,
+            args.coordinator,
+            args.max_time_s,
+            args.seed,
+        )
     try:
-        report = soak(specs, args.episode_timeout_s, verbose=not args.quiet,
-                      coverage_drop_tolerance=args.coverage_drop_tolerance)
+        report = soak(
+            specs,
+            args.episode_timeout_s,
+            verbose=not args.quiet,
+            coverage_drop_tolerance=args.coverage_drop_tolerance,
+        )
     except InvariantError as err:
         print(f"INVARIANT BROKEN: {err}", file=sys.stderr)
         return 1
     text, ok = summary(report, args.warmup, args.memory_bound_mb)
     print(text)
     if args.json is not None:
-        args.json.write_text(json.dumps(
-            [{**asdict(e.spec), "steps": e.steps, "sim_time_s": e.sim_time_s,
-              "wall_s": e.wall_s, "coverage": e.coverage, "terminated": e.terminated,
-              "rss_mb": e.rss_mb, "coverage_drops": e.coverage_drops}
-             for e in report.episodes], indent=1))
+        args.json.write_text(
+            json.dumps(
+                [
+                    {
+                        **asdict(e.spec),
+                        "steps": e.steps,
+                        "sim_time_s": e.sim_time_s,
+                        "wall_s": e.wall_s,
+                        "coverage": e.coverage,
+                        "terminated": e.terminated,
+                        "rss_mb": e.rss_mb,
+                        "coverage_drops": e.coverage_drops,
+                    }
+                    for e in report.episodes
+                ],
+                indent=1,
+            )
+        )
     return 0 if ok else 1
 
 

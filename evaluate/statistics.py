@@ -24,9 +24,15 @@ BOOTSTRAP_RESAMPLES = 9999
 BOOTSTRAP_SEED = 0  # the bootstrap's generator: a rebuilt report gives the same intervals
 # The range of each measure (the others are >= 0): bootstrap intervals stay inside it.
 # coverage_paper has none above: it can exceed 1 (acslam_env.metrics.coverage_paper).
-RANGES = {"coverage": (0.0, 1.0), "overlap_share": (0.0, 1.0), "ssim": (-1.0, 1.0),
-          "acceptance_index": (0.0, 1.0), "ssim_paper_compat": (-1.0, 1.0),
-          "ssim_paper_compat_cropped": (-1.0, 1.0), "points_reduction": (0.0, 1.0)}
+RANGES = {
+    "coverage": (0.0, 1.0),
+    "overlap_share": (0.0, 1.0),
+    "ssim": (-1.0, 1.0),
+    "acceptance_index": (0.0, 1.0),
+    "ssim_paper_compat": (-1.0, 1.0),
+    "ssim_paper_compat_cropped": (-1.0, 1.0),
+    "points_reduction": (0.0, 1.0),
+}
 
 
 def value_range(name: str) -> tuple[float, float]:
@@ -34,22 +40,26 @@ def value_range(name: str) -> tuple[float, float]:
     return RANGES.get(name, (0.0, math.inf))
 
 
-def summary(values: Sequence[float], bounds: tuple[float, float] = (-math.inf, math.inf),
-            ci: bool = True) -> dict[str, float]:
+def summary(
+    values: Sequence[float], bounds: tuple[float, float] = (-math.inf, math.inf), ci: bool = True
+) -> dict[str, float]:
     """n, mean, std (ddof 1) and (``ci``) the 95 % percentile bootstrap interval of the mean,
     clipped to ``bounds`` (the quantity's range), else NaN; NaNs and None dropped."""
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=np.float64)
     n = v.size
     if n == 0:
-        return {"n": 0, "mean": math.nan, "std": math.nan, "ci_low": math.nan,
-                "ci_high": math.nan}
+        return {"n": 0, "mean": math.nan, "std": math.nan, "ci_low": math.nan, "ci_high": math.nan}
     mean = float(v.mean())
     if n == 1:
         return {"n": 1, "mean": mean, "std": math.nan, "ci_low": math.nan, "ci_high": math.nan}
     low, high = bootstrap_ci(v) if ci else (math.nan, math.nan)
-    return {"n": n, "mean": mean, "std": float(v.std(ddof=1)),
-            "ci_low": min(max(low, bounds[0]), bounds[1]),
-            "ci_high": min(max(high, bounds[0]), bounds[1])}
+    return {
+        "n": n,
+        "mean": mean,
+        "std": float(v.std(ddof=1)),
+        "ci_low": min(max(low, bounds[0]), bounds[1]),
+        "ci_high": min(max(high, bounds[0]), bounds[1]),
+    }
 
 
 def bootstrap_ci(values: np.ndarray) -> tuple[float, float]:
@@ -57,11 +67,17 @@ def bootstrap_ci(values: np.ndarray) -> tuple[float, float]:
     seeded. A percentile interval lies within [min, max] of the values."""
     if np.ptp(values) == 0:
         return float(values[0]), float(values[0])  # every resample has the same mean
-    seeding = ("rng" if "rng" in inspect.signature(stats.bootstrap).parameters
-               else "random_state")  # scipy >= 1.15 names it rng
-    result = stats.bootstrap((values,), np.mean, n_resamples=BOOTSTRAP_RESAMPLES,
-                             confidence_level=CONFIDENCE, method="percentile",
-                             **{seeding: np.random.default_rng(BOOTSTRAP_SEED)})
+    seeding = (
+        "rng" if "rng" in inspect.signature(stats.bootstrap).parameters else "random_state"
+    )  # scipy >= 1.15 names it rng
+    result = stats.bootstrap(
+        (values,),
+        np.mean,
+        n_resamples=BOOTSTRAP_RESAMPLES,
+        confidence_level=CONFIDENCE,
+        method="percentile",
+        **{seeding: np.random.default_rng(BOOTSTRAP_SEED)},
+    )
     interval = result.confidence_interval
     return float(interval.low), float(interval.high)
 
@@ -90,16 +106,22 @@ def finite(values: Sequence[float | None]) -> list[float]:
     return [v for v in values if v is not None and math.isfinite(v)]
 
 
-def compare(a: Sequence[float | None], b: Sequence[float | None],
-            higher_is_better: bool = True) -> dict[str, Any]:
+def compare(
+    a: Sequence[float | None], b: Sequence[float | None], higher_is_better: bool = True
+) -> dict[str, Any]:
     """A against B: whether A is better on average, the test, and its verdict.
 
     ``verdict``: ``"significant"`` (A better, p < 0.05), ``"reversed"`` (B better, p < 0.05),
     ``"too few"`` (no p below 0.05 is possible with these n), or ``"n.s."``."""
     a, b = finite(a), finite(b)
     if not a or not b:
-        return {"better": False, "p": math.nan, "n": (len(a), len(b)), "verdict": "n.s.",
-                "diff": math.nan}
+        return {
+            "better": False,
+            "p": math.nan,
+            "n": (len(a), len(b)),
+            "verdict": "n.s.",
+            "diff": math.nan,
+        }
     diff = float(np.mean(a) - np.mean(b))
     better = diff > 0 if higher_is_better else diff < 0
     worse = diff < 0 if higher_is_better else diff > 0
@@ -111,5 +133,9 @@ def compare(a: Sequence[float | None], b: Sequence[float | None],
     return {"better": better, "p": p, "n": (len(a), len(b)), "verdict": verdict, "diff": diff}
 
 
-VERDICT_TEXT = {"significant": "significant", "reversed": "**significantly reversed**",
-                "n.s.": "not significant", "too few": "cannot be significant with these n"}
+VERDICT_TEXT = {
+    "significant": "significant",
+    "reversed": "**significantly reversed**",
+    "n.s.": "not significant",
+    "too few": "cannot be significant with these n",
+}

@@ -100,7 +100,8 @@ class EpisodeLog:
                 contents.torn_bytes = len(tail)
                 contents.warnings.append(
                     f"{self.path}: ignored a partially written last line ({len(tail)} bytes, "
-                    "from an interrupted write); its episode runs again")
+                    "from an interrupted write); its episode runs again"
+                )
             else:
                 lines.append(tail)
         for number, line in enumerate(lines, start=1):
@@ -108,8 +109,9 @@ class EpisodeLog:
                 continue
             record = _parse(line)
             if record is None:
-                contents.warnings.append(f"{self.path}: line {number} is not a JSON record; "
-                                         "ignored")
+                contents.warnings.append(
+                    f"{self.path}: line {number} is not a JSON record; ignored"
+                )
                 continue
             contents.records[record["key"]] = record
         return contents
@@ -147,7 +149,7 @@ class EpisodeLog:
             start = os.fstat(fd).st_size
             view = memoryview(data)
             while view:  # os.write may write less than asked
-                view = view[os.write(fd, view):]
+                view = view[os.write(fd, view) :]
             os.fsync(fd)
         except OSError as err:
             with contextlib.suppress(OSError):  # else the next prepare() cuts the torn tail
@@ -167,9 +169,11 @@ def _parse(line: bytes) -> dict[str, Any] | None:
 
 def _write_failure(path: Path, err: OSError, kept: int) -> str:
     cause = err.strerror or str(err)
-    return (f"cannot write the sweep's output in {path.parent}: {cause} ({path.name}); "
-            f"{kept} finished episode(s) are kept in {path}. Fix the cause (permissions, free "
-            "space) or choose another --out, then run the same command again to resume.")
+    return (
+        f"cannot write the sweep's output in {path.parent}: {cause} ({path.name}); "
+        f"{kept} finished episode(s) are kept in {path}. Fix the cause (permissions, free "
+        "space) or choose another --out, then run the same command again to resume."
+    )
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
@@ -181,8 +185,7 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
         os.replace(tmp, path)
     except OSError as err:
         tmp.unlink(missing_ok=True)
-        raise OutputError(f"cannot write {path} in {path.parent}: "
-                          f"{err.strerror or err}") from err
+        raise OutputError(f"cannot write {path} in {path.parent}: {err.strerror or err}") from err
 
 
 def write_map_png(path: Path, cells: np.ndarray) -> None:
@@ -196,8 +199,7 @@ def write_map_png(path: Path, cells: np.ndarray) -> None:
         raise OutputError(f"cannot write {path} in {path.parent}: OpenCV could not write it")
 
 
-def default_out_dir(preset: str, identity: dict[str, Any],
-                    preset_identity: dict[str, Any]) -> Path:
+def default_out_dir(preset: str, identity: dict[str, Any], preset_identity: dict[str, Any]) -> Path:
     """The output folder of a sweep given no ``--out``: ``out/evaluate/PRESET`` when it is the
     preset's own sweep (``identity == preset_identity``), else ``out/evaluate/PRESET-MAPS-HASH``
     (HASH: 8 hex digits of the identity), so two different sweeps never share a folder and the
@@ -216,8 +218,10 @@ def slug(text: str) -> str:
 
 def map_file(job: Job) -> str:
     """Where the setting's merged map goes, relative to the output folder."""
-    return (f"{MAP_IMAGES_DIR}/{slug(job.map_label)}_{job.robots}R_{job.coordination}_"
-            f"{slug(job.method)}.png")
+    return (
+        f"{MAP_IMAGES_DIR}/{slug(job.map_label)}_{job.robots}R_{job.coordination}_"
+        f"{slug(job.method)}.png"
+    )
 
 
 def truth_file(label: str) -> str:
@@ -251,8 +255,10 @@ class FolderLock:
             except OSError as err:
                 if err.errno not in (errno.EWOULDBLOCK, errno.EACCES, errno.EAGAIN):
                     # A file system without locks (some network mounts): run, unprotected.
-                    self.log(f"warning: {self.path}: cannot lock ({err.strerror or err}); "
-                             "nothing stops a second sweep started on this folder")
+                    self.log(
+                        f"warning: {self.path}: cannot lock ({err.strerror or err}); "
+                        "nothing stops a second sweep started on this folder"
+                    )
                     self._fd = fd
                     return self
                 holder = _read_holder(fd)
@@ -260,13 +266,19 @@ class FolderLock:
                 raise SweepLockedError(
                     f"another sweep is running into {self.path.parent} "
                     f"({_holder_text(holder)}); wait for it to finish, or give this one "
-                    "another --out") from None
+                    "another --out"
+                ) from None
         left = _read_holder(fd)
         if left.get("pid") and not _alive(left):
-            self.log(f"warning: {self.path}: taking over the lock left by "
-                     f"{_holder_text(left)}, which is no longer running (killed?)")
-        me = {"pid": os.getpid(), "host": platform.node(),
-              "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+            self.log(
+                f"warning: {self.path}: taking over the lock left by "
+                f"{_holder_text(left)}, which is no longer running (killed?)"
+            )
+        me = {
+            "pid": os.getpid(),
+            "host": platform.node(),
+            "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
         try:
             os.ftruncate(fd, 0)
             os.lseek(fd, 0, os.SEEK_SET)
@@ -310,12 +322,18 @@ def _alive(holder: dict[str, Any]) -> bool:
 def _holder_text(holder: dict[str, Any]) -> str:
     if not holder.get("pid"):
         return "process unknown"
-    return (f"pid {holder['pid']} on {holder.get('host', '?')}, started "
-            f"{holder.get('started_at', '?')}")
+    return (
+        f"pid {holder['pid']} on {holder.get('host', '?')}, started {holder.get('started_at', '?')}"
+    )
 
 
-def claim_folder(out_dir: Path, jobs: Sequence[Job], done: dict[str, dict[str, Any]],
-                 append: bool = False, about: dict[str, Any] | None = None) -> dict[str, Any]:
+def claim_folder(
+    out_dir: Path,
+    jobs: Sequence[Job],
+    done: dict[str, dict[str, Any]],
+    append: bool = False,
+    about: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Check that ``jobs`` are the sweep ``out_dir`` holds (or, with ``append``, add them as
     another sweep of it), and write the folder's ``sweep.json``; returns what it wrote.
 
@@ -349,35 +367,49 @@ def claim_folder(out_dir: Path, jobs: Sequence[Job], done: dict[str, dict[str, A
                 f"{example.get('seed')}, {example.get('time_s')} s), from a sweep that "
                 f"recorded no identity; running this one into it would pool them in the "
                 "report. Give this sweep another --out, or add --append to keep both in this "
-                "folder (the report keeps their rows apart by every setting that differs).")
-        sweeps.append({"identity": None, "episodes": len(done),
-                       "note": "episodes run before sweep identities were recorded"})
+                "folder (the report keeps their rows apart by every setting that differs)."
+            )
+        sweeps.append(
+            {
+                "identity": None,
+                "episodes": len(done),
+                "note": "episodes run before sweep identities were recorded",
+            }
+        )
     entry = next((s for s in sweeps if s.get("identity") == identity), None)
     if entry is None:
         known = [s for s in sweeps if s.get("identity")]
         if known and not append:
-            nearest = min(known, key=lambda s: len(identity_differences(identity,
-                                                                         s["identity"])))
-            several = (f"{len(known)} sweeps; the nearest differs in: " if len(known) > 1
-                       else "another sweep; what differs: ")
+            nearest = min(known, key=lambda s: len(identity_differences(identity, s["identity"])))
+            several = (
+                f"{len(known)} sweeps; the nearest differs in: "
+                if len(known) > 1
+                else "another sweep; what differs: "
+            )
             raise SweepMismatchError(
                 f"{out_dir} holds {several}"
                 f"{'; '.join(identity_differences(identity, nearest['identity']))}. Running "
                 "this sweep into it would pool the two sweeps' episodes in the report. Give "
                 "it another --out, or add --append to keep both sweeps in this folder (the "
-                "report keeps their rows apart by every setting that differs).")
+                "report keeps their rows apart by every setting that differs)."
+            )
         _check_map_names(out_dir, identity, known)
         entry = {"identity": identity, "first_run_at": _now()}
         sweeps.append(entry)
-    entry.update({k: v for k, v in (about or {}).items()}, episodes=len(jobs),
-                 last_run_at=_now(), code_version=code_version())
+    entry.update(
+        {k: v for k, v in (about or {}).items()},
+        episodes=len(jobs),
+        last_run_at=_now(),
+        code_version=code_version(),
+    )
     meta = {"format": SWEEP_FORMAT, "sweeps": sweeps}
     write_json(path, meta)
     return meta
 
 
-def _check_map_names(out_dir: Path, identity: dict[str, Any],
-                     known: Sequence[dict[str, Any]]) -> None:
+def _check_map_names(
+    out_dir: Path, identity: dict[str, Any], known: Sequence[dict[str, Any]]
+) -> None:
     """One map name (the label in keys) must mean one map file over a folder's sweeps."""
     names: dict[str, str] = {}
     for spec in [m for s in known for m in s["identity"]["maps"]]:
@@ -387,7 +419,8 @@ def _check_map_names(out_dir: Path, identity: dict[str, Any],
         if other != spec:
             raise SweepMismatchError(
                 f"{out_dir}: the map name {map_label(spec)!r} is {other} in the folder and "
-                f"{spec} here; their episodes would share keys. Give this sweep another --out.")
+                f"{spec} here; their episodes would share keys. Give this sweep another --out."
+            )
 
 
 def _now() -> str:

@@ -44,11 +44,20 @@ class SweepSummary:
     warnings: list[str] = field(default_factory=list)
 
 
-def run_sweep(jobs: Sequence[Job], out_dir: Path, workers: int = 2, backend: str = "local",
-              ray_address: str | None = None, retry_failed: bool = False,
-              progress: bool = True, log: Callable[[str], None] = print, *,
-              append: bool = False, about: dict[str, Any] | None = None,
-              truths: dict[str, np.ndarray] | None = None) -> SweepSummary:
+def run_sweep(
+    jobs: Sequence[Job],
+    out_dir: Path,
+    workers: int = 2,
+    backend: str = "local",
+    ray_address: str | None = None,
+    retry_failed: bool = False,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+    *,
+    append: bool = False,
+    about: dict[str, Any] | None = None,
+    truths: dict[str, np.ndarray] | None = None,
+) -> SweepSummary:
     """Run the jobs not yet in ``out_dir``'s log, appending one record per finished episode.
 
     The folder is locked while the sweep runs (``FolderLock``) and must hold this sweep, or
@@ -78,13 +87,22 @@ def run_sweep(jobs: Sequence[Job], out_dir: Path, workers: int = 2, backend: str
         claim_folder(out_dir, jobs, episode_log.read().records, append, about)
         for label, cells in (truths or {}).items():
             write_map_png(out_dir / truth_file(label), cells)
-        return _run_missing(jobs, out_dir, episode_log, workers, backend, ray_address,
-                            retry_failed, progress, log)
+        return _run_missing(
+            jobs, out_dir, episode_log, workers, backend, ray_address, retry_failed, progress, log
+        )
 
 
-def _run_missing(jobs: Sequence[Job], out_dir: Path, episode_log: EpisodeLog, workers: int,
-                 backend: str, ray_address: str | None, retry_failed: bool, progress: bool,
-                 log: Callable[[str], None]) -> SweepSummary:
+def _run_missing(
+    jobs: Sequence[Job],
+    out_dir: Path,
+    episode_log: EpisodeLog,
+    workers: int,
+    backend: str,
+    ray_address: str | None,
+    retry_failed: bool,
+    progress: bool,
+    log: Callable[[str], None],
+) -> SweepSummary:
     contents = episode_log.prepare()
     for warning in contents.warnings:
         log(f"warning: {warning}")
@@ -94,8 +112,9 @@ def _run_missing(jobs: Sequence[Job], out_dir: Path, episode_log: EpisodeLog, wo
         return record is not None and (record["status"] == "ok" or not retry_failed)
 
     todo = [job for job in jobs if not finished(done.get(job.key))]
-    summary = SweepSummary(total=len(jobs), skipped=len(jobs) - len(todo),
-                           warnings=list(contents.warnings))
+    summary = SweepSummary(
+        total=len(jobs), skipped=len(jobs) - len(todo), warnings=list(contents.warnings)
+    )
     if not todo:
         return summary
     bar = _progress(len(todo), progress)
@@ -114,8 +133,9 @@ def _run_missing(jobs: Sequence[Job], out_dir: Path, episode_log: EpisodeLog, wo
             log(f"episode failed: {_label(job)}: {record['error']}")
         if bar is not None:
             cov = (record.get("metrics") or {}).get("coverage")
-            bar.set_postfix_str(f"{_label(job)}: " + (f"{cov:.0%}" if cov is not None
-                                                       else "failed"), refresh=False)
+            bar.set_postfix_str(
+                f"{_label(job)}: " + (f"{cov:.0%}" if cov is not None else "failed"), refresh=False
+            )
             bar.update(1)
 
     try:
@@ -176,10 +196,16 @@ def _run_local(jobs: Iterable[Job], on_result: OnResult, workers: int) -> None:
                     continue
                 deaths[job.key] += 1
                 if deaths[job.key] >= MAX_ATTEMPTS:
-                    on_result(job, failed_record(
-                        job, f"WorkerDied: the worker process running this episode died "
-                             f"({deaths[job.key]} attempts; {type(err).__name__}: {err})",
-                        attempts=deaths[job.key]), None)
+                    on_result(
+                        job,
+                        failed_record(
+                            job,
+                            f"WorkerDied: the worker process running this episode died "
+                            f"({deaths[job.key]} attempts; {type(err).__name__}: {err})",
+                            attempts=deaths[job.key],
+                        ),
+                        None,
+                    )
                 else:
                     queue.appendleft(job)
             pool.shutdown(wait=True)
@@ -191,19 +217,25 @@ def _run_local(jobs: Iterable[Job], on_result: OnResult, workers: int) -> None:
         pool.shutdown(wait=True)
 
 
-def _run_ray(jobs: Sequence[Job], on_result: OnResult, address: str | None,
-             max_in_flight: int) -> None:
+def _run_ray(
+    jobs: Sequence[Job], on_result: OnResult, address: str | None, max_in_flight: int
+) -> None:
     """The same episodes as Ray tasks; Ray retries a task whose worker died, up to
     ``MAX_ATTEMPTS`` tries, then it is recorded as failed."""
     try:
         import ray
     except ImportError:
-        raise ConfigError("--backend ray needs the 'ray' package, which is not installed: "
-                          "pip install ray (or pip install -e '.[ray]')") from None
+        raise ConfigError(
+            "--backend ray needs the 'ray' package, which is not installed: "
+            "pip install ray (or pip install -e '.[ray]')"
+        ) from None
     # The cluster's nodes need acslam-env installed; this package (evaluate/, from a checkout
     # or installed as acslam_evaluate) travels with the job under its name as imported.
-    ray.init(address=address, ignore_reinit_error=True,
-             runtime_env={"py_modules": [str(Path(__file__).resolve().parent)]})
+    ray.init(
+        address=address,
+        ignore_reinit_error=True,
+        runtime_env={"py_modules": [str(Path(__file__).resolve().parent)]},
+    )
     remote = ray.remote(max_retries=MAX_ATTEMPTS - 1)(run_job)
     queue = deque(jobs)
     in_flight: dict[Any, Job] = {}
@@ -217,8 +249,14 @@ def _run_ray(jobs: Sequence[Job], on_result: OnResult, address: str | None,
             try:
                 result = ray.get(ref)
             except ray.exceptions.RayError as err:
-                result = (failed_record(job, f"WorkerDied: the Ray task running this episode "
-                                             f"failed ({MAX_ATTEMPTS} attempts; "
-                                             f"{type(err).__name__}: {err})",
-                                        attempts=MAX_ATTEMPTS), None)
+                result = (
+                    failed_record(
+                        job,
+                        f"WorkerDied: the Ray task running this episode "
+                        f"failed ({MAX_ATTEMPTS} attempts; "
+                        f"{type(err).__name__}: {err})",
+                        attempts=MAX_ATTEMPTS,
+                    ),
+                    None,
+                )
             on_result(job, *result)

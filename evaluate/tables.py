@@ -67,35 +67,64 @@ def setting_cells(key: Key, groups: dict[Key, list[dict]]) -> list[str]:
 
 def _cells(records: Sequence[dict], columns: Sequence[tuple]) -> list[str]:
     """One formatted summary per (metric, scale, digits, with CI) column."""
-    return [summary_text(summary(values_of(records, name), value_range(name), ci), scale, digits,
-                         ci)
-            for name, scale, digits, ci in columns]
+    return [
+        summary_text(summary(values_of(records, name), value_range(name), ci), scale, digits, ci)
+        for name, scale, digits, ci in columns
+    ]
 
 
-COVERAGE_COLUMNS = (("coverage", 100, 1, True),
-                    ("t50_s", 1, 0, False), ("t90_s", 1, 0, False),
-                    ("distance_m", 1, 0, False), ("overlap_share", 100, 1, False),
-                    ("team_ate_m", 1, 3, False), ("loop_closures", 1, 1, False),
-                    ("requests", 1, 1, False), ("merge_timeouts", 1, 1, False),
-                    ("points_evaluated", 1, 0, False))
-QUALITY_COLUMNS = (("ssim", 1, 3, True), ("rmse", 1, 3, True), ("alignment_error_m", 1, 3, True),
-                   ("acceptance_index", 1, 3, False), ("ssim_paper_compat", 1, 2, False),
-                   ("rmse_paper_compat", 0.1, 2, False),  # / 10, as the script prints it
-                   ("alignment_error_paper_compat", 1, 0, False),
-                   ("ssim_paper_compat_cropped", 1, 2, False),
-                   ("rmse_paper_compat_cropped", 0.1, 2, False))
+COVERAGE_COLUMNS = (
+    ("coverage", 100, 1, True),
+    ("t50_s", 1, 0, False),
+    ("t90_s", 1, 0, False),
+    ("distance_m", 1, 0, False),
+    ("overlap_share", 100, 1, False),
+    ("team_ate_m", 1, 3, False),
+    ("loop_closures", 1, 1, False),
+    ("requests", 1, 1, False),
+    ("merge_timeouts", 1, 1, False),
+    ("points_evaluated", 1, 0, False),
+)
+QUALITY_COLUMNS = (
+    ("ssim", 1, 3, True),
+    ("rmse", 1, 3, True),
+    ("alignment_error_m", 1, 3, True),
+    ("acceptance_index", 1, 3, False),
+    ("ssim_paper_compat", 1, 2, False),
+    ("rmse_paper_compat", 0.1, 2, False),  # / 10, as the script prints it
+    ("alignment_error_paper_compat", 1, 0, False),
+    ("ssim_paper_compat_cropped", 1, 2, False),
+    ("rmse_paper_compat_cropped", 0.1, 2, False),
+)
 
 
 def coverage_table(groups: dict[Key, list[dict]]) -> list[str]:
-    header = [*setting_head(groups), "n [seeds]", "coverage [%]", "T50 [s]", "T90 [s]",
-              "distance [m]", "overlap [%]", "team ATE [m]", "loop closures [count]",
-              "requests [count]", "merge timeouts [count]", "points evaluated [count]",
-              "T90 reached [seeds]"]
+    header = [
+        *setting_head(groups),
+        "n [seeds]",
+        "coverage [%]",
+        "T50 [s]",
+        "T90 [s]",
+        "distance [m]",
+        "overlap [%]",
+        "team ATE [m]",
+        "loop closures [count]",
+        "requests [count]",
+        "merge timeouts [count]",
+        "points evaluated [count]",
+        "T90 reached [seeds]",
+    ]
     rows = []
     for key, records in groups.items():
         reached = sum(v is not None for v in values_of(records, "t90_s"))
-        rows.append([*setting_cells(key, groups), str(len(records)),
-                     *_cells(records, COVERAGE_COLUMNS), f"{reached}/{len(records)}"])
+        rows.append(
+            [
+                *setting_cells(key, groups),
+                str(len(records)),
+                *_cells(records, COVERAGE_COLUMNS),
+                f"{reached}/{len(records)}",
+            ]
+        )
     return markdown_table(header, rows)
 
 
@@ -123,8 +152,9 @@ def paper_coverage_table(groups: dict[Key, list[dict]]) -> list[str]:
         for time_s in PAPER_COVERAGE_TIMES_S:
             for name in ("coverage", "coverage_paper"):
                 values = [series_at(r, name, time_s) for r in records]
-                cells.append(summary_text(summary(values, value_range(name), ci=False), 100, 1,
-                                          False))
+                cells.append(
+                    summary_text(summary(values, value_range(name), ci=False), 100, 1, False)
+                )
         cells += _cells(records, (("coverage", 100, 1, False), ("coverage_paper", 100, 1, False)))
         rows.append(cells)
     if not rows:
@@ -133,25 +163,36 @@ def paper_coverage_table(groups: dict[Key, list[dict]]) -> list[str]:
     for time_s in PAPER_COVERAGE_TIMES_S:
         header += [f"coverage at {time_s:g} s [%]", f"paper coverage at {time_s:g} s [%]"]
     header += ["coverage at the end [%]", "paper coverage at the end [%]"]
-    return ["Coverage as the paper's plot script computes it (`coverage_paper`: the free and "
-            "occupied area of the merged map over a fixed area of the world, 2071.95 m² for "
-            "Willow Garage and 1243.37 m² for the hospital; "
-            "`acslam_env.world.PAPER_AREAS_M2`), beside this package's (the share of the "
-            "reachable free area the merged map marks free), mean ± std over seeds; '–' where "
-            "the episodes ran shorter. The paper's counts walls and any cell the merged map "
-            "knows beyond the fixed area, so it is not clipped and can exceed 100 %.", "",
-            *markdown_table(header, rows)]
+    return [
+        "Coverage as the paper's plot script computes it (`coverage_paper`: the free and "
+        "occupied area of the merged map over a fixed area of the world, 2071.95 m² for "
+        "Willow Garage and 1243.37 m² for the hospital; "
+        "`acslam_env.world.PAPER_AREAS_M2`), beside this package's (the share of the "
+        "reachable free area the merged map marks free), mean ± std over seeds; '–' where "
+        "the episodes ran shorter. The paper's counts walls and any cell the merged map "
+        "knows beyond the fixed area, so it is not clipped and can exceed 100 %.",
+        "",
+        *markdown_table(header, rows),
+    ]
 
 
 def map_quality_table(groups: dict[Key, list[dict]]) -> list[str]:
-    header = [*setting_head(groups), "SSIM [–]", "RMSE [occupancy, 0-1]", "AE [m]",
-              "acceptance index [–]", "SSIM (paper_compat) [–]",
-              "RMSE (paper_compat) / 10 [grey levels / 10]",
-              "AE (paper_compat) [grey-level sum, paper script units]",
-              "SSIM (paper_compat, cropped) [–]",
-              "RMSE (paper_compat, cropped) / 10 [grey levels / 10]"]
-    rows = [[*setting_cells(key, groups), *_cells(records, QUALITY_COLUMNS)]
-            for key, records in groups.items()]
+    header = [
+        *setting_head(groups),
+        "SSIM [–]",
+        "RMSE [occupancy, 0-1]",
+        "AE [m]",
+        "acceptance index [–]",
+        "SSIM (paper_compat) [–]",
+        "RMSE (paper_compat) / 10 [grey levels / 10]",
+        "AE (paper_compat) [grey-level sum, paper script units]",
+        "SSIM (paper_compat, cropped) [–]",
+        "RMSE (paper_compat, cropped) / 10 [grey levels / 10]",
+    ]
+    rows = [
+        [*setting_cells(key, groups), *_cells(records, QUALITY_COLUMNS)]
+        for key, records in groups.items()
+    ]
     return markdown_table(header, rows)
 
 
@@ -166,10 +207,16 @@ def management_tables(groups: dict[Key, list[dict]]) -> list[str]:
         before, after = pooled(managed, "points_before"), pooled(managed, "points_after")
         share = points_cut(managed)
         cut = "–" if share is None else f"{100 * share:.0f} %"
-        points.append([*setting_cells(key, groups), str(len(before)),
-                       str(count_timed_out(managed)),
-                       summary_text(summary(before, ci=False), digits=1, ci=False),
-                       summary_text(summary(after, ci=False), digits=1, ci=False), cut])
+        points.append(
+            [
+                *setting_cells(key, groups),
+                str(len(before)),
+                str(count_timed_out(managed)),
+                summary_text(summary(before, ci=False), digits=1, ci=False),
+                summary_text(summary(after, ci=False), digits=1, ci=False),
+                cut,
+            ]
+        )
         timed_out += count_timed_out(managed)
         for rows, answered in ((per_unk, False), (per_unk_answered, True)):
             shares = per_unk_usage(pooled(managed, "per_unk", answered)).values()
@@ -180,21 +227,40 @@ def management_tables(groups: dict[Key, list[dict]]) -> list[str]:
     if not points:
         return ["No method in this sweep records frontier management (run `acslam`).", ""]
     head = setting_head(groups)
-    per_unk_head, rad_head = [*head, "60 %", "50 %", "≤ 40 %"], [*head, "1.00 m", "1.25 m",
-                                                                 "≥ 1.50 m"]
-    lines = ["Frontier points per request (Fig. 5); timed out: requests whose merge-points call "
-             "timed out (``merge_timeout_share``), logged with PER_UNK = RAD = 0 as the real "
-             "runs log them:", "",
-             *markdown_table([*head, "requests [count]", "timed out [count]", "before [points]",
-                      "after [points]", "cut [%]"], points),
-             "PER_UNK usage, share of requests by the PER_UNK they ended at (Table I):", "",
-             *markdown_table(per_unk_head, per_unk),
-             "RAD usage, share of requests by the RAD they ended at (Table II):", "",
-             *markdown_table(rad_head, rad)]
+    per_unk_head, rad_head = (
+        [*head, "60 %", "50 %", "≤ 40 %"],
+        [*head, "1.00 m", "1.25 m", "≥ 1.50 m"],
+    )
+    lines = [
+        "Frontier points per request (Fig. 5); timed out: requests whose merge-points call "
+        "timed out (``merge_timeout_share``), logged with PER_UNK = RAD = 0 as the real "
+        "runs log them:",
+        "",
+        *markdown_table(
+            [
+                *head,
+                "requests [count]",
+                "timed out [count]",
+                "before [points]",
+                "after [points]",
+                "cut [%]",
+            ],
+            points,
+        ),
+        "PER_UNK usage, share of requests by the PER_UNK they ended at (Table I):",
+        "",
+        *markdown_table(per_unk_head, per_unk),
+        "RAD usage, share of requests by the RAD they ended at (Table II):",
+        "",
+        *markdown_table(rad_head, rad),
+    ]
     if timed_out:
-        lines += ["Tables I and II without the timed-out requests:", "",
-                  *markdown_table(per_unk_head, per_unk_answered),
-                  *markdown_table(rad_head, rad_answered)]
+        lines += [
+            "Tables I and II without the timed-out requests:",
+            "",
+            *markdown_table(per_unk_head, per_unk_answered),
+            *markdown_table(rad_head, rad_answered),
+        ]
     return lines
 
 
@@ -207,13 +273,35 @@ def mann_whitney_table(groups: dict[Key, list[dict]]) -> list[str]:
             cb = finite(values_of(groups[(*setting, b)], "coverage"))
             u, p = mann_whitney(ca, cb)
             result = compare(ca, cb)
-            significant = {"significant": "yes", "reversed": "yes",
-                           "too few": "cannot (too few seeds)"}.get(result["verdict"], "no")
-            rows.append([*setting_cells((*setting, ""), groups)[:-1], f"{a} vs {b}",
-                         f"{len(ca)} vs {len(cb)}", f"{100 * result['diff']:+.1f}",
-                         f"{u:.1f}", f"{p:.3g}", f"{smallest_p(len(ca), len(cb)):.3g}",
-                         significant])
+            significant = {
+                "significant": "yes",
+                "reversed": "yes",
+                "too few": "cannot (too few seeds)",
+            }.get(result["verdict"], "no")
+            rows.append(
+                [
+                    *setting_cells((*setting, ""), groups)[:-1],
+                    f"{a} vs {b}",
+                    f"{len(ca)} vs {len(cb)}",
+                    f"{100 * result['diff']:+.1f}",
+                    f"{u:.1f}",
+                    f"{p:.3g}",
+                    f"{smallest_p(len(ca), len(cb)):.3g}",
+                    significant,
+                ]
+            )
     if not rows:
         return ["Only one method per setting: no pair to test.", ""]
-    return markdown_table([*setting_head(groups)[:-1], "pair", "n [seeds]", "Δ mean coverage [pp]",
-                   "U [pairs]", "p [–]", "smallest possible p [–]", f"p < {ALPHA}"], rows)
+    return markdown_table(
+        [
+            *setting_head(groups)[:-1],
+            "pair",
+            "n [seeds]",
+            "Δ mean coverage [pp]",
+            "U [pairs]",
+            "p [–]",
+            "smallest possible p [–]",
+            f"p < {ALPHA}",
+        ],
+        rows,
+    )

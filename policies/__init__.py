@@ -126,20 +126,23 @@ def make(name: str, **params: Any) -> CoordinatorProtocol:
     if name not in _REGISTRY:
         close = difflib.get_close_matches(str(name), _REGISTRY, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"unknown coordinator {name!r}{hint} Available: "
-                          f"{', '.join(available())}")
+        raise ConfigError(f"unknown coordinator {name!r}{hint} Available: {', '.join(available())}")
     cls = _REGISTRY[name]
     valid = _parameters(cls)
     unknown = [p for p in params if p not in valid]
     if unknown:
         listed = ", ".join(valid) if valid else "none"
-        raise ConfigError(f"unknown parameter(s) {', '.join(map(repr, unknown))} of coordinator "
-                          f"{name!r}; its parameters: {listed}")
+        raise ConfigError(
+            f"unknown parameter(s) {', '.join(map(repr, unknown))} of coordinator "
+            f"{name!r}; its parameters: {listed}"
+        )
     missing = [p for p in _required(cls) if p not in params]
     if missing:
-        raise ConfigError(f"coordinator {name!r} needs the parameter(s) "
-                          f"{', '.join(map(repr, missing))}, e.g. make({name!r}, "
-                          f"{missing[0]}=...)")
+        raise ConfigError(
+            f"coordinator {name!r} needs the parameter(s) "
+            f"{', '.join(map(repr, missing))}, e.g. make({name!r}, "
+            f"{missing[0]}=...)"
+        )
     return cls(**params)
 
 
@@ -152,12 +155,23 @@ def _required(cls: type[CoordinatorProtocol]) -> tuple[str, ...]:
 def _parameters(cls: type[CoordinatorProtocol]) -> tuple[str, ...]:
     """The constructor's parameter names (``*args`` / ``**kwargs`` left out)."""
     kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-    return tuple(name for name, p in inspect.signature(cls.__init__).parameters.items()
-                 if name != "self" and p.kind in kinds)
+    return tuple(
+        name
+        for name, p in inspect.signature(cls.__init__).parameters.items()
+        if name != "self" and p.kind in kinds
+    )
 
 
-for _cls in (ACSlamCoordinator, ExploreLiteCoordinator, FrontierCoordinator,
-             HungarianCoordinator, MAGSCoordinator, NearestCoordinator, RandomCoordinator,
-             RLCoordinator, UtilityCoordinator):
+for _cls in (
+    ACSlamCoordinator,
+    ExploreLiteCoordinator,
+    FrontierCoordinator,
+    HungarianCoordinator,
+    MAGSCoordinator,
+    NearestCoordinator,
+    RandomCoordinator,
+    RLCoordinator,
+    UtilityCoordinator,
+):
     register(_cls.name, _cls)
 del _cls

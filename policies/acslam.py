@@ -120,9 +120,15 @@ class ACSlamCoordinator(Coordinator):
         super().__init__()
         try:
             self.management = ManagementParameters(
-                per_unk=per_unk, rad_m=rad_m, min_pts=min_pts, max_pts=max_pts,
-                rad_step_m=rad_step_m, per_unk_step=per_unk_step, goal_skip_wait=goal_skip_wait,
-                max_rounds=max_rounds)
+                per_unk=per_unk,
+                rad_m=rad_m,
+                min_pts=min_pts,
+                max_pts=max_pts,
+                rad_step_m=rad_step_m,
+                per_unk_step=per_unk_step,
+                goal_skip_wait=goal_skip_wait,
+                max_rounds=max_rounds,
+            )
         except ConfigError as err:
             raise ConfigError(f"{self.name}: {err}") from None
         check_choice(self.name, "on_empty", on_empty, self.ON_EMPTY)
@@ -146,14 +152,14 @@ class ACSlamCoordinator(Coordinator):
         self.decisions = []
         self.waits = {}
 
-    def _choose(self, idle: list[str], observations: Observations,
-                infos: Infos) -> dict[str, int]:
+    def _choose(self, idle: list[str], observations: Observations, infos: Infos) -> dict[str, int]:
         env = self.env
         if self.sync:
             order = idle
         else:
-            ranked = serving_order([env.agent_index(a) for a in idle], self.waits,
-                                   self.goal_skip_wait)
+            ranked = serving_order(
+                [env.agent_index(a) for a in idle], self.waits, self.goal_skip_wait
+            )
             order = [env.possible_agents[i] for i in ranked]
         goals: dict[str, int] = {}
         for agent in order:
@@ -163,8 +169,9 @@ class ACSlamCoordinator(Coordinator):
             if k is not None:
                 self._assign(goals, agent, k)
         if not self.sync:
-            self.waits = next_waits([env.agent_index(a) for a in idle],
-                                    [env.agent_index(a) for a in goals], self.waits)
+            self.waits = next_waits(
+                [env.agent_index(a) for a in idle], [env.agent_index(a) for a in goals], self.waits
+            )
         return goals
 
     def _serve(self, agent: str, obs: Any, info: Any) -> int | None:
@@ -172,9 +179,17 @@ class ACSlamCoordinator(Coordinator):
         server = self.env.server
         allowed = allowed_candidates(obs)
         record: dict[str, Any] = {
-            "time_s": info.get("time_s"), "agent": agent, "points_before": len(allowed),
-            "points_after": 0, "per_unk": self.per_unk, "rad_m": self.rad_m, "rounds": 0,
-            "tried": [], "action": None, "goal_xy_m": None, "merge_timeout": False,
+            "time_s": info.get("time_s"),
+            "agent": agent,
+            "points_before": len(allowed),
+            "points_after": 0,
+            "per_unk": self.per_unk,
+            "rad_m": self.rad_m,
+            "rounds": 0,
+            "tried": [],
+            "action": None,
+            "goal_xy_m": None,
+            "merge_timeout": False,
         }
         self.decisions.append(record)
         # The merge-points call: on a long list it may time out and return nothing (logged,
@@ -192,18 +207,22 @@ class ACSlamCoordinator(Coordinator):
         if len(allowed) == 0:
             return None
         xy = self.candidates_xy_m()[allowed]
-        selection = manage_frontiers(server.merged_map(), xy, self.management,
-                                     relax_when_empty=self.on_empty == "relax")
+        selection = manage_frontiers(
+            server.merged_map(), xy, self.management, relax_when_empty=self.on_empty == "relax"
+        )
         kept = allowed[selection.keep]
         if len(kept) == 0 and self.on_empty == "unfiltered":
             kept = allowed
-        record.update(points_after=len(kept), per_unk=selection.per_unk,
-                      rad_m=selection.rad_m, rounds=selection.rounds,
-                      tried=list(selection.tried))
+        record.update(
+            points_after=len(kept),
+            per_unk=selection.per_unk,
+            rad_m=selection.rad_m,
+            rounds=selection.rounds,
+            tried=list(selection.tried),
+        )
         if len(kept) == 0:
             return None
-        R = server.reward_matrix(agent, self.candidates_xy_m()[kept],
-                                 variant=self.reward_variant)
+        R = server.reward_matrix(agent, self.candidates_xy_m()[kept], variant=self.reward_variant)
         R = spread_update(R, self.assigned_goals_xy_m)
         best = best_finite(R[:, 0])
         if best is None:

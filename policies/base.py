@@ -62,8 +62,14 @@ def allowed_candidates(obs: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.flatnonzero(np.asarray(obs["action_mask"])[:-1])
 
 
-def check_number(owner: str, name: str, value: Any, lo: float | None = None,
-                 hi: float | None = None, integer: bool = False) -> None:
+def check_number(
+    owner: str,
+    name: str,
+    value: Any,
+    lo: float | None = None,
+    hi: float | None = None,
+    integer: bool = False,
+) -> None:
     """Raise a ConfigError naming ``owner``'s parameter ``name`` unless ``value`` is a finite
     number (an int when ``integer``) in [lo, hi]."""
     is_int = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
@@ -73,15 +79,18 @@ def check_number(owner: str, name: str, value: Any, lo: float | None = None,
     if not is_num:
         raise ConfigError(f"{owner}: parameter {name!r} must be a finite number, got {value!r}")
     if (lo is not None and value < lo) or (hi is not None and value > hi):
-        raise ConfigError(f"{owner}: parameter {name!r} is {value!r}; allowed range: "
-                          f"[{lo}, {'inf' if hi is None else hi}]")
+        raise ConfigError(
+            f"{owner}: parameter {name!r} is {value!r}; allowed range: "
+            f"[{lo}, {'inf' if hi is None else hi}]"
+        )
 
 
 def check_choice(owner: str, name: str, value: Any, choices: tuple[str, ...]) -> None:
     """Raise a ConfigError naming ``owner``'s parameter ``name`` unless it is one of ``choices``."""
     if value not in choices:
-        raise ConfigError(f"{owner}: parameter {name!r} is {value!r}; allowed: "
-                          f"{', '.join(choices)}")
+        raise ConfigError(
+            f"{owner}: parameter {name!r} is {value!r}; allowed: {', '.join(choices)}"
+        )
 
 
 # ------------------------------------------------------------------------------ base class
@@ -133,8 +142,9 @@ class Coordinator(ABC):
             if is_idle(obs):
                 self.current_goals.pop(agent, None)  # its last goal ended
         retarget = self.retargets and env.decision.retarget
-        idle = [a for a in self.priority_order(observations)
-                if retarget or is_idle(observations[a])]
+        idle = [
+            a for a in self.priority_order(observations) if retarget or is_idle(observations[a])
+        ]
         if idle:
             goals = self._choose(idle, observations, infos)
             for agent, k in goals.items():
@@ -143,15 +153,15 @@ class Coordinator(ABC):
                 if not observations[agent]["action_mask"][k]:
                     raise ACSlamError(f"{self.name}: chose masked candidate {k} for {agent}")
             if env.config.coordination == "async" and len(goals) > self.capacity:
-                raise ACSlamError(f"{self.name}: {len(goals)} goals for a server capacity of "
-                                  f"{self.capacity}")
+                raise ACSlamError(
+                    f"{self.name}: {len(goals)} goals for a server capacity of {self.capacity}"
+                )
             actions.update({agent: int(k) for agent, k in goals.items()})
         return actions
 
     # ----------------------------------------------------------------------- for subclasses
     @abstractmethod
-    def _choose(self, idle: list[str], observations: Observations,
-                infos: Infos) -> dict[str, int]:
+    def _choose(self, idle: list[str], observations: Observations, infos: Infos) -> dict[str, int]:
         """Goals {agent: candidate index} for some of ``idle`` (in priority order; at a
         retarget point of a coordinator that ``retargets``, every live agent, busy ones
         included)."""
@@ -195,19 +205,24 @@ class Coordinator(ABC):
 
     def busy_goals_xy_m(self, observations: Observations) -> list[np.ndarray]:
         """Goals of the robots still travelling (not idle) at this decision."""
-        return [xy for agent, xy in self.current_goals.items()
-                if agent in observations and not is_idle(observations[agent])]
+        return [
+            xy
+            for agent, xy in self.current_goals.items()
+            if agent in observations and not is_idle(observations[agent])
+        ]
 
     @classmethod
     def parameters(cls) -> tuple[str, ...]:
         """The constructor's parameter names (what ``policies.make`` accepts)."""
         kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-        return tuple(name for name, p in inspect.signature(cls.__init__).parameters.items()
-                     if name != "self" and p.kind in kinds)
+        return tuple(
+            name
+            for name, p in inspect.signature(cls.__init__).parameters.items()
+            if name != "self" and p.kind in kinds
+        )
 
     def __repr__(self) -> str:
-        args = ", ".join(f"{p}={getattr(self, p)!r}" for p in self.parameters()
-                         if hasattr(self, p))
+        args = ", ".join(f"{p}={getattr(self, p)!r}" for p in self.parameters() if hasattr(self, p))
         return f"{type(self).__name__}({args})"
 
 
@@ -216,8 +231,7 @@ class IndependentCoordinator(Coordinator):
     many as its capacity allows; a robot with nothing to choose WAITs and does not use a slot.
     With ``retargets``, at retarget points busy robots pick too (WAIT: keep the goal)."""
 
-    def _choose(self, idle: list[str], observations: Observations,
-                infos: Infos) -> dict[str, int]:
+    def _choose(self, idle: list[str], observations: Observations, infos: Infos) -> dict[str, int]:
         goals: dict[str, int] = {}
         for agent in idle:
             if len(goals) >= self.capacity:
@@ -231,6 +245,5 @@ class IndependentCoordinator(Coordinator):
         return goals
 
     @abstractmethod
-    def _pick(self, agent: str, obs: Mapping[str, np.ndarray],
-              allowed: np.ndarray) -> int | None:
+    def _pick(self, agent: str, obs: Mapping[str, np.ndarray], allowed: np.ndarray) -> int | None:
         """A candidate index among ``allowed`` (non-empty) for ``agent``, or None (WAIT)."""

@@ -67,8 +67,7 @@ class UtilityCoordinator(Coordinator):
         self.beta = float(beta)
         self.utility_scale_m = utility_scale_m
 
-    def _choose(self, idle: list[str], observations: Observations,
-                infos: Infos) -> dict[str, int]:
+    def _choose(self, idle: list[str], observations: Observations, infos: Infos) -> dict[str, int]:
         max_range = self.env.config.lidar_range_m
         scale = max_range if self.utility_scale_m is None else self.utility_scale_m
         xy_all = self.candidates_xy_m()
@@ -121,8 +120,7 @@ class HungarianCoordinator(Coordinator):
         self.alpha = float(alpha)
         self.gain_scale_m = gain_scale_m
 
-    def _choose(self, idle: list[str], observations: Observations,
-                infos: Infos) -> dict[str, int]:
+    def _choose(self, idle: list[str], observations: Observations, infos: Infos) -> dict[str, int]:
         scale = self.env.config.lidar_range_m if self.gain_scale_m is None else self.gain_scale_m
         robots = [a for a in idle if len(allowed_candidates(observations[a]))]
         if not robots:
@@ -132,8 +130,10 @@ class HungarianCoordinator(Coordinator):
         for i, agent in enumerate(robots):
             allowed = allowed_candidates(observations[agent])
             table = np.asarray(observations[agent]["candidates"], dtype=np.float64)
-            cost[i, allowed] = (table[allowed, CandidateColumn.PATH_M]
-                                - self.alpha * scale * table[allowed, CandidateColumn.UNKNOWN])
+            cost[i, allowed] = (
+                table[allowed, CandidateColumn.PATH_M]
+                - self.alpha * scale * table[allowed, CandidateColumn.UNKNOWN]
+            )
         rows, cols = linear_sum_assignment(cost)
         goals: dict[str, int] = {}
         for i, t in sorted(zip(rows, cols, strict=True)):
@@ -165,6 +165,5 @@ class RandomCoordinator(IndependentCoordinator):
     def _on_reset(self) -> None:
         self.rng = np.random.default_rng(self.seed)
 
-    def _pick(self, agent: str, obs: Mapping[str, np.ndarray],
-              allowed: np.ndarray) -> int | None:
+    def _pick(self, agent: str, obs: Mapping[str, np.ndarray], allowed: np.ndarray) -> int | None:
         return int(self.rng.choice(allowed))

@@ -83,8 +83,12 @@ class ExploreLiteCoordinator(IndependentCoordinator):
     env_settings: ClassVar[dict[str, Any]] = {"retarget_period_s": 3.0}
     retargets = True
 
-    def __init__(self, potential_scale: float = 3.0, gain_scale: float = 1.0,
-                 min_frontier_size_m: float = 0.5) -> None:
+    def __init__(
+        self,
+        potential_scale: float = 3.0,
+        gain_scale: float = 1.0,
+        min_frontier_size_m: float = 0.5,
+    ) -> None:
         super().__init__()
         check_number(self.name, "potential_scale", potential_scale, 0.0)
         check_number(self.name, "gain_scale", gain_scale, 0.0)
@@ -104,7 +108,8 @@ class ExploreLiteCoordinator(IndependentCoordinator):
             for event in info.get("events", ()):
                 if event.get("kind") in _FAILED:
                     self.blacklist.setdefault(agent, []).append(
-                        np.asarray(event["goal_xy_m"], dtype=np.float64))
+                        np.asarray(event["goal_xy_m"], dtype=np.float64)
+                    )
         return super().act(observations, infos)
 
     def _pick(self, agent: str, obs: Mapping[str, Any], allowed: np.ndarray) -> int | None:
@@ -124,11 +129,13 @@ class ExploreLiteCoordinator(IndependentCoordinator):
             return None
         position = env.server.estimated_pose(agent)[:2]
         distance_m = np.hypot(*(xy - position).T)
-        cost = np.where(keep, self.potential_scale * distance_m - self.gain_scale * size_m,
-                        np.inf)
+        cost = np.where(keep, self.potential_scale * distance_m - self.gain_scale * size_m, np.inf)
         best = int(np.argmin(cost))
         goal = self.current_goals.get(agent)
-        if (not is_idle(obs) and goal is not None
-                and bool((np.abs(xy[best] - goal) < tolerance).all())):
+        if (
+            not is_idle(obs)
+            and goal is not None
+            and bool((np.abs(xy[best] - goal) < tolerance).all())
+        ):
             return None  # the same frontier: keep going
         return int(own[best])

@@ -27,8 +27,7 @@ class FrontierCoordinator(IndependentCoordinator):
 
     name = "frontier"
 
-    def _pick(self, agent: str, obs: Mapping[str, np.ndarray],
-              allowed: np.ndarray) -> int | None:
+    def _pick(self, agent: str, obs: Mapping[str, np.ndarray], allowed: np.ndarray) -> int | None:
         own = np.intersect1d(self.env.server.own_candidates(agent), allowed)
         if len(own) == 0:
             return None

@@ -58,13 +58,16 @@ class MAGSCoordinator(IndependentCoordinator):
         self.reward_variant = reward_variant
         self.candidates = candidates
 
-    def _pick(self, agent: str, obs: Mapping[str, np.ndarray],
-              allowed: np.ndarray) -> int | None:
-        own = (allowed if self.candidates == "merged"
-               else np.intersect1d(self.env.server.own_candidates(agent), allowed))
+    def _pick(self, agent: str, obs: Mapping[str, np.ndarray], allowed: np.ndarray) -> int | None:
+        own = (
+            allowed
+            if self.candidates == "merged"
+            else np.intersect1d(self.env.server.own_candidates(agent), allowed)
+        )
         if len(own) == 0:
             return None
-        R = self.env.server.reward_matrix(agent, self.candidates_xy_m()[own],
-                                          variant=self.reward_variant)
+        R = self.env.server.reward_matrix(
+            agent, self.candidates_xy_m()[own], variant=self.reward_variant
+        )
         best = best_finite(np.asarray(R)[:, 0])
         return None if best is None else int(own[best])

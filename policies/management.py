@@ -98,9 +98,16 @@ class ManagementParameters:
         check_number(owner, "per_unk_step", self.per_unk_step, 1e-6, 100.0)
         check_number(owner, "goal_skip_wait", self.goal_skip_wait, 1, integer=True)
         check_number(owner, "max_rounds", self.max_rounds, 1, integer=True)
-        for name, kind in (("per_unk", float), ("rad_m", float), ("min_pts", int),
-                           ("max_pts", int), ("rad_step_m", float), ("per_unk_step", float),
-                           ("goal_skip_wait", int), ("max_rounds", int)):
+        for name, kind in (
+            ("per_unk", float),
+            ("rad_m", float),
+            ("min_pts", int),
+            ("max_pts", int),
+            ("rad_step_m", float),
+            ("per_unk_step", float),
+            ("goal_skip_wait", int),
+            ("max_rounds", int),
+        ):
             object.__setattr__(self, name, kind(getattr(self, name)))
 
 
@@ -118,8 +125,9 @@ def unknown_percent(grid: OccupancyGrid, xy_m: np.ndarray, rad_m: float) -> np.n
     return 100.0 * unknown_fraction(grid, xy_m, rad_m)
 
 
-def filter_points(grid: OccupancyGrid, xy_m: np.ndarray, per_unk: float,
-                  rad_m: float) -> np.ndarray:
+def filter_points(
+    grid: OccupancyGrid, xy_m: np.ndarray, per_unk: float, rad_m: float
+) -> np.ndarray:
     """(K,) bool: the points whose circle of radius ``rad_m`` [m] on ``grid`` is at least
     ``per_unk`` [%] unknown (the paper's border points; the others are dropped)."""
     return unknown_percent(grid, xy_m, rad_m) >= per_unk - _PERCENT_EPS
@@ -232,8 +240,11 @@ def spread_constant(rewards: np.ndarray, num_assigned: int) -> float:
     return abs(float(finite.max())) / num_assigned
 
 
-def spread_update(reward_matrix: np.ndarray, assigned_xy_m: np.ndarray | Sequence,
-                  same_goal_m: float = SAME_GOAL_DISTANCE_M) -> np.ndarray:
+def spread_update(
+    reward_matrix: np.ndarray,
+    assigned_xy_m: np.ndarray | Sequence,
+    same_goal_m: float = SAME_GOAL_DISTANCE_M,
+) -> np.ndarray:
     """The spread policy: R_new = R_old - Σ_g K / d_g² (Ahmed et al. 2024, eqs. 3-5).
 
     Args:
@@ -260,8 +271,11 @@ def spread_update(reward_matrix: np.ndarray, assigned_xy_m: np.ndarray | Sequenc
 
 
 # -------------------------------------------------------------------------- async serving
-def serving_order(requesting: Iterable[int], waits: Mapping[int, int],
-                  goal_skip_wait: int = PAPER_MANAGEMENT.goal_skip_wait) -> list[int]:
+def serving_order(
+    requesting: Iterable[int],
+    waits: Mapping[int, int],
+    goal_skip_wait: int = PAPER_MANAGEMENT.goal_skip_wait,
+) -> list[int]:
     """The order in which the server answers this cycle's requests (Ahmed et al. 2024, III-B).
 
     Robots that have waited at least ``goal_skip_wait`` cycles come first, the longest-waiting
@@ -276,22 +290,28 @@ def serving_order(requesting: Iterable[int], waits: Mapping[int, int],
         goal_skip_wait: GOAL_SKIP_WAIT (>= 1; default ``PAPER_MANAGEMENT``'s).
     """
     robots = sorted(set(requesting))
-    starved = sorted((r for r in robots if waits.get(r, 0) >= goal_skip_wait),
-                     key=lambda r: (-waits.get(r, 0), r))
+    starved = sorted(
+        (r for r in robots if waits.get(r, 0) >= goal_skip_wait),
+        key=lambda r: (-waits.get(r, 0), r),
+    )
     return starved + [r for r in robots if r not in starved]
 
 
-def next_waits(requesting: Iterable[int], served: Iterable[int],
-               waits: Mapping[int, int]) -> dict[int, int]:
+def next_waits(
+    requesting: Iterable[int], served: Iterable[int], waits: Mapping[int, int]
+) -> dict[int, int]:
     """Wait counters after a cycle: a robot that asked and was not served waits one cycle more;
     a served robot, or one that did not ask, is not waiting (left out, i.e. 0)."""
     served = set(served)
     return {r: waits.get(r, 0) + 1 for r in sorted(set(requesting)) if r not in served}
 
 
-def serve_cycle(requesting: Iterable[int], waits: Mapping[int, int], capacity: int = 1,
-                goal_skip_wait: int = PAPER_MANAGEMENT.goal_skip_wait,
-                ) -> tuple[list[int], dict[int, int]]:
+def serve_cycle(
+    requesting: Iterable[int],
+    waits: Mapping[int, int],
+    capacity: int = 1,
+    goal_skip_wait: int = PAPER_MANAGEMENT.goal_skip_wait,
+) -> tuple[list[int], dict[int, int]]:
     """One server cycle in which every robot served gets a goal: the first ``capacity`` robots
     of ``serving_order`` and the wait counters after the cycle."""
     requesting = list(requesting)

@@ -42,6 +42,5 @@ class NearestCoordinator(IndependentCoordinator):
 
     name = "nearest"
 
-    def _pick(self, agent: str, obs: Mapping[str, np.ndarray],
-              allowed: np.ndarray) -> int | None:
+    def _pick(self, agent: str, obs: Mapping[str, np.ndarray], allowed: np.ndarray) -> int | None:
         return nearest_candidate(obs)

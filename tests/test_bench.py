@@ -21,23 +21,61 @@ from evaluate import bench
 REPO = Path(__file__).resolve().parents[1]
 
 EXPECTED = [
-    "lidar.rays_per_s", "lidar.reference_rays_per_s", "lidar.speedup_vs_reference",
-    "lidar.reference_agreement", "mapping.scans_per_s",
-    "sim.ticks_per_s", "sim.robot_ticks_per_s", "sim.episode_ticks_per_s",
-    "sim.episode_robot_ticks_per_s", "sim.episode_wall_s",
-    *(f"sim.share.{part}" for part in ("lidar", "mapping", "slam_optimisation", "map_rebuild",
-                                       "merge", "frontiers", "planning", "coordinator", "rest")),
-    *(f"decisions.{name}.{what}" for name in policies.scripted()
-      for what in ("per_s", "latency_median_ms", "latency_p95_ms")),
-    *(f"decisions.planner.{key}.{what}" for key in ("full", "coarse")
-      for what in ("latency_median_ms", "wall_s", "coverage")),
-    *(f"maps.{what}" for what in ("merge_ms", "merge_scratch_ms", "frontiers_ms",
-                                  "frontiers_scratch_ms", "total_ms", "total_scratch_ms",
-                                  "speedup")),
-    "willow.wall_s", "willow.peak_memory_mib",
-    *(f"scaling.robots.{n}" for n in (1, 2, 4, 8, 16)), "scaling.robots_ratio",
-    *(f"scaling.map.{a}" for a in (150, 1200, 2000, 8000)), "scaling.map_ratio",
-    "rl.central_decisions_per_s", "rl.central_vec_decisions_per_s", "protocol.paper_wall_s",
+    "lidar.rays_per_s",
+    "lidar.reference_rays_per_s",
+    "lidar.speedup_vs_reference",
+    "lidar.reference_agreement",
+    "mapping.scans_per_s",
+    "sim.ticks_per_s",
+    "sim.robot_ticks_per_s",
+    "sim.episode_ticks_per_s",
+    "sim.episode_robot_ticks_per_s",
+    "sim.episode_wall_s",
+    *(
+        f"sim.share.{part}"
+        for part in (
+            "lidar",
+            "mapping",
+            "slam_optimisation",
+            "map_rebuild",
+            "merge",
+            "frontiers",
+            "planning",
+            "coordinator",
+            "rest",
+        )
+    ),
+    *(
+        f"decisions.{name}.{what}"
+        for name in policies.scripted()
+        for what in ("per_s", "latency_median_ms", "latency_p95_ms")
+    ),
+    *(
+        f"decisions.planner.{key}.{what}"
+        for key in ("full", "coarse")
+        for what in ("latency_median_ms", "wall_s", "coverage")
+    ),
+    *(
+        f"maps.{what}"
+        for what in (
+            "merge_ms",
+            "merge_scratch_ms",
+            "frontiers_ms",
+            "frontiers_scratch_ms",
+            "total_ms",
+            "total_scratch_ms",
+            "speedup",
+        )
+    ),
+    "willow.wall_s",
+    "willow.peak_memory_mib",
+    *(f"scaling.robots.{n}" for n in (1, 2, 4, 8, 16)),
+    "scaling.robots_ratio",
+    *(f"scaling.map.{a}" for a in (150, 1200, 2000, 8000)),
+    "scaling.map_ratio",
+    "rl.central_decisions_per_s",
+    "rl.central_vec_decisions_per_s",
+    "protocol.paper_wall_s",
 ]
 # The speed targets the benchmark's figures must meet: (figure, op, value).
 TARGETS = [
@@ -76,7 +114,8 @@ def test_quick_completes_and_writes_every_key(quick_run):
         assert set(figure) >= {"label", "value", "unit", "target", "met", "runs", "shortened"}
         value = figure["value"]
         if (key.startswith("willow.") or key == "rl.central_vec_decisions_per_s") and (
-                value is None):
+            value is None
+        ):
             assert figure["note"], "a Willow or multi-process figure without a value says why"
             continue
         assert isinstance(value, float) and math.isfinite(value) and value >= 0, key
@@ -94,8 +133,11 @@ def test_quick_prints_every_figure(quick_run):
     _, text, data = quick_run
     for key, figure in data["figures"].items():
         assert figure["label"] in text, key
-    shares = [f["value"] for k, f in data["figures"].items()
-              if k.startswith("sim.share.") and k != "sim.share.profiled_wall_s"]
+    shares = [
+        f["value"]
+        for k, f in data["figures"].items()
+        if k.startswith("sim.share.") and k != "sim.share.profiled_wall_s"
+    ]
     assert sum(shares) == pytest.approx(100.0, abs=0.5)  # the rest closes the sum
     assert data["missing"] == [], "every part of the time shares has a method to time"
 
@@ -135,8 +177,13 @@ def test_figure_verdicts():
 
 
 def test_cli_dispatches_to_the_benchmark():
-    done = subprocess.run([sys.executable, "-m", "evaluate", "bench", "--help"], cwd=REPO,
-                          capture_output=True, text=True, check=False)
+    done = subprocess.run(
+        [sys.executable, "-m", "evaluate", "bench", "--help"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr
     assert "--quick" in done.stdout and "--json" in done.stdout
 
@@ -146,10 +193,13 @@ def test_a_child_s_peak_memory_is_its_own_not_its_parent_s():
     # The Willow figure's child is started by the benchmark's process, which holds hundreds of
     # MiB by then; Linux carries ru_maxrss over the exec, the child's VmHWM starts afresh.
     ballast = np.ones(300 * 2**20 // 8)  # 300 MiB resident here
-    code = ("import resource; from evaluate.bench.common import peak_rss_mib; "
-            "print(peak_rss_mib(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=REPO).stdout.split()
+    code = (
+        "import resource; from evaluate.bench.common import peak_rss_mib; "
+        "print(peak_rss_mib(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
+    ).stdout.split()
     own, inherited = float(out[0]), float(out[1])
     assert ballast.sum() > 0
     assert inherited >= 300  # the quirk the figure must not read
@@ -171,6 +221,7 @@ def test_env_settings_reach_every_bench_env_and_a_bad_one_is_refused(capsys):
         common.set_env_overrides({})
     assert common.env_overrides() == {}
     assert runner._parser().parse_args(["--env", "pose_graph_solver=ldlt"]).env == [
-        "pose_graph_solver=ldlt"]
+        "pose_graph_solver=ldlt"
+    ]
     assert evaluate_main(["bench", "--only", "lidar", "--env", "no_such_setting=1"]) == 2
     assert "no_such_setting" in capsys.readouterr().err

@@ -85,15 +85,17 @@ def test_costmap_values_by_hand():
     cells[5, 5] = OCCUPIED
     cells[8, 1] = UNKNOWN
     grid = OccupancyGrid(cells, RES)
-    points = np.array([
-        _xy(5, 5),  # the obstacle: 100
-        _xy(5, 7),  # 2 cells from it, at the robot's radius: 99 (inscribed)
-        _xy(4, 4),  # 1.41 cells: 99
-        _xy(5, 8),  # 3 cells: 0
-        _xy(6, 7),  # 1² + 2² = 5 > 2²: 0
-        _xy(8, 1),  # unknown, far from the obstacle: 0
-        [-0.05, 0.5],  # off the map: 100, as Placed's gridValue past the data
-    ])
+    points = np.array(
+        [
+            _xy(5, 5),  # the obstacle: 100
+            _xy(5, 7),  # 2 cells from it, at the robot's radius: 99 (inscribed)
+            _xy(4, 4),  # 1.41 cells: 99
+            _xy(5, 8),  # 3 cells: 0
+            _xy(6, 7),  # 1² + 2² = 5 > 2²: 0
+            _xy(8, 1),  # unknown, far from the obstacle: 0
+            [-0.05, 0.5],  # off the map: 100, as Placed's gridValue past the data
+        ]
+    )
     np.testing.assert_array_equal(costmap_value(grid, points, 0.2), [100, 99, 99, 0, 0, 0, 100])
     cfg = EnvConfig.from_kwargs(frontier_costmap_threshold=70, robot_radius_m=0.2)
     xy, _ = filter_list(grid, points, np.zeros(len(points)), cfg)
@@ -116,8 +118,9 @@ def test_exact_merge_removes_exact_duplicates_only_and_keeps_near_points():
     # robot_0: (1, 1), (2, 2); robot_1: (1, 1) exactly, and (2.001, 2), 1 mm from (2, 2).
     lists = [np.array([[1.0, 1.0], [2.0, 2.0]]), np.array([[1.0, 1.0], [2.001, 2.0]])]
     radii = [np.zeros(2), np.zeros(2)]
-    exact = candidate_table(lists, radii, [], EnvConfig.from_kwargs(
-        candidate_merge="exact", blacklist_radius_m=0.0))
+    exact = candidate_table(
+        lists, radii, [], EnvConfig.from_kwargs(candidate_merge="exact", blacklist_radius_m=0.0)
+    )
     # Three rows by x: (1, 1) seen by both, (2, 2) by robot_0, (2.001, 2) by robot_1.
     np.testing.assert_allclose(exact.xy_m, [[1.0, 1.0], [2.0, 2.0], [2.001, 2.0]])
     np.testing.assert_array_equal(exact.seen_by, [[True, True], [True, False], [False, True]])
@@ -132,8 +135,12 @@ def test_exact_merge_keeps_the_tables_order_and_cap():
     # 2 robots: one reserved for each: robot_1's (5, 5), robot_0's (0, 0).
     lists = [np.array([[0.0, 0.0], [3.0, 0.0]]), np.array([[5.0, 5.0]])]
     radii = [np.array([1.0, 1.0]), np.array([9.0])]
-    table = candidate_table(lists, radii, [], EnvConfig.from_kwargs(
-        candidate_merge="exact", blacklist_radius_m=0.0, max_candidates=2))
+    table = candidate_table(
+        lists,
+        radii,
+        [],
+        EnvConfig.from_kwargs(candidate_merge="exact", blacklist_radius_m=0.0, max_candidates=2),
+    )
     np.testing.assert_allclose(table.xy_m, [[5.0, 5.0], [0.0, 0.0]])
     np.testing.assert_allclose(table.radius_px, [9.0, 1.0])
 

@@ -18,21 +18,37 @@ from evaluate.store import OutputError
 def fails(err: BaseException):
     def command() -> None:
         raise err
+
     return command
 
 
-@pytest.mark.parametrize(("err", "options", "status", "line"), [
-    (ConfigError("--x must be > 0"), {}, EXIT_USAGE, "error: --x must be > 0"),
-    (OutputError("cannot write out/"), {"output": (OutputError,)}, EXIT_OUTPUT,
-     "error: cannot write out/"),
-    (OutputError("cannot write out/"), {}, EXIT_USAGE, "error: cannot write out/"),
-    (PermissionError("denied"), {}, EXIT_OUTPUT, "error: denied"),
-    (PermissionError("denied"), {"output_context": "cannot write the video 'x.gif'"},
-     EXIT_OUTPUT, "error: cannot write the video 'x.gif': denied"),
-    # A missing map file is the user's setting, though it is an OSError too.
-    (MapFileNotFoundError("no such map"), {"output_context": "cannot write"}, EXIT_USAGE,
-     "error: no such map"),
-])
+@pytest.mark.parametrize(
+    ("err", "options", "status", "line"),
+    [
+        (ConfigError("--x must be > 0"), {}, EXIT_USAGE, "error: --x must be > 0"),
+        (
+            OutputError("cannot write out/"),
+            {"output": (OutputError,)},
+            EXIT_OUTPUT,
+            "error: cannot write out/",
+        ),
+        (OutputError("cannot write out/"), {}, EXIT_USAGE, "error: cannot write out/"),
+        (PermissionError("denied"), {}, EXIT_OUTPUT, "error: denied"),
+        (
+            PermissionError("denied"),
+            {"output_context": "cannot write the video 'x.gif'"},
+            EXIT_OUTPUT,
+            "error: cannot write the video 'x.gif': denied",
+        ),
+        # A missing map file is the user's setting, though it is an OSError too.
+        (
+            MapFileNotFoundError("no such map"),
+            {"output_context": "cannot write"},
+            EXIT_USAGE,
+            "error: no such map",
+        ),
+    ],
+)
 def test_an_error_is_one_line_and_its_status(err, options, status, line, capsys):
     assert run_command(fails(err), **options) == status
     assert capsys.readouterr().err == line + "\n"
@@ -49,7 +65,8 @@ def test_a_command_returns_its_status_and_other_errors_pass():
 
 def test_an_interrupt_says_what_it_left(capsys):
     assert run_command(fails(KeyboardInterrupt()), interrupted="interrupted: kept") == (
-        EXIT_INTERRUPTED)
+        EXIT_INTERRUPTED
+    )
     assert capsys.readouterr().err == "\ninterrupted: kept\n"
 
 

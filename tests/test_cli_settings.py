@@ -7,14 +7,30 @@ from acslam_env.cli_settings import parse_env_settings
 
 
 def test_values_are_read_as_json_else_kept_as_strings():
-    got = parse_env_settings(["unknown_cost=3", "lidar_noise_std_m=0.01",
-                              "odometry_alphas=[0.1,0.2,0.3,0.4]", "slam=perfect", "x=true",
-                              "render_mode=null", 'frontier_detectors=["opencv","rrt_global"]',
-                              "name=a=b", "empty="])
-    assert got == {"unknown_cost": 3, "lidar_noise_std_m": 0.01,
-                   "odometry_alphas": [0.1, 0.2, 0.3, 0.4], "slam": "perfect", "x": True,
-                   "render_mode": None, "frontier_detectors": ["opencv", "rrt_global"],
-                   "name": "a=b", "empty": ""}
+    got = parse_env_settings(
+        [
+            "unknown_cost=3",
+            "lidar_noise_std_m=0.01",
+            "odometry_alphas=[0.1,0.2,0.3,0.4]",
+            "slam=perfect",
+            "x=true",
+            "render_mode=null",
+            'frontier_detectors=["opencv","rrt_global"]',
+            "name=a=b",
+            "empty=",
+        ]
+    )
+    assert got == {
+        "unknown_cost": 3,
+        "lidar_noise_std_m": 0.01,
+        "odometry_alphas": [0.1, 0.2, 0.3, 0.4],
+        "slam": "perfect",
+        "x": True,
+        "render_mode": None,
+        "frontier_detectors": ["opencv", "rrt_global"],
+        "name": "a=b",
+        "empty": "",
+    }
     assert type(got["unknown_cost"]) is int and type(got["lidar_noise_std_m"]) is float
     # Python literals are not JSON: they stay strings (the env then rejects them by name).
     assert parse_env_settings(["slam='perfect'", "x=True"]) == {"slam": "'perfect'", "x": "True"}
@@ -37,7 +53,10 @@ def test_train_and_evaluate_read_env_settings_the_same_way():
 
     items = ["unknown_cost=3", "odometry_alphas=[0.1,0.2,0.3,0.4]", "slam=perfect", "x=true"]
     settings = Settings(env=items).env_settings()
-    assert {k: settings[k] for k in ("unknown_cost", "odometry_alphas", "slam", "x")} == (
-        cli.parse_env_settings(items)) == parse_env_settings(items)
+    assert (
+        {k: settings[k] for k in ("unknown_cost", "odometry_alphas", "slam", "x")}
+        == (cli.parse_env_settings(items))
+        == parse_env_settings(items)
+    )
     with pytest.raises(ConfigError, match="'unknown_cost'"):
         Settings(env=["unknown_cost"]).env_settings()

@@ -46,8 +46,12 @@ def test_the_settings_and_their_ranges():
         EnvConfig.from_kwargs(planner_window_m=0.0)
     with pytest.raises(ConfigError, match="hallucination_node_spacing_m"):
         EnvConfig.from_kwargs(hallucination_node_spacing_m=-1.0)
-    assert EnvConfig.from_kwargs(hallucination_loop_closures=np.bool_(True)) \
-        .hallucination_loop_closures is True
+    assert (
+        EnvConfig.from_kwargs(
+            hallucination_loop_closures=np.bool_(True)
+        ).hallucination_loop_closures
+        is True
+    )
 
 
 # ------------------------------------------------------- (e) window and unknown, in an env
@@ -61,17 +65,19 @@ def corridor_env(tmp_path, free_to_x_m=None, **settings):
     cells[2:-2, 2:-2] = OCCUPIED
     cells[3:-3, 3:-3] = FREE
     yaml = save_map(OccupancyGrid(cells, 0.05, (-0.1, -0.1)), tmp_path / "corridor.yaml")
-    env = acslam_env.parallel_env(map=str(yaml), num_robots=1, max_time_s=30.0,
-                                  start_poses=[(5.0, 1.5, 0.0)], **settings)
+    env = acslam_env.parallel_env(
+        map=str(yaml), num_robots=1, max_time_s=30.0, start_poses=[(5.0, 1.5, 0.0)], **settings
+    )
     env.reset(seed=0)
     sim = env.unwrapped.sim
     robot = sim.robots[0]
     lmap = robot.map
     rows, cols = lmap.evidence.shape
     rc = np.stack(np.mgrid[0:rows, 0:cols], axis=-1).reshape(-1, 2)
-    world = transform_points(robot.world_from_local,
-                             cell_to_world(rc, lmap.resolution_m, lmap.origin_xy_m))
-    inside = ((world[:, 0] > 0) & (world[:, 0] < 60) & (world[:, 1] > 0) & (world[:, 1] < 3))
+    world = transform_points(
+        robot.world_from_local, cell_to_world(rc, lmap.resolution_m, lmap.origin_xy_m)
+    )
+    inside = (world[:, 0] > 0) & (world[:, 0] < 60) & (world[:, 1] > 0) & (world[:, 1] < 3)
     wall = inside & ((world[:, 1] < 0.05) | (world[:, 1] > 2.95))
     known = inside & (world[:, 0] <= (60 if free_to_x_m is None else free_to_x_m))
     evidence = np.zeros(rows * cols, dtype=np.int32)
@@ -134,9 +140,13 @@ def test_unknown_space_refused_with_an_infinite_unknown_cost(tmp_path):
 
 
 def test_the_servers_reward_with_closures_is_the_explicit_graphs():
-    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=240.0,
-                                  hallucination_loop_closures=True,
-                                  hallucination_node_spacing_m=0.5)
+    env = acslam_env.parallel_env(
+        map="small",
+        num_robots=1,
+        max_time_s=240.0,
+        hallucination_loop_closures=True,
+        hallucination_node_spacing_m=0.5,
+    )
     obs, infos = env.reset(seed=0)
     coordinator = policies.make("frontier")
     coordinator.reset(env)
@@ -164,6 +174,7 @@ def test_the_servers_reward_with_closures_is_the_explicit_graphs():
         path = cell_to_world(path_rc, lmap.resolution_m, origin)
         nodes = path[path_node_indices(path, node_spacing_m=0.5)]
         u, occ = unknown_and_occupied_fractions(grid, nodes, 1.5)
-        grown = hallucinated_graph(graph, path, u, RewardSpec(node_spacing_m=0.5),
-                                   occupied_fractions=occ)
+        grown = hallucinated_graph(
+            graph, path, u, RewardSpec(node_spacing_m=0.5), occupied_fractions=occ
+        )
         assert R[k, 0] == pytest.approx(d_optimality(*grown[:4]), rel=1e-10)

@@ -71,8 +71,9 @@ def _slam_style_plan(folder: Path) -> str:
     return str(save_map(grid, folder / "slam_style_hospital.yaml"))
 
 
-def _episodes(jobs: list[tuple[str, str, str, dict]], *, pinned: bool, threads: int | None,
-               hash_seed: int) -> dict:
+def _episodes(
+    jobs: list[tuple[str, str, str, dict]], *, pinned: bool, threads: int | None, hash_seed: int
+) -> dict:
     """Records of the episodes ``jobs`` (map label, map path, method, env settings) in a fresh
     process.
 
@@ -80,8 +81,7 @@ def _episodes(jobs: list[tuple[str, str, str, dict]], *, pinned: bool, threads: 
     PYTHONHASHSEED, so an order that hangs on string hashing (a set's) shows too.
     """
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONHASHSEED=str(hash_seed))
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                 "NUMBA_NUM_THREADS"):
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         env.pop(name, None)
         if threads is not None:
             env[name] = str(threads)
@@ -89,8 +89,9 @@ def _episodes(jobs: list[tuple[str, str, str, dict]], *, pinned: bool, threads: 
     command = [sys.executable, "-c", _RUNNER, json.dumps(spec)]
     if pinned:
         command = ["taskset", "-c", str(min(os.sched_getaffinity(0))), *command]
-    done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=600, check=False)
+    done = subprocess.run(
+        command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600, check=False
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout.splitlines()[-1])
 
@@ -103,24 +104,31 @@ def _differences(a: dict, b: dict) -> list[str]:
             x, y = a.get(label, {}).get(part), b.get(label, {}).get(part)
             if x == y:
                 continue
-            keys = sorted(k for k in set(x or {}) | set(y or {})
-                          if (x or {}).get(k) != (y or {}).get(k))
+            keys = sorted(
+                k for k in set(x or {}) | set(y or {}) if (x or {}).get(k) != (y or {}).get(k)
+            )
             out.append(f"{label}/{part}: {', '.join(keys)}")
     return out
 
 
 @pytest.mark.slow
 def test_episodes_replay_in_other_processes_pinned_and_threaded(tmp_path: Path) -> None:
-    maps = [("aws_hospital", shipped_map("aws_hospital")),
-            ("willow_garage", shipped_map("willow_garage")),
-            ("slam_style_hospital", _slam_style_plan(tmp_path))]
+    maps = [
+        ("aws_hospital", shipped_map("aws_hospital")),
+        ("willow_garage", shipped_map("willow_garage")),
+        ("slam_style_hospital", _slam_style_plan(tmp_path)),
+    ]
     # The paper's system too: its RRT detectors, mean shift, scan matcher, controller reward
     # and explore_lite's retargeting all draw from or order by the episode's state.
     jobs = [(label, path, "frontier", {}) for label, path in maps] + [
-        (label, path, method, {"profile": "ahmed2024"}) for label, path in maps[:2]
-        for method in ("acslam", "explore_lite")]
-    variants = {"unpinned, 2 threads": {"pinned": False, "threads": 2, "hash_seed": 1},
-                "unpinned, 1 thread": {"pinned": False, "threads": 1, "hash_seed": 2}}
+        (label, path, method, {"profile": "ahmed2024"})
+        for label, path in maps[:2]
+        for method in ("acslam", "explore_lite")
+    ]
+    variants = {
+        "unpinned, 2 threads": {"pinned": False, "threads": 2, "hash_seed": 1},
+        "unpinned, 1 thread": {"pinned": False, "threads": 1, "hash_seed": 2},
+    }
     if shutil.which("taskset"):
         variants["pinned to one CPU"] = {"pinned": True, "threads": None, "hash_seed": 3}
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -143,8 +151,15 @@ def test_an_episode_replays_in_one_process_with_one_opencv_thread_or_two(
 ) -> None:
     from evaluate.episode import Job, run_job
 
-    job = Job(map=_slam_style_plan(tmp_path), map_label="slam_style_hospital", robots=3,
-              coordination="async", method="frontier", seed=0, time_s=TIME_S)
+    job = Job(
+        map=_slam_style_plan(tmp_path),
+        map_label="slam_style_hospital",
+        robots=3,
+        coordination="async",
+        method="frontier",
+        seed=0,
+        time_s=TIME_S,
+    )
     records = []
     for threads in (2, 1):
         cv2.setNumThreads(threads)
@@ -186,7 +201,8 @@ def test_traversal_cost_is_the_same_at_any_offset_and_thread_count(
     for _ in range(12):
         r0, c0 = rng.integers(0, H // 3), rng.integers(0, W // 3)
         crop = np.ascontiguousarray(
-            ragged_cells[r0:r0 + rng.integers(60, H - r0), c0:c0 + rng.integers(60, W - c0)])
+            ragged_cells[r0 : r0 + rng.integers(60, H - r0), c0 : c0 + rng.integers(60, W - c0)]
+        )
         expected = traversal_cost(crop, 0.25, 0.05, 2.0, 0.3, 4.0)
         for offset in (1, 3, 8, 13, 32, 47):
             got = traversal_cost(_at_offset(crop, offset), 0.25, 0.05, 2.0, 0.3, 4.0)
@@ -206,13 +222,17 @@ def test_traversal_cost_is_the_float32_formula_on_exact_distances(
 
     obstacle = (ragged_cells != FREE) & (ragged_cells != UNKNOWN)
     exact = ndimage.distance_transform_edt(~obstacle).astype(np.float32)
-    for radius_m, clearance_m, clearance_cost in ((0.25, 0.3, 4.0), (0.2, 0.0, 0.0),
-                                                  (0.33, 0.17, 2.5)):
+    for radius_m, clearance_m, clearance_cost in (
+        (0.25, 0.3, 4.0),
+        (0.2, 0.0, 0.0),
+        (0.33, 0.17, 2.5),
+    ):
         radius_cells, band = radius_m / 0.05, clearance_m / 0.05
         expected = np.where(ragged_cells == UNKNOWN, np.float32(2.0), np.float32(1.0))
         if clearance_m:
             expected += np.float32(clearance_cost) * np.clip(
-                1.0 - (exact - radius_cells) / band, 0.0, 1.0)
+                1.0 - (exact - radius_cells) / band, 0.0, 1.0
+            )
         expected[exact <= radius_cells + 1e-4] = np.inf
         cost = traversal_cost(ragged_cells, radius_m, 0.05, 2.0, clearance_m, clearance_cost)
         assert cost.dtype == np.float32
@@ -229,14 +249,15 @@ def test_squared_distances_are_exact(limit: int | None) -> None:
         points = np.argwhere(feature)
         cap = (H + W if limit is None else limit) ** 2
         if len(points):
-            brute = ((rows[..., None] - points[:, 0]) ** 2
-                     + (cols[..., None] - points[:, 1]) ** 2).min(axis=2)
+            brute = (
+                (rows[..., None] - points[:, 0]) ** 2 + (cols[..., None] - points[:, 1]) ** 2
+            ).min(axis=2)
         else:
             brute = np.full((H, W), cap)
         got = squared_distance_cells(feature, limit)
         assert got.dtype == np.int64
         assert np.array_equal(got, np.minimum(brute, cap))
-    assert np.array_equal(distance_cells(np.eye(3, dtype=bool))[0], [0.0, 1.0, 2.0 ** 0.5])
+    assert np.array_equal(distance_cells(np.eye(3, dtype=bool))[0], [0.0, 1.0, 2.0**0.5])
 
 
 def test_alignment_error_is_the_same_with_one_opencv_thread_or_two(
@@ -286,10 +307,12 @@ def test_slam_style_grows_walls_raggedly_and_keeps_them(tmp_path: Path) -> None:
     assert np.all(np.isin(a.cells[plan.cells == FREE], (FREE, UNKNOWN)))
     lost = np.count_nonzero(a.cells == UNKNOWN) / np.count_nonzero(plan.cells == FREE)
     assert 0.005 < lost < 0.2
+
     # Distances to its walls take many more values than the plan's straight walls give.
     def values(cells: np.ndarray) -> int:
         sq = squared_distance_cells(cells != FREE, 12)
         return len(np.unique(sq[cells == FREE]))
+
     assert values(a.cells) >= values(plan.cells)
     # Saved as a map_server map, unknown reads as a wall.
     loaded = load_map(save_map(a, tmp_path / "plan.yaml"))

@@ -39,7 +39,8 @@ def _gen_settings():
 
 def test_settings_page_is_current():
     assert _page("settings.md") == _gen_settings().render(), (
-        "docs/settings.md is stale: run python docs/gen_settings.py")
+        "docs/settings.md is stale: run python docs/gen_settings.py"
+    )
 
 
 def test_every_setting_is_in_the_settings_page():
@@ -108,9 +109,8 @@ def test_every_model_has_an_evaluation_command_with_its_settings():
         settings = read_metadata(ROOT / "models" / name)["settings"]
 
         def after(flag, words=words):
-            rest = words[words.index(flag) + 1:]
-            return next(iter([rest[:i] for i, w in enumerate(rest) if w.startswith("--")]),
-                        rest)
+            rest = words[words.index(flag) + 1 :]
+            return next(iter([rest[:i] for i, w in enumerate(rest) if w.startswith("--")]), rest)
 
         assert after("--robots") == [str(settings["num_robots"])], name
         assert after("--coordination") == [settings["coordination"]], name
@@ -146,7 +146,8 @@ def test_env_card_shows_the_spaces_of_a_built_env():
 def test_profile_sources_cite_a_section_of_the_shipped_reference(setting):
     _, source = PROFILES["ahmed2024"][setting]
     assert source.startswith(REFERENCE + ", "), source
-    section = source[len(REFERENCE) + 2:].split(":")[0]
-    headings = re.findall(r"^## (.+)$", (ROOT / REFERENCE).read_text(encoding="utf-8"),
-                          re.MULTILINE)
+    section = source[len(REFERENCE) + 2 :].split(":")[0]
+    headings = re.findall(
+        r"^## (.+)$", (ROOT / REFERENCE).read_text(encoding="utf-8"), re.MULTILINE
+    )
     assert section in headings, f"{setting}: {section!r} is not a section of {REFERENCE}"

@@ -21,8 +21,7 @@ SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
 
 @pytest.mark.parametrize("coordination", ["async", "sync"])
 def test_parallel_api(coordination):
-    parallel_api_test(acslam_env.parallel_env(coordination=coordination, **SHORT),
-                      num_cycles=200)
+    parallel_api_test(acslam_env.parallel_env(coordination=coordination, **SHORT), num_cycles=200)
 
 
 def test_parallel_api_with_map_crop_and_odometry():
@@ -98,8 +97,7 @@ def test_spaces_cached_and_observations_inside():
 
 
 def test_async_serves_one_request_per_cycle_in_priority_order():
-    env = acslam_env.parallel_env(map="small", num_robots=3, coordination="async",
-                                  max_time_s=60.0)
+    env = acslam_env.parallel_env(map="small", num_robots=3, coordination="async", max_time_s=60.0)
     obs, _ = env.reset(seed=0)
     actions = {a: nearest_candidate(o) for a, o in obs.items()}
     assert all(a < env.wait_action for a in actions.values())
@@ -113,8 +111,7 @@ def test_async_serves_one_request_per_cycle_in_priority_order():
 
 
 def test_sync_waits_for_every_robot():
-    env = acslam_env.parallel_env(map="small", num_robots=2, coordination="sync",
-                                  max_time_s=300.0)
+    env = acslam_env.parallel_env(map="small", num_robots=2, coordination="sync", max_time_s=300.0)
     obs, _ = env.reset(seed=0)
     while env.agents:
         obs, *_ = env.step({a: nearest_candidate(o) for a, o in obs.items()})
@@ -174,7 +171,8 @@ def test_uncertainty_reward_is_the_change_of_log_d_optimality():
         _, rewards, *_ = weighted.step(actions)
         after = team()
         assert rewards["robot_0"] - plain_rewards["robot_0"] == pytest.approx(
-            weight * (after - before), rel=1e-9, abs=1e-9)
+            weight * (after - before), rel=1e-9, abs=1e-9
+        )
         changes.append(after - before)
         before = after
     # Odometry alone lowers the information per node; a loop closure raises it.
@@ -326,8 +324,9 @@ def test_missing_map_file_names_the_file(tmp_path):
 
 def test_start_pose_in_a_wall_is_rejected():
     with pytest.raises(ValueError, match="robot"):
-        acslam_env.parallel_env(map="small", num_robots=1,
-                                start_poses=((0.0, 0.0, 0.0),)).reset(seed=0)
+        acslam_env.parallel_env(map="small", num_robots=1, start_poses=((0.0, 0.0, 0.0),)).reset(
+            seed=0
+        )
 
 
 @pytest.mark.parametrize(
@@ -390,8 +389,12 @@ def test_same_seed_same_episode_in_separate_processes():
     import subprocess
     import sys
 
-    runs = [subprocess.run([sys.executable, "-c", EPISODE_DIGEST], capture_output=True,
-                           text=True, check=True).stdout for _ in range(2)]
+    runs = [
+        subprocess.run(
+            [sys.executable, "-c", EPISODE_DIGEST], capture_output=True, text=True, check=True
+        ).stdout
+        for _ in range(2)
+    ]
     assert runs[0] == runs[1] and len(runs[0].strip()) == 64
 
 
@@ -399,23 +402,28 @@ def test_import_stays_light():
     import subprocess
     import sys
 
-    code = ("import sys, acslam_env; heavy = [m for m in ('torch', 'stable_baselines3', "
-            "'matplotlib', 'ray') if m in sys.modules]; print(heavy)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
+    code = (
+        "import sys, acslam_env; heavy = [m for m in ('torch', 'stable_baselines3', "
+        "'matplotlib', 'ray') if m in sys.modules]; print(heavy)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == "[]"
 
 
 def test_server_path_lengths_charge_simulated_time():
-    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=60.0,
-                                  server_time_per_point_s=0.5)
+    env = acslam_env.parallel_env(
+        map="small", num_robots=1, max_time_s=60.0, server_time_per_point_s=0.5
+    )
     obs, _ = env.reset(seed=0)
     points = env.unwrapped.server.merged_points()
     n = len(points)
     assert n >= 2
     lengths = env.unwrapped.server.path_lengths_m("robot_0", points)
-    np.testing.assert_allclose(lengths, obs["robot_0"]["candidates"][:n, CandidateColumn.PATH_M],
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        lengths, obs["robot_0"]["candidates"][:n, CandidateColumn.PATH_M], rtol=1e-6
+    )
     assert env.unwrapped.server.points_evaluated == n
     start = env.sim.robots[0].true_pose.copy()
     env.step({"robot_0": nearest_candidate(obs["robot_0"])})
@@ -427,15 +435,20 @@ def test_server_path_lengths_charge_simulated_time():
 
 
 def test_rrt_detectors_join_the_candidate_table():
-    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=30.0,
-                                  frontier_detectors=("opencv", "rrt_global", "rrt_local"))
+    env = acslam_env.parallel_env(
+        map="small",
+        num_robots=2,
+        max_time_s=30.0,
+        frontier_detectors=("opencv", "rrt_global", "rrt_local"),
+    )
     obs, _ = env.reset(seed=0)
     env.step({a: nearest_candidate(o) for a, o in obs.items()})
     assert any(len(r.frontiers.rrt_points) for r in env.sim.robots)
     grid = env.sim.robots[0].map.to_grid()
     assert still_frontier(grid, env.sim.robots[0].frontiers.rrt_points).all()
-    only_rrt = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=30.0,
-                                       frontier_detectors=("rrt_global",))
+    only_rrt = acslam_env.parallel_env(
+        map="small", num_robots=1, max_time_s=30.0, frontier_detectors=("rrt_global",)
+    )
     obs, _ = only_rrt.reset(seed=0)
     obs, *_ = only_rrt.step({"robot_0": only_rrt.wait_action})
     assert obs["robot_0"]["candidates"][:, CandidateColumn.VALID].sum() > 0
@@ -444,8 +457,14 @@ def test_rrt_detectors_join_the_candidate_table():
 
 
 def test_estimated_map_merge_finds_the_frames_of_the_start_poses():
-    env = acslam_env.parallel_env(map="hospital", num_robots=2, max_time_s=60.0,
-                                  map_merge="estimated", slam="perfect", merge_period_s=5.0)
+    env = acslam_env.parallel_env(
+        map="hospital",
+        num_robots=2,
+        max_time_s=60.0,
+        map_merge="estimated",
+        slam="perfect",
+        merge_period_s=5.0,
+    )
     obs, infos = env.reset(seed=0)
     while env.agents and not infos["robot_1"]["map_merged"]:
         obs, _, _, _, infos = env.step({a: nearest_candidate(o) for a, o in obs.items()})
@@ -495,8 +514,9 @@ def test_candidate_columns_name_the_table_columns():
     assert (table[n:] == 0).all()
     # dx, dy: the candidate in the robot's heading frame, as far away as in the world frame.
     here = o["self"][1:3]
-    np.testing.assert_allclose(np.hypot(table[:n, C.DX], table[:n, C.DY]),
-                               np.hypot(*(xy - here).T), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(
+        np.hypot(table[:n, C.DX], table[:n, C.DY]), np.hypot(*(xy - here).T), rtol=1e-4, atol=1e-4
+    )
     allowed = np.flatnonzero(o["action_mask"][:-1])
     assert len(allowed) and (table[allowed, C.PATH_M] >= 0).all()
     assert ((table[:n, C.UNKNOWN] >= 0) & (table[:n, C.UNKNOWN] <= 1)).all()
@@ -516,8 +536,9 @@ def test_actions_missing_for_live_agents_are_an_error_naming_them():
     env = _small_env()
     with pytest.raises(ActionError) as err:
         env.step({"robot_0": env.wait_action})
-    assert str(err.value) == ("no action for live agent(s) robot_1: give every live agent an "
-                              "action (WAIT = 32)")
+    assert str(err.value) == (
+        "no action for live agent(s) robot_1: give every live agent an action (WAIT = 32)"
+    )
     with pytest.raises(ActionError, match=r"live agent\(s\) robot_0, robot_1"):
         env.step({})
 
@@ -526,8 +547,9 @@ def test_step_none_and_non_integer_actions_are_clear_errors():
     env = _small_env()
     with pytest.raises(ActionError) as err:
         env.step(None)
-    assert str(err.value) == ("step() takes a dict {agent: action} for every live agent "
-                              "(robot_0, robot_1), got NoneType")
+    assert str(err.value) == (
+        "step() takes a dict {agent: action} for every live agent (robot_0, robot_1), got NoneType"
+    )
     with pytest.raises(ActionError) as err:
         env.step({"robot_0": 1.5, "robot_1": 0})
     assert str(err.value) == "action for 'robot_0' must be an integer in [0, 32], got 1.5"
@@ -568,15 +590,17 @@ def test_state_holds_the_merged_map_and_every_robots_pose_goal_and_idle_flag():
     pose = env.sim.robots[1].est_world_pose
     (x0, y0), (w, h) = env.world.origin_xy_m, env.world.size_m
     x, y = (pose[0] - x0) / w, (pose[1] - y0) / h
-    np.testing.assert_allclose(robots[1], [x, y, np.cos(pose[2]), np.sin(pose[2]), x, y, 1.0, 0.0],
-                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(
+        robots[1], [x, y, np.cos(pose[2]), np.sin(pose[2]), x, y, 1.0, 0.0], rtol=1e-6, atol=1e-6
+    )
     env.step({a: nearest_candidate(o) for a, o in obs_of(env).items()})
     robots = env.state()[64:].reshape(2, 8)
     for i, robot in enumerate(env.sim.robots):
         assert robots[i, 6] == float(robot.idle)
         if not robot.idle:
-            np.testing.assert_allclose(robots[i, 4:6], (robot.goal_world_xy_m - (x0, y0)) / (w, h),
-                                       rtol=1e-6)
+            np.testing.assert_allclose(
+                robots[i, 4:6], (robot.goal_world_xy_m - (x0, y0)) / (w, h), rtol=1e-6
+            )
 
 
 def obs_of(env):
@@ -589,8 +613,7 @@ def test_human_rendering_without_a_display_warns_once_and_never_sleeps(monkeypat
 
     matplotlib.use("Agg")
     monkeypatch.setattr(plt, "pause", lambda *_: pytest.fail("slept without a display"))
-    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=5.0,
-                                  render_mode="human")
+    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=5.0, render_mode="human")
     with pytest.warns(UserWarning, match="render_mode='human' shows nothing"):
         env.reset(seed=0)
     with warnings.catch_warnings():

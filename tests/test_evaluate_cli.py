@@ -14,8 +14,11 @@ TIME_S = 20.0
 
 
 def _identity(maps=("hospital",), seeds=3, time_s=300.0):
-    return sweep_identity(build_jobs(list(maps), [3], ["sync", "async"],
-                                     ["frontier", "mags", "acslam"], seeds, time_s))
+    return sweep_identity(
+        build_jobs(
+            list(maps), [3], ["sync", "async"], ["frontier", "mags", "acslam"], seeds, time_s
+        )
+    )
 
 
 def test_a_default_folder_is_named_by_the_sweep():
@@ -32,8 +35,21 @@ def test_a_default_folder_is_named_by_the_sweep():
 def test_two_sweeps_without_out_both_run(tmp_path, monkeypatch, capsys):
     """The README's own example after the Quick start: no refusal."""
     monkeypatch.chdir(tmp_path)
-    base = ["--maps", "small", "--robots", "2", "--coordination", "async", "--methods",
-            "frontier", "--seeds", "1", "--workers", "0", "--no-progress"]
+    base = [
+        "--maps",
+        "small",
+        "--robots",
+        "2",
+        "--coordination",
+        "async",
+        "--methods",
+        "frontier",
+        "--seeds",
+        "1",
+        "--workers",
+        "0",
+        "--no-progress",
+    ]
     assert cli.main([*base, "--time", str(TIME_S)]) == 0
     assert cli.main([*base, "--time", str(TIME_S / 2)]) == 0
     folders = sorted(p.name for p in (tmp_path / "out" / "evaluate").iterdir())
@@ -42,15 +58,35 @@ def test_two_sweeps_without_out_both_run(tmp_path, monkeypatch, capsys):
     assert "0 episodes run (0 failed), 1 already done" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize(("methods", "status", "said"), [
-    (["frontier", "rl:missing.zip"], cli.EXIT_SOME_FAILED, "error: 1 of the sweep's 2"),
-    (["rl:missing.zip"], cli.EXIT_ALL_FAILED, "error: every one of the sweep's 1"),
-])
-def test_failed_episodes_give_a_status_a_script_can_check(tmp_path, capsys, methods, status,
-                                                           said):
-    rc = cli.main(["--maps", "small", "--robots", "2", "--coordination", "async", "--methods",
-                   *methods, "--seeds", "1", "--time", str(TIME_S), "--workers", "0",
-                   "--no-progress", "--out", str(tmp_path)])
+@pytest.mark.parametrize(
+    ("methods", "status", "said"),
+    [
+        (["frontier", "rl:missing.zip"], cli.EXIT_SOME_FAILED, "error: 1 of the sweep's 2"),
+        (["rl:missing.zip"], cli.EXIT_ALL_FAILED, "error: every one of the sweep's 1"),
+    ],
+)
+def test_failed_episodes_give_a_status_a_script_can_check(tmp_path, capsys, methods, status, said):
+    rc = cli.main(
+        [
+            "--maps",
+            "small",
+            "--robots",
+            "2",
+            "--coordination",
+            "async",
+            "--methods",
+            *methods,
+            "--seeds",
+            "1",
+            "--time",
+            str(TIME_S),
+            "--workers",
+            "0",
+            "--no-progress",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == status
     assert said in capsys.readouterr().err
 
@@ -59,9 +95,15 @@ def test_help_shows_the_defaults_the_exit_statuses_and_the_method_syntax(capsys)
     with pytest.raises(SystemExit):
         cli.main(["--help"])
     text = " ".join(capsys.readouterr().out.split())
-    for part in ("quick: hospital", "quick: frontier mags acslam", "quick: 3)",
-                 "mags:candidates=merged", "3 some episodes of the sweep failed",
-                 "4 every episode failed", "out/evaluate/PRESET-MAPS-HASH"):
+    for part in (
+        "quick: hospital",
+        "quick: frontier mags acslam",
+        "quick: 3)",
+        "mags:candidates=merged",
+        "3 some episodes of the sweep failed",
+        "4 every episode failed",
+        "out/evaluate/PRESET-MAPS-HASH",
+    ):
         assert part in text, part
 
 

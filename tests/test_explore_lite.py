@@ -27,8 +27,12 @@ class FakeEnv:
     def __init__(self, xy, radius_px, own=None):
         self.config = SimpleNamespace(coordination="async", num_robots=1, server_capacity=1)
         self.possible_agents = ["robot_0"]
-        self.decision = SimpleNamespace(retarget=False, candidates=SimpleNamespace(
-            xy_m=np.asarray(xy, float), radius_px=np.asarray(radius_px, float)))
+        self.decision = SimpleNamespace(
+            retarget=False,
+            candidates=SimpleNamespace(
+                xy_m=np.asarray(xy, float), radius_px=np.asarray(radius_px, float)
+            ),
+        )
         self.sim = SimpleNamespace(world=SimpleNamespace(resolution_m=RES_M))
         self.server = FakeServer(own or {"robot_0": list(range(len(xy)))})
 
@@ -44,9 +48,13 @@ def obs_for(k_max, allowed):
     mask = np.zeros(k_max + 1, np.int8)
     mask[-1] = 1
     mask[list(allowed)] = 1
-    return {"robot_0": {"candidates": np.zeros((k_max, 8), np.float32),
-                        "self": np.array([1, 0, 0, 1, 0, 0, 0, 0], np.float32),
-                        "action_mask": mask}}
+    return {
+        "robot_0": {
+            "candidates": np.zeros((k_max, 8), np.float32),
+            "self": np.array([1, 0, 0, 1, 0, 0, 0, 0], np.float32),
+            "action_mask": mask,
+        }
+    }
 
 
 # A at 1 m, radius 10 px (size 2 · 10 · 0.05 = 1 m): cost 3 · 1 - 1 = 2.
@@ -71,10 +79,13 @@ def test_cost_is_three_times_distance_minus_size_by_hand():
     assert coordinator.act(obs_for(6, [0, 1, 2]), {}) == {"robot_0": 0}
 
 
-@pytest.mark.parametrize(("failed_xy", "expected"), [
-    ((2.1, 0.0), 0),  # within 5 cells (0.25 m) of B: B is blacklisted, A is next
-    ((2.3, 0.0), 1),  # 0.3 m away: B is not blacklisted
-])
+@pytest.mark.parametrize(
+    ("failed_xy", "expected"),
+    [
+        ((2.1, 0.0), 0),  # within 5 cells (0.25 m) of B: B is blacklisted, A is next
+        ((2.3, 0.0), 1),  # 0.3 m away: B is not blacklisted
+    ],
+)
 def test_a_goal_that_ended_unreached_is_blacklisted(failed_xy, expected):
     env = FakeEnv(XY, RADIUS_PX)
     coordinator = policies.make("explore_lite")
@@ -100,8 +111,13 @@ def test_bad_parameters_are_rejected():
 
 
 def test_explore_lite_explores_and_pays_no_server_time():
-    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=60.0,
-                                  server_time_per_request_s=6.7, server_time_per_point_s=2.4)
+    env = acslam_env.parallel_env(
+        map="small",
+        num_robots=2,
+        max_time_s=60.0,
+        server_time_per_request_s=6.7,
+        server_time_per_point_s=2.4,
+    )
     obs, infos = env.reset(seed=0)
     coordinator = policies.make("explore_lite")
     coordinator.reset(env)

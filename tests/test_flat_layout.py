@@ -11,8 +11,7 @@ from pettingzoo.test import parallel_api_test
 import acslam_env
 from acslam_env.wrappers import FlatLayout, MultiMapEnv, flat_space
 
-FAST = {"map": "small", "num_robots": 2, "max_time_s": 30.0, "slam": "perfect",
-        "lidar_beams": 90}
+FAST = {"map": "small", "num_robots": 2, "max_time_s": 30.0, "slam": "perfect", "lidar_beams": 90}
 K = 32  # max_candidates
 
 
@@ -34,8 +33,9 @@ def test_flat_observation_is_the_env_observation_in_order():
     flat, _ = env.reset(seed=3)
     plain, _ = acslam_env.parallel_env(**FAST, obs_map_crop_px=4).reset(seed=3)
     for agent, o in plain.items():
-        expected = np.concatenate([o["candidates"].ravel(), o["self"],
-                                   o["map"].ravel().astype(np.float32) / 255.0])
+        expected = np.concatenate(
+            [o["candidates"].ravel(), o["self"], o["map"].ravel().astype(np.float32) / 255.0]
+        )
         np.testing.assert_allclose(flat[agent]["observation"], expected, rtol=1e-6)
         np.testing.assert_array_equal(flat[agent]["action_mask"], o["action_mask"])
         assert env.observation_space(agent).contains(flat[agent])
@@ -46,8 +46,9 @@ def test_flat_observation_is_the_env_observation_in_order():
 
 
 def test_flat_layout_wraps_the_multi_map_env_and_names_a_wrong_space():
-    env = FlatLayout(MultiMapEnv(["small", "procedural"], **{k: v for k, v in FAST.items()
-                                                              if k != "map"}))
+    env = FlatLayout(
+        MultiMapEnv(["small", "procedural"], **{k: v for k, v in FAST.items() if k != "map"})
+    )
     obs, _ = env.reset(seed=0)
     assert obs["robot_0"]["observation"].shape == (K * 8 + 8,)
     with pytest.raises(ValueError, match="a Dict with candidates, self, action_mask"):
@@ -64,8 +65,16 @@ def _ppo(env, seed=0):
     torch.set_num_threads(1)
     venv = sb3_vec_env(env, num_envs=2)
     assert venv.num_envs == 4  # 2 copies x 2 robots
-    model = PPO("MultiInputPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=seed,
-                device="cpu", policy_kwargs={"net_arch": [16]})
+    model = PPO(
+        "MultiInputPolicy",
+        venv,
+        n_steps=8,
+        batch_size=16,
+        n_epochs=1,
+        seed=seed,
+        device="cpu",
+        policy_kwargs={"net_arch": [16]},
+    )
     model.learn(64)
     assert model.num_timesteps == 64
     return torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach()

@@ -136,8 +136,11 @@ def test_any_other_cell_value_is_an_obstacle_in_any_integer_dtype():
     expected[20:23, 20:23] = OCCUPIED
     expected[30, 30] = OCCUPIED
     reference = detect_frontiers(expected)
-    for found in (detect_frontiers(cells), detect_frontiers(cells.astype(np.int64)),
-                  detect_frontiers(np.asfortranarray(cells))):
+    for found in (
+        detect_frontiers(cells),
+        detect_frontiers(cells.astype(np.int64)),
+        detect_frontiers(np.asfortranarray(cells)),
+    ):
         np.testing.assert_array_equal(found[0], reference[0])
         np.testing.assert_array_equal(found[1], reference[1])
 
@@ -199,9 +202,12 @@ def test_a_full_table_keeps_a_fair_share_of_each_robots_own_frontiers():
     np.testing.assert_array_equal(table.xy_m[:27], big[:27])
     np.testing.assert_array_equal(table.xy_m[27:], small)
     # When everything fits, nothing is reserved: every row, in the table's order.
-    roomy = candidate_table([big, small], [np.full(40, 9.0), np.zeros(5)], [],
-                            _table_config(max_candidates=64, candidate_merge_radius_m=0.5,
-                                          blacklist_radius_m=0.0))
+    roomy = candidate_table(
+        [big, small],
+        [np.full(40, 9.0), np.zeros(5)],
+        [],
+        _table_config(max_candidates=64, candidate_merge_radius_m=0.5, blacklist_radius_m=0.0),
+    )
     np.testing.assert_array_equal(roomy.xy_m, np.vstack([big, small]))
 
 

@@ -31,9 +31,13 @@ ROBOTS = 3
 TIME_S = 90.0
 COMPARED = ("metrics", "series", "robots", "management")
 
-JOBS = [Job(map=m, map_label=m, robots=ROBOTS, coordination=c, method=method, seed=seed,
-            time_s=TIME_S)
-        for m in PRESETS for c in COORDINATIONS for method in METHODS for seed in SEEDS]
+JOBS = [
+    Job(map=m, map_label=m, robots=ROBOTS, coordination=c, method=method, seed=seed, time_s=TIME_S)
+    for m in PRESETS
+    for c in COORDINATIONS
+    for method in METHODS
+    for seed in SEEDS
+]
 
 
 def _replay(job: Job) -> dict:

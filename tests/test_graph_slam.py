@@ -20,8 +20,9 @@ def test_odometry_covariance_of_a_straight_move_by_hand():
     cov = odometry_covariance(np.array([d, 0.0, 0.0]), ALPHAS)
     # δrot1 = δrot2 = 0, δtrans = d: var(trans) = α3 d², var(rot1) = var(rot2) = α2 d².
     # x = t cos(rot1): dx/dt = 1; y = t sin(rot1): dy/drot1 = d; yaw = rot1 + rot2.
-    np.testing.assert_allclose(np.diag(cov), [0.03 * d**2, d**2 * 0.002 * d**2,
-                                              2 * 0.002 * d**2], rtol=1e-12)
+    np.testing.assert_allclose(
+        np.diag(cov), [0.03 * d**2, d**2 * 0.002 * d**2, 2 * 0.002 * d**2], rtol=1e-12
+    )
     assert cov[1, 2] == pytest.approx(d * 0.002 * d**2)
     assert np.allclose(odometry_covariance(np.zeros(3), ALPHAS), 0.0)
 
@@ -47,8 +48,9 @@ def _square_loop(side_m=4.0, step_m=0.1, laps=2):
 
 
 def test_keyframes_follow_travel_and_rotation():
-    spec = SlamSpec.from_config(EnvConfig(), mode="odometry", keyframe_distance_m=0.45,
-                                keyframe_rotation_rad=1.0)
+    spec = SlamSpec.from_config(
+        EnvConfig(), mode="odometry", keyframe_distance_m=0.45, keyframe_rotation_rad=1.0
+    )
     slam = GraphSLAM(spec, np.array([1.0, 2.0, 0.3]))
     rng = np.random.default_rng(0)
     _drive(slam, np.zeros(3), [], rng)
@@ -84,8 +86,7 @@ def test_loop_closures_cut_the_trajectory_error():
 
 def test_no_closure_without_footprint_overlap_or_with_zero_probability():
     slam = GraphSLAM(SlamSpec.from_config(EnvConfig()), np.zeros(3))
-    _drive(slam, np.zeros(3), _square_loop(), np.random.default_rng(3),
-           overlap=lambda a, b: False)
+    _drive(slam, np.zeros(3), _square_loop(), np.random.default_rng(3), overlap=lambda a, b: False)
     assert slam.graph.num_loop_closures == 0
     slam = GraphSLAM(SlamSpec.from_config(EnvConfig(), loop_closure_probability=0.0), np.zeros(3))
     _drive(slam, np.zeros(3), _square_loop(), np.random.default_rng(3))
@@ -101,8 +102,7 @@ def test_perfect_mode_estimate_is_the_truth_in_the_robot_frame():
 
 
 def test_env_map_is_its_keyframe_scans_at_their_corrected_poses():
-    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=400.0,
-                                  slam="pose_graph")
+    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=400.0, slam="pose_graph")
     obs, _ = env.reset(seed=0)
     checks = []
     original = env.sim.correct_map
@@ -114,14 +114,17 @@ def test_env_map_is_its_keyframe_scans_at_their_corrected_poses():
         placed = np.array(robot.scan_poses)
         # Each scan sits within the tolerance of its optimised keyframe ...
         delta = placed - slam.graph.poses
-        shift_m = (np.hypot(delta[:, 0], delta[:, 1])
-                   + env.config.lidar_range_m * np.abs(wrap_angle(delta[:, 2])))
+        shift_m = np.hypot(delta[:, 0], delta[:, 1]) + env.config.lidar_range_m * np.abs(
+            wrap_angle(delta[:, 2])
+        )
         # ... and the map is exactly the sum of the scans where they sit.
         expected = LogOddsMap(lmap.evidence.shape, lmap.resolution_m, lmap.origin_xy_m)
         for pose, (ranges, hits) in zip(placed, slam.keyframe_scans, strict=True):
             expected.integrate(pose, env.sim.lidar.angles_rad, ranges, hits)
-        checks.append(np.array_equal(lmap.evidence, expected.evidence)
-                      and bool((shift_m <= tolerance_m + 1e-9).all()))
+        checks.append(
+            np.array_equal(lmap.evidence, expected.evidence)
+            and bool((shift_m <= tolerance_m + 1e-9).all())
+        )
 
     env.sim.correct_map = correct_and_check
     while env.agents and not checks:
@@ -130,8 +133,9 @@ def test_env_map_is_its_keyframe_scans_at_their_corrected_poses():
     assert checks, "no loop closure in 400 s"
     assert all(checks)
     # After the optimisation the estimate is the corrected last keyframe.
-    np.testing.assert_allclose(env.sim.robots[0].slam.pose[:2], env.sim.robots[0].est_pose[:2],
-                               atol=0.5)
+    np.testing.assert_allclose(
+        env.sim.robots[0].slam.pose[:2], env.sim.robots[0].est_pose[:2], atol=0.5
+    )
 
 
 def test_infos_report_ate_and_closures():
@@ -140,8 +144,9 @@ def test_infos_report_ate_and_closures():
     assert env.config.slam == "pose_graph"
     assert infos["robot_0"]["ate_m"] == 0.0 and infos["robot_0"]["loop_closures"] == 0
     while env.agents:
-        obs, _, _, _, infos = env.step({a: int(np.flatnonzero(o["action_mask"])[0])
-                                        for a, o in obs.items()})
+        obs, _, _, _, infos = env.step(
+            {a: int(np.flatnonzero(o["action_mask"])[0]) for a, o in obs.items()}
+        )
     errors = np.concatenate([r.slam.trajectory_error_m() for r in env.sim.robots])
     assert infos["robot_0"]["team_ate_m"] == pytest.approx(np.sqrt(np.mean(errors**2)))
     assert infos["robot_1"]["ate_m"] > 0.0
@@ -150,8 +155,10 @@ def test_infos_report_ate_and_closures():
 def test_the_pose_graph_solver_setting_reaches_the_optimiser():
     """``pose_graph_solver`` (EnvConfig) is the solver of every optimisation: ldlt drives the
     loop to the SuperLU run's poses within the solvers' rounding; a name it lacks is an error."""
-    assert EnvConfig.__dataclass_fields__["pose_graph_solver"].metadata["choices"] == \
-        POSE_GRAPH_SOLVERS
+    assert (
+        EnvConfig.__dataclass_fields__["pose_graph_solver"].metadata["choices"]
+        == POSE_GRAPH_SOLVERS
+    )
     assert EnvConfig().pose_graph_solver == "superlu"
     poses = {}
     for solver in POSE_GRAPH_SOLVERS:

@@ -41,8 +41,7 @@ def without_timing(record: dict) -> dict:
 
 
 def test_a_record_holds_the_settings_metrics_and_series():
-    record, cells = run_job(Job("small", "small", 2, "async", "acslam", 0, TIME_S,
-                                    save_map=True))
+    record, cells = run_job(Job("small", "small", 2, "async", "acslam", 0, TIME_S, save_map=True))
     assert record["status"] == "ok" and record["error"] is None
     assert record["job"]["method"] == "acslam" and record["settings"]["env"]["num_robots"] == 2
     m = record["metrics"]
@@ -60,8 +59,19 @@ def test_a_record_holds_the_settings_metrics_and_series():
 
 
 def test_a_record_on_a_paper_map_holds_the_paper_scripts_measures():
-    record, cells = run_job(Job("willow_garage", "willow_garage", 2, "async", "frontier", 0,
-                                TIME_S, env={"start_layout": "paper"}, save_map=True))
+    record, cells = run_job(
+        Job(
+            "willow_garage",
+            "willow_garage",
+            2,
+            "async",
+            "frontier",
+            0,
+            TIME_S,
+            env={"start_layout": "paper"},
+            save_map=True,
+        )
+    )
     assert record["status"] == "ok", record.get("traceback")
     m, series = record["metrics"], record["series"]
     known = np.count_nonzero((cells == FREE) | (cells == OCCUPIED))
@@ -103,8 +113,12 @@ def test_a_failing_episode_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert "Traceback" in failed["traceback"]
     # Kept on a rerun, run again when asked.
     assert run_sweep(jobs, tmp_path, workers=0, progress=False).ran == 0
-    assert run_sweep(jobs, tmp_path, workers=0, progress=False, retry_failed=True,
-                     log=lambda _: None).ran == 1
+    assert (
+        run_sweep(
+            jobs, tmp_path, workers=0, progress=False, retry_failed=True, log=lambda _: None
+        ).ran
+        == 1
+    )
 
 
 def test_same_seed_in_a_worker_process_gives_the_same_record(tmp_path):
@@ -125,8 +139,10 @@ class _KillsItsWorker(policies.FrontierCoordinator):
         os._exit(1)
 
 
-@pytest.mark.skipif(multiprocessing.get_start_method() != "fork",
-                    reason="the test coordinator reaches the workers by fork")
+@pytest.mark.skipif(
+    multiprocessing.get_start_method() != "fork",
+    reason="the test coordinator reaches the workers by fork",
+)
 def test_a_dying_worker_is_retried_then_recorded(tmp_path, monkeypatch):
     # Registered for this test only: the registry is the package's, shared by every test.
     monkeypatch.setattr(policies, "_REGISTRY", dict(policies._REGISTRY))
@@ -154,8 +170,9 @@ def test_a_failed_write_names_the_folder_and_keeps_the_records(tmp_path, monkeyp
 
     def full_disk(self, record, kept):
         if calls:
-            raise OutputError(f"cannot write the sweep's output in {self.out_dir}: No space "
-                              "left on device")
+            raise OutputError(
+                f"cannot write the sweep's output in {self.out_dir}: No space left on device"
+            )
         calls.append(record)
         real_append(self, record, kept)
 
@@ -168,16 +185,49 @@ def test_a_failed_write_names_the_folder_and_keeps_the_records(tmp_path, monkeyp
 
 def test_the_command_line_runs_a_sweep_and_the_report_rebuilds(tmp_path, capsys):
     out = tmp_path / "out"
-    rc = cli.main(["--maps", "small", str(tmp_path / "missing.yaml"), "--robots", "2",
-                   "--coordination", "async", "--methods", "frontier", "acslam", "--seeds", "2",
-                   "--time", str(TIME_S), "--workers", "0", "--out", str(out), "--no-progress"])
+    rc = cli.main(
+        [
+            "--maps",
+            "small",
+            str(tmp_path / "missing.yaml"),
+            "--robots",
+            "2",
+            "--coordination",
+            "async",
+            "--methods",
+            "frontier",
+            "acslam",
+            "--seeds",
+            "2",
+            "--time",
+            str(TIME_S),
+            "--workers",
+            "0",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     report = (out / "report.md").read_text()
-    for part in ("## Claims", "acslam covers more than frontier", "Mann-Whitney",
-                 "PER_UNK usage", "RAD usage", "Table III", "paper_compat", "missing.yaml"):
+    for part in (
+        "## Claims",
+        "acslam covers more than frontier",
+        "Mann-Whitney",
+        "PER_UNK usage",
+        "RAD usage",
+        "Table III",
+        "paper_compat",
+        "missing.yaml",
+    ):
         assert part in report
-    for figure in ("coverage_over_time.png", "final_coverage.png", "frontier_points.png",
-                   "maps_small.png", "map_images/truth_small.png"):
+    for figure in (
+        "coverage_over_time.png",
+        "final_coverage.png",
+        "frontier_points.png",
+        "maps_small.png",
+        "map_images/truth_small.png",
+    ):
         assert (out / figure).exists(), figure
     (out / "report.md").unlink()
     assert cli.main(["report", str(out)]) == 0
@@ -195,16 +245,18 @@ def test_bad_settings_are_clear_errors(capsys):
     assert parse_method("rl:models/ppo.zip") == ("rl", {"path": "models/ppo.zip"})
     assert parse_method("acslam") == ("acslam", {})
     assert parse_method("mags:candidates=merged") == ("mags", {"candidates": "merged"})
-    assert parse_method("acslam:max_pts=5,per_unk=0.6") == ("acslam",
-                                                           {"max_pts": 5, "per_unk": 0.6})
+    assert parse_method("acslam:max_pts=5,per_unk=0.6") == (
+        "acslam",
+        {"max_pts": 5, "per_unk": 0.6},
+    )
     with pytest.raises(ConfigError, match="NAME:PATH"):
         parse_method("rl:")
     assert cli.main(["--methods", "nope", "--no-progress"]) == 2
     assert "unknown coordinator" in capsys.readouterr().err
     # --env: values read as JSON, checked against the env's settings before any episode runs.
-    assert cli.parse_env_settings(['frontier_detectors=["opencv","rrt_global"]', "slam=odometry",
-                                   "unknown_cost=3"]) == {
-        "frontier_detectors": ["opencv", "rrt_global"], "slam": "odometry", "unknown_cost": 3}
+    assert cli.parse_env_settings(
+        ['frontier_detectors=["opencv","rrt_global"]', "slam=odometry", "unknown_cost=3"]
+    ) == {"frontier_detectors": ["opencv", "rrt_global"], "slam": "odometry", "unknown_cost": 3}
     with pytest.raises(ConfigError, match="NAME=VALUE"):
         cli.parse_env_settings(["unknown_cost"])
     with pytest.raises(ConfigError, match=r"unknown setting 'unknown_cots' \(did you mean"):
@@ -239,6 +291,7 @@ def test_ray_backend_runs_the_episode_function(tmp_path, monkeypatch):
     def remote(**options):
         def wrap(fn):
             return types.SimpleNamespace(remote=lambda *a: Ref(fn(*a)))
+
         return wrap
 
     fake.remote = remote
@@ -264,9 +317,17 @@ def test_statistics_against_hand_values():
 def test_wall_time_of_a_resumed_sweep_leaves_out_the_gap():
     # Two workers overlapping in [0, 15], then, after a 5 s gap, a resumed run in [20, 25].
     assert busy_time_s([(20, 25), (0, 10), (5, 15), (21, 22)]) == 20.0
-    records = [{"timing": {"started_at": f"2026-01-01T00:00:{s:02d}+00:00", "wall_s": w,
-                           "host": "h", "pid": pid}}
-               for s, w, pid in [(0, 10.0, 1), (5, 10.0, 2), (20, 5.0, 3)]]
+    records = [
+        {
+            "timing": {
+                "started_at": f"2026-01-01T00:00:{s:02d}+00:00",
+                "wall_s": w,
+                "host": "h",
+                "pid": pid,
+            }
+        }
+        for s, w, pid in [(0, 10.0, 1), (5, 10.0, 2), (20, 5.0, 3)]
+    ]
     line = compute_line(records)
     assert "in 3 worker processes" in line
     assert "25 s of worker time" in line and "20 s of wall time" in line  # not "0.01 h"
@@ -274,14 +335,22 @@ def test_wall_time_of_a_resumed_sweep_leaves_out_the_gap():
 
 def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
     def record(coverage, management=None):
-        return {"metrics": {"coverage": coverage, "ssim_paper_compat": 0.5,
-                            "rmse_paper_compat": 40.0}, "management": management}
+        return {
+            "metrics": {"coverage": coverage, "ssim_paper_compat": 0.5, "rmse_paper_compat": 40.0},
+            "management": management,
+        }
 
-    managed = {"points_before": [10, 10], "points_after": [2, 3],
-               "per_unk": [60.0, 40.0], "rad_m": [1.0, 1.5]}
-    groups = {("aws_hospital", 3, "async", "", "acslam"): [record(0.9, managed)],
-              ("aws_hospital", 3, "async", "", "mags"): [record(0.8)],
-              ("aws_hospital", 3, "async", "", "frontier"): [record(0.7)]}
+    managed = {
+        "points_before": [10, 10],
+        "points_after": [2, 3],
+        "per_unk": [60.0, 40.0],
+        "rad_m": [1.0, 1.5],
+    }
+    groups = {
+        ("aws_hospital", 3, "async", "", "acslam"): [record(0.9, managed)],
+        ("aws_hospital", 3, "async", "", "mags"): [record(0.8)],
+        ("aws_hospital", 3, "async", "", "frontier"): [record(0.7)],
+    }
     rows = [line for line in paper_comparison(groups) if line.startswith("| aws")]
     # 90 - (80 + 70) / 2 = +15 pp; 1 - 5 / 20 = 75 % cut; one request at 60 %, one at 40 %.
     assert rows[0].endswith("| +7.5 | +15.0 |")
@@ -298,13 +367,13 @@ def test_the_paper_comparison_sets_hand_values_beside_the_published_ones():
 
 def test_the_paper_coverage_table_reads_the_series_at_600_and_1200_s():
     def record(time_s, series_time, coverage, paper):
-        return {"job": {"time_s": time_s},
-                "metrics": {"coverage": coverage[-1], "coverage_paper": paper[-1]},
-                "series": {"time_s": series_time, "coverage": coverage,
-                           "coverage_paper": paper}}
+        return {
+            "job": {"time_s": time_s},
+            "metrics": {"coverage": coverage[-1], "coverage_paper": paper[-1]},
+            "series": {"time_s": series_time, "coverage": coverage, "coverage_paper": paper},
+        }
 
-    full = record(1200.0, [0.0, 590.0, 610.0, 1200.0], [0.1, 0.5, 0.7, 0.9],
-                  [0.2, 0.6, 0.8, 1.05])
+    full = record(1200.0, [0.0, 590.0, 610.0, 1200.0], [0.1, 0.5, 0.7, 0.9], [0.2, 0.6, 0.8, 1.05])
     # Interpolated between the samples around 600 s; at 1200 s the last sample.
     assert series_at(full, "coverage", 600.0) == pytest.approx(0.6)
     assert series_at(full, "coverage_paper", 600.0) == pytest.approx(0.7)
@@ -314,58 +383,91 @@ def test_the_paper_coverage_table_reads_the_series_at_600_and_1200_s():
     assert series_at(ended, "coverage", 1200.0) == pytest.approx(0.95)
     short = record(300.0, [0.0, 300.0], [0.1, 0.4], [0.2, 0.5])
     assert series_at(short, "coverage", 600.0) is None  # it never ran that long
-    assert series_at({"job": {"time_s": 1200.0}, "series": {"time_s": [0.0]}}, "coverage_paper",
-                     600.0) is None
+    assert (
+        series_at({"job": {"time_s": 1200.0}, "series": {"time_s": [0.0]}}, "coverage_paper", 600.0)
+        is None
+    )
 
     groups = {("willow_garage", 3, "async", "", "acslam"): [full, ended]}
     rows = [line for line in paper_coverage_table(groups) if line.startswith("| willow")]
     # Means over the two seeds (ended: 600 s interpolated between 0 and 800 s).
     at_600 = (0.6 + (0.1 + 0.85 * 600 / 800)) / 2, (0.7 + (0.2 + 0.8 * 600 / 800)) / 2
-    assert rows[0].startswith(f"| willow_garage | 3 | async | acslam | 2 | "
-                              f"{100 * at_600[0]:.1f} ± ")
+    assert rows[0].startswith(
+        f"| willow_garage | 3 | async | acslam | 2 | {100 * at_600[0]:.1f} ± "
+    )
     assert f"| {100 * at_600[1]:.1f} ± " in rows[0]
     assert rows[0].endswith("| 92.5 ± 3.5 | 102.5 ± 3.5 |")  # at the end: 90, 95 and 105, 100
-    assert paper_coverage_table({("small", 2, "async", "", "frontier"): [
-        {"job": {"time_s": 20.0}, "metrics": {"coverage": 0.5}}]}) == []
+    assert (
+        paper_coverage_table(
+            {
+                ("small", 2, "async", "", "frontier"): [
+                    {"job": {"time_s": 20.0}, "metrics": {"coverage": 0.5}}
+                ]
+            }
+        )
+        == []
+    )
 
 
 def test_the_paper_comparison_gives_the_coverage_gain_by_the_papers_measure_too():
     def record(coverage, paper, ssim_cropped):
-        return {"metrics": {"coverage": coverage, "coverage_paper": paper,
-                            "ssim_paper_compat": 0.5, "rmse_paper_compat": 40.0,
-                            "ssim_paper_compat_cropped": ssim_cropped,
-                            "rmse_paper_compat_cropped": 50.0}}
+        return {
+            "metrics": {
+                "coverage": coverage,
+                "coverage_paper": paper,
+                "ssim_paper_compat": 0.5,
+                "rmse_paper_compat": 40.0,
+                "ssim_paper_compat_cropped": ssim_cropped,
+                "rmse_paper_compat_cropped": 50.0,
+            }
+        }
 
-    groups = {("aws_hospital", 3, "async", "", "acslam"): [record(0.9, 1.02, 0.6)],
-              ("aws_hospital", 3, "async", "", "mags"): [record(0.8, 0.9, 0.7)],
-              ("aws_hospital", 3, "async", "", "frontier"): [record(0.7, 0.7, 0.3)]}
+    groups = {
+        ("aws_hospital", 3, "async", "", "acslam"): [record(0.9, 1.02, 0.6)],
+        ("aws_hospital", 3, "async", "", "mags"): [record(0.8, 0.9, 0.7)],
+        ("aws_hospital", 3, "async", "", "frontier"): [record(0.7, 0.7, 0.3)],
+    }
     rows = [line for line in paper_comparison(groups) if line.startswith("| aws")]
     assert rows[0].endswith("| +7.5 | +15.0 |")  # ours: 90 - (80 + 70) / 2
     assert "by the paper script's coverage" in rows[1]
     assert rows[1].endswith("| +7.5 | +22.0 |")  # 102 - (90 + 70) / 2
     cropped = [line for line in rows if "cropped" in line]
-    assert cropped[0].startswith("| aws_hospital (HOS) | acslam SSIM / RMSE (paper_compat, "
-                                 "cropped")
+    assert cropped[0].startswith("| aws_hospital (HOS) | acslam SSIM / RMSE (paper_compat, cropped")
     assert cropped[0].endswith("| 0.74 / 4.89 | 0.60 / 5.00 |")
 
 
 def test_the_map_quality_claim_counts_settings_and_significance():
     def records(ssim, rmse, ae):  # three seeds, spread so that 3 vs 3 can reach p = 0.1 only
-        return [{"metrics": {"coverage": 0.9, "ssim": ssim + d, "rmse": rmse + d,
-                             "alignment_error_m": ae + d}} for d in (0.0, 0.01, 0.02)]
+        return [
+            {
+                "metrics": {
+                    "coverage": 0.9,
+                    "ssim": ssim + d,
+                    "rmse": rmse + d,
+                    "alignment_error_m": ae + d,
+                }
+            }
+            for d in (0.0, 0.01, 0.02)
+        ]
 
-    groups = {("m", 2, "async", "", "acslam"): records(0.8, 0.2, 0.3),
-              ("m", 2, "async", "", "mags"): records(0.7, 0.3, 0.2),
-              ("m", 2, "async", "", "frontier"): records(0.9, 0.1, 0.4)}
+    groups = {
+        ("m", 2, "async", "", "acslam"): records(0.8, 0.2, 0.3),
+        ("m", 2, "async", "", "mags"): records(0.7, 0.3, 0.2),
+        ("m", 2, "async", "", "frontier"): records(0.9, 0.1, 0.4),
+    }
     text = "\n".join(claims(groups))
     # Against mags: SSIM and RMSE better, AE worse; against frontier only AE better. With 3
     # seeds a side the exact two-sided p is at least 0.1: nothing can be significant.
     never = "0 significant, 0 significantly reversed, 1 cannot be significant with these n"
-    assert ("acslam maps better than mags** (the paper's Table III text: lower RMSE and AE, "
-            f"higher SSIM): higher SSIM in 1 of 1 ({never}); lower RMSE in 1 of 1 "
-            f"({never}); lower AE in 0 of 1 ({never}).") in text
-    assert (f"higher SSIM in 0 of 1 ({never}); lower RMSE in 0 of 1 ({never}); "
-            f"lower AE in 1 of 1 ({never}).") in text
+    assert (
+        "acslam maps better than mags** (the paper's Table III text: lower RMSE and AE, "
+        f"higher SSIM): higher SSIM in 1 of 1 ({never}); lower RMSE in 1 of 1 "
+        f"({never}); lower AE in 0 of 1 ({never})."
+    ) in text
+    assert (
+        f"higher SSIM in 0 of 1 ({never}); lower RMSE in 0 of 1 ({never}); "
+        f"lower AE in 1 of 1 ({never})."
+    ) in text
     assert "3 vs 3 seeds: smallest possible p = 0.1" in text
 
 
@@ -374,10 +476,10 @@ def test_management_usage_and_reduction():
 
     assert points_reduction([10, 20, 10], [2, 4, 2]) == pytest.approx(0.8)
     assert math.isnan(points_reduction([], []))
-    assert per_unk_usage([60, 60, 50, 40, 20]) == pytest.approx(
-        {"60": 0.4, "50": 0.2, "<=40": 0.4})
+    assert per_unk_usage([60, 60, 50, 40, 20]) == pytest.approx({"60": 0.4, "50": 0.2, "<=40": 0.4})
     assert rad_usage([1.0, 1.25, 1.5, 2.0]) == pytest.approx(
-        {"1.00": 0.25, "1.25": 0.25, ">=1.50": 0.5})
+        {"1.00": 0.25, "1.25": 0.25, ">=1.50": 0.5}
+    )
     assert all(math.isnan(v) for v in rad_usage([]).values())
 
 

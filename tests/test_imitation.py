@@ -22,27 +22,42 @@ from train.imitation import (
 )
 from train.settings import Settings
 
-SETTINGS = Settings(algorithm="central", map=["small"], robots=2, max_time_s=90.0,
-                    max_candidates=32, hand_points=True,
-                    env=["profile=ahmed2024", "slam=perfect", "lidar_beams=90"], reward="coverage")
+SETTINGS = Settings(
+    algorithm="central",
+    map=["small"],
+    robots=2,
+    max_time_s=90.0,
+    max_candidates=32,
+    hand_points=True,
+    env=["profile=ahmed2024", "slam=perfect", "lidar_beams=90"],
+    reward="coverage",
+)
 
 
 def test_discounted_returns_by_hand():
     # G_2 = 2; G_1 = 0 + 0.5 * 2 = 1; G_0 = 1 + 0.5 * 1 = 1.5
-    np.testing.assert_allclose(discounted_returns(np.array([1.0, 0.0, 2.0]), 0.5),
-                               [1.5, 1.0, 2.0])
+    np.testing.assert_allclose(discounted_returns(np.array([1.0, 0.0, 2.0]), 0.5), [1.5, 1.0, 2.0])
 
 
 def test_the_expert_hands_the_management_count_and_takes_the_best_reward():
-    env = CentralEnv(hand_points=True, map="small", num_robots=2, max_time_s=90.0,
-                     profile="ahmed2024", slam="perfect", lidar_beams=90, max_candidates=32)
+    env = CentralEnv(
+        hand_points=True,
+        map="small",
+        num_robots=2,
+        max_time_s=90.0,
+        profile="ahmed2024",
+        slam="perfect",
+        lidar_beams=90,
+        max_candidates=32,
+    )
     expert = AcslamExpert()
     obs, _ = env.reset(seed=1)
     base = env.env.unwrapped
     table = obs["candidates"]
     reachable = np.flatnonzero((table[:, Col.VALID] > 0) & (table[:, Col.PATH_M] >= 0))
-    kept = manage_frontiers(base.server.merged_map(),
-                            base.decision.candidates.xy_m[reachable]).keep.sum()
+    kept = manage_frontiers(
+        base.server.merged_map(), base.decision.candidates.xy_m[reachable]
+    ).keep.sum()
     action = expert(env, obs)
     counts = hand_counts(32)
     # The smallest power-of-two count that holds the management's points.

@@ -28,13 +28,19 @@ def _check_every_decision(env) -> int:
         for lmap in maps:
             np.testing.assert_array_equal(lmap.cells, classify(lmap.evidence))
             r0, c0, r1, c1 = box = lmap.crop_box(2)
-            np.testing.assert_array_equal(lmap.crop_grid(box).cells,
-                                          classify(lmap.evidence[r0:r1, c0:c1]))
+            np.testing.assert_array_equal(
+                lmap.crop_grid(box).cells, classify(lmap.evidence[r0:r1, c0:c1])
+            )
         incremental = sim.merged_logodds()
         frames = sim.merger.merge_from_local
         placed = [i for i, pose in enumerate(frames) if pose is not None]
-        scratch = merge_logodds([maps[i] for i in placed], [frames[i] for i in placed],
-                                world.shape, world.resolution_m, world.origin_xy_m)
+        scratch = merge_logodds(
+            [maps[i] for i in placed],
+            [frames[i] for i in placed],
+            world.shape,
+            world.resolution_m,
+            world.origin_xy_m,
+        )
         assert incremental.dtype == scratch.dtype
         np.testing.assert_array_equal(incremental, scratch)
         return decide(*args, **kwargs)
@@ -57,8 +63,9 @@ def test_incremental_maps_equal_from_scratch_at_every_decision(map_merge, monkey
         return placed
 
     monkeypatch.setattr(LogOddsMap, "move_scans", counted)
-    env = acslam_env.parallel_env(map="small", num_robots=3, max_time_s=90.0,
-                                  map_merge=map_merge, merge_period_s=20.0)
+    env = acslam_env.parallel_env(
+        map="small", num_robots=3, max_time_s=90.0, map_merge=map_merge, merge_period_s=20.0
+    )
     assert _check_every_decision(env) > 5
     assert any(moved), "no map correction moved a scan: the test misses that path"
 
@@ -68,8 +75,7 @@ def test_a_change_the_map_did_not_report_makes_the_whole_map_changed():
     watcher = lmap.watch()
     assert watcher.take(lmap.version) == (0, 0, 20, 30)  # a new reader: everything
     assert watcher.take(lmap.version) is None
-    lmap.integrate(np.array([1.0, 1.0, 0.0]), np.array([0.0]), np.array([0.5]),
-                   np.array([True]))
+    lmap.integrate(np.array([1.0, 1.0, 0.0]), np.array([0.0]), np.array([0.5]), np.array([True]))
     r0, c0, r1, c1 = watcher.take(lmap.version)
     assert (r0, c0, r1, c1) == (10, 10, 11, 16)  # the beam's row, from its cell to the hit's
     lmap.evidence[0, 0] = -100  # written outside integrate: the version says so

@@ -41,8 +41,10 @@ def test_every_package_folder_of_the_checkout_is_installed():
 
 def test_the_console_scripts_name_the_installed_packages():
     scripts = _config()["project"]["scripts"]
-    assert scripts == {"acslam-evaluate": "acslam_evaluate.cli:main",
-                       "acslam-train": "acslam_train:main"}
+    assert scripts == {
+        "acslam-evaluate": "acslam_evaluate.cli:main",
+        "acslam-train": "acslam_train:main",
+    }
 
 
 def test_the_harness_imports_no_top_level_evaluate_or_train():
@@ -52,7 +54,12 @@ def test_the_harness_imports_no_top_level_evaluate_or_train():
 
     for path in [*REPO.glob("evaluate/**/*.py"), *REPO.glob("train/**/*.py")]:
         for node in ast.walk(ast.parse(path.read_text())):
-            names = ([node.module] if isinstance(node, ast.ImportFrom) and node.level == 0
-                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            names = (
+                [node.module]
+                if isinstance(node, ast.ImportFrom) and node.level == 0
+                else [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else []
+            )
             for name in filter(None, names):
                 assert name.split(".")[0] not in ("evaluate", "train"), (path, name)

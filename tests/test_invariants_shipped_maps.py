@@ -31,8 +31,14 @@ def test_a_fall_beyond_the_tolerance_names_it_with_readable_digits():
     env = acslam_env.parallel_env(map="small", max_time_s=30.0)
     checker = acslam_env.testing.InvariantChecker(env, "tiny fall", coverage_drop_tolerance=0.0)
     checker.coverage = 0.047153  # as if the last step had seen this much
-    info = {"coverage": 0.047124, "explored_m2": 1.0, "time_s": 1.0, "ate_m": 0.0,
-            "team_ate_m": 0.0, "candidates_xy_m": []}
+    info = {
+        "coverage": 0.047124,
+        "explored_m2": 1.0,
+        "time_s": 1.0,
+        "ate_m": 0.0,
+        "team_ate_m": 0.0,
+        "candidates_xy_m": [],
+    }
     with pytest.raises(InvariantError) as raised:
         checker._check_infos({"robot_0": info})
     message = str(raised.value)

@@ -30,8 +30,9 @@ def test_axis_aligned_ranges_by_hand():
 
 def test_max_range_without_hit():
     occ = np.zeros((400, 400), dtype=bool)
-    ranges, hits = cast_rays(occ, 0.05, (0.0, 0.0), np.array([[10.0, 10.0, 0.3]]),
-                             np.array([0.0, 1.0]), 2.0)
+    ranges, hits = cast_rays(
+        occ, 0.05, (0.0, 0.0), np.array([[10.0, 10.0, 0.3]]), np.array([0.0, 1.0]), 2.0
+    )
     np.testing.assert_allclose(ranges, 2.0)
     assert not hits.any()
 
@@ -46,8 +47,13 @@ def test_first_hit_cell_matches_dense_reference():
     same = total = 0
     for _ in range(6):
         r, c = free[rng.integers(len(free))]
-        pose = np.array([origin[0] + (c + rng.random()) * res, origin[1] + (r + rng.random()) * res,
-                         rng.uniform(-np.pi, np.pi)])
+        pose = np.array(
+            [
+                origin[0] + (c + rng.random()) * res,
+                origin[1] + (r + rng.random()) * res,
+                rng.uniform(-np.pi, np.pi),
+            ]
+        )
         ranges, hits = cast_rays(occ, res, origin, pose[None], angles, spec.range_m)
         ref = reference_first_hit_cells(occ, res, origin, pose, angles, spec.range_m)
         # The cell a beam of that range ends in: just past the surface along the beam.
@@ -89,7 +95,6 @@ def test_full_turn_has_no_duplicate_beam():
 def test_line_of_sight():
     occ = np.zeros((20, 40), dtype=bool)
     occ[:, 20] = True  # a wall at x in [1.0, 1.05)
-    lidar = Lidar(OccupancyGrid(np.where(occ, OCCUPIED, FREE).astype(np.int8), 0.05),
-                  LidarSpec())
+    lidar = Lidar(OccupancyGrid(np.where(occ, OCCUPIED, FREE).astype(np.int8), 0.05), LidarSpec())
     assert lidar.line_of_sight(np.array([0.2, 0.5]), np.array([0.9, 0.8]))
     assert not lidar.line_of_sight(np.array([0.2, 0.5]), np.array([1.5, 0.5]))

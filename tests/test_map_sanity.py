@@ -30,8 +30,12 @@ def _building(outside: int, shape: tuple[int, int] = (60, 90)) -> np.ndarray:
 def _write(folder: Path, image: np.ndarray, name: str = "map", **yaml_keys: float) -> Path:
     cv2.imwrite(str(folder / f"{name}.png"), image)
     keys = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196, **yaml_keys}
-    lines = [f"image: {name}.png", "resolution: 0.05", "origin: [0.0, 0.0, 0.0]",
-             *(f"{k}: {v}" for k, v in keys.items())]
+    lines = [
+        f"image: {name}.png",
+        "resolution: 0.05",
+        "origin: [0.0, 0.0, 0.0]",
+        *(f"{k}: {v}" for k, v in keys.items()),
+    ]
     path = folder / f"{name}.yaml"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -51,8 +55,14 @@ def test_an_rgba_image_with_a_grey_outside_warns_and_strict_refuses(tmp_path: Pa
         cells = load_map(path).cells
     message = str(caught[0].message)
     # (230 * 3 + 255) // 4 = 236: p = 19 / 255 = 0.075; the message says so and what to change.
-    for part in ("value 236", "p = 0.075", "free_thresh below 0.075", "negate", "occupied_thresh",
-                 str(path)):
+    for part in (
+        "value 236",
+        "p = 0.075",
+        "free_thresh below 0.075",
+        "negate",
+        "occupied_thresh",
+        str(path),
+    ):
         assert part in message, part
     assert cells[0, 0] == FREE  # loaded as map_server would read it
     with pytest.raises(MapFileError, match="free_thresh"):

@@ -13,8 +13,7 @@ from acslam_env.world import FREE, OCCUPIED, UNKNOWN
 def test_one_beam_marks_cells_free_and_the_hit_occupied():
     lmap = LogOddsMap((10, 20), 0.1, (0.0, 0.0))
     # From the centre of cell (5, 2) east; the wall face is at x = 1.5 (cell column 15).
-    lmap.integrate(np.array([0.25, 0.55, 0.0]), np.array([0.0]), np.array([1.25]),
-                   np.array([True]))
+    lmap.integrate(np.array([0.25, 0.55, 0.0]), np.array([0.0]), np.array([1.25]), np.array([True]))
     row = lmap.evidence[5]
     assert (row[2:15] == PASS).all() and row[15] == HIT
     assert (row[16:] == 0).all() and (row[:2] == 0).all()
@@ -41,8 +40,7 @@ def test_seen_box_bounds_every_touched_cell_from_outside_the_map_too():
 
 def test_a_miss_marks_free_to_max_range_only():
     lmap = LogOddsMap((10, 40), 0.1, (0.0, 0.0))
-    lmap.integrate(np.array([0.05, 0.55, 0.0]), np.array([0.0]), np.array([2.0]),
-                   np.array([False]))
+    lmap.integrate(np.array([0.05, 0.55, 0.0]), np.array([0.0]), np.array([2.0]), np.array([False]))
     assert (lmap.evidence[5, :20] < 0).all() and (lmap.evidence[5, 21:] == 0).all()
     assert (lmap.evidence <= 0).all()
 
@@ -68,9 +66,11 @@ def test_se2_round_trip():
     np.testing.assert_allclose(compose(a, relative(a, b)), b, atol=1e-12)
     np.testing.assert_allclose(compose(a, inverse(a)), 0.0, atol=1e-12)
     # A point 1 m ahead of a robot at (1, -2) facing 90 degrees is at (1, -1).
-    np.testing.assert_allclose(transform_points(np.array([1.0, -2.0, np.pi / 2]),
-                                                np.array([[1.0, 0.0]])), [[1.0, -1.0]],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        transform_points(np.array([1.0, -2.0, np.pi / 2]), np.array([[1.0, 0.0]])),
+        [[1.0, -1.0]],
+        atol=1e-12,
+    )
 
 
 def test_merge_with_known_start_pose_lands_in_the_world_frame():

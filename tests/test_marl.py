@@ -49,8 +49,9 @@ def _biased(actor, favour: int) -> None:
 
 
 def test_specs_match_the_acslam_spaces(env):
-    plain = FlatLayout(acslam_env.parallel_env(map="small", num_robots=2, max_time_s=30.0,
-                                               max_candidates=16))
+    plain = FlatLayout(
+        acslam_env.parallel_env(map="small", num_robots=2, max_time_s=30.0, max_candidates=16)
+    )
     space = plain.observation_space("robot_0")
     assert env.group_map == {GROUP: ["robot_0", "robot_1"]}
     assert env.observation_spec[OBS].shape == (2, *space["observation"].shape)
@@ -81,8 +82,9 @@ def test_rollout_never_takes_a_masked_action(env):
     assert td["next", "done"].any()  # episodes ended and the env reset itself
 
 
-@pytest.mark.parametrize(("algo", "critic_input"),
-                         [("ippo", "state"), ("mappo", "state"), ("mappo", "obs")])
+@pytest.mark.parametrize(
+    ("algo", "critic_input"), [("ippo", "state"), ("mappo", "state"), ("mappo", "obs")]
+)
 def test_one_update_changes_parameters_with_finite_losses(env, algo, critic_input):
     settings = _settings(algo=algo, critic_input=critic_input, epochs=1, minibatch_size=10)
     torch.manual_seed(0)
@@ -118,16 +120,39 @@ def test_mappo_state_critic_reads_the_global_state_and_ippo_does_not(env):
 
 def test_training_runs_end_to_end_and_saves_a_loadable_policy(tmp_path, capsys):
     out = tmp_path / "run"
-    argv = ["--map", "small", "--robots", "2", "--max-time-s", "30", "--max-candidates", "16",
-            "--frames", "40", "--frames-per-batch", "20", "--minibatch-size", "10",
-            "--epochs", "1", "--algo", "ippo", "--out", str(out)]
+    argv = [
+        "--map",
+        "small",
+        "--robots",
+        "2",
+        "--max-time-s",
+        "30",
+        "--max-candidates",
+        "16",
+        "--frames",
+        "40",
+        "--frames-per-batch",
+        "20",
+        "--minibatch-size",
+        "10",
+        "--epochs",
+        "1",
+        "--algo",
+        "ippo",
+        "--out",
+        str(out),
+    ]
     assert marl.main(argv) == 0
     printed = capsys.readouterr().out
     assert "frames=40" in printed and "frames_per_s=" in printed
     meta = json.loads((out / "settings.json").read_text())
     assert meta["settings"]["algo"] == "ippo"
-    assert meta["spaces"] == {"robots": 2, "observation": 16 * 8 + 8, "actions": 17,
-                              "state": 64 * 64 + 8 * 2}
+    assert meta["spaces"] == {
+        "robots": 2,
+        "observation": 16 * 8 + 8,
+        "actions": 17,
+        "state": 64 * 64 + 8 * 2,
+    }
     rows = (out / "progress.csv").read_text().splitlines()
     assert rows[0].startswith("frames,") and len(rows) == 3  # header + one row per batch
     actor, settings = marl.load_actor(out)
@@ -141,16 +166,24 @@ def test_training_runs_end_to_end_and_saves_a_loadable_policy(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------- the trained actor as policy
-EVAL = {"map": "small", "num_robots": 2, "max_time_s": 30.0, "slam": "perfect",
-        "lidar_beams": 90}
+EVAL = {"map": "small", "num_robots": 2, "max_time_s": 30.0, "slam": "perfect", "lidar_beams": 90}
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A tiny MAPPO run (K = 16 on the eval env's settings): its output folder."""
     out = tmp_path_factory.mktemp("mappo")
-    marl.train(_settings(algo="mappo", frames=20, frames_per_batch=20, minibatch_size=10,
-                         epochs=1, env=["slam=perfect", "lidar_beams=90"], out=str(out)))
+    marl.train(
+        _settings(
+            algo="mappo",
+            frames=20,
+            frames_per_batch=20,
+            minibatch_size=10,
+            epochs=1,
+            env=["slam=perfect", "lidar_beams=90"],
+            out=str(out),
+        )
+    )
     return out
 
 
@@ -224,8 +257,9 @@ def test_a_marl_model_on_another_env_or_folder_raises_clearly(trained, tmp_path)
     assert "max_candidates: the model was trained with 16, the env has 32" in str(err.value)
     env = acslam_env.parallel_env(**EVAL, max_candidates=16, obs_map_crop_px=16)
     env.reset(seed=0)
-    with pytest.raises(ModelMismatchError, match="obs_map_crop_px: the model was trained with "
-                                                 "0, the env has 16"):
+    with pytest.raises(
+        ModelMismatchError, match="obs_map_crop_px: the model was trained with 0, the env has 16"
+    ):
         coordinator.reset(env)
     with pytest.raises(ModelFileNotFoundError, match=r"no policy\.pt in folder"):
         policies.make("rl", path=tmp_path)
@@ -287,9 +321,16 @@ def test_a_seeded_ray_run_is_reproducible(local_ray, tmp_path):
 
     saved = []
     for run in ("a", "b"):
-        settings = ray_rollouts.RaySettings(**TINY, workers=2, frames_per_batch=20, frames=40,
-                                            minibatch_size=10, epochs=1, algo="ippo",
-                                            out=str(tmp_path / run))
+        settings = ray_rollouts.RaySettings(
+            **TINY,
+            workers=2,
+            frames_per_batch=20,
+            frames=40,
+            minibatch_size=10,
+            epochs=1,
+            algo="ippo",
+            out=str(tmp_path / run),
+        )
         marl.train(settings, make_collector=ray_rollouts.ray_collector)
         saved.append(torch.load(tmp_path / run / "policy.pt", weights_only=True)["actor"])
     assert all(torch.equal(v, saved[1][k]) for k, v in saved[0].items())

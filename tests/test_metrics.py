@@ -147,16 +147,19 @@ def test_paper_compat_wraps_and_ignores_unknown():
     truth[60:62, 60:65] = OCCUPIED  # 10 wall cells
     mapped = np.full_like(truth, FREE)
     mapped[5, 5:9] = OCCUPIED  # 4 walls the truth lacks
-    scores = metrics.paper_compat_scores(metrics.map_saver_image(mapped),
-                                         metrics.map_saver_image(truth))
+    scores = metrics.paper_compat_scores(
+        metrics.map_saver_image(mapped), metrics.map_saver_image(truth)
+    )
     # b_truth - b_map in uint8: an extra wall 255 - 0 = 255, a missed wall 0 - 255 wraps to 1.
     assert scores["alignment_error_paper_compat"] == 4 * 255 + 10 * 1
     # mean(b_map - b_truth) in uint8: the other way round, a missed wall 255, an extra one 1.
     assert scores["rmse_paper_compat"] == pytest.approx((10 * 255 + 4 * 1) / 130**2)
     # Binarised at 100, unknown (205) is white like free (254): an empty map scores as the
     # truth's free space does.
-    blank = metrics.paper_compat_scores(metrics.map_saver_image(np.full_like(truth, UNKNOWN)),
-                                        metrics.map_saver_image(np.full_like(truth, FREE)))
+    blank = metrics.paper_compat_scores(
+        metrics.map_saver_image(np.full_like(truth, UNKNOWN)),
+        metrics.map_saver_image(np.full_like(truth, FREE)),
+    )
     assert blank["alignment_error_paper_compat"] == 0.0
 
 
@@ -177,8 +180,11 @@ def test_paper_compat_crops_a_growing_map_to_its_known_box_before_resizing():
     image, truth_image = metrics.map_saver_image(padded), metrics.map_saver_image(truth)
     np.testing.assert_array_equal(metrics.known_bounding_box(image), truth_image)
     cropped = metrics.paper_compat_scores(image, truth_image, crop_known=True)
-    assert cropped == {"ssim_paper_compat": pytest.approx(1.0), "rmse_paper_compat": 0.0,
-                       "alignment_error_paper_compat": 0.0}
+    assert cropped == {
+        "ssim_paper_compat": pytest.approx(1.0),
+        "rmse_paper_compat": 0.0,
+        "alignment_error_paper_compat": 0.0,
+    }
     # Resized whole, the margin squeezes the walls off their places.
     assert metrics.paper_compat_scores(image, truth_image)["ssim_paper_compat"] < 0.5
     # A map known in its left half only (world frame, the truth's shape): cropped to 130 x 65,
@@ -191,8 +197,9 @@ def test_paper_compat_crops_a_growing_map_to_its_known_box_before_resizing():
     walls_only[:, [0, -1]] = OCCUPIED
     half = np.full_like(walls_only, UNKNOWN)
     half[:, :65] = walls_only[:, :65]
-    scores = metrics.paper_compat_scores(metrics.map_saver_image(half),
-                                         metrics.map_saver_image(walls_only), crop_known=True)
+    scores = metrics.paper_compat_scores(
+        metrics.map_saver_image(half), metrics.map_saver_image(walls_only), crop_known=True
+    )
     assert scores["alignment_error_paper_compat"] == 128 * 255 + 128 * 1
     # An all-unknown map has no known box: it is compared whole.
     blank = metrics.map_saver_image(np.full_like(truth, UNKNOWN))
@@ -201,5 +208,6 @@ def test_paper_compat_crops_a_growing_map_to_its_known_box_before_resizing():
 
 def test_ate_is_the_rms_of_position_errors():
     assert metrics.absolute_trajectory_error_m(np.array([3.0, 4.0])) == pytest.approx(
-        math.sqrt(12.5))
+        math.sqrt(12.5)
+    )
     assert metrics.absolute_trajectory_error_m(np.array([])) == 0.0

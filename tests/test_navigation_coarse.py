@@ -29,18 +29,20 @@ def walled_room_env(tmp_path, gap_cells: int, **settings):
     cells[[0, -1], :] = OCCUPIED
     cells[:, [0, -1]] = OCCUPIED
     cells[:, 40] = OCCUPIED
-    cells[16:16 + gap_cells, 40] = FREE
+    cells[16 : 16 + gap_cells, 40] = FREE
     world = OccupancyGrid(cells, RES_M, (0.0, 0.0))
     yaml = save_map(world, tmp_path / f"room_{gap_cells}.yaml")
-    env = acslam_env.parallel_env(map=str(yaml), num_robots=1, max_time_s=30.0,
-                                  start_poses=[(1.0, 1.0, 0.0)], **settings)
+    env = acslam_env.parallel_env(
+        map=str(yaml), num_robots=1, max_time_s=30.0, start_poses=[(1.0, 1.0, 0.0)], **settings
+    )
     env.reset(seed=0)
     robot = env.unwrapped.sim.robots[0]
     lmap = robot.map
     rows, cols = lmap.evidence.shape
     rc = np.stack(np.mgrid[0:rows, 0:cols], axis=-1).reshape(-1, 2)
-    xy = transform_points(robot.world_from_local,
-                          cell_to_world(rc, lmap.resolution_m, lmap.origin_xy_m))
+    xy = transform_points(
+        robot.world_from_local, cell_to_world(rc, lmap.resolution_m, lmap.origin_xy_m)
+    )
     truth = world_to_cell(xy, RES_M, (0.0, 0.0))
     inside = world.contains(truth)
     evidence = np.zeros(rows * cols, dtype=np.int32)
@@ -130,8 +132,16 @@ def test_planner_resolution_must_be_a_multiple_of_the_maps():
 
 def test_episodes_with_the_coarse_planner_are_deterministic():
     def record(env):
-        job = Job(map="small", map_label="small", robots=3, coordination="async",
-                  method="acslam", seed=0, time_s=60.0, env=env)
+        job = Job(
+            map="small",
+            map_label="small",
+            robots=3,
+            coordination="async",
+            method="acslam",
+            seed=0,
+            time_s=60.0,
+            env=env,
+        )
         rec, _ = run_job(job)
         assert rec["status"] == "ok", rec.get("traceback")
         return {name: rec[name] for name in ("metrics", "series", "robots", "management")}

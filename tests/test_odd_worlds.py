@@ -31,15 +31,20 @@ NO_OUTER_WALL = "touches the image's border"
 COVERAGE_DROP_TOLERANCE = soak.DEFAULT_COVERAGE_DROP_TOLERANCE
 
 
-def plan(size_m: tuple[float, float], free_boxes: list[tuple[float, float, float, float]],
-         resolution_m: float = RES, origin_xy_m: tuple[float, float] = (0.0, 0.0)
-         ) -> OccupancyGrid:
+def plan(
+    size_m: tuple[float, float],
+    free_boxes: list[tuple[float, float, float, float]],
+    resolution_m: float = RES,
+    origin_xy_m: tuple[float, float] = (0.0, 0.0),
+) -> OccupancyGrid:
     """A walled world of ``size_m`` (x, y) [m] with free boxes (x0, y0, x1, y1) [m]."""
     w, h = round(size_m[0] / resolution_m), round(size_m[1] / resolution_m)
     cells = np.full((h, w), OCCUPIED, dtype=np.int8)
     for x0, y0, x1, y1 in free_boxes:
-        cells[round(y0 / resolution_m):round(y1 / resolution_m),
-              round(x0 / resolution_m):round(x1 / resolution_m)] = FREE
+        cells[
+            round(y0 / resolution_m) : round(y1 / resolution_m),
+            round(x0 / resolution_m) : round(x1 / resolution_m),
+        ] = FREE
     return OccupancyGrid(cells, resolution_m, origin_xy_m)
 
 
@@ -50,8 +55,9 @@ def map_file(tmp_path: Path, grid: OccupancyGrid, name: str = "odd") -> str:
 def episode(path: str, coordinator: str = "frontier", seed: int = 0, **settings):
     """Run one checked episode; return (env, checker)."""
     env = acslam_env.parallel_env(map=path, **settings)
-    checker = check_episode_invariants(env, policies.make(coordinator), seed,
-                                       Path(path).stem, COVERAGE_DROP_TOLERANCE)
+    checker = check_episode_invariants(
+        env, policies.make(coordinator), seed, Path(path).stem, COVERAGE_DROP_TOLERANCE
+    )
     return env, checker
 
 
@@ -61,8 +67,9 @@ def episode(path: str, coordinator: str = "frontier", seed: int = 0, **settings)
 def test_a_team_boxed_in_a_closed_room_ends_at_its_first_step(tmp_path, coordination, robots):
     # 2 x 2 m of floor, seen whole from the start: no frontier anywhere.
     path = map_file(tmp_path, plan((3.0, 3.0), [(0.5, 0.5, 2.5, 2.5)]))
-    env, checker = episode(path, "acslam", num_robots=robots, coordination=coordination,
-                           max_time_s=120.0)
+    env, checker = episode(
+        path, "acslam", num_robots=robots, coordination=coordination, max_time_s=120.0
+    )
     assert checker.terminated and checker.steps == 1
     assert env.unwrapped.sim.time_s <= env.unwrapped.config.server_period_s + 1e-9
     assert checker.coverage > 0.95
@@ -72,8 +79,9 @@ def test_a_boxed_in_robot_waits_while_its_teammate_explores(tmp_path):
     # robot_0 in a closed 2 x 2 m room; robot_1 in a 16.5 x 11.5 m hall beside it.
     grid = plan((21.0, 13.0), [(0.5, 0.5, 2.5, 2.5), (3.5, 0.5, 20.0, 12.0)])
     path = map_file(tmp_path, grid)
-    env = acslam_env.parallel_env(map=path, num_robots=2, max_time_s=150.0,
-                                  start_poses=((1.5, 1.5, 0.0), (6.0, 6.0, 0.0)))
+    env = acslam_env.parallel_env(
+        map=path, num_robots=2, max_time_s=150.0, start_poses=((1.5, 1.5, 0.0), (6.0, 6.0, 0.0))
+    )
     obs, infos = env.reset(seed=0)
     coordinator = policies.make("frontier")
     coordinator.reset(env)
@@ -93,11 +101,14 @@ def test_a_boxed_in_robot_waits_while_its_teammate_explores(tmp_path):
 
 
 # ----------------------------------------------------------- no room near the start
-@pytest.mark.parametrize(("name", "boxes"), [
-    ("all_walls", []),
-    # Free slits 0.3 m wide: narrower than a robot (0.4 m across).
-    ("slits", [(1.0, 0.5, 1.3, 4.5), (2.0, 0.5, 2.3, 4.5)]),
-])
+@pytest.mark.parametrize(
+    ("name", "boxes"),
+    [
+        ("all_walls", []),
+        # Free slits 0.3 m wide: narrower than a robot (0.4 m across).
+        ("slits", [(1.0, 0.5, 1.3, 4.5), (2.0, 0.5, 2.3, 4.5)]),
+    ],
+)
 def test_a_map_without_room_for_a_robot_is_a_clear_error_at_reset(tmp_path, name, boxes):
     path = map_file(tmp_path, plan((5.0, 5.0), boxes), name)
     env = acslam_env.parallel_env(map=path, num_robots=1)
@@ -131,8 +142,9 @@ def test_a_map_of_corridors_narrower_than_the_start_clearance_still_gets_a_start
 # --------------------------------------------------------------- two robots, one cell
 def test_two_robots_starting_on_the_same_spot_is_a_clear_error_at_reset(tmp_path):
     path = map_file(tmp_path, plan((9.0, 9.0), [(0.5, 0.5, 8.5, 8.5)]))
-    env = acslam_env.parallel_env(map=path, num_robots=2,
-                                  start_poses=((3.0, 3.0, 0.0), (3.0, 3.0, 1.0)))
+    env = acslam_env.parallel_env(
+        map=path, num_robots=2, start_poses=((3.0, 3.0, 0.0), (3.0, 3.0, 1.0))
+    )
     with pytest.raises(acslam_env.ConfigError, match="robots 0 and 1 overlap"):
         env.reset(seed=0)
 
@@ -142,11 +154,18 @@ def test_two_small_robots_in_one_cell_run_an_episode(tmp_path, coordination):
     # Discs of 1 cm radius, 2.8 cm apart: one 5 cm cell holds both centres.
     grid = plan((9.0, 9.0), [(0.5, 0.5, 8.5, 8.5)])
     starts = ((3.01, 3.01, 0.0), (3.03, 3.03, 1.0))
-    assert (grid.world_to_cell(np.array(starts[0][:2]))
-            == grid.world_to_cell(np.array(starts[1][:2]))).all()
-    _, checker = episode(map_file(tmp_path, grid), "acslam", num_robots=2,
-                         coordination=coordination, robot_radius_m=0.01, start_poses=starts,
-                         max_time_s=60.0)
+    assert (
+        grid.world_to_cell(np.array(starts[0][:2])) == grid.world_to_cell(np.array(starts[1][:2]))
+    ).all()
+    _, checker = episode(
+        map_file(tmp_path, grid),
+        "acslam",
+        num_robots=2,
+        coordination=coordination,
+        robot_radius_m=0.01,
+        start_poses=starts,
+        max_time_s=60.0,
+    )
     assert checker.coverage > 0.95
 
 
@@ -165,8 +184,7 @@ def test_a_coarse_all_free_map_far_from_the_origin(tmp_path):
     # 0.5 m cells, 20 x 15 m, its corner at (-5000, 12345) m: frames far from (0, 0).
     grid = OccupancyGrid(np.zeros((30, 40), dtype=np.int8), 0.5, (-5000.0, 12345.0))
     with pytest.warns(MapSanityWarning, match=NO_OUTER_WALL):
-        env, checker = episode(map_file(tmp_path, grid), "acslam", num_robots=2,
-                               max_time_s=100.0)
+        env, checker = episode(map_file(tmp_path, grid), "acslam", num_robots=2, max_time_s=100.0)
     assert checker.coverage > 0.9
     x, y = env.unwrapped.sim.robots[0].true_pose[:2]
     assert -5000.0 < x < -4980.0 and 12345.0 < y < 12360.0
@@ -177,8 +195,13 @@ def test_a_map_of_one_corridor(tmp_path, coordination):
     # 40 m long, 1.2 m wide. With the true pose the team maps it all; with SLAM drift in a
     # featureless corridor a few per cent of it end up mapped as wall (not checked here).
     grid = plan((41.0, 2.2), [(0.5, 0.5, 40.5, 1.7)])
-    _, checker = episode(map_file(tmp_path, grid), num_robots=2, coordination=coordination,
-                         slam="perfect", max_time_s=240.0)
+    _, checker = episode(
+        map_file(tmp_path, grid),
+        num_robots=2,
+        coordination=coordination,
+        slam="perfect",
+        max_time_s=240.0,
+    )
     assert checker.coverage > 0.95
 
 
@@ -186,12 +209,12 @@ def test_a_map_of_one_corridor(tmp_path, coordination):
 def test_a_hall_far_longer_than_the_lidar_range(tmp_path):
     # 150 m x 3.5 m: nearly all of it is out of the 8 m lidar range from the start.
     grid = plan((151.0, 4.5), [(0.5, 0.5, 150.5, 4.0)])
-    env = acslam_env.parallel_env(map=map_file(tmp_path, grid), num_robots=2,
-                                  max_time_s=150.0)
+    env = acslam_env.parallel_env(map=map_file(tmp_path, grid), num_robots=2, max_time_s=150.0)
     _, infos = env.reset(seed=0)
     first = infos["robot_0"]["coverage"]
-    checker = check_episode_invariants(env, policies.make("frontier"), 0, "hall",
-                                       COVERAGE_DROP_TOLERANCE)
+    checker = check_episode_invariants(
+        env, policies.make("frontier"), 0, "hall", COVERAGE_DROP_TOLERANCE
+    )
     assert first < 0.2 and checker.coverage > 2 * first
 
 
@@ -203,10 +226,13 @@ def test_a_procedural_office_of_8000_m2(tmp_path):
 
 
 # ---------------------------------------------------------------------- degenerate
-@pytest.mark.parametrize(("cells", "resolution_m"), [
-    (np.zeros((1, 1), dtype=np.int8), 0.05),  # one free cell, smaller than the robot
-    (np.zeros((30, 30), dtype=np.int8), 0.005),  # 15 cm of floor
-])
+@pytest.mark.parametrize(
+    ("cells", "resolution_m"),
+    [
+        (np.zeros((1, 1), dtype=np.int8), 0.05),  # one free cell, smaller than the robot
+        (np.zeros((30, 30), dtype=np.int8), 0.005),  # 15 cm of floor
+    ],
+)
 def test_maps_smaller_than_a_robot_are_a_clear_error_at_reset(tmp_path, cells, resolution_m):
     walled = np.pad(cells, 1, constant_values=OCCUPIED)
     path = map_file(tmp_path, OccupancyGrid(walled, resolution_m))

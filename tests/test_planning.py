@@ -132,10 +132,10 @@ def _random_map(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
     cells[rng.random(shape) < 0.01] = OCCUPIED
     for _ in range(4):
         r, c = rng.integers(0, shape[0]), rng.integers(0, shape[1])
-        cells[r, c:c + rng.integers(5, 60)] = OCCUPIED
-        cells[r:r + rng.integers(5, 60), c] = OCCUPIED
+        cells[r, c : c + rng.integers(5, 60)] = OCCUPIED
+        cells[r : r + rng.integers(5, 60), c] = OCCUPIED
     r, c = rng.integers(0, shape[0]), rng.integers(0, shape[1])
-    cells[r:r + 40, c:c + 50] = UNKNOWN
+    cells[r : r + 40, c : c + 50] = UNKNOWN
     return cells
 
 
@@ -146,17 +146,18 @@ def _edit(rng: np.random.Generator, cells: np.ndarray) -> np.ndarray:
     for _ in range(rng.integers(0, 4)):
         r, c = rng.integers(0, H), rng.integers(0, W)
         h, w = rng.integers(1, 50), rng.integers(1, 50)
-        out[r:r + h, c:c + w] = rng.choice([FREE, OCCUPIED, UNKNOWN], size=out[r:r + h,
-                                                                           c:c + w].shape,
-                                           p=[0.8, 0.1, 0.1])
+        out[r : r + h, c : c + w] = rng.choice(
+            [FREE, OCCUPIED, UNKNOWN], size=out[r : r + h, c : c + w].shape, p=[0.8, 0.1, 0.1]
+        )
     for _ in range(rng.integers(0, 6)):
         out[rng.integers(0, H), rng.integers(0, W)] = rng.choice([FREE, OCCUPIED, UNKNOWN])
     return out
 
 
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("settings", [(0.3, 2.0, 0.3, 4.0), (0.1, np.inf, 0.0, 0.0),
-                                      (0.26, 3.0, 0.15, 1.0)])
+@pytest.mark.parametrize(
+    "settings", [(0.3, 2.0, 0.3, 4.0), (0.1, np.inf, 0.0, 0.0), (0.26, 3.0, 0.15, 1.0)]
+)
 def test_updated_traversal_cost_equals_a_full_recompute(seed, settings, monkeypatch):
     """Windowed updates, chained over edits and crop boxes that grow, give the full
     recompute's costs bit for bit (infinities included)."""
@@ -172,17 +173,20 @@ def test_updated_traversal_cost_equals_a_full_recompute(seed, settings, monkeypa
     rng = np.random.default_rng(seed)
     world = _random_map(rng, (420, 530))  # not square: axis-order bugs show
     box = (100, 120, 300, 380)  # (r0, c0, r1, c1) of the crop inside ``world``
-    cells = world[box[0]:box[2], box[1]:box[3]].copy()
+    cells = world[box[0] : box[2], box[1] : box[3]].copy()
     cost = traversal_cost(cells, *args)
     for _ in range(12):
         world = _edit(rng, world)
         grow = rng.integers(0, 40, size=4) * (rng.random(4) < 0.4)
-        new_box = (max(box[0] - grow[0], 0), max(box[1] - grow[1], 0),
-                   min(box[2] + grow[2], world.shape[0]), min(box[3] + grow[3], world.shape[1]))
-        new_cells = world[new_box[0]:new_box[2], new_box[1]:new_box[3]].copy()
+        new_box = (
+            max(box[0] - grow[0], 0),
+            max(box[1] - grow[1], 0),
+            min(box[2] + grow[2], world.shape[0]),
+            min(box[3] + grow[3], world.shape[1]),
+        )
+        new_cells = world[new_box[0] : new_box[2], new_box[1] : new_box[3]].copy()
         offset = (box[0] - new_box[0], box[1] - new_box[1])
-        updated = updated_traversal_cost(new_cells, cells, cost, *args,
-                                         previous_offset_rc=offset)
+        updated = updated_traversal_cost(new_cells, cells, cost, *args, previous_offset_rc=offset)
         full = traversal_cost(new_cells, *args)
         assert updated.dtype == np.float32 and updated.shape == full.shape
         assert updated.tobytes() == full.tobytes()
@@ -357,8 +361,9 @@ def test_whole_search_answers_goals_as_the_early_exit_does(uniform):
         np.testing.assert_array_equal(read.reached_rc, early.reached_rc)
         np.testing.assert_array_equal(read.cost_cells, early.cost_cells)
         for cell in early.reached_rc[early.reached_rc[:, 0] >= 0]:
-            np.testing.assert_array_equal(extract_path(read.parent, cell, start),
-                                          extract_path(early.parent, cell, start))
+            np.testing.assert_array_equal(
+                extract_path(read.parent, cell, start), extract_path(early.parent, cell, start)
+            )
 
 
 def test_path_lengths_share_one_search_and_early_exit():

@@ -18,12 +18,16 @@ INFLATION_M = 0.25  # the navigator's: robot radius 0.2 m + 0.05 m margin
 
 
 def test_pool_cost_is_the_dearest_passable_cell_of_each_block():
-    cost = np.array([[1, 1, 2, INF, INF, INF],
-                     [1, 5, 1, 1, INF, INF],
-                     [INF, INF, 1, 1, 3, 1],
-                     [INF, INF, 1, 1, 1, 1]], dtype=np.float32)
-    expected = np.array([[5, 2, INF],
-                         [INF, 1, 3]], dtype=np.float32)
+    cost = np.array(
+        [
+            [1, 1, 2, INF, INF, INF],
+            [1, 5, 1, 1, INF, INF],
+            [INF, INF, 1, 1, 3, 1],
+            [INF, INF, 1, 1, 1, 1],
+        ],
+        dtype=np.float32,
+    )
+    expected = np.array([[5, 2, INF], [INF, 1, 3]], dtype=np.float32)
     np.testing.assert_array_equal(pool_cost(cost, 2), expected)
     # A grid that is not a multiple of the factor: the last blocks are partial.
     odd = np.ones((5, 5), np.float32)
@@ -37,8 +41,9 @@ def test_pool_cost_is_the_dearest_passable_cell_of_each_block():
 
 def test_coarse_cells_hold_their_fine_cells():
     cells = np.array([[0, 0], [3, 4], [4, 3], [7, 8], [-1, 0], [-(1 << 40), 5]])
-    np.testing.assert_array_equal(coarse_cells(cells, 4),
-                                  [[0, 0], [0, 1], [1, 0], [1, 2], [-1, 0], [-(1 << 38), 1]])
+    np.testing.assert_array_equal(
+        coarse_cells(cells, 4), [[0, 0], [0, 1], [1, 0], [1, 2], [-1, 0], [-(1 << 38), 1]]
+    )
 
 
 def test_straight_corridor_length_is_cells_times_the_coarse_resolution():
@@ -90,8 +95,9 @@ def test_a_door_the_fine_grid_leaves_open_stays_open(wall_col):
     assert math.isfinite(coarse[0])
     # With every fine cell required, the door closes.
     every = np.where(np.isfinite(cost), cost, -1).reshape(10, 4, 10, 4).min(axis=(1, 3))
-    closed, *_ = planning.path_lengths_m(np.where(every < 0, INF, 1.0), (5, 0),
-                                         np.array([[5, 9]]), 0.2, 0)
+    closed, *_ = planning.path_lengths_m(
+        np.where(every < 0, INF, 1.0), (5, 0), np.array([[5, 9]]), 0.2, 0
+    )
     assert math.isinf(closed[0])
 
 
@@ -110,11 +116,14 @@ def test_whatever_the_fine_search_reaches_the_coarse_search_reaches(seed):
 def test_refine_path_joins_block_centres_from_the_fine_start():
     path = refine_path(np.array([[0, 0], [0, 1], [1, 2]]), 4, (1, 1), (100, 100))
     # Centres (2, 6) and (6, 10); straight runs from (1, 1) to the first, then to the second.
-    np.testing.assert_array_equal(path, [[1, 1], [1, 2], [1, 3], [2, 4], [2, 5], [2, 6],
-                                         [3, 7], [4, 8], [5, 9], [6, 10]])
+    np.testing.assert_array_equal(
+        path, [[1, 1], [1, 2], [1, 3], [2, 4], [2, 5], [2, 6], [3, 7], [4, 8], [5, 9], [6, 10]]
+    )
     # A partial last block: its centre (2, 6) is clipped into the (2, 6) grid, to (1, 5).
-    np.testing.assert_array_equal(refine_path(np.array([[0, 0], [0, 1]]), 4, (0, 0), (2, 6)),
-                                  [[0, 0], [0, 1], [0, 2], [1, 3], [1, 4], [1, 5]])
+    np.testing.assert_array_equal(
+        refine_path(np.array([[0, 0], [0, 1]]), 4, (0, 0), (2, 6)),
+        [[0, 0], [0, 1], [0, 2], [1, 3], [1, 4], [1, 5]],
+    )
     # The start's block alone: the start; no path: none.
     np.testing.assert_array_equal(refine_path(np.array([[0, 0]]), 4, (3, 2), (8, 8)), [[3, 2]])
     assert refine_path(np.zeros((0, 2)), 4, (0, 0), (8, 8)).shape == (0, 2)

@@ -30,8 +30,9 @@ from policies.management import (
 from policies.nearest import nearest_candidate
 
 SHORT = {"map": "small", "num_robots": 2, "max_time_s": 60.0}
-needs_reward = pytest.mark.skipif(not hasattr(Server, "reward_matrix"),
-                                  reason="server.reward_matrix is not there yet")
+needs_reward = pytest.mark.skipif(
+    not hasattr(Server, "reward_matrix"), reason="server.reward_matrix is not there yet"
+)
 
 
 # ------------------------------------------------------------------ PER_UNK / RAD filter
@@ -94,8 +95,9 @@ def test_fewer_than_min_pts_lowers_per_unk_by_10():
     free_around(cells, points[3], DISC_1_0)  # 0 %
     grid = OccupancyGrid(cells, 0.5)
     xy = [centre(p) for p in points]
-    sel = manage_frontiers(grid, xy, ManagementParameters(per_unk=60, rad_m=1.0, min_pts=3,
-                                                          max_pts=10))
+    sel = manage_frontiers(
+        grid, xy, ManagementParameters(per_unk=60, rad_m=1.0, min_pts=3, max_pts=10)
+    )
     assert sel.tried == ((60.0, 1.0), (50.0, 1.0), (40.0, 1.0))
     assert sel.counts == (1, 2, 3)
     assert sel.keep.tolist() == [True, True, True, False]
@@ -226,15 +228,32 @@ def test_every_robot_asking_every_cycle_is_served_within_the_bound():
             waiting[r] = 0 if r == s else waiting[r] + 1
             longest[r] = max(longest[r], waiting[r])
     assert longest[2] <= 5 + 1  # GOAL_SKIP_WAIT plus the one tied robot ahead of it
-    assert all(r in served[i:i + 7] for r in range(3) for i in range(0, 33))
+    assert all(r in served[i : i + 7] for r in range(3) for i in range(0, 33))
 
 
 # ------------------------------------------------------------------------------- registry
 def test_available_and_make():
-    assert policies.available() == ("acslam", "explore_lite", "frontier", "hungarian", "mags",
-                                    "nearest", "random", "rl", "utility")
-    assert policies.scripted() == ("acslam", "explore_lite", "frontier", "hungarian", "mags",
-                                   "nearest", "random", "utility")
+    assert policies.available() == (
+        "acslam",
+        "explore_lite",
+        "frontier",
+        "hungarian",
+        "mags",
+        "nearest",
+        "random",
+        "rl",
+        "utility",
+    )
+    assert policies.scripted() == (
+        "acslam",
+        "explore_lite",
+        "frontier",
+        "hungarian",
+        "mags",
+        "nearest",
+        "random",
+        "utility",
+    )
     with pytest.raises(ConfigError, match="'path'"):
         policies.make("rl")  # a trained model needs its file
     for name in policies.scripted():
@@ -243,8 +262,13 @@ def test_available_and_make():
         assert isinstance(coordinator, policies.CoordinatorProtocol)
         assert coordinator.name == name
     acslam = policies.make("acslam")
-    assert (acslam.per_unk, acslam.rad_m, acslam.min_pts, acslam.max_pts,
-            acslam.goal_skip_wait) == (60.0, 1.0, 0, 10, 5)
+    assert (
+        acslam.per_unk,
+        acslam.rad_m,
+        acslam.min_pts,
+        acslam.max_pts,
+        acslam.goal_skip_wait,
+    ) == (60.0, 1.0, 0, 10, 5)
     assert policies.make("acslam", per_unk=50, max_pts=4).max_pts == 4
 
 
@@ -261,13 +285,16 @@ def test_management_parameters_are_the_papers_and_checked_in_one_place():
         PAPER_MANAGEMENT.per_unk = 50.0
     p = ManagementParameters(per_unk=np.int64(50), min_pts=np.int32(2), max_pts=4)
     assert (type(p.per_unk), type(p.min_pts), p.per_unk) == (float, int, 50.0)
-    for bad, words in [({"per_unk": 101}, ["per_unk", "[0.0, 100.0]"]),
-                       ({"rad_m": 0.0}, ["rad_m"]), ({"min_pts": 1.5}, ["min_pts", "integer"]),
-                       ({"min_pts": 3, "max_pts": 2}, ["max_pts", "[3, inf]"]),
-                       ({"per_unk_step": 0.0}, ["per_unk_step"]),
-                       ({"rad_step_m": float("nan")}, ["rad_step_m", "finite"]),
-                       ({"goal_skip_wait": 0}, ["goal_skip_wait"]),
-                       ({"max_rounds": True}, ["max_rounds", "integer"])]:
+    for bad, words in [
+        ({"per_unk": 101}, ["per_unk", "[0.0, 100.0]"]),
+        ({"rad_m": 0.0}, ["rad_m"]),
+        ({"min_pts": 1.5}, ["min_pts", "integer"]),
+        ({"min_pts": 3, "max_pts": 2}, ["max_pts", "[3, inf]"]),
+        ({"per_unk_step": 0.0}, ["per_unk_step"]),
+        ({"rad_step_m": float("nan")}, ["rad_step_m", "finite"]),
+        ({"goal_skip_wait": 0}, ["goal_skip_wait"]),
+        ({"max_rounds": True}, ["max_rounds", "integer"]),
+    ]:
         with pytest.raises(ConfigError) as err:
             ManagementParameters(**bad)
         assert all(w in str(err.value) for w in words), str(err.value)
@@ -276,8 +303,11 @@ def test_management_parameters_are_the_papers_and_checked_in_one_place():
     assert acslam.management == PAPER_MANAGEMENT
     fields = {f.name for f in dataclasses.fields(ManagementParameters)}
     for fn in (policies.ACSlamCoordinator.__init__, serving_order, serve_cycle):
-        defaults = {name: q.default for name, q in inspect.signature(fn).parameters.items()
-                    if name in fields}
+        defaults = {
+            name: q.default
+            for name, q in inspect.signature(fn).parameters.items()
+            if name in fields
+        }
         assert defaults, fn
         assert defaults == {name: getattr(PAPER_MANAGEMENT, name) for name in defaults}, fn
     for fn in (adapt_filter, manage_frontiers):  # they take the dataclass itself
@@ -286,10 +316,14 @@ def test_management_parameters_are_the_papers_and_checked_in_one_place():
     # The report's Table I / II levels start there too.
     levels = inspect.signature(usage.per_unk_usage).parameters
     assert (levels["start"].default, levels["step"].default) == (
-        PAPER_MANAGEMENT.per_unk, PAPER_MANAGEMENT.per_unk_step)
+        PAPER_MANAGEMENT.per_unk,
+        PAPER_MANAGEMENT.per_unk_step,
+    )
     levels = inspect.signature(usage.rad_usage).parameters
     assert (levels["start_m"].default, levels["step_m"].default) == (
-        PAPER_MANAGEMENT.rad_m, PAPER_MANAGEMENT.rad_step_m)
+        PAPER_MANAGEMENT.rad_m,
+        PAPER_MANAGEMENT.rad_step_m,
+    )
 
 
 def test_unknown_name_or_parameter_lists_the_valid_ones():
@@ -301,8 +335,9 @@ def test_unknown_name_or_parameter_lists_the_valid_ones():
     with pytest.raises(ConfigError) as err:
         policies.make("acslam", perunk=50)
     assert "perunk" in str(err.value)
-    assert all(p in str(err.value) for p in ("per_unk", "rad_m", "min_pts", "max_pts",
-                                             "goal_skip_wait"))
+    assert all(
+        p in str(err.value) for p in ("per_unk", "rad_m", "min_pts", "max_pts", "goal_skip_wait")
+    )
     with pytest.raises(ConfigError, match="parameters: none"):
         policies.make("frontier", beta=1.0)
 
@@ -361,8 +396,12 @@ class FakeEnv:
     """What coordinators read from the env: config, agents, candidate table and server."""
 
     def __init__(self, xy, coordination="sync", robots=2, rewards=None, own=None, capacity=1):
-        self.config = SimpleNamespace(coordination=coordination, num_robots=robots,
-                                      server_capacity=capacity, lidar_range_m=8.0)
+        self.config = SimpleNamespace(
+            coordination=coordination,
+            num_robots=robots,
+            server_capacity=capacity,
+            lidar_range_m=8.0,
+        )
         self.possible_agents = [f"robot_{i}" for i in range(robots)]
         self.decision = SimpleNamespace(candidates=SimpleNamespace(xy_m=np.asarray(xy, float)))
         own = own or {a: list(range(len(xy))) for a in self.possible_agents}
@@ -412,8 +451,7 @@ def test_utility_counts_the_goals_of_travelling_robots():
     coordinator.reset(env)
     first = {"robot_0": fake_obs([2.0, 3.0, 9.0]), "robot_1": fake_obs([2.0, 3.0, 9.0])}
     assert coordinator.act(first, {}) == {"robot_0": 0, "robot_1": 6}  # capacity 1
-    later = {"robot_0": fake_obs([2.0, 3.0, 9.0], idle=False),
-             "robot_1": fake_obs([2.0, 3.0, 9.0])}
+    later = {"robot_0": fake_obs([2.0, 3.0, 9.0], idle=False), "robot_1": fake_obs([2.0, 3.0, 9.0])}
     assert coordinator.act(later, {}) == {"robot_0": 6, "robot_1": 1}
 
 
@@ -426,10 +464,14 @@ def test_hungarian_is_optimal_where_greedy_is_not():
     # Information gain, cost = path - 1 · 8 m · unknown: C's 0.5 makes it 4 m cheaper, so
     # robot_1 goes there instead of B: (1 + -1) < (1 + 2.2) < (1.5 + -1).
     xy = [[0.0, 0.0], [5.0, 0.0], [9.0, 0.0]]
-    obs = {"robot_0": fake_obs([1.0, 2.0, 3.0], [0.0, 0.0, 0.5]),
-           "robot_1": fake_obs([1.5, 2.2, 3.0], [0.0, 0.0, 0.5])}
-    for alpha, expected in ((0.0, {"robot_0": 0, "robot_1": 1}),
-                            (1.0, {"robot_0": 0, "robot_1": 2})):
+    obs = {
+        "robot_0": fake_obs([1.0, 2.0, 3.0], [0.0, 0.0, 0.5]),
+        "robot_1": fake_obs([1.5, 2.2, 3.0], [0.0, 0.0, 0.5]),
+    }
+    for alpha, expected in (
+        (0.0, {"robot_0": 0, "robot_1": 1}),
+        (1.0, {"robot_0": 0, "robot_1": 2}),
+    ):
         coordinator = policies.make("hungarian", alpha=alpha)
         coordinator.reset(FakeEnv(xy))
         assert coordinator.act(obs, {}) == expected
@@ -457,8 +499,11 @@ def test_nearest_takes_the_nearest_of_the_merged_table_and_evaluates_nothing():
     # map; nearest takes it (both robots do: no coordination) where frontier takes 2.
     xy = [[0.0, 0.0], [5.0, 0.0], [9.0, 0.0]]
     env = FakeEnv(xy, robots=3)
-    obs = {"robot_0": fake_obs([1.0, 4.0, 3.0]), "robot_1": fake_obs([1.0, 4.0, None]),
-           "robot_2": fake_obs([None, None, None])}
+    obs = {
+        "robot_0": fake_obs([1.0, 4.0, 3.0]),
+        "robot_1": fake_obs([1.0, 4.0, None]),
+        "robot_2": fake_obs([None, None, None]),
+    }
     coordinator = policies.make("nearest")
     coordinator.reset(env)
     assert coordinator.act(obs, {}) == {"robot_0": 0, "robot_1": 0, "robot_2": 6}
@@ -468,15 +513,19 @@ def test_nearest_takes_the_nearest_of_the_merged_table_and_evaluates_nothing():
     # WAITs.
     env = FakeEnv(xy, coordination="async", robots=3)
     coordinator.reset(env)
-    obs = {"robot_0": fake_obs([1.0, 4.0, 3.0], idle=False), "robot_1": fake_obs([5.0, 4.0, 6.0]),
-           "robot_2": fake_obs([1.0, 4.0, 3.0])}
+    obs = {
+        "robot_0": fake_obs([1.0, 4.0, 3.0], idle=False),
+        "robot_1": fake_obs([5.0, 4.0, 6.0]),
+        "robot_2": fake_obs([1.0, 4.0, 3.0]),
+    }
     assert coordinator.act(obs, {}) == {"robot_0": 6, "robot_1": 1, "robot_2": 6}
 
 
 def test_mags_takes_the_best_own_reward_and_ignores_the_others():
     xy = [[0.0, 0.0], [1.0, 0.0], [9.0, 0.0]]
-    rewards = {a: {(0.0, 0.0): 10.0, (1.0, 0.0): 9.0, (9.0, 0.0): 5.0}
-               for a in ("robot_0", "robot_1")}
+    rewards = {
+        a: {(0.0, 0.0): 10.0, (1.0, 0.0): 9.0, (9.0, 0.0): 5.0} for a in ("robot_0", "robot_1")
+    }
     env = FakeEnv(xy, rewards=rewards, own={"robot_0": [0, 1, 2], "robot_1": [0, 1]})
     obs = {a: fake_obs([1.0, 1.0, 8.0]) for a in ("robot_0", "robot_1")}
     coordinator = policies.make("mags")
@@ -487,8 +536,9 @@ def test_mags_takes_the_best_own_reward_and_ignores_the_others():
 
 def test_mags_as_the_paper_ran_it_scores_the_merged_list():
     xy = [[0.0, 0.0], [1.0, 0.0], [9.0, 0.0]]
-    rewards = {a: {(0.0, 0.0): 10.0, (1.0, 0.0): 9.0, (9.0, 0.0): 12.0}
-               for a in ("robot_0", "robot_1")}
+    rewards = {
+        a: {(0.0, 0.0): 10.0, (1.0, 0.0): 9.0, (9.0, 0.0): 12.0} for a in ("robot_0", "robot_1")
+    }
     env = FakeEnv(xy, rewards=rewards, own={"robot_0": [0, 1], "robot_1": [0, 1]})
     obs = {"robot_0": fake_obs([1.0, 1.0, 8.0]), "robot_1": fake_obs([1.0, 1.0, None])}
     coordinator = policies.make("mags", candidates="merged")
@@ -503,8 +553,9 @@ def test_mags_as_the_paper_ran_it_scores_the_merged_list():
 
 def test_acslam_sync_spreads_the_second_robot_by_hand():
     xy = [[0.0, 0.0], [1.0, 0.0], [0.0, 4.0]]
-    rewards = {a: {(0.0, 0.0): 10.0, (1.0, 0.0): 8.0, (0.0, 4.0): 7.5}
-               for a in ("robot_0", "robot_1")}
+    rewards = {
+        a: {(0.0, 0.0): 10.0, (1.0, 0.0): 8.0, (0.0, 4.0): 7.5} for a in ("robot_0", "robot_1")
+    }
     env = FakeEnv(xy, rewards=rewards)
     obs = {a: fake_obs([1.0, 1.0, 4.0]) for a in ("robot_0", "robot_1")}
     coordinator = policies.make("acslam")
@@ -514,8 +565,12 @@ def test_acslam_sync_spreads_the_second_robot_by_hand():
     assert coordinator.act(obs, {}) == {"robot_0": 0, "robot_1": 2}
     assert env.server.evaluated == [("robot_0", 3), ("robot_1", 2)]
     first, second = coordinator.decisions
-    assert (first["points_before"], first["points_after"], first["per_unk"],
-            first["rad_m"]) == (3, 3, 60.0, 1.0)
+    assert (first["points_before"], first["points_after"], first["per_unk"], first["rad_m"]) == (
+        3,
+        3,
+        60.0,
+        1.0,
+    )
     assert second["already_assigned"] == 1 and second["points_after"] == 2
     mags = policies.make("mags")
     mags.reset(FakeEnv(xy, rewards=rewards))
@@ -524,8 +579,7 @@ def test_acslam_sync_spreads_the_second_robot_by_hand():
 
 def test_acslam_async_serves_one_robot_per_cycle_with_goal_skip_wait():
     xy = [[float(3 * k), 0.0] for k in range(30)]
-    rewards = {f"robot_{i}": {(float(3 * k), 0.0): 100.0 - k for k in range(30)}
-               for i in range(3)}
+    rewards = {f"robot_{i}": {(float(3 * k), 0.0): 100.0 - k for k in range(30)} for i in range(3)}
     env = FakeEnv(xy, coordination="async", robots=3, rewards=rewards)
     coordinator = policies.make("acslam", goal_skip_wait=2, max_pts=40)
     coordinator.reset(env)
@@ -596,7 +650,8 @@ def test_every_coordinator_runs_an_episode_with_allowed_actions(name, coordinati
             assert 0 <= d["points_after"] <= d["points_before"]
             assert d["tried"][0] == (60.0, 1.0) and (d["per_unk"], d["rad_m"]) == d["tried"][-1]
         assert env.unwrapped.server.points_evaluated == sum(
-            d["points_after"] for d in coordinator.decisions)
+            d["points_after"] for d in coordinator.decisions
+        )
 
 
 # ------------------------------------------------------------------------ paper behaviours
@@ -607,11 +662,20 @@ def write_map(directory, size_m, free_boxes, resolution_m=0.05):
     for x0, y0, x1, y1 in free_boxes:
         c0, c1 = round(x0 / resolution_m), round(x1 / resolution_m)
         r0, r1 = round(y0 / resolution_m), round(y1 / resolution_m)
-        image[h - r1:h - r0, c0:c1] = 254  # image row 0 is the top
+        image[h - r1 : h - r0, c0:c1] = 254  # image row 0 is the top
     cv2.imwrite(str(directory / "corridor.pgm"), image)
-    (directory / "corridor.yaml").write_text(yaml.safe_dump({
-        "image": "corridor.pgm", "resolution": resolution_m, "origin": [0.0, 0.0, 0.0],
-        "negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}))
+    (directory / "corridor.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "image": "corridor.pgm",
+                "resolution": resolution_m,
+                "origin": [0.0, 0.0, 0.0],
+                "negate": 0,
+                "occupied_thresh": 0.65,
+                "free_thresh": 0.196,
+            }
+        )
+    )
     return str(directory / "corridor.yaml")
 
 
@@ -625,8 +689,14 @@ def corridor(tmp_path):
     8 m (a cluster ~6 m away). Perfect localization and noiseless lidar: the first decision is
     the same in every run."""
     path = write_map(tmp_path, (24.0, 8.0), [(0.5, 4.0, 23.5, 5.4), (0.5, 5.4, 1.9, 7.5)])
-    return {"map": path, "num_robots": 2, "slam": "perfect", "lidar_noise_std_m": 0.0,
-            "start_poses": ((START_X_M, 4.4, 0.0), (START_X_M, 5.0, 0.0)), "max_time_s": 60.0}
+    return {
+        "map": path,
+        "num_robots": 2,
+        "slam": "perfect",
+        "lidar_noise_std_m": 0.0,
+        "start_poses": ((START_X_M, 4.4, 0.0), (START_X_M, 5.0, 0.0)),
+        "max_time_s": 60.0,
+    }
 
 
 def first_goals(name, settings, coordination):
@@ -665,8 +735,7 @@ def test_spread_on_the_corridor_with_a_nearest_first_reward(corridor, monkeypatc
     def nearest_first(self, agent, xy_m, variant="placed"):
         xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
         lengths = self.path_lengths_m(agent, xy)
-        return np.column_stack([np.where(np.isfinite(lengths), 10 / (1 + lengths), -np.inf),
-                                xy])
+        return np.column_stack([np.where(np.isfinite(lengths), 10 / (1 + lengths), -np.inf), xy])
 
     monkeypatch.setattr(Server, "reward_matrix", nearest_first, raising=False)
     mags, _ = first_goals("mags", corridor, "sync")
@@ -680,8 +749,14 @@ def test_spread_on_the_corridor_with_a_nearest_first_reward(corridor, monkeypatc
 def test_a_starved_robot_is_served_within_goal_skip_wait_cycles():
     # Goals time out after 1 s, so robot_0 asks again at every server cycle and, by priority
     # alone, robot_1 would never be served while robot_0 has a point to go to.
-    settings = {"map": "small", "num_robots": 2, "coordination": "async", "max_time_s": 25.0,
-                "goal_timeout_s": 1.0, "blacklist_radius_m": 0.0}
+    settings = {
+        "map": "small",
+        "num_robots": 2,
+        "coordination": "async",
+        "max_time_s": 25.0,
+        "goal_timeout_s": 1.0,
+        "blacklist_radius_m": 0.0,
+    }
 
     def longest_wait(goal_skip_wait):
         env = acslam_env.parallel_env(**settings)

@@ -221,8 +221,10 @@ def _reference_system(g: PoseGraph) -> tuple[sp.csc_matrix, np.ndarray]:
     bi, bj = ei - 1, ej - 1
     brow, bcol = np.stack([bi, bi, bj, bj], axis=1), np.stack([bi, bj, bi, bj], axis=1)
     r3 = np.arange(3)
-    rows, cols = np.broadcast_arrays(3 * brow[:, :, None, None] + r3[None, None, :, None],
-                                     3 * bcol[:, :, None, None] + r3[None, None, None, :])
+    rows, cols = np.broadcast_arrays(
+        3 * brow[:, :, None, None] + r3[None, None, :, None],
+        3 * bcol[:, :, None, None] + r3[None, None, None, :],
+    )
     keep = np.broadcast_to(((brow >= 0) & (bcol >= 0))[:, :, None, None], rows.shape)
     H = sp.coo_matrix((blocks[keep], (rows[keep], cols[keep])), shape=(3 * n, 3 * n)).tocsc()
     e = relative(ez, relative(poses[ei], poses[ej]))
@@ -232,8 +234,13 @@ def _reference_system(g: PoseGraph) -> tuple[sp.csc_matrix, np.ndarray]:
     return H, b
 
 
-def _random_graph(nodes: int, loops: int, seed: int, loop_nodes: int | None = None,
-                  unconstrained: int | None = None) -> PoseGraph:
+def _random_graph(
+    nodes: int,
+    loops: int,
+    seed: int,
+    loop_nodes: int | None = None,
+    unconstrained: int | None = None,
+) -> PoseGraph:
     """A chain of ``nodes`` with ``loops`` random closures among the first ``loop_nodes``;
     ``unconstrained``: a node no edge touches."""
     rng = np.random.default_rng(seed)
@@ -250,8 +257,9 @@ def _random_graph(nodes: int, loops: int, seed: int, loop_nodes: int | None = No
     return g
 
 
-@pytest.mark.parametrize(("nodes", "loops", "loop_nodes"), [(40, 0, None), (40, 5, None),
-                                                            (40, 60, 8), (1000, 30, None)])
+@pytest.mark.parametrize(
+    ("nodes", "loops", "loop_nodes"), [(40, 0, None), (40, 5, None), (40, 60, 8), (1000, 30, None)]
+)
 def test_compiled_system_is_numpys_bit_for_bit(nodes, loops, loop_nodes):
     """The compiled H, b, errors and χ² are NumPy's, entry for entry and bit for bit: also with
     many closures on a few nodes (columns long enough that SciPy sorts them with introsort, not

@@ -12,8 +12,9 @@ def _rebuilt(problem) -> PoseGraph:
     graph = PoseGraph()
     for pose in problem.before:
         graph.add_node(pose)
-    for i, j, z, info in zip(problem.edge_i, problem.edge_j, problem.edge_z,
-                                problem.edge_info, strict=True):
+    for i, j, z, info in zip(
+        problem.edge_i, problem.edge_j, problem.edge_z, problem.edge_info, strict=True
+    ):
         graph.add_edge(int(i), int(j), z, info)
     return graph
 

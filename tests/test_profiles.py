@@ -13,17 +13,32 @@ REFERENCE = "docs/reference/ahmed2024-real-system.md"
 
 # The ahmed2024 values, as reference/ahmed2024-real-system.md gives them.
 AHMED2024 = {
-    "server_time_per_request_s": 6.7, "server_time_per_point_s": 2.4, "server_capacity": 1,
-    "server_period_s": 1.0, "controller_overhead_s": 1.5, "merge_timeout_share": 0.85,
-    "merge_timeout_min_points": 50, "merge_timeout_s": 2.5, "max_candidates": 128,
-    "max_speed_mps": 0.35, "goal_timeout_s": 90.0, "goal_tolerance_m": 0.25,
-    "lidar_range_m": 12.0, "lidar_beams": 720, "frontier_cluster_bandwidth_m": 1.5,
-    "frontier_min_unknown_m2": 0.45, "frontier_unknown_radius_m": 1.0,
-    "frontier_costmap_threshold": 70, "candidate_merge": "exact",
-    "frontier_detectors": ("opencv", "rrt_global", "rrt_local"), "start_layout": "paper",
+    "server_time_per_request_s": 6.7,
+    "server_time_per_point_s": 2.4,
+    "server_capacity": 1,
+    "server_period_s": 1.0,
+    "controller_overhead_s": 1.5,
+    "merge_timeout_share": 0.85,
+    "merge_timeout_min_points": 50,
+    "merge_timeout_s": 2.5,
+    "max_candidates": 128,
+    "max_speed_mps": 0.35,
+    "goal_timeout_s": 90.0,
+    "goal_tolerance_m": 0.25,
+    "lidar_range_m": 12.0,
+    "lidar_beams": 720,
+    "frontier_cluster_bandwidth_m": 1.5,
+    "frontier_min_unknown_m2": 0.45,
+    "frontier_unknown_radius_m": 1.0,
+    "frontier_costmap_threshold": 70,
+    "candidate_merge": "exact",
+    "frontier_detectors": ("opencv", "rrt_global", "rrt_local"),
+    "start_layout": "paper",
     "keyframe_edges": "scan_match",
-    "unknown_cost": float("inf"), "planner_window_m": 45.0,
-    "hallucination_node_spacing_m": 0.5, "hallucination_loop_closures": True,
+    "unknown_cost": float("inf"),
+    "planner_window_m": 45.0,
+    "hallucination_node_spacing_m": 0.5,
+    "hallucination_loop_closures": True,
 }
 
 
@@ -72,8 +87,7 @@ def test_an_unknown_profile_lists_the_valid_ones(bad):
 
 
 def test_the_env_runs_under_the_ahmed2024_profile():
-    env = acslam_env.parallel_env(map="small", num_robots=2, profile="ahmed2024",
-                                  max_time_s=30.0)
+    env = acslam_env.parallel_env(map="small", num_robots=2, profile="ahmed2024", max_time_s=30.0)
     obs, _ = env.reset(seed=0)
     assert env.unwrapped.config.lidar_beams == 720
     assert obs["robot_0"]["action_mask"].shape == (129,)
@@ -85,34 +99,49 @@ def _true_starts(**settings) -> np.ndarray:
     return np.array([robot.true_pose for robot in env.unwrapped.sim.robots])
 
 
-@pytest.mark.parametrize(("map_name", "robots", "expected"), [
-    # The launch files' poses in the Gazebo world frame, yaw 0 (reference, Robots and navigation).
-    ("willow_garage", 3, [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0), (7.0, -7.0, 0.0)]),
-    ("willow_garage", 2, [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0)]),
-    # The hospital's second: (-10, 2), the async launch file's; its third (10, 0) is inside
-    # furniture on this map, so 2 m up (acslam_env.world.PAPER_START_POSES).
-    ("aws_hospital", 3, [(1.0, 8.0, 0.0), (-10.0, 2.0, 0.0), (10.0, 2.0, 0.0)]),
-    ("aws_hospital", 2, [(1.0, 8.0, 0.0), (-10.0, 2.0, 0.0)]),
-])
-def test_ahmed2024_starts_the_robots_where_the_papers_launch_files_do(map_name, robots,
-                                                                       expected):
-    starts = _true_starts(map=map_name, num_robots=robots, profile="ahmed2024",
-                          frontier_detectors=("opencv",))
+@pytest.mark.parametrize(
+    ("map_name", "robots", "expected"),
+    [
+        # The launch files' poses in the Gazebo world frame, yaw 0
+        # (reference, Robots and navigation).
+        ("willow_garage", 3, [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0), (7.0, -7.0, 0.0)]),
+        ("willow_garage", 2, [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0)]),
+        # The hospital's second: (-10, 2), the async launch file's; its third (10, 0) is inside
+        # furniture on this map, so 2 m up (acslam_env.world.PAPER_START_POSES).
+        ("aws_hospital", 3, [(1.0, 8.0, 0.0), (-10.0, 2.0, 0.0), (10.0, 2.0, 0.0)]),
+        ("aws_hospital", 2, [(1.0, 8.0, 0.0), (-10.0, 2.0, 0.0)]),
+    ],
+)
+def test_ahmed2024_starts_the_robots_where_the_papers_launch_files_do(map_name, robots, expected):
+    starts = _true_starts(
+        map=map_name, num_robots=robots, profile="ahmed2024", frontier_detectors=("opencv",)
+    )
     np.testing.assert_array_equal(starts, np.array(expected))
     # The same for every seed: only the noise differs between the paper's runs.
-    env = acslam_env.parallel_env(map=map_name, num_robots=robots, profile="ahmed2024",
-                                  frontier_detectors=("opencv",))
+    env = acslam_env.parallel_env(
+        map=map_name, num_robots=robots, profile="ahmed2024", frontier_detectors=("opencv",)
+    )
     env.reset(seed=7)
     np.testing.assert_array_equal([r.true_pose for r in env.unwrapped.sim.robots], expected)
 
 
 def test_explicit_start_poses_and_layout_override_the_profiles_paper_poses():
     given = ((-6.0, 1.0, 0.5), (-5.0, 0.0, 0.0))
-    starts = _true_starts(map="willow_garage", num_robots=2, profile="ahmed2024",
-                          start_poses=given, frontier_detectors=("opencv",))
+    starts = _true_starts(
+        map="willow_garage",
+        num_robots=2,
+        profile="ahmed2024",
+        start_poses=given,
+        frontier_detectors=("opencv",),
+    )
     np.testing.assert_array_equal(starts, np.array(given))
-    seeded = _true_starts(map="willow_garage", num_robots=2, profile="ahmed2024",
-                          start_layout="seeded", frontier_detectors=("opencv",))
+    seeded = _true_starts(
+        map="willow_garage",
+        num_robots=2,
+        profile="ahmed2024",
+        start_layout="seeded",
+        frontier_detectors=("opencv",),
+    )
     default = _true_starts(map="willow_garage", num_robots=2)
     np.testing.assert_array_equal(seeded, default)  # drawn from the seed, as by default
 

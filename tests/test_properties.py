@@ -24,14 +24,23 @@ from acslam_env.world.map_loader import MODES, save_map
 
 # tmp_path is one folder for all examples of a test: every example overwrites the same files.
 # Derandomized: the same examples on every run, so CI cannot fail by the draw.
-FAST = settings(max_examples=60, deadline=None, derandomize=True,
-                suppress_health_check=[HealthCheck.function_scoped_fixture])
+FAST = settings(
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 MAP_ERRORS = (MapFileError, MapFileNotFoundError)
 
-IMAGE = np.array([[0, 0, 0, 0], [0, 254, 254, 0], [0, 254, 205, 0], [0, 0, 0, 0]],
-                 dtype=np.uint8)
-GOOD_YAML = {"image": "map.pgm", "resolution": 0.05, "origin": [-1.0, 2.0, 0.0], "negate": 0,
-             "occupied_thresh": 0.65, "free_thresh": 0.196}
+IMAGE = np.array([[0, 0, 0, 0], [0, 254, 254, 0], [0, 254, 205, 0], [0, 0, 0, 0]], dtype=np.uint8)
+GOOD_YAML = {
+    "image": "map.pgm",
+    "resolution": 0.05,
+    "origin": [-1.0, 2.0, 0.0],
+    "negate": 0,
+    "occupied_thresh": 0.65,
+    "free_thresh": 0.196,
+}
 
 
 def write_image(folder: Path, image: np.ndarray = IMAGE, name: str = "map.pgm") -> Path:
@@ -50,16 +59,20 @@ def write_yaml(folder: Path, text: str | bytes, name: str = "map.yaml") -> Path:
 
 
 # ------------------------------------------------------------------------ map loader
-grids = st.integers(1, 24).flatmap(lambda h: st.integers(1, 24).flatmap(
-    lambda w: arrays(np.int8, (h, w), elements=st.sampled_from([FREE, OCCUPIED, UNKNOWN]))))
+grids = st.integers(1, 24).flatmap(
+    lambda h: st.integers(1, 24).flatmap(
+        lambda w: arrays(np.int8, (h, w), elements=st.sampled_from([FREE, OCCUPIED, UNKNOWN]))
+    )
+)
 finite = st.floats(allow_nan=False, allow_infinity=False)
 
 
 # Random grids are mostly free to their border, which the sanity check rightly warns about.
 @pytest.mark.filterwarnings("ignore::acslam_env.world.MapSanityWarning")
 @FAST
-@given(cells=grids, resolution=st.floats(1e-4, 100.0), ox=st.floats(-1e7, 1e7),
-       oy=st.floats(-1e7, 1e7))
+@given(
+    cells=grids, resolution=st.floats(1e-4, 100.0), ox=st.floats(-1e7, 1e7), oy=st.floats(-1e7, 1e7)
+)
 def test_save_then_load_gives_the_grid_back(tmp_path, cells, resolution, ox, oy):
     grid = OccupancyGrid(cells, resolution, (ox, oy))
     back = load_map(save_map(grid, tmp_path / "round.yaml"))
@@ -70,16 +83,22 @@ def test_save_then_load_gives_the_grid_back(tmp_path, cells, resolution, ox, oy)
 
 # Hostile values: wrong types, non-finite, out of range.
 hostile = st.one_of(
-    st.none(), st.booleans(), st.text(max_size=8), st.integers(-10**30, 10**30),
-    st.floats(), st.lists(st.floats(), max_size=4), st.dictionaries(st.text(max_size=3),
-                                                                    st.integers(), max_size=2),
+    st.none(),
+    st.booleans(),
+    st.text(max_size=8),
+    st.integers(-(10**30), 10**30),
+    st.floats(),
+    st.lists(st.floats(), max_size=4),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
 )
 values_of = {
     "image": st.one_of(st.just("map.pgm"), st.just("missing.pgm"), st.just(""), hostile),
     "resolution": st.one_of(st.floats(-1.0, 10.0), st.just(0), st.just(0.0), hostile),
-    "origin": st.one_of(st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3),
-                        st.lists(finite, min_size=2, max_size=2).map(lambda v: [*v, 0.0]),
-                        hostile),
+    "origin": st.one_of(
+        st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3),
+        st.lists(finite, min_size=2, max_size=2).map(lambda v: [*v, 0.0]),
+        hostile,
+    ),
     "negate": st.one_of(st.sampled_from([0, 1, True, False, 2, -1, 0.0, 1.0]), hostile),
     "occupied_thresh": st.one_of(st.floats(-0.5, 1.5), hostile),
     "free_thresh": st.one_of(st.floats(-0.5, 1.5), hostile),
@@ -106,8 +125,7 @@ def problems(meta: dict) -> list[str]:
     if not (_is_finite_number(meta["resolution"]) and meta["resolution"] > 0):
         bad.append("resolution")
     o = meta["origin"]
-    if not (isinstance(o, list) and len(o) == 3 and all(map(_is_finite_number, o))
-            and o[2] == 0):
+    if not (isinstance(o, list) and len(o) == 3 and all(map(_is_finite_number, o)) and o[2] == 0):
         bad.append("origin")
     if not (isinstance(meta["negate"], int) and meta["negate"] in (0, 1)):
         bad.append("negate")
@@ -126,8 +144,12 @@ def problems(meta: dict) -> list[str]:
 
 # Random negate, thresholds and modes can read IMAGE's walls as free space: the check warns.
 @pytest.mark.filterwarnings("ignore::acslam_env.world.MapSanityWarning")
-@settings(max_examples=300, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=300,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 @given(data=st.data())
 def test_random_yaml_values_load_exactly_when_valid(tmp_path, data):
     write_image(tmp_path)
@@ -201,11 +223,11 @@ def _encoded(kind: str) -> bytes:
 
 
 @FAST
-@given(kind=st.sampled_from(["pgm", "png"]), cut=st.integers(0, 400),
-       garbage=st.binary(max_size=64))
+@given(
+    kind=st.sampled_from(["pgm", "png"]), cut=st.integers(0, 400), garbage=st.binary(max_size=64)
+)
 @example(kind="pgm", cut=19, garbage=bytes(8))  # refilled to the full length: a valid image
-def test_truncated_or_corrupt_images_are_a_map_file_error_or_the_map(tmp_path, kind, cut,
-                                                                     garbage):
+def test_truncated_or_corrupt_images_are_a_map_file_error_or_the_map(tmp_path, kind, cut, garbage):
     full = _encoded(kind)
     image_name = f"corrupt.{kind}"
     path = write_yaml(tmp_path, yaml.safe_dump({**GOOD_YAML, "image": image_name}))
@@ -241,11 +263,16 @@ def test_an_image_path_that_is_a_folder_is_a_map_file_error(tmp_path):
 
 
 # ----------------------------------------------------------------------------- settings
-NUMERIC = [f for f in fields(EnvConfig)
-           if f.metadata["lo"] is not None and f.metadata["choices"] is None
-           and f.metadata["choices_each"] is None]
-INTEGER = {f.name for f in NUMERIC
-           if isinstance(f.default, int) and not isinstance(f.default, bool)} | {"map_seed"}
+NUMERIC = [
+    f
+    for f in fields(EnvConfig)
+    if f.metadata["lo"] is not None
+    and f.metadata["choices"] is None
+    and f.metadata["choices_each"] is None
+]
+INTEGER = {
+    f.name for f in NUMERIC if isinstance(f.default, int) and not isinstance(f.default, bool)
+} | {"map_seed"}
 
 
 def _within(f) -> st.SearchStrategy:
@@ -261,12 +288,20 @@ def _within(f) -> st.SearchStrategy:
 
 def _outside(f) -> st.SearchStrategy:
     lo, hi = f.metadata["lo"], f.metadata["hi"]
-    below = (st.integers(-10**30, math.ceil(lo) - 1) if f.name in INTEGER
-             else st.floats(max_value=lo, exclude_max=True, allow_nan=False,
-                            allow_infinity=False))
-    above = [] if hi is None else [
-        st.integers(math.floor(hi) + 1, 10**400) if f.name in INTEGER
-        else st.floats(min_value=hi, exclude_min=True, allow_nan=False, allow_infinity=False)]
+    below = (
+        st.integers(-(10**30), math.ceil(lo) - 1)
+        if f.name in INTEGER
+        else st.floats(max_value=lo, exclude_max=True, allow_nan=False, allow_infinity=False)
+    )
+    above = (
+        []
+        if hi is None
+        else [
+            st.integers(math.floor(hi) + 1, 10**400)
+            if f.name in INTEGER
+            else st.floats(min_value=hi, exclude_min=True, allow_nan=False, allow_infinity=False)
+        ]
+    )
     return st.one_of(below, *above)
 
 
@@ -292,11 +327,16 @@ def test_numeric_settings_outside_their_range_name_the_setting_and_the_range(dat
 
 
 wrong_types = st.one_of(
-    st.none(), st.booleans(), st.text(max_size=10), st.binary(max_size=4),
+    st.none(),
+    st.booleans(),
+    st.text(max_size=10),
+    st.binary(max_size=4),
     st.floats(allow_nan=True, allow_infinity=True).filter(lambda v: not math.isfinite(v)),
-    st.complex_numbers(max_magnitude=10), st.lists(st.integers(), max_size=5),
+    st.complex_numbers(max_magnitude=10),
+    st.lists(st.integers(), max_size=5),
     st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
-    arrays(np.float64, st.integers(0, 3)), st.integers(-10**400, 10**400),
+    arrays(np.float64, st.integers(0, 3)),
+    st.integers(-(10**400), 10**400),
 )
 
 
@@ -312,8 +352,9 @@ def test_any_value_of_any_setting_is_a_config_or_a_config_error(name, value):
         if name in REAL and stored is not None:  # None: an optional setting left unset
             # finite, or +inf where the setting allows it (unknown_cost)
             assert math.isfinite(float(stored)) or (stored == math.inf and name in INF_OK)
-        assert stored == value or np.array_equal(np.asarray(stored, dtype=object),
-                                                 np.asarray(value, dtype=object))
+        assert stored == value or np.array_equal(
+            np.asarray(stored, dtype=object), np.asarray(value, dtype=object)
+        )
 
 
 REAL = [f.name for f in NUMERIC if f.name not in INTEGER and not isinstance(f.default, tuple)]
@@ -333,8 +374,9 @@ def test_an_int_beyond_the_float_range_is_no_real_setting(name, value):
 @given(name=st.from_regex(r"[a-z_]{1,20}", fullmatch=True))
 def test_unknown_setting_names_list_the_valid_ones(name):
     assume(name not in {f.name for f in fields(EnvConfig)})
-    with pytest.raises(ConfigError, match=f"unknown setting '{name}'.*Valid settings: .*, "
-                                          f"num_robots, "):
+    with pytest.raises(
+        ConfigError, match=f"unknown setting '{name}'.*Valid settings: .*, num_robots, "
+    ):
         EnvConfig.from_kwargs(**{name: 1})
 
 
@@ -342,9 +384,12 @@ def test_unknown_setting_names_list_the_valid_ones(name):
 @given(value=st.integers(1, 32), as_type=st.sampled_from([np.int64, np.int32, np.uint8, int]))
 def test_numpy_numbers_are_taken_as_python_numbers(value, as_type):
     assume(value <= np.iinfo(np.uint8).max or as_type is not np.uint8)
-    config = EnvConfig.from_kwargs(num_robots=as_type(value), lidar_range_m=np.float32(4.5),
-                                   odometry_alphas=np.array([0.1, 0.0, 0.2, 0.0]),
-                                   start_poses=np.zeros((value, 3)) + np.arange(value)[:, None])
+    config = EnvConfig.from_kwargs(
+        num_robots=as_type(value),
+        lidar_range_m=np.float32(4.5),
+        odometry_alphas=np.array([0.1, 0.0, 0.2, 0.0]),
+        start_poses=np.zeros((value, 3)) + np.arange(value)[:, None],
+    )
     assert type(config.num_robots) is int and config.num_robots == value
     assert type(config.lidar_range_m) is float and config.odometry_alphas == (0.1, 0.0, 0.2, 0.0)
     assert config.start_poses[0] == (0.0, 0.0, 0.0) and len(config.start_poses) == value
@@ -385,8 +430,9 @@ ENV_SETTINGS = {
     "stuck_timeout_s": st.floats(1.0, 1000.0),
     "unknown_cost": st.floats(1.0, 1000.0),
     "frontier_min_radius_px": st.floats(0.0, 50.0),
-    "frontier_detectors": st.lists(st.sampled_from(["opencv", "rrt_global", "rrt_local"]),
-                                   min_size=1, max_size=3, unique=True).map(tuple),
+    "frontier_detectors": st.lists(
+        st.sampled_from(["opencv", "rrt_global", "rrt_local"]), min_size=1, max_size=3, unique=True
+    ).map(tuple),
     "rrt_rate_hz": st.floats(0.0, 1000.0),
     "frontier_canny_high": st.floats(1.0, 1000.0),
     "candidate_merge_radius_m": st.floats(0.0, 10.0),
@@ -404,8 +450,9 @@ ENV_SETTINGS = {
 @settings(max_examples=25, deadline=None, derandomize=True)
 @given(data=st.data())
 def test_random_valid_settings_give_a_working_episode_or_a_clear_error(data):
-    chosen = data.draw(st.lists(st.sampled_from(sorted(ENV_SETTINGS)), max_size=12,
-                                unique=True), label="settings")
+    chosen = data.draw(
+        st.lists(st.sampled_from(sorted(ENV_SETTINGS)), max_size=12, unique=True), label="settings"
+    )
     kwargs = {name: data.draw(ENV_SETTINGS[name], label=name) for name in chosen}
     env = acslam_env.parallel_env(map="small", **{"max_time_s": 10.0, **kwargs})
     try:

@@ -36,44 +36,54 @@ def test_walk_state_by_hand():
 
 def test_segment_visits_exactly_these_cells():
     # (0.5, 0.5) -> (3.5, 1.25): columns cross at t = 1/6, 1/2, 5/6, the row at t = 2/3.
-    np.testing.assert_array_equal(segment_cells((0.5, 0.5), (3.5, 1.25)),
-                                  cells((0, 0), (0, 1), (0, 2), (1, 2), (1, 3)))
+    np.testing.assert_array_equal(
+        segment_cells((0.5, 0.5), (3.5, 1.25)), cells((0, 0), (0, 1), (0, 2), (1, 2), (1, 3))
+    )
     # The same backwards visits the same cells in reverse.
-    np.testing.assert_array_equal(segment_cells((3.5, 1.25), (0.5, 0.5)),
-                                  cells((1, 3), (1, 2), (0, 2), (0, 1), (0, 0)))
+    np.testing.assert_array_equal(
+        segment_cells((3.5, 1.25), (0.5, 0.5)), cells((1, 3), (1, 2), (0, 2), (0, 1), (0, 0))
+    )
     # Steep, going down and left: (1.5, 3.5) -> (0.25, 0.5) crosses y = 3 at t = 1/6, x = 1 at
     # t = 0.4 (y = 2.3), y = 2 at t = 1/2, y = 1 at t = 5/6.
-    np.testing.assert_array_equal(segment_cells((1.5, 3.5), (0.25, 0.5)),
-                                  cells((3, 1), (2, 1), (2, 0), (1, 0), (0, 0)))
+    np.testing.assert_array_equal(
+        segment_cells((1.5, 3.5), (0.25, 0.5)), cells((3, 1), (2, 1), (2, 0), (1, 0), (0, 0))
+    )
 
 
 def test_through_a_corner_the_row_step_comes_first():
     # (0.5, 0.5) -> (3.5, 1.5) passes exactly through the corner (2, 1) at t = 1/2: the row
     # step is taken there, then the column step at the same t.
-    np.testing.assert_array_equal(segment_cells((0.5, 0.5), (3.5, 1.5)),
-                                  cells((0, 0), (0, 1), (1, 1), (1, 2), (1, 3)))
+    np.testing.assert_array_equal(
+        segment_cells((0.5, 0.5), (3.5, 1.5)), cells((0, 0), (0, 1), (1, 1), (1, 2), (1, 3))
+    )
     # A diagonal passes through a corner at every step (t = 1/4, 3/4, exact in binary).
-    np.testing.assert_array_equal(segment_cells((0.5, 0.5), (2.5, 2.5)),
-                                  cells((0, 0), (1, 0), (1, 1), (2, 1), (2, 2)))
+    np.testing.assert_array_equal(
+        segment_cells((0.5, 0.5), (2.5, 2.5)), cells((0, 0), (1, 0), (1, 1), (2, 1), (2, 2))
+    )
 
 
 def test_along_a_cell_boundary():
     # On the line y = 1 the ray lies in row 1 (the cell whose lower edge it runs along), both
     # ways; it never steps a row.
-    np.testing.assert_array_equal(segment_cells((0.5, 1.0), (3.5, 1.0)),
-                                  cells((1, 0), (1, 1), (1, 2), (1, 3)))
-    np.testing.assert_array_equal(segment_cells((3.5, 1.0), (0.5, 1.0)),
-                                  cells((1, 3), (1, 2), (1, 1), (1, 0)))
-    np.testing.assert_array_equal(segment_cells((2.0, 0.5), (2.0, 2.5)),
-                                  cells((0, 2), (1, 2), (2, 2)))
+    np.testing.assert_array_equal(
+        segment_cells((0.5, 1.0), (3.5, 1.0)), cells((1, 0), (1, 1), (1, 2), (1, 3))
+    )
+    np.testing.assert_array_equal(
+        segment_cells((3.5, 1.0), (0.5, 1.0)), cells((1, 3), (1, 2), (1, 1), (1, 0))
+    )
+    np.testing.assert_array_equal(
+        segment_cells((2.0, 0.5), (2.0, 2.5)), cells((0, 2), (1, 2), (2, 2))
+    )
     # Starting on a boundary and leaving it backwards: the start cell (floor) is left at t = 0.
     walk = start_walk(3.0, 0.5, -2.0, 0.0)
     assert walk.x == 3 and walk.t_max_x == 0.0 and walk.t_max_y == 1e30
-    np.testing.assert_array_equal(segment_cells((3.0, 0.5), (1.0, 0.5)),
-                                  cells((0, 3), (0, 2), (0, 1)))
+    np.testing.assert_array_equal(
+        segment_cells((3.0, 0.5), (1.0, 0.5)), cells((0, 3), (0, 2), (0, 1))
+    )
     # Ending exactly on a boundary (crossed at t = 1, exact here): the cell beyond it counts.
-    np.testing.assert_array_equal(segment_cells((0.0, 0.5), (2.0, 0.5)),
-                                  cells((0, 0), (0, 1), (0, 2)))
+    np.testing.assert_array_equal(
+        segment_cells((0.0, 0.5), (2.0, 0.5)), cells((0, 0), (0, 1), (0, 2))
+    )
 
 
 def test_zero_length_ray():
@@ -84,8 +94,9 @@ def test_zero_length_ray():
 
 def test_the_walk_knows_no_grid():
     # It goes on into negative cells; what lies outside a grid is for the caller to decide.
-    np.testing.assert_array_equal(segment_cells((0.5, 0.5), (-1.5, 0.5)),
-                                  cells((0, 0), (0, -1), (0, -2)))
+    np.testing.assert_array_equal(
+        segment_cells((0.5, 0.5), (-1.5, 0.5)), cells((0, 0), (0, -1), (0, -2))
+    )
 
 
 def test_random_segments_cross_every_sampled_cell_four_connected():
@@ -128,12 +139,14 @@ def _bresenham(r0, c0, r1, c1):
 def test_ray_cells_is_bresenham_column_first_at_corners():
     # The diagonal: Bresenham steps the column first at every corner (the bare cell walk of
     # test_through_a_corner_the_row_step_comes_first steps the row).
-    np.testing.assert_array_equal(ray_cells((0, 0), (2, 2)),
-                                  cells((0, 0), (0, 1), (1, 1), (1, 2), (2, 2)))
+    np.testing.assert_array_equal(
+        ray_cells((0, 0), (2, 2)), cells((0, 0), (0, 1), (1, 1), (1, 2), (2, 2))
+    )
     for dr in range(-12, 13):
         for dc in range(-12, 13):
-            np.testing.assert_array_equal(ray_cells((5, 7), (5 + dr, 7 + dc)),
-                                          _bresenham(5, 7, 5 + dr, 7 + dc))
+            np.testing.assert_array_equal(
+                ray_cells((5, 7), (5 + dr, 7 + dc)), _bresenham(5, 7, 5 + dr, 7 + dc)
+            )
     rng = np.random.default_rng(5)
     for r0, c0, r1, c1 in rng.integers(-500, 3000, (300, 4)):
         np.testing.assert_array_equal(ray_cells((r0, c0), (r1, c1)), _bresenham(r0, c0, r1, c1))

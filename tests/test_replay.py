@@ -18,8 +18,7 @@ def test_replay_writes_a_gif_with_a_frame_per_decision_and_the_last_held(tmp_pat
     from PIL import Image
 
     out = tmp_path / "sub" / "small.gif"
-    result = record(out, map="small", robots=2, method="frontier", time_s=40.0, fps=4.0,
-                    env=FAST)
+    result = record(out, map="small", robots=2, method="frontier", time_s=40.0, fps=4.0, env=FAST)
     assert result.path == out and out.is_file()
     # The reset's frame and one per decision step.
     assert result.frames == result.decisions + 1 >= 3
@@ -36,10 +35,18 @@ def test_replay_writes_a_gif_with_a_frame_per_decision_and_the_last_held(tmp_pat
 
 
 def test_replay_period_keeps_one_frame_per_period(tmp_path):
-    every = record(tmp_path / "a.gif", map="small", robots=2, method="frontier", time_s=60.0,
-                   env=FAST)
-    sparse = record(tmp_path / "b.gif", map="small", robots=2, method="frontier",
-                    time_s=60.0, period_s=20.0, env=FAST)
+    every = record(
+        tmp_path / "a.gif", map="small", robots=2, method="frontier", time_s=60.0, env=FAST
+    )
+    sparse = record(
+        tmp_path / "b.gif",
+        map="small",
+        robots=2,
+        method="frontier",
+        time_s=60.0,
+        period_s=20.0,
+        env=FAST,
+    )
     assert sparse.decisions == every.decisions
     # At most one frame per 20 s window (0-20, 20-40, 40-60), the first and the last.
     assert 2 <= sparse.frames <= 4 < every.frames
@@ -58,9 +65,28 @@ def test_annotation_draws_time_and_coverage_in_a_banner_and_scales_the_frame():
 def test_replay_writes_an_mp4(tmp_path):
     pytest.importorskip("imageio_ffmpeg")
     out = tmp_path / "small.mp4"
-    assert evaluate_main(["replay", "--map", "small", "--robots", "1", "--time", "20",
-                          "--method", "frontier", "--fps", "4", "--env", "slam=perfect",
-                          "--out", str(out)]) == 0
+    assert (
+        evaluate_main(
+            [
+                "replay",
+                "--map",
+                "small",
+                "--robots",
+                "1",
+                "--time",
+                "20",
+                "--method",
+                "frontier",
+                "--fps",
+                "4",
+                "--env",
+                "slam=perfect",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert out.stat().st_size > 1000 and out.read_bytes()[4:8] == b"ftyp"
 
 
@@ -73,16 +99,20 @@ def test_replay_help(capsys):
     assert "--period" in out and "--fps" in out
 
 
-@pytest.mark.parametrize(("argv", "message"), [
-    (["--out", "x.avi"], "error: --out 'x.avi': the video's name must end in .gif or .mp4\n"),
-    (["--fps", "0", "--out", "x.gif"], "error: --fps must be > 0, got 0.0\n"),
-    (["--map", "nowhere", "--out", "x.gif"],
-     "error: setting 'map' is 'nowhere': neither a map name (office, hospital, small, open_plan, "
-     "willow_garage, aws_hospital, aws_small_house, aws_bookstore) nor the path of a "
-     "map_server .yaml file\n"),
-])
-def test_replay_errors_are_one_line_with_status_2(argv, message, tmp_path, capsys,
-                                                  monkeypatch):
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--out", "x.avi"], "error: --out 'x.avi': the video's name must end in .gif or .mp4\n"),
+        (["--fps", "0", "--out", "x.gif"], "error: --fps must be > 0, got 0.0\n"),
+        (
+            ["--map", "nowhere", "--out", "x.gif"],
+            "error: setting 'map' is 'nowhere': neither a map name (office, hospital, small, "
+            "open_plan, willow_garage, aws_hospital, aws_small_house, aws_bookstore) nor the path "
+            "of a map_server .yaml file\n",
+        ),
+    ],
+)
+def test_replay_errors_are_one_line_with_status_2(argv, message, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert evaluate_main(["replay", *argv]) == 2
     assert capsys.readouterr().err == message

@@ -16,8 +16,14 @@ from evaluate.episode import Job, run_job
 # One robot so slow (0.02 m/s, 0.05 rad/s) that it is still travelling at 10 s and takes no
 # keyframe by 3 s (0.5 m / 0.5 rad): its map, so the candidate table, is the same at t = 3 as at
 # reset.
-SLOW = dict(map="small", num_robots=1, max_time_s=10.0, retarget_period_s=3.0,
-            max_speed_mps=0.02, max_turn_rate_radps=0.05)
+SLOW = dict(
+    map="small",
+    num_robots=1,
+    max_time_s=10.0,
+    retarget_period_s=3.0,
+    max_speed_mps=0.02,
+    max_turn_rate_radps=0.05,
+)
 
 
 def farthest(obs: dict) -> int:
@@ -42,13 +48,16 @@ def test_setting_is_validated():
         acslam_env.parallel_env(map="small", retarget_period_s=-1.0)
 
 
-@pytest.mark.parametrize(("period_s", "times_s"), [
-    # dt 0.25 s, server cycles every 1 s: a retarget point at every multiple of 3 s while the
-    # robot travels (t = 3, 6, 9), then the end at max_time_s = 10 s: 4 steps.
-    (3.0, [3.0, 6.0, 9.0, 10.0]),
-    # Off: no robot is ever idle, so no decision comes before the end.
-    (0.0, [10.0]),
-])
+@pytest.mark.parametrize(
+    ("period_s", "times_s"),
+    [
+        # dt 0.25 s, server cycles every 1 s: a retarget point at every multiple of 3 s while the
+        # robot travels (t = 3, 6, 9), then the end at max_time_s = 10 s: 4 steps.
+        (3.0, [3.0, 6.0, 9.0, 10.0]),
+        # Off: no robot is ever idle, so no decision comes before the end.
+        (0.0, [10.0]),
+    ],
+)
 def test_retarget_points_come_every_period_while_robots_travel(period_s, times_s):
     env = acslam_env.parallel_env(**{**SLOW, "retarget_period_s": period_s})
     obs, _ = env.reset(seed=0)
@@ -59,8 +68,9 @@ def test_retarget_points_come_every_period_while_robots_travel(period_s, times_s
         assert env.decision.retarget
         # The busy robot's mask allows the candidates it can reach from where it is.
         plan = env.decision.plans[0]
-        np.testing.assert_array_equal(obs["robot_0"]["action_mask"][:len(plan.lengths_m)],
-                                      np.isfinite(plan.lengths_m))
+        np.testing.assert_array_equal(
+            obs["robot_0"]["action_mask"][: len(plan.lengths_m)], np.isfinite(plan.lengths_m)
+        )
         assert obs["robot_0"]["action_mask"][:-1].any()
         obs, _, _, _, infos = env.step({"robot_0": env.wait_action})
         seen.append(infos["robot_0"]["time_s"])
@@ -148,20 +158,31 @@ class FakeServer:
 def fake_env(xy, radius_px, retarget):
     return SimpleNamespace(
         config=SimpleNamespace(coordination="async", num_robots=1, server_capacity=1),
-        possible_agents=["robot_0"], server=FakeServer(),
-        decision=SimpleNamespace(retarget=retarget, candidates=SimpleNamespace(
-            xy_m=np.asarray(xy, float), radius_px=np.asarray(radius_px, float))),
+        possible_agents=["robot_0"],
+        server=FakeServer(),
+        decision=SimpleNamespace(
+            retarget=retarget,
+            candidates=SimpleNamespace(
+                xy_m=np.asarray(xy, float), radius_px=np.asarray(radius_px, float)
+            ),
+        ),
         sim=SimpleNamespace(world=SimpleNamespace(resolution_m=0.05)),
-        agent_index=lambda agent: 0, unwrapped=None)
+        agent_index=lambda agent: 0,
+        unwrapped=None,
+    )
 
 
 def obs_for(allowed, idle):
     mask = np.zeros(7, np.int8)
     mask[-1] = 1
     mask[list(allowed)] = 1
-    return {"robot_0": {"candidates": np.zeros((6, 8), np.float32),
-                        "self": np.array([float(idle), 0, 0, 1, 0, 0, 0, 0], np.float32),
-                        "action_mask": mask}}
+    return {
+        "robot_0": {
+            "candidates": np.zeros((6, 8), np.float32),
+            "self": np.array([float(idle), 0, 0, 1, 0, 0, 0, 0], np.float32),
+            "action_mask": mask,
+        }
+    }
 
 
 def test_explore_lite_keeps_its_frontier_and_switches_when_it_disappears():
@@ -192,13 +213,26 @@ def test_explore_lite_declares_its_retarget_period():
 
 def test_explore_lite_retargets_on_the_hospital_for_free():
     # ahmed2024's server costs: explore_lite calls no service, so it never pays.
-    env = acslam_env.parallel_env(map="aws_hospital", num_robots=3, max_time_s=120.0,
-                                  retarget_period_s=3.0, server_time_per_request_s=6.7,
-                                  server_time_per_point_s=2.4, controller_overhead_s=1.5)
+    env = acslam_env.parallel_env(
+        map="aws_hospital",
+        num_robots=3,
+        max_time_s=120.0,
+        retarget_period_s=3.0,
+        server_time_per_request_s=6.7,
+        server_time_per_point_s=2.4,
+        controller_overhead_s=1.5,
+    )
     events = []
     checker = InvariantChecker(env, "explore_lite retargeting")
-    policies.run_episode(env, policies.make("explore_lite"), seed=0, listeners=[
-        checker, lambda t: events.extend(e for info in t.infos.values() for e in info["events"])])
+    policies.run_episode(
+        env,
+        policies.make("explore_lite"),
+        seed=0,
+        listeners=[
+            checker,
+            lambda t: events.extend(e for info in t.infos.values() for e in info["events"]),
+        ],
+    )
     retargets = [e for e in events if e["kind"] == "goal_retargeted"]
     assert retargets
     assert env.server.requests == 0 and env.server.busy_until_s == 0.0
@@ -207,13 +241,23 @@ def test_explore_lite_retargets_on_the_hospital_for_free():
 
 # --------------------------------------------------------------------------------- the sweep
 def job(method, **env):
-    return Job(map="small", map_label="small", robots=2, coordination="async", method=method,
-               seed=0, time_s=15.0, env=env)
+    return Job(
+        map="small",
+        map_label="small",
+        robots=2,
+        coordination="async",
+        method=method,
+        seed=0,
+        time_s=15.0,
+        env=env,
+    )
 
 
 def test_job_keys_of_methods_without_settings_are_unchanged():
-    old = ('{"coordination":"async","env":{},"map":"small","method":"acslam","robots":2,'
-           '"seed":0,"time_s":15.0}')
+    old = (
+        '{"coordination":"async","env":{},"map":"small","method":"acslam","robots":2,'
+        '"seed":0,"time_s":15.0}'
+    )
     assert job("acslam").key == old
     assert '"env":{"retarget_period_s":3.0}' in job("explore_lite").key
     # Explicit settings win.
@@ -229,10 +273,18 @@ def test_the_sweep_applies_and_records_the_methods_settings():
     assert explicit["settings"]["env"]["retarget_period_s"] == 0.0
     assert explicit["settings"]["method_env"] == {}
     # The report keeps explore_lite in the same setting as a method run without it.
-    other = {**record, "job": {**record["job"], "method": "frontier"},
-             "settings": {**record["settings"], "method_env": {},
-                          "env": {**record["settings"]["env"], "retarget_period_s": 0.0}}}
+    other = {
+        **record,
+        "job": {**record["job"], "method": "frontier"},
+        "settings": {
+            **record["settings"],
+            "method_env": {},
+            "env": {**record["settings"]["env"], "retarget_period_s": 0.0},
+        },
+    }
     keys = list(records.group([record, other]))
     assert {k[3] for k in keys} == {""}
-    assert any("explore_lite `retarget_period_s=3.0`" in line
-               for line in report.what_ran({}, [record, other], records.group([record])))
+    assert any(
+        "explore_lite `retarget_period_s=3.0`" in line
+        for line in report.what_ran({}, [record, other], records.group([record]))
+    )

@@ -61,8 +61,7 @@ def test_pendant_chain_on_a_triangle_by_hand():
     g.add_edge(0, 2, [2.0, 0.0, 0.0], np.eye(3), "loop")
     path, u = straight_path(5), [0.0, 0.5]
     expected = (5 * 1836) ** (1 / 5)
-    assert hallucinated_reward(g, path, u, W6).d_optimality == pytest.approx(expected,
-                                                                                 rel=1e-12)
+    assert hallucinated_reward(g, path, u, W6).d_optimality == pytest.approx(expected, rel=1e-12)
     grown = hallucinated_graph(g, path, u, W6)
     assert grown.num_nodes == 5
     np.testing.assert_array_equal(grown.edge_i[-2:], [2, 3])  # chained from the last node
@@ -102,10 +101,17 @@ def test_fast_reward_equals_the_direct_one_on_a_graph_with_loops():
 # ---------------------------------------------------------------------- (b) node count
 
 
-@pytest.mark.parametrize(("points", "expected"), [
-    (1, [0, 0]), (2, [0, 1]), (5, [2, 4]), (100, [49, 99]), (101, [33, 66, 100]),
-    (250, [62, 124, 186, 249]),
-])
+@pytest.mark.parametrize(
+    ("points", "expected"),
+    [
+        (1, [0, 0]),
+        (2, [0, 1]),
+        (5, [2, 4]),
+        (100, [49, 99]),
+        (101, [33, 66, 100]),
+        (250, [62, 124, 186, 249]),
+    ],
+)
 def test_ceil_p_over_100_nodes_plus_one_at_the_end(points, expected):
     idx = hallucinated_node_indices(points)
     assert len(idx) == math.ceil(points / 100) + 1
@@ -137,7 +143,6 @@ def test_more_unknown_space_gives_a_larger_reward():
     assert low < one_more < high
 
 
-
 def line(length_m, step_m=0.05, start=(0.0, 0.0)):
     n = round(length_m / step_m)
     return np.column_stack([start[0] + step_m * np.arange(n + 1), np.full(n + 1, start[1])])
@@ -146,15 +151,23 @@ def line(length_m, step_m=0.05, start=(0.0, 0.0)):
 # --------------------------------------------------------------------- (a) node spacing
 
 
-@pytest.mark.parametrize(("length_m", "spacing_m", "intermediate"), [
-    (5.0, 1.0, 5), (5.0, 0.5, 10), (5.05, 1.0, 6), (0.3, 1.0, 1), (12.0, 5.0, 3),
-])
+@pytest.mark.parametrize(
+    ("length_m", "spacing_m", "intermediate"),
+    [
+        (5.0, 1.0, 5),
+        (5.0, 0.5, 10),
+        (5.05, 1.0, 6),
+        (0.3, 1.0, 1),
+        (12.0, 5.0, 3),
+    ],
+)
 def test_one_node_per_spacing_of_path_then_one_at_its_end(length_m, spacing_m, intermediate):
     path = line(length_m)
     idx = path_node_indices(path, node_spacing_m=spacing_m)
     assert len(idx) == intermediate + 1
-    np.testing.assert_array_equal(idx, hallucinated_node_indices(len(path),
-                                                                 num_intermediate=intermediate))
+    np.testing.assert_array_equal(
+        idx, hallucinated_node_indices(len(path), num_intermediate=intermediate)
+    )
     assert idx[-1] == len(path) - 1
 
 
@@ -167,5 +180,6 @@ def test_a_5_m_path_at_1_m_gets_nodes_every_metre_by_hand():
     assert len(path_node_indices(diagonal, node_spacing_m=0.5)) == 3
     # No spacing: the public code's ceil(P / 100), unchanged.
     for points in (1, 5, 101, 250):
-        np.testing.assert_array_equal(path_node_indices(line(0.05 * (points - 1))),
-                                      hallucinated_node_indices(points))
+        np.testing.assert_array_equal(
+            path_node_indices(line(0.05 * (points - 1))), hallucinated_node_indices(points)
+        )

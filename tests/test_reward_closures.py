@@ -46,8 +46,11 @@ def test_footprint_overlap_by_hand():
     xs = np.linspace(-9.0, 9.0, 1801)
     X, Y = np.meshgrid(xs, xs)
     cell = (xs[1] - xs[0]) ** 2
-    for pose1, pose2 in [((0, 0, 0), (1.0, 0, 0)), ((0, 0, 0.7), (1.0, 2.0, 1.9)),
-                         ((0.5, -1.0, -2.5), (-0.5, 0.3, 2.0))]:
+    for pose1, pose2 in [
+        ((0, 0, 0), (1.0, 0, 0)),
+        ((0, 0, 0.7), (1.0, 2.0, 1.9)),
+        ((0.5, -1.0, -2.5), (-0.5, 0.3, 2.0)),
+    ]:
         got = a(*pose1, *pose2)[0]
         both = footprint_raster(X, Y, *pose1) & footprint_raster(X, Y, *pose2)
         assert got == pytest.approx(both.sum() * cell, rel=5e-3, abs=0.05)
@@ -62,8 +65,13 @@ def footprint_raster(X, Y, x, y, theta):
     """Points inside the footprint at (x, y, theta): within the octagon's chords, on the left."""
     c, s = math.cos(-theta), math.sin(-theta)
     lx, ly = c * (X - x) - s * (Y - y), s * (X - x) + c * (Y - y)
-    verts = [(6.0, 0.0), (6 * math.cos(A45), 6 * math.sin(A45)), (0.0, 6.0),
-             (-6 * math.sin(A45), 6 * math.cos(A45)), (-6.0, 0.0)]
+    verts = [
+        (6.0, 0.0),
+        (6 * math.cos(A45), 6 * math.sin(A45)),
+        (0.0, 6.0),
+        (-6 * math.sin(A45), 6 * math.cos(A45)),
+        (-6.0, 0.0),
+    ]
     ok = ly >= 0
     for (x0, y0), (x1, y1) in itertools.pairwise(verts):
         ok &= (x1 - x0) * (ly - y0) - (y1 - y0) * (lx - x0) >= 0
@@ -116,15 +124,18 @@ def test_a_hallucinated_closure_by_hand():
     grown = hallucinated_graph(g, path, u, W6, occupied_fractions=occ)
     assert grown.num_nodes == 24 and grown.num_closures == 1
     assert d_optimality(*grown[:4]) == pytest.approx(expected, rel=1e-10)
-    assert hallucinated_reward(g, path, u, W6, occupied_fractions=occ).d_optimality == \
-        pytest.approx(expected, rel=1e-10)
+    assert hallucinated_reward(
+        g, path, u, W6, occupied_fractions=occ
+    ).d_optimality == pytest.approx(expected, rel=1e-10)
     assert hallucinated_reward(g, path, u, W6, occupied_fractions=occ).num_closures == 1
 
     # At 3 % occupied or less: no closure, the pendant chain's reward.
     low = np.full(2, LOOP_CLOSURE_OCCUPIED_SHARE)
     assert hallucinated_loop_closures(g, path[1:], u, low, W6)[0].size == 0
-    assert hallucinated_reward(g, path, u, W6, occupied_fractions=low).d_optimality == \
-        hallucinated_reward(g, path, u, W6).d_optimality
+    assert (
+        hallucinated_reward(g, path, u, W6, occupied_fractions=low).d_optimality
+        == hallucinated_reward(g, path, u, W6).d_optimality
+    )
 
 
 def test_the_first_edge_is_the_one_to_the_lowest_neighbour():
@@ -180,8 +191,7 @@ def test_the_reward_equals_the_explicit_graph_with_and_without_closures():
     g = PoseGraph()
     # A robot that went round a 5 m square twice: 80 keyframes, closures between the laps.
     corners = np.array([[0, 0], [5, 0], [5, 5], [0, 5], [0, 0]], dtype=float)
-    lap = np.vstack([np.linspace(corners[i], corners[i + 1], 10, endpoint=False)
-                     for i in range(4)])
+    lap = np.vstack([np.linspace(corners[i], corners[i + 1], 10, endpoint=False) for i in range(4)])
     xy = np.vstack([lap, lap + 0.1])
     heading = np.arctan2(*np.diff(np.vstack([xy, xy[:1]]), axis=0).T[::-1])
     for (x, y), th in zip(xy, heading, strict=True):
@@ -192,14 +202,17 @@ def test_the_reward_equals_the_explicit_graph_with_and_without_closures():
     for i in (3, 17, 25):
         g.add_edge(i, i + 40, [0.0, 0.0, 0.0], np.diag(rng.uniform(10, 1e4, 3)), "loop")
     # A path round the square once more, 0.05 m steps, nodes every metre.
-    path = np.vstack([np.linspace(corners[i], corners[i + 1], 100, endpoint=False)
-                      for i in range(4)]) + 0.05
+    path = (
+        np.vstack([np.linspace(corners[i], corners[i + 1], 100, endpoint=False) for i in range(4)])
+        + 0.05
+    )
     m = len(path_node_indices(path, node_spacing_m=1.0))
     u, occ = rng.uniform(0, 1, m), rng.uniform(0.0, 0.2, m)
     grown = hallucinated_graph(g, path, u, SPACED_1M, occupied_fractions=occ)
     assert grown.num_closures > 0
-    assert hallucinated_reward(g, path, u, SPACED_1M, occupied_fractions=occ).d_optimality \
-        == pytest.approx(d_optimality(*grown[:4]), rel=1e-10)
+    assert hallucinated_reward(
+        g, path, u, SPACED_1M, occupied_fractions=occ
+    ).d_optimality == pytest.approx(d_optimality(*grown[:4]), rel=1e-10)
     plain = hallucinated_graph(g, path, u, SPACED_1M)
     assert plain.num_closures == 0
     reward = hallucinated_reward(g, path, u, SPACED_1M).d_optimality
@@ -217,8 +230,7 @@ def test_occupied_share_of_a_disc_by_hand():
     # (1, 2): (0, 2) occupied, 1 of 5.
     u, occ = unknown_and_occupied_fractions(grid, np.array([[2.5, 2.5], [2.5, 1.5]]), 1.0)
     np.testing.assert_allclose(occ, [0.0, 0.2])
-    np.testing.assert_allclose(u, unknown_fraction(grid, np.array([[2.5, 2.5], [2.5, 1.5]]),
-                                                   1.0))
+    np.testing.assert_allclose(u, unknown_fraction(grid, np.array([[2.5, 2.5], [2.5, 1.5]]), 1.0))
     # Off the grid counts as unknown, not occupied: around (-1, 0), four cells off the grid
     # and (0, 0), occupied.
     u, occ = unknown_and_occupied_fractions(grid, np.array([[0.5, -0.5]]), 1.0)

@@ -28,10 +28,13 @@ FAST = {"num_robots": 2, "max_time_s": 30.0, "slam": "perfect", "lidar_beams": 9
 
 # ------------------------------------------------------------------------------ wrappers
 def test_wrappers_and_policies_import_without_torch():
-    code = ("import sys, acslam_env.wrappers, policies; print([m for m in ('torch', "
-            "'stable_baselines3', 'sb3_contrib', 'supersuit') if m in sys.modules])")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
+    code = (
+        "import sys, acslam_env.wrappers, policies; print([m for m in ('torch', "
+        "'stable_baselines3', 'sb3_contrib', 'supersuit') if m in sys.modules])"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == "[]"
 
 
@@ -42,17 +45,21 @@ def test_map_specs():
     assert spec.random and spec.name == "small" and spec.label == "small:random"
     a = spec.settings(np.random.default_rng(3))
     assert a == spec.settings(np.random.default_rng(3)) and a["map_seed"] >= 10_000
-    for bad, words in (("smal", ["'smal'", "small"]), ("small:x", ["layout seed", "random"]),
-                       ("nowhere.yaml", ["no such yaml"])):
+    for bad, words in (
+        ("smal", ["'smal'", "small"]),
+        ("small:x", ["layout seed", "random"]),
+        ("nowhere.yaml", ["no such yaml"]),
+    ):
         with pytest.raises(ConfigError) as err:
             parse_map_spec(bad)
         assert all(w in str(err.value) for w in words)
-    assert parse_map_spec("willow_garage").settings() == {"map": "willow_garage",
-                                                           "map_seed": None}
+    assert parse_map_spec("willow_garage").settings() == {"map": "willow_garage", "map_seed": None}
     with pytest.raises(ConfigError) as err:
         parse_map_spec("aws_hospital:3")
-    assert str(err.value).startswith("map spec 'aws_hospital:3': 'aws_hospital' is a fixed "
-                                     "floor plan, it has no layout seeds; give a map name (")
+    assert str(err.value).startswith(
+        "map spec 'aws_hospital:3': 'aws_hospital' is a fixed "
+        "floor plan, it has no layout seeds; give a map name ("
+    )
     with pytest.raises(ConfigError, match="map_seed"):
         MultiMapEnv(["small"], map_seed=3)
     with pytest.raises(ConfigError, match="allowed: area, coverage"):
@@ -65,19 +72,29 @@ def test_map_specs_carry_an_area_and_the_slam_style():
     assert spec.label == "office:random@600+slam"
     drawn = spec.settings(np.random.default_rng(3))
     assert drawn["map_area_m2"] == 600.0 and drawn["map_style"] == "slam"
-    assert drawn["map_seed"] == parse_map_spec("office:random").settings(
-        np.random.default_rng(3))["map_seed"]
-    assert parse_map_spec("office@600").settings() == {"map": "office", "map_seed": None,
-                                                       "map_area_m2": 600.0}
+    assert (
+        drawn["map_seed"]
+        == parse_map_spec("office:random").settings(np.random.default_rng(3))["map_seed"]
+    )
+    assert parse_map_spec("office@600").settings() == {
+        "map": "office",
+        "map_seed": None,
+        "map_area_m2": 600.0,
+    }
     assert parse_map_spec("hospital:7@450.5").label == "hospital:7@450.5"
     assert parse_map_spec("willow_garage+slam").settings() == {
-        "map": "willow_garage", "map_seed": None, "map_style": "slam"}
+        "map": "willow_garage",
+        "map_seed": None,
+        "map_style": "slam",
+    }
     assert parse_map_spec("procedural+slam").label == "small:random+slam"
-    for bad, words in (("office:random@abc", ["after '@'", "[50, 20000]"]),
-                       ("office@10", ["after '@'", "'10'"]),
-                       ("willow_garage@600", ["'@AREA'", "fixed floor plan"]),
-                       ("office+ragged", ["only 'slam'"]),
-                       ("office@600+slam+slam", ["after '@'"])):
+    for bad, words in (
+        ("office:random@abc", ["after '@'", "[50, 20000]"]),
+        ("office@10", ["after '@'", "'10'"]),
+        ("willow_garage@600", ["'@AREA'", "fixed floor plan"]),
+        ("office+ragged", ["only 'slam'"]),
+        ("office@600+slam+slam", ["after '@'"]),
+    ):
         with pytest.raises(ConfigError) as err:
             parse_map_spec(bad)
         assert all(w in str(err.value) for w in words), str(err.value)
@@ -93,8 +110,8 @@ def test_an_area_and_style_spec_makes_that_world():
     assert infos["robot_0"]["map"] == f"small:{seed}@100+slam"
     np.testing.assert_array_equal(
         env.unwrapped.world.cells,
-        acslam_env.load_world("small", map_seed=seed, map_area_m2=100.0,
-                              map_style="slam").cells)
+        acslam_env.load_world("small", map_seed=seed, map_area_m2=100.0, map_style="slam").cells,
+    )
 
 
 def _robots_free(settings: dict) -> dict:
@@ -116,8 +133,13 @@ def test_multi_map_env_draws_robot_counts_within_the_curriculum():
             n = len(env.agents)
             assert env.unwrapped.config.num_robots == n and set(infos) == set(env.agents)
             assert set(env.agents) <= set(env.possible_agents)
-            seen.add((env.unwrapped.config.map + (env.map_label.partition("@")[1] and "@"
-                                                  + env.map_label.partition("@")[2]), n))
+            seen.add(
+                (
+                    env.unwrapped.config.map
+                    + (env.map_label.partition("@")[1] and "@" + env.map_label.partition("@")[2]),
+                    n,
+                )
+            )
         return seen
 
     # Sizes 150 (small), 300, 200 m²: distinct sorted [150, 200, 300]; counts [2, 3, 4].
@@ -227,14 +249,14 @@ def test_coverage_time_return_is_the_time_weighted_coverage_gain():
 # The candidate and self features are unbounded on purpose (lengths and positions in m);
 # gymnasium's check_env calls infinite bounds "probably too low / too high".
 UNBOUNDED_FEATURES = pytest.mark.filterwarnings(
-    "ignore:.*A Box observation space (minimum|maximum) value is:UserWarning")
+    "ignore:.*A Box observation space (minimum|maximum) value is:UserWarning"
+)
 
 
 @pytest.mark.parametrize("coordination", ["sync", "async"])
 @UNBOUNDED_FEATURES
 def test_central_env_passes_check_env_and_always_has_an_action(coordination):
-    env = CentralEnv(MultiMapEnv(["small"], reward="coverage", coordination=coordination,
-                                 **FAST))
+    env = CentralEnv(MultiMapEnv(["small"], reward="coverage", coordination=coordination, **FAST))
     check_env(env, skip_render_check=True)
     rng = np.random.default_rng(0)
     obs, info = env.reset(seed=2)
@@ -273,8 +295,15 @@ def test_handed_rows_take_the_most_unknown_reachable_points_ties_by_path():
 
 @UNBOUNDED_FEATURES
 def test_handing_points_charges_the_server_per_point_and_waits_for_its_answer():
-    env = CentralEnv(hand_points=True, map="small", num_robots=2, max_time_s=120.0,
-                     profile="ahmed2024", slam="perfect", lidar_beams=90)
+    env = CentralEnv(
+        hand_points=True,
+        map="small",
+        num_robots=2,
+        max_time_s=120.0,
+        profile="ahmed2024",
+        slam="perfect",
+        lidar_beams=90,
+    )
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=0)
     server, now = env.env.unwrapped.server, env.env.unwrapped.sim.time_s
@@ -328,9 +357,11 @@ def make_policy(th, k=12, wait=True, crop=0, maskable=False):
 
     from policies.rl.network import CandidatePolicy, MaskableCandidatePolicy
 
-    obs = {"candidates": spaces.Box(-np.inf, np.inf, (k, 8), np.float32),
-           "self": spaces.Box(-np.inf, np.inf, (8,), np.float32),
-           "action_mask": spaces.Box(0, 1, (k + wait,), np.int8)}
+    obs = {
+        "candidates": spaces.Box(-np.inf, np.inf, (k, 8), np.float32),
+        "self": spaces.Box(-np.inf, np.inf, (8,), np.float32),
+        "action_mask": spaces.Box(0, 1, (k + wait,), np.int8),
+    }
     if crop:
         obs["map"] = spaces.Box(0, 255, (1, crop, crop), np.uint8)
     cls = MaskableCandidatePolicy if maskable else CandidatePolicy
@@ -346,9 +377,16 @@ def test_a_hand_points_model_runs_the_same_as_coordinator_and_in_training(th, co
     from policies.rl import RLCoordinator
     from policies.rl.network import MaskableCandidatePolicy
 
-    settings = dict(map="small", num_robots=2, max_time_s=90.0, profile="ahmed2024",
-                    slam="perfect", lidar_beams=90, max_candidates=16,
-                    coordination=coordination)
+    settings = dict(
+        map="small",
+        num_robots=2,
+        max_time_s=90.0,
+        profile="ahmed2024",
+        slam="perfect",
+        lidar_beams=90,
+        max_candidates=16,
+        coordination=coordination,
+    )
     central = CentralEnv(hand_points=True, **settings)
     th.manual_seed(3)
     model = MaskablePPO(MaskableCandidatePolicy, central, n_steps=16, seed=3, device="cpu")
@@ -379,8 +417,9 @@ def random_obs(k, n, busy=False, wait=True, crop=0, seed=0, batch=4):
     table = np.zeros((batch, k, 8), np.float32)
     table[:, :n, Col.VALID] = 1
     table[:, :n, Col.DX : Col.DY + 1] = rng.normal(0, 5, (batch, n, 2))
-    table[:, :n, Col.PATH_M] = np.where(rng.random((batch, n)) < 0.2, -1,
-                                        rng.uniform(1, 20, (batch, n)))
+    table[:, :n, Col.PATH_M] = np.where(
+        rng.random((batch, n)) < 0.2, -1, rng.uniform(1, 20, (batch, n))
+    )
     table[:, :n, Col.UNKNOWN] = rng.random((batch, n))
     table[:, :n, Col.ROBOT_M] = rng.uniform(0, 10, (batch, n))
     table[:, :n, Col.GOAL_M] = -1
@@ -412,17 +451,20 @@ def test_permuting_candidates_permutes_the_probabilities(th, crop):
         policy.scorer.psi[-1].weight.mul_(300.0)
     obs = random_obs(k, n, crop=crop)
     perm = np.random.default_rng(1).permutation(k)
-    shuffled = {**obs, "candidates": obs["candidates"][:, perm],
-                "action_mask": np.concatenate([obs["action_mask"][:, perm],
-                                               obs["action_mask"][:, k:]], axis=1)}
+    shuffled = {
+        **obs,
+        "candidates": obs["candidates"][:, perm],
+        "action_mask": np.concatenate(
+            [obs["action_mask"][:, perm], obs["action_mask"][:, k:]], axis=1
+        ),
+    }
     p, q = probabilities(policy, obs), probabilities(policy, shuffled)
     np.testing.assert_allclose(q[:, :k], p[:, perm], atol=1e-6)
     np.testing.assert_allclose(q[:, k], p[:, k], atol=1e-6)  # WAIT
     assert p[:, :k].std() > 1e-3  # the test is not vacuous
     assert np.all(p[obs["action_mask"] == 0] == 0)  # masked: never chosen
     values = [policy.predict_values(policy.obs_to_tensor(o)[0]) for o in (obs, shuffled)]
-    np.testing.assert_allclose(values[0].detach().numpy(), values[1].detach().numpy(),
-                               atol=1e-5)
+    np.testing.assert_allclose(values[0].detach().numpy(), values[1].detach().numpy(), atol=1e-5)
 
 
 def test_one_network_scores_any_number_of_candidates(th):
@@ -431,8 +473,9 @@ def test_one_network_scores_any_number_of_candidates(th):
     th.manual_seed(0)
     scorer = CandidateScorer(has_wait=True, use_map=False)
     for k, n in ((4, 3), (32, 20), (100, 57)):
-        obs = {key: th.as_tensor(v, dtype=th.float32)
-               for key, v in random_obs(k, n, batch=3).items()}
+        obs = {
+            key: th.as_tensor(v, dtype=th.float32) for key, v in random_obs(k, n, batch=3).items()
+        }
         logits, values = scorer(obs)
         assert logits.shape == (3, k + 1) and values.shape == (3, 1)
         probs = th.softmax(logits, -1)
@@ -517,9 +560,13 @@ def test_each_committed_model_loads_and_takes_a_decision(th, path):
     coordinator = policies.make("rl", path=path)
     assert isinstance(coordinator.model.policy, (CandidatePolicy, MaskableCandidatePolicy))
     trained = coordinator.metadata["settings"]
-    env = acslam_env.parallel_env(map="small", coordination=trained["coordination"],
-                                  max_candidates=trained["max_candidates"],
-                                  obs_map_crop_px=trained.get("obs_map_crop_px", 0), **FAST)
+    env = acslam_env.parallel_env(
+        map="small",
+        coordination=trained["coordination"],
+        max_candidates=trained["max_candidates"],
+        obs_map_crop_px=trained.get("obs_map_crop_px", 0),
+        **FAST,
+    )
     obs, infos = env.reset(seed=0)
     coordinator.reset(env)
     actions = coordinator.act(obs, infos)
@@ -534,17 +581,38 @@ def test_cli_help_comes_from_the_settings_docstrings():
     assert "robot decisions for ppo" in docs["timesteps"]
     assert "--eval-maps" in parser().format_help()
     settings, given = parse(["central", "--map", "small", "hospital:random", "--robots", "4"])
-    assert (settings.algorithm, settings.map, settings.robots) == ("central",
-                                                            ["small", "hospital:random"], [4])
+    assert (settings.algorithm, settings.map, settings.robots) == (
+        "central",
+        ["small", "hospital:random"],
+        [4],
+    )
     assert given == {"map", "robots"}
     with pytest.raises(ConfigError, match="NAME=VALUE"):
         parse(["ppo", "--env", "slam"])
 
 
 # ------------------------------------------------------------------------------ smoke runs
-SMOKE = ["--map", "procedural", "--robots", "2", "--max-time-s", "30", "--env",
-         "slam=perfect", "lidar_beams=90", "--num-envs", "2", "--n-epochs", "2",
-         "--eval-maps", "small", "--eval-episodes", "1", "--eval-baselines", "frontier"]
+SMOKE = [
+    "--map",
+    "procedural",
+    "--robots",
+    "2",
+    "--max-time-s",
+    "30",
+    "--env",
+    "slam=perfect",
+    "lidar_beams=90",
+    "--num-envs",
+    "2",
+    "--n-epochs",
+    "2",
+    "--eval-maps",
+    "small",
+    "--eval-episodes",
+    "1",
+    "--eval-baselines",
+    "frontier",
+]
 
 
 def smoke(way, out, timesteps, n_steps, batch, extra=()):
@@ -554,9 +622,25 @@ def smoke(way, out, timesteps, n_steps, batch, extra=()):
     from train import main
 
     start = time.perf_counter()
-    main([way, *SMOKE, "--timesteps", str(timesteps), "--n-steps", str(n_steps),
-          "--batch-size", str(batch), "--checkpoint-every", str(timesteps // 2),
-          "--eval-every", str(timesteps // 2), "--out", str(out), *extra])
+    main(
+        [
+            way,
+            *SMOKE,
+            "--timesteps",
+            str(timesteps),
+            "--n-steps",
+            str(n_steps),
+            "--batch-size",
+            str(batch),
+            "--checkpoint-every",
+            str(timesteps // 2),
+            "--eval-every",
+            str(timesteps // 2),
+            "--out",
+            str(out),
+            *extra,
+        ]
+    )
     return time.perf_counter() - start
 
 
@@ -580,8 +664,14 @@ def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path, cap
     out = tmp_path / "ppo"
     wall = smoke("ppo", out, 512, 64, 128)
     print(f"ppo smoke: 512 timesteps in {wall:.1f} s")
-    for name in ("model.zip", "settings.json", "eval.csv", "baselines.csv", "episodes.csv",
-                 "learning_curve.png"):
+    for name in (
+        "model.zip",
+        "settings.json",
+        "eval.csv",
+        "baselines.csv",
+        "episodes.csv",
+        "learning_curve.png",
+    ):
         assert (out / name).is_file(), name
     assert len(list((out / "checkpoints").glob("model_*.zip"))) == 2
     assert any((out / "tb").glob("*/events.out.tfevents.*"))
@@ -601,9 +691,11 @@ def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path, cap
     capsys.readouterr()
     assert main(["ppo", "--out", str(out), "--resume", "--timesteps", "700"]) == 0
     # 188 more asked, a rollout is 64 steps x 4 slots: one more rollout, to 768.
-    assert ("[train] --timesteps 700 is rounded up to 768: PPO learns in whole rollouts of 256 "
-            "timesteps, --n-steps 64 x 4 vec slots (--num-envs 2 x 2 robots)\n"
-            in capsys.readouterr().out)
+    assert (
+        "[train] --timesteps 700 is rounded up to 768: PPO learns in whole rollouts of 256 "
+        "timesteps, --n-steps 64 x 4 vec slots (--num-envs 2 x 2 robots)\n"
+        in capsys.readouterr().out
+    )
     record = policies.rl.read_metadata(out / "model.zip")
     assert record["timesteps"] == 768 and record["way"] == "ppo"
 

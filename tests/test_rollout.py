@@ -91,8 +91,9 @@ def test_a_listener_error_ends_the_episode():
 @pytest.mark.parametrize("coordination", ["async", "sync"])
 def test_invariants_hold_for_a_users_scripted_coordinator(coordination):
     env = acslam_env.parallel_env(**SHORT, coordination=coordination)
-    checker = check_episode_invariants(env, FirstAllowed(), seed=0, label="first allowed",
-                                       coverage_drop_tolerance=0.02)
+    checker = check_episode_invariants(
+        env, FirstAllowed(), seed=0, label="first allowed", coverage_drop_tolerance=0.02
+    )
     assert checker.steps >= 1 and checker.ended
     assert 0.0 < checker.coverage <= 1.0
 
@@ -101,24 +102,32 @@ def test_the_checker_is_a_listener_beside_others():
     env = acslam_env.parallel_env(**SHORT)
     checker = InvariantChecker(env, "listener", coverage_drop_tolerance=0.02)
     decisions: list[int] = []
-    outcome = policies.run_episode(env, policies.make("acslam"), 1,
-                                   listeners=[checker, lambda t: decisions.append(t.decision)])
+    outcome = policies.run_episode(
+        env, policies.make("acslam"), 1, listeners=[checker, lambda t: decisions.append(t.decision)]
+    )
     assert checker.steps == outcome.decisions == decisions[-1]
     assert checker.terminated == outcome.terminated
 
 
 def test_the_checker_names_a_coordinator_that_ignores_the_mask():
     env = acslam_env.parallel_env(**SHORT)
-    with pytest.raises(InvariantError, match=r"breaker, step \d+: robot_0's action \d+ is not "
-                                             "allowed by its mask"):
+    with pytest.raises(
+        InvariantError,
+        match=r"breaker, step \d+: robot_0's action \d+ is not "
+        "allowed by its mask",
+    ):
         check_episode_invariants(env, MaskBreaker(), seed=0, label="breaker")
     assert issubclass(InvariantError, acslam_env.ACSlamError)
 
 
 # ----------------------------------------------------------------------------- probes
 def test_every_stage_names_a_callable_of_the_simulator():
-    missing = [f"{stage}: {path}" for stage, paths in probes.STAGES.items() for path in paths
-               if probes.resolve(path) is None]
+    missing = [
+        f"{stage}: {path}"
+        for stage, paths in probes.STAGES.items()
+        for path in paths
+        if probes.resolve(path) is None
+    ]
     assert missing == []
 
 
@@ -134,21 +143,26 @@ def test_a_wrapped_module_function_is_wrapped_where_it_was_imported_by_name():
         def counted(*args, **kwargs):
             calls.append(stage)
             return fn(*args, **kwargs)
+
         return counted
 
     missing: list[str] = []
     with probes.wrapped(["decision_other"], wrap, missing) as found:
         assert found == {"decision_other"} and missing == []
         assert sim_module.unknown_fraction is not original  # bound by name in the simulation
-        policies.run_episode(acslam_env.parallel_env(**{**SHORT, "max_time_s": 5.0}),
-                             FirstAllowed(), 0)
+        policies.run_episode(
+            acslam_env.parallel_env(**{**SHORT, "max_time_s": 5.0}), FirstAllowed(), 0
+        )
     assert sim_module.unknown_fraction is original and frontiers.unknown_fraction is original
     assert calls  # the decisions computed the unknown fraction through the wrapper
 
 
 def test_an_unknown_name_is_reported_not_raised(monkeypatch):
-    monkeypatch.setitem(probes.STAGES, "gone", ("acslam_env.simulation.Simulation.no_such",
-                                                "acslam_env.no_such_module.f"))
+    monkeypatch.setitem(
+        probes.STAGES,
+        "gone",
+        ("acslam_env.simulation.Simulation.no_such", "acslam_env.no_such_module.f"),
+    )
     missing: list[str] = []
     with probes.wrapped(["gone"], lambda stage, fn: fn, missing) as found:
         assert found == set()
@@ -168,12 +182,18 @@ def test_the_coverage_probe_reads_only_state():
 
 # ------------------------------------------------------------------------ subcommands
 def test_every_subcommand_is_listed_and_takes_help():
-    listed = subprocess.run([sys.executable, "-m", "evaluate", "--help"], cwd=REPO,
-                            capture_output=True, text=True, check=True).stdout
+    listed = subprocess.run(
+        [sys.executable, "-m", "evaluate", "--help"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     for name in cli.SUBCOMMANDS:
         assert f"python -m evaluate {name}" in listed, name
     assert {"soak", "slam_benchmark", "loop_closure_frames", "maps", "bench"} <= set(
-        cli.SUBCOMMANDS)
+        cli.SUBCOMMANDS
+    )
     for name in cli.MODULE_SUBCOMMANDS:
         with pytest.raises(SystemExit) as done:
             cli.main([name, "--help"])

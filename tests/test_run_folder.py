@@ -13,10 +13,34 @@ import pytest
 from train import main
 from train.run_folder import claim, cut_logs, kept_progress
 
-TINY = ["--map", "small", "--robots", "2", "--timesteps", "64", "--n-steps", "16",
-        "--batch-size", "32", "--n-epochs", "1", "--max-time-s", "20", "--max-candidates", "8",
-        "--eval-every", "0", "--eval-episodes", "1", "--eval-maps", "small",
-        "--eval-baselines", "--env", "slam=perfect", "lidar_beams=60"]
+TINY = [
+    "--map",
+    "small",
+    "--robots",
+    "2",
+    "--timesteps",
+    "64",
+    "--n-steps",
+    "16",
+    "--batch-size",
+    "32",
+    "--n-epochs",
+    "1",
+    "--max-time-s",
+    "20",
+    "--max-candidates",
+    "8",
+    "--eval-every",
+    "0",
+    "--eval-episodes",
+    "1",
+    "--eval-maps",
+    "small",
+    "--eval-baselines",
+    "--env",
+    "slam=perfect",
+    "lidar_beams=60",
+]
 
 
 def _rows(path, column):
@@ -53,10 +77,12 @@ def test_resume_cuts_the_logs_of_a_killed_run_back_to_its_checkpoint(tmp_path):
     """A run killed (SIGKILL) after its checkpoint at 200 wrote rows up to 300, the last one
     torn: on resume from 200 the rows after it go."""
     (tmp_path / "episodes.csv").write_text(
-        "timesteps,env_steps,coverage\n100,10,0.1\n200,20,0.2\n300,30,0.3\n30")
+        "timesteps,env_steps,coverage\n100,10,0.1\n200,20,0.2\n300,30,0.3\n30"
+    )
     (tmp_path / "eval.csv").write_text("train_timesteps,coverage\n200,0.5\n300,0.6\n")
     (tmp_path / "progress.csv").write_text(
-        "time/total_timesteps,loss\n100,1.0\n200,0.9\n,0.7\n300,0.8\n")
+        "time/total_timesteps,loss\n100,1.0\n200,0.9\n,0.7\n300,0.8\n"
+    )
     cut_logs(tmp_path, 200)
     assert _rows(tmp_path / "episodes.csv", "timesteps") == [100, 200]
     assert _rows(tmp_path / "eval.csv", "train_timesteps") == [200]
@@ -93,8 +119,9 @@ def test_a_bad_map_writes_nothing(tmp_path, capsys):
 def test_bc_episodes_without_minari_names_the_extra(tmp_path, capsys, monkeypatch):
     pytest.importorskip("sb3_contrib")
     real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec",
-                        lambda name, *a: None if name == "minari" else real(name, *a))
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "minari" else real(name, *a)
+    )
     out = tmp_path / "run"
     assert main(["central", "--hand-points", "--bc-episodes", "1", "--out", str(out)]) == 2
     assert "pip install 'acslam-env[bc]'" in capsys.readouterr().err

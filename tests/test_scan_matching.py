@@ -99,8 +99,7 @@ def test_a_square_room_scan_gives_full_rank_information():
     x_wall = valid & (np.abs(np.cos(ANGLES)) > np.abs(np.sin(ANGLES)))
     assert info[0, 0] == pytest.approx(x_wall.sum() / SIGMA_R**2, rel=1e-9)
     assert info[0, 0] == pytest.approx(info[1, 1], rel=1e-9)
-    np.testing.assert_allclose([info[0, 1], info[0, 2], info[1, 2]], 0.0,
-                               atol=1e-9 * info[0, 0])
+    np.testing.assert_allclose([info[0, 1], info[0, 2], info[1, 2]], 0.0, atol=1e-9 * info[0, 0])
     # (H_xx counts the beams exactly: a normal tilted near a corner loses on one wall what its
     # mirror image gains on the other.) The lever arms add up to Σ 4 tan² a over both x walls,
     # the y walls alike, less a few per cent where a corner's normals blend its two walls.
@@ -131,8 +130,9 @@ def test_no_wall_in_range_leaves_the_odometry():
 
 def test_the_drawn_measurement_has_the_covariance():
     ranges, hits = room_scan()
-    cov = scan_match_covariance(scan_information(ANGLES, ranges, hits, SIGMA_R),
-                                np.diag([4e-4, 1e-4, 1e-4]), 0.4)
+    cov = scan_match_covariance(
+        scan_information(ANGLES, ranges, hits, SIGMA_R), np.diag([4e-4, 1e-4, 1e-4]), 0.4
+    )
     rng = np.random.default_rng(0)
     true = np.array([0.5, -0.1, 0.4])
     z = np.array([draw_scan_match(true, cov, rng) for _ in range(20000)])
@@ -165,8 +165,9 @@ def _room_drive(edges: str, mode: str = "odometry", seed: int = 0) -> GraphSLAM:
                 # The new keyframe's estimate: the previous one's composed with the edge.
                 z = slam.graph.edge_z[-1]
                 if mode == "odometry":
-                    np.testing.assert_allclose(slam.graph.poses[-1], compose(prev_estimate, z),
-                                               atol=1e-12)
+                    np.testing.assert_allclose(
+                        slam.graph.poses[-1], compose(prev_estimate, z), atol=1e-12
+                    )
                     np.testing.assert_array_equal(slam.pose, slam.graph.poses[-1])
                     np.testing.assert_array_equal(slam.keyframe_pose, slam.graph.poses[-1])
     return slam
@@ -193,7 +194,8 @@ def test_scan_matched_edges_are_far_better_than_dead_reckoning_in_a_room():
     chi2 = np.einsum("ei,eij,ej->e", e_match, info, e_match)
     assert chi2.mean() == pytest.approx(3.0, rel=0.25)
     assert np.sqrt(np.mean(matched.trajectory_error_m() ** 2)) < 0.5 * np.sqrt(
-        np.mean(odometry.trajectory_error_m() ** 2))
+        np.mean(odometry.trajectory_error_m() ** 2)
+    )
 
 
 def test_perfect_mode_keeps_the_true_pose_and_the_matched_edges():
@@ -210,8 +212,7 @@ def test_the_setting_defaults_to_dead_reckoning_and_is_checked():
 
 
 def _env_edges(edges: str, seed: int = 0):
-    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=120.0,
-                                  keyframe_edges=edges)
+    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=120.0, keyframe_edges=edges)
     obs, _ = env.reset(seed=seed)
     while env.agents:
         obs, *_ = env.step({a: int(np.flatnonzero(o["action_mask"])[0]) for a, o in obs.items()})
@@ -245,8 +246,15 @@ print(json.dumps([r.slam.graph.edge_z.tolist() for r in env.sim.robots]))
 
 def test_the_same_seed_gives_the_same_edges_in_another_process():
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONHASHSEED="7", OPENBLAS_NUM_THREADS="1")
-    done = subprocess.run([sys.executable, "-c", _RUNNER], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=600, check=False)
+    done = subprocess.run(
+        [sys.executable, "-c", _RUNNER],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     here = [r.slam.graph.edge_z.tolist() for r in _env_edges("scan_match").sim.robots]
     assert json.loads(done.stdout.splitlines()[-1]) == here
@@ -256,19 +264,39 @@ def test_keyframe_edges_leave_the_covariance_floor_for_a_standing_robot():
     # A robot that stands still and is asked for a keyframe: odometry covariance 0, so the
     # odometry information is the floor's, and the match is at least as certain.
     ranges, hits = room_scan()
-    cov = scan_match_covariance(scan_information(ANGLES, ranges, hits, SIGMA_R),
-                                COVARIANCE_FLOOR)
+    cov = scan_match_covariance(scan_information(ANGLES, ranges, hits, SIGMA_R), COVARIANCE_FLOOR)
     assert (np.diag(cov) <= np.diag(COVARIANCE_FLOOR + SEARCH_QUANTISATION_COV)).all()
 
 
 def test_the_slam_benchmark_sets_dead_reckoning_beside_the_scan_matcher(capsys):
     from evaluate import slam_benchmark
 
-    slam_benchmark.main(["--maps", "small", "--robots", "2", "--time", "30", "--seeds", "1",
-                         "--method", "frontier", "--slam", "odometry", "pose_graph",
-                         "--keyframe-edges", "odometry", "scan_match", "--no-timings"])
-    rows = [line.split("|")[1:-1] for line in capsys.readouterr().out.splitlines()
-            if line.startswith("| small |")]
+    slam_benchmark.main(
+        [
+            "--maps",
+            "small",
+            "--robots",
+            "2",
+            "--time",
+            "30",
+            "--seeds",
+            "1",
+            "--method",
+            "frontier",
+            "--slam",
+            "odometry",
+            "pose_graph",
+            "--keyframe-edges",
+            "odometry",
+            "scan_match",
+            "--no-timings",
+        ]
+    )
+    rows = [
+        line.split("|")[1:-1]
+        for line in capsys.readouterr().out.splitlines()
+        if line.startswith("| small |")
+    ]
     runs = {(r[1].strip(), r[2].strip()) for r in rows if r[3].strip() == "0"}
     assert runs == {(s, e) for s in ("odometry", "pose_graph") for e in ("odometry", "scan_match")}
     assert sum("cut by the pose graph" in r[1] for r in rows) == 2

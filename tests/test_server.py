@@ -1,7 +1,6 @@
 """The server's services in an env: the reward matrix (the reward itself is tested by hand in
 ``test_reward_*.py``), the pose graph, path lengths and goal timers."""
 
-
 import numpy as np
 import pytest
 
@@ -24,8 +23,9 @@ from acslam_env.world import cell_to_world
 
 @pytest.fixture
 def small_env():
-    env = acslam_env.parallel_env(map="small", num_robots=2, max_time_s=60.0,
-                                  server_time_per_point_s=0.5)
+    env = acslam_env.parallel_env(
+        map="small", num_robots=2, max_time_s=60.0, server_time_per_point_s=0.5
+    )
     env.reset(seed=0)
     return env
 
@@ -87,8 +87,12 @@ def test_reward_matrix_in_a_real_env(small_env):
 
     assert server.reward_matrix("robot_0", np.empty((0, 2))).shape == (0, 3)
     small_env.reset(seed=0)
-    assert (server.points_evaluated, server.reward_calls, server.hallucinated_nodes,
-            server.reward_wall_s) == (0, 0, 0, 0.0)
+    assert (
+        server.points_evaluated,
+        server.reward_calls,
+        server.hallucinated_nodes,
+        server.reward_wall_s,
+    ) == (0, 0, 0, 0.0)
 
 
 def test_pose_graph_is_the_robots_own_and_charges_nothing(small_env):
@@ -140,16 +144,24 @@ def test_reward_matrix_reuses_the_decision_search_for_table_points():
 def test_goal_timers_start_when_the_server_releases_the_robot():
     """20 points at 1 s each hold the robot 20 s, longer than the 15 s stuck timeout: the goal
     must not be aborted while the robot waits for the server, and it must not move before."""
-    env = acslam_env.parallel_env(map="small", num_robots=1, max_time_s=120.0,
-                                  server_time_per_point_s=1.0, stuck_timeout_s=15.0)
+    env = acslam_env.parallel_env(
+        map="small",
+        num_robots=1,
+        max_time_s=120.0,
+        server_time_per_point_s=1.0,
+        stuck_timeout_s=15.0,
+    )
     obs, _ = env.reset(seed=0)
     server, robot = env.server, env.sim.robots[0]
     server.path_lengths_m("robot_0", np.repeat(server.merged_points()[:1], 20, axis=0))
     assert server.busy_until_s == 20.0
     start = robot.true_pose.copy()
     moved_early = []
-    env.sim.tick_listeners.append(lambda sim: moved_early.append(
-        sim.time_s < 20.0 - 1e-9 and not np.array_equal(sim.robots[0].true_pose, start)))
+    env.sim.tick_listeners.append(
+        lambda sim: moved_early.append(
+            sim.time_s < 20.0 - 1e-9 and not np.array_equal(sim.robots[0].true_pose, start)
+        )
+    )
     allowed = obs["robot_0"]["action_mask"][:-1].astype(bool)
     k = int(np.argmax(np.where(allowed, obs["robot_0"]["candidates"][:, 3], -1.0)))
     _, _, _, _, infos = env.step({"robot_0": k})

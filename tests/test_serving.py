@@ -15,8 +15,9 @@ COSTS = {"server_time_per_request_s": PER_REQUEST_S, "server_time_per_point_s": 
 
 
 def make_env(num_robots=1, coordination="async", **settings):
-    env = acslam_env.parallel_env(map="small", num_robots=num_robots,
-                                  coordination=coordination, max_time_s=120.0, **settings)
+    env = acslam_env.parallel_env(
+        map="small", num_robots=num_robots, coordination=coordination, max_time_s=120.0, **settings
+    )
     obs, _ = env.reset(seed=0)
     return env, obs
 
@@ -69,8 +70,9 @@ def test_async_serves_one_request_at_a_time_and_a_waiting_robot_is_served_next()
     env, obs = make_env(num_robots=2, **COSTS)
     server, sim = env.server, env.sim
     server.reward_matrix("robot_0", points(server, 3))
-    _, _, _, _, infos = env.step({"robot_0": nearest_candidate(obs["robot_0"]),
-                                  "robot_1": nearest_candidate(obs["robot_1"])})
+    _, _, _, _, infos = env.step(
+        {"robot_0": nearest_candidate(obs["robot_0"]), "robot_1": nearest_candidate(obs["robot_1"])}
+    )
     # Capacity 1: robot_1's request of the same cycle is deferred; robot_0 leaves at 13.9 s.
     kinds = [e["kind"] for e in infos["robot_1"]["events"]]
     assert "deferred" in kinds
@@ -82,8 +84,7 @@ def test_async_serves_one_request_at_a_time_and_a_waiting_robot_is_served_next()
     obs = env.unwrapped._observations()
     server.reward_matrix("robot_1", points(server, 3))
     assert server.busy_until_s == pytest.approx(27.9)
-    env.step({a: (nearest_candidate(obs[a]) if a == "robot_1" else wait(env))
-              for a in env.agents})
+    env.step({a: (nearest_candidate(obs[a]) if a == "robot_1" else wait(env)) for a in env.agents})
     assert sim.robots[1].released_s == pytest.approx(27.9)
     assert sim.time_s >= 28.0 - 1e-9
 
@@ -151,8 +152,9 @@ def test_a_timed_out_merge_holds_the_server_for_the_timeout_and_the_robot_asks_a
 
 
 def test_a_sync_round_has_one_merge():
-    env, _ = make_env(num_robots=2, coordination="sync", merge_timeout_share=0.5,
-                        merge_timeout_min_points=1)
+    env, _ = make_env(
+        num_robots=2, coordination="sync", merge_timeout_share=0.5, merge_timeout_min_points=1
+    )
     server = env.server
     rows = np.arange(2)
     # Robot_0's merge of the round times out; robot_1 shares the round's merge (and its
@@ -195,8 +197,11 @@ def test_controller_overhead_delays_the_goal_and_its_timers():
     server.reward_matrix("robot_0", points(server, 3))
     start = robot.true_pose.copy()
     moved_early = []
-    env.sim.tick_listeners.append(lambda sim: moved_early.append(
-        sim.time_s < 15.4 - 1e-9 and not np.array_equal(sim.robots[0].true_pose, start)))
+    env.sim.tick_listeners.append(
+        lambda sim: moved_early.append(
+            sim.time_s < 15.4 - 1e-9 and not np.array_equal(sim.robots[0].true_pose, start)
+        )
+    )
     env.step({"robot_0": nearest_candidate(obs["robot_0"])})
     # 13.9 s of server time, then the controller's 1 s sleep and 0.5 s delay: 15.4 s.
     assert robot.released_s == pytest.approx(15.4)

@@ -25,8 +25,9 @@ COVERAGE_DROP_TOLERANCE = soak.DEFAULT_COVERAGE_DROP_TOLERANCE
 @pytest.mark.slow
 def test_soak_mixed_worlds_teams_and_coordinators():
     specs = soak.schedule(SOAK_EPISODES, seed=0, max_time_s=SOAK_MAX_TIME_S)
-    report = soak.soak(specs, episode_timeout_s=600.0,
-                       coverage_drop_tolerance=COVERAGE_DROP_TOLERANCE)
+    report = soak.soak(
+        specs, episode_timeout_s=600.0, coverage_drop_tolerance=COVERAGE_DROP_TOLERANCE
+    )
     assert len(report.episodes) == SOAK_EPISODES
     for result in report.episodes:
         assert result.steps >= 1
@@ -35,7 +36,8 @@ def test_soak_mixed_worlds_teams_and_coordinators():
     if SOAK_EPISODES >= 8:
         # The schedule covers every axis within its first rounds.
         assert {e.spec.world for e in report.episodes} == {
-            k if a is None else f"{k}:{a:g}" for k, a in soak.WORLDS}
+            k if a is None else f"{k}:{a:g}" for k, a in soak.WORLDS
+        }
         assert {e.spec.num_robots for e in report.episodes} == set(soak.ROBOTS)
         assert {e.spec.coordinator for e in report.episodes} == set(policies.scripted())
         assert {e.spec.coordination for e in report.episodes} == {"async", "sync"}
@@ -49,9 +51,10 @@ def test_schedule_is_deterministic_and_a_shorter_run_is_its_start():
     # Each value of an axis comes once in every round of that axis's length.
     assert sorted(s.num_robots for s in long[:8]) == list(soak.ROBOTS)
     names = policies.scripted()
-    assert sorted(s.coordinator for s in long[:len(names)]) == sorted(names)
+    assert sorted(s.coordinator for s in long[: len(names)]) == sorted(names)
     assert {"acslam", "mags", "frontier", "utility", "hungarian", "random"} <= set(
-        policies.scripted())
+        policies.scripted()
+    )
 
 
 def test_coverage_falls_only_a_little_and_only_when_the_map_is_corrected(tmp_path):
@@ -63,8 +66,12 @@ def test_coverage_falls_only_a_little_and_only_when_the_map_is_corrected(tmp_pat
     for spec in soak.schedule(9, seed=0, max_time_s=60.0)[2::6]:
         env = soak.make_env(spec, tmp_path)
         checker = testing.check_episode_invariants(
-            env, policies.make(spec.coordinator), spec.seed, spec.label(),
-            coverage_drop_tolerance=math.inf)
+            env,
+            policies.make(spec.coordinator),
+            spec.seed,
+            spec.label(),
+            coverage_drop_tolerance=math.inf,
+        )
         fall = max((drop for _, drop in checker.coverage_drops), default=0.0)
         bound = soak.DEFAULT_COVERAGE_DROP_TOLERANCE if spec.slam == "pose_graph" else 1e-3
         assert fall < bound, (spec.label(), fall)
@@ -96,16 +103,19 @@ def _copy_step(step):
     return obs, dict(rewards), dict(terms), dict(truncs), infos
 
 
-@pytest.mark.parametrize(("breakage", "words"), [
-    ("nan_obs", "NaN or inf"),
-    ("inf_reward", "finite float"),
-    ("unequal_reward", "differs between agents"),
-    ("coverage_down", "coverage decreased"),
-    ("time_stuck", "time did not advance"),
-    ("pose_in_wall", "touches a wall"),
-    ("wait_masked", "WAIT is masked out"),
-    ("disagree_end", "disagree on the end"),
-])
+@pytest.mark.parametrize(
+    ("breakage", "words"),
+    [
+        ("nan_obs", "NaN or inf"),
+        ("inf_reward", "finite float"),
+        ("unequal_reward", "differs between agents"),
+        ("coverage_down", "coverage decreased"),
+        ("time_stuck", "time did not advance"),
+        ("pose_in_wall", "touches a wall"),
+        ("wait_masked", "WAIT is masked out"),
+        ("disagree_end", "disagree on the end"),
+    ],
+)
 def test_checker_catches_a_broken_invariant(checked_env, breakage, words):
     env, checker, step = checked_env
     obs, rewards, terms, truncs, infos = _copy_step(step)
@@ -142,10 +152,29 @@ def test_checker_rejects_a_masked_action(checked_env):
 
 
 def test_soak_script_prints_the_figures(capsys):
-    code = soak.main(["--episodes", "3", "--map", "small", "--robots", "1",
-                      "--max-time-s", "10", "--warmup", "1", "--quiet"])
+    code = soak.main(
+        [
+            "--episodes",
+            "3",
+            "--map",
+            "small",
+            "--robots",
+            "1",
+            "--max-time-s",
+            "10",
+            "--warmup",
+            "1",
+            "--quiet",
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0
-    for words in ("episodes: 3", "steps: ", "wall time: ", "peak memory (max RSS): ",
-                  "memory growth: ", "bound 64 MB: ok"):
+    for words in (
+        "episodes: 3",
+        "steps: ",
+        "wall time: ",
+        "peak memory (max RSS): ",
+        "memory growth: ",
+        "bound 64 MB: ok",
+    ):
         assert words in out

@@ -26,8 +26,10 @@ from evaluate.sweep import run_sweep
 
 TIME_S = 20.0
 ROOT = Path(__file__).resolve().parent.parent
-needs_fork = pytest.mark.skipif(multiprocessing.get_start_method() != "fork",
-                                reason="the test coordinator reaches the workers by fork")
+needs_fork = pytest.mark.skipif(
+    multiprocessing.get_start_method() != "fork",
+    reason="the test coordinator reaches the workers by fork",
+)
 
 
 def tiny_jobs(seeds: int = 1, methods=("frontier",), time_s: float = TIME_S, **env) -> list[Job]:
@@ -62,8 +64,23 @@ def table_rows(report: str, first_header: str) -> list[list[str]]:
 # --------------------------------------------------------------------- sweeps that cannot mix
 def test_a_different_sweep_is_refused_naming_what_differs_unless_appended(tmp_path, capsys):
     out = tmp_path / "out"
-    args = ["--maps", "small", "--robots", "2", "--coordination", "async", "--methods",
-            "frontier", "--seeds", "1", "--workers", "0", "--out", str(out), "--no-progress"]
+    args = [
+        "--maps",
+        "small",
+        "--robots",
+        "2",
+        "--coordination",
+        "async",
+        "--methods",
+        "frontier",
+        "--seeds",
+        "1",
+        "--workers",
+        "0",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     assert cli.main([*args, "--time", "20"]) == 0
     before = (out / "episodes.jsonl").read_bytes()
     capsys.readouterr()
@@ -87,12 +104,16 @@ def test_a_different_sweep_is_refused_naming_what_differs_unless_appended(tmp_pa
     rows = table_rows(report, "map | robots | coord. | settings | method | n [seeds]")
     assert [(r[3], r[5]) for r in rows[1:]] == [("time_s=10", "1"), ("time_s=20", "1")]
     assert "This folder holds 2 sweeps" in report
-    assert ("the `quick` preset with --maps, --robots, --coordination, --methods, --seeds, "
-            "--time given): maps small; robots 2; coordination async; methods frontier; "
-            "seeds 0; time 10 s; env defaults.") in report
+    assert (
+        "the `quick` preset with --maps, --robots, --coordination, --methods, --seeds, "
+        "--time given): maps small; robots 2; coordination async; methods frontier; "
+        "seeds 0; time 10 s; env defaults."
+    ) in report
     # Units on every column of the measure tables.
-    for header in ("map | robots | coord. | settings | method | n [seeds]",
-                   "map | robots | coord. | settings | method | SSIM"):
+    for header in (
+        "map | robots | coord. | settings | method | n [seeds]",
+        "map | robots | coord. | settings | method | SSIM",
+    ):
         for cell in table_rows(report, header)[0][5:]:
             assert "[" in cell, cell
     assert "AE (paper_compat) [grey-level sum, paper script units]" in report
@@ -102,13 +123,19 @@ def test_env_settings_and_method_lists_are_part_of_the_identity(tmp_path):
     run_sweep(tiny_jobs(), tmp_path, workers=0, progress=False)
     with pytest.raises(SweepMismatchError, match=r"--env: unknown_cost=3 here, defaults in"):
         run_sweep(tiny_jobs(unknown_cost=3), tmp_path, workers=0, progress=False)
-    with pytest.raises(SweepMismatchError, match=r"--methods: frontier, random here, frontier "
-                                                 r"in the folder"):
-        run_sweep(tiny_jobs(methods=("frontier", "random")), tmp_path, workers=0,
-                  progress=False)
+    with pytest.raises(
+        SweepMismatchError,
+        match=r"--methods: frontier, random here, frontier "
+        r"in the folder",
+    ):
+        run_sweep(tiny_jobs(methods=("frontier", "random")), tmp_path, workers=0, progress=False)
     # The order options are given in is not part of it.
-    run_sweep(build_jobs(["small"], [2], ["async"], ["frontier"], 1, TIME_S), tmp_path,
-              workers=0, progress=False)
+    run_sweep(
+        build_jobs(["small"], [2], ["async"], ["frontier"], 1, TIME_S),
+        tmp_path,
+        workers=0,
+        progress=False,
+    )
 
 
 def test_the_code_version_is_recorded_not_part_of_the_identity(tmp_path, monkeypatch):
@@ -171,7 +198,9 @@ def test_crash_a_worker_killed_mid_episode_loses_nothing(tmp_path, monkeypatch):
     assert (tmp_path / "died").exists()  # it did die, mid-episode
     assert (done.ran, done.failed) == (2, 0)  # run again in a fresh worker: finished
     assert {r["job"]["method"]: r["status"] for r in records(out)} == {
-        "frontier": "ok", _DiesOnce.name: "ok"}
+        "frontier": "ok",
+        _DiesOnce.name: "ok",
+    }
     assert run_sweep(jobs, out, workers=2, progress=False).ran == 0
 
 
@@ -210,10 +239,34 @@ def killed_parent(tmp_path_factory):
     out = tmp_path_factory.mktemp("killed") / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     parent = subprocess.Popen(
-        [sys.executable, "-c", SLOW_PARENT, "--maps", "small", "--robots", "2",
-         "--coordination", "async", "--methods", "frontier", "test_slow", "--seeds", "1",
-         "--time", str(TIME_S), "--workers", "0", "--out", str(out), "--no-progress"],
-        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        [
+            sys.executable,
+            "-c",
+            SLOW_PARENT,
+            "--maps",
+            "small",
+            "--robots",
+            "2",
+            "--coordination",
+            "async",
+            "--methods",
+            "frontier",
+            "test_slow",
+            "--seeds",
+            "1",
+            "--time",
+            str(TIME_S),
+            "--workers",
+            "0",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     log = out / "episodes.jsonl"
     deadline = time.monotonic() + 120
     while not (log.exists() and log.read_bytes().endswith(b"\n")):
@@ -239,8 +292,7 @@ def test_crash_two_sweeps_on_one_folder_the_second_is_refused(killed_parent):
     assert lines(out)[0] + "\n" == first  # the refused sweep touched nothing
 
 
-def test_crash_the_parent_killed_mid_write_loses_nothing_and_resumes(killed_parent,
-                                                                      monkeypatch):
+def test_crash_the_parent_killed_mid_write_loses_nothing_and_resumes(killed_parent, monkeypatch):
     out, pid, _, first = killed_parent
     data = (out / "episodes.jsonl").read_text()
     assert data.startswith(first) and len(data) > len(first) and not data.endswith("\n")
@@ -297,8 +349,10 @@ def test_the_smallest_possible_p_against_hand_values():
     assert compare([1, 2, 3, 4, 5], [6, 7, 8, 9, 10])["verdict"] == "reversed"
     assert compare([6, 7, 8, 9, 10], [1, 2, 3, 4, 5])["verdict"] == "significant"
     # Lower is better (RMSE, AE): lower values are the better side.
-    assert compare([1, 2, 3, 4, 5], [6, 7, 8, 9, 10], higher_is_better=False)["verdict"] == \
-        "significant"
+    assert (
+        compare([1, 2, 3, 4, 5], [6, 7, 8, 9, 10], higher_is_better=False)["verdict"]
+        == "significant"
+    )
 
 
 def test_bootstrap_intervals_stay_within_the_quantitys_range():
@@ -314,17 +368,23 @@ def test_bootstrap_intervals_stay_within_the_quantitys_range():
 
 def test_a_significantly_reversed_claim_is_marked_apart_from_not_significant():
     def seeds(*coverage):
-        return [{"metrics": {"coverage": c, "ssim": 0.5, "rmse": 0.1,
-                             "alignment_error_m": 0.1}} for c in coverage]
+        return [
+            {"metrics": {"coverage": c, "ssim": 0.5, "rmse": 0.1, "alignment_error_m": 0.1}}
+            for c in coverage
+        ]
 
-    groups = {("m", 3, "async", "", "acslam"): seeds(0.10, 0.11, 0.12, 0.13, 0.14),
-              ("m", 3, "async", "", "mags"): seeds(0.50, 0.51, 0.52, 0.53, 0.54),
-              ("m", 3, "sync", "", "acslam"): seeds(0.50, 0.52, 0.54),
-              ("m", 3, "sync", "", "mags"): seeds(0.40, 0.41, 0.42)}
+    groups = {
+        ("m", 3, "async", "", "acslam"): seeds(0.10, 0.11, 0.12, 0.13, 0.14),
+        ("m", 3, "async", "", "mags"): seeds(0.50, 0.51, 0.52, 0.53, 0.54),
+        ("m", 3, "sync", "", "acslam"): seeds(0.50, 0.52, 0.54),
+        ("m", 3, "sync", "", "mags"): seeds(0.40, 0.41, 0.42),
+    }
     text = "\n".join(claims(groups))
     line = next(t for t in text.splitlines() if "acslam covers more than mags" in t)
-    assert "holds in 1 of 2 here (0 significant, **1 significantly reversed**, 1 cannot be " \
-           "significant with these n" in line
+    assert (
+        "holds in 1 of 2 here (0 significant, **1 significantly reversed**, 1 cannot be "
+        "significant with these n" in line
+    )
     assert "m 3R async: 12.0 vs 52.0 % (p = 0.0079, **significantly reversed**)" in line
     assert "m 3R sync: 52.0 vs 41.0 % (p = 0.1, cannot be significant with these n)" in line
     assert "3 vs 3 seeds: smallest possible p = 0.1" in text  # said once, at the top
@@ -334,9 +394,14 @@ def test_tables_i_and_ii_leave_out_timed_out_requests_when_asked():
     from evaluate.records import count_timed_out, pooled
 
     # Two episodes' records: 5 requests, 2 timed out (logged with PER_UNK = RAD = 0).
-    managed = [{"per_unk": [60.0, 0.0, 50.0], "rad_m": [1.0, 0.0, 1.25],
-                "merge_timeout": [False, True, False]},
-               {"per_unk": [0.0, 40.0], "rad_m": [0.0, 1.5], "merge_timeout": [True, False]}]
+    managed = [
+        {
+            "per_unk": [60.0, 0.0, 50.0],
+            "rad_m": [1.0, 0.0, 1.25],
+            "merge_timeout": [False, True, False],
+        },
+        {"per_unk": [0.0, 40.0], "rad_m": [0.0, 1.5], "merge_timeout": [True, False]},
+    ]
     assert pooled(managed, "per_unk") == [60.0, 0.0, 50.0, 0.0, 40.0]
     assert pooled(managed, "per_unk", answered_only=True) == [60.0, 50.0, 40.0]
     assert pooled(managed, "rad_m", answered_only=True) == [1.0, 1.25, 1.5]
@@ -345,4 +410,3 @@ def test_tables_i_and_ii_leave_out_timed_out_requests_when_asked():
     no_list = [{"per_unk": [60.0, 50.0], "rad_m": [1.0, 1.0]}]
     assert pooled(no_list, "per_unk", answered_only=True) == [60.0, 50.0]
     assert count_timed_out(no_list) == 0
-

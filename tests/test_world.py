@@ -63,7 +63,8 @@ TINY_WALLED = np.pad(TINY, 1, constant_values=205)
 # The loader's pixel tests read images a few pixels wide, free to their border: the sanity
 # check warns on such a map by design (its own tests are in tests/test_map_sanity.py).
 READS_A_TINY_IMAGE = pytest.mark.filterwarnings(
-    "ignore:map .*touches the image's border:acslam_env.world.MapSanityWarning")
+    "ignore:map .*touches the image's border:acslam_env.world.MapSanityWarning"
+)
 
 
 def write_pgm(path: Path, image: np.ndarray) -> None:
@@ -276,8 +277,10 @@ def test_load_world_takes_names_str_and_pathlike_paths(tmp_path: Path) -> None:
     path = write_map(tmp_path, pixels=TINY_WALLED)
     for given in (path, str(path)):
         np.testing.assert_array_equal(load_world(given).cells, load_map(path).cells)
-    np.testing.assert_array_equal(load_world("hospital", map_seed=3).cells,
-                                  generate_floorplan("hospital", 1200.0, seed=3).cells)
+    np.testing.assert_array_equal(
+        load_world("hospital", map_seed=3).cells,
+        generate_floorplan("hospital", 1200.0, seed=3).cells,
+    )
 
 
 def test_load_world_names_the_valid_maps_for_an_unknown_name() -> None:
@@ -286,7 +289,8 @@ def test_load_world_names_the_valid_maps_for_an_unknown_name() -> None:
     assert str(info.value) == (
         "setting 'map' is 'wilow_garage' (did you mean willow_garage?): neither a map name "
         "(office, hospital, small, open_plan, willow_garage, aws_hospital, aws_small_house, "
-        "aws_bookstore) nor the path of a map_server .yaml file")
+        "aws_bookstore) nor the path of a map_server .yaml file"
+    )
 
 
 def test_load_world_says_to_pass_the_yaml_for_a_map_image(tmp_path: Path) -> None:
@@ -295,13 +299,16 @@ def test_load_world_says_to_pass_the_yaml_for_a_map_image(tmp_path: Path) -> Non
     assert image.is_file()
     with pytest.raises(MapFileError) as info:
         load_world(image)
-    assert str(info.value) == (f"map {str(image)!r} is an image; pass the map_server yaml that "
-                               f"names it instead: {str(path)!r}")
+    assert str(info.value) == (
+        f"map {str(image)!r} is an image; pass the map_server yaml that "
+        f"names it instead: {str(path)!r}"
+    )
     with pytest.raises(MapFileError) as info:
         load_world(tmp_path / "plan.PNG")  # no yaml beside it, and no file at all
     assert str(info.value) == (
         f"map {str(tmp_path / 'plan.PNG')!r} is an image; pass the map_server yaml that names "
-        "it (image, resolution, origin, negate, occupied_thresh, free_thresh) instead")
+        "it (image, resolution, origin, negate, occupied_thresh, free_thresh) instead"
+    )
 
 
 @pytest.mark.parametrize("name", ["willow_garage", "maps/lab.yaml"])
@@ -310,7 +317,8 @@ def test_load_world_refuses_a_map_seed_for_a_fixed_floor_plan(name: str) -> None
         load_world(name, map_seed=3)
     assert str(info.value) == (
         f"setting 'map_seed' is 3, but map {name!r} is a fixed floor plan; map_seed draws a "
-        "fresh layout of a procedural preset (office, hospital, small, open_plan): leave it None")
+        "fresh layout of a procedural preset (office, hospital, small, open_plan): leave it None"
+    )
 
 
 def test_shipped_maps_carry_their_licences() -> None:
@@ -335,8 +343,15 @@ def centre_free_components(grid: OccupancyGrid, radius_m: float) -> int:
 
 @pytest.mark.parametrize(
     ("kind", "area_m2"),
-    [("office", 150.0), ("office", 700.0), ("hospital", 300.0), ("hospital", 1200.0),
-     ("open_plan", 60.0), ("open_plan", 400.0), ("open_plan", 1500.0)],
+    [
+        ("office", 150.0),
+        ("office", 700.0),
+        ("hospital", 300.0),
+        ("hospital", 1200.0),
+        ("open_plan", 60.0),
+        ("open_plan", 400.0),
+        ("open_plan", 1500.0),
+    ],
 )
 def test_floorplan_is_deterministic_sized_closed_and_connected(kind: str, area_m2: float) -> None:
     grid = generate_floorplan(kind, area_m2, seed=3)
@@ -364,10 +379,13 @@ def test_open_plan_seeds_differ_and_the_preset_is_its_fixed_seed() -> None:
     b = generate_floorplan("open_plan", 500.0, seed=1)
     assert a.shape != b.shape or not np.array_equal(a.cells, b.cells)
     # The preset: kind open_plan, 800 m², layout seed 3; map_seed draws another layout.
-    np.testing.assert_array_equal(make_preset("open_plan").cells,
-                                  generate_floorplan("open_plan", 800.0, seed=3).cells)
-    np.testing.assert_array_equal(load_world("open_plan", map_seed=7).cells,
-                                  generate_floorplan("open_plan", 800.0, seed=7).cells)
+    np.testing.assert_array_equal(
+        make_preset("open_plan").cells, generate_floorplan("open_plan", 800.0, seed=3).cells
+    )
+    np.testing.assert_array_equal(
+        load_world("open_plan", map_seed=7).cells,
+        generate_floorplan("open_plan", 800.0, seed=7).cells,
+    )
 
 
 def swept_share(grid: OccupancyGrid, radius_m: float) -> float:
@@ -408,8 +426,7 @@ def test_floorplan_rejects_bad_settings() -> None:
 
 def test_presets() -> None:
     assert procedural_presets() == ("office", "hospital", "small", "open_plan")
-    assert shipped_maps() == ("willow_garage", "aws_hospital", "aws_small_house",
-                              "aws_bookstore")
+    assert shipped_maps() == ("willow_garage", "aws_hospital", "aws_small_house", "aws_bookstore")
     assert presets() == procedural_presets() + shipped_maps()
     assert acslam_env.presets() == presets()
     with pytest.raises(ConfigError, match="office, hospital, small, open_plan"):
@@ -426,8 +443,9 @@ def test_presets() -> None:
     assert np.count_nonzero(reach) * small.cell_area_m2 > 0.9 * small.free_area_m2()
 
 
-@pytest.mark.parametrize(("name", "area_m2"), [("office", 2000.0), ("hospital", 1200.0),
-                                              ("open_plan", 800.0)])
+@pytest.mark.parametrize(
+    ("name", "area_m2"), [("office", 2000.0), ("hospital", 1200.0), ("open_plan", 800.0)]
+)
 def test_large_presets_size(name: str, area_m2: float) -> None:
     grid = make_preset(name)
     assert grid.free_area_m2() == pytest.approx(area_m2, rel=0.15)
@@ -577,8 +595,10 @@ def test_the_papers_start_poses_fit_the_shipped_maps_and_the_replaced_ones_do_no
         validate_start_poses(grid, poses, 0.2)
         np.testing.assert_array_equal(paper_start_poses(name, 2), poses[:2])
         assert paper_start_poses(name, 4) is None  # the launch files start three
-    np.testing.assert_array_equal(paper_start_poses("willow_garage", 3),
-                                  [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0), (7.0, -7.0, 0.0)])
+    np.testing.assert_array_equal(
+        paper_start_poses("willow_garage", 3),
+        [(-6.0, 0.0, 0.0), (-6.0, 6.0, 0.0), (7.0, -7.0, 0.0)],
+    )
     hospital = acslam_env.load_map(shipped_map_path("aws_hospital"))
     for i, launch_xy in ((1, (-10.0, 0.0)), (2, (10.0, 0.0))):
         poses = paper_start_poses("aws_hospital", 3).copy()
@@ -599,8 +619,9 @@ def test_map_area_and_style_settings_make_the_world_the_env_runs_on() -> None:
     env = ACSlamEnv(map="office", map_seed=7, map_area_m2=600.0, num_robots=1)
     np.testing.assert_array_equal(env.world.cells, generate_floorplan("office", 600.0, 7).cells)
     # Without map_seed: the preset's fixed layout seed (office: 2) at that size.
-    np.testing.assert_array_equal(load_world("office", map_area_m2=600.0).cells,
-                                  generate_floorplan("office", 600.0, 2).cells)
+    np.testing.assert_array_equal(
+        load_world("office", map_area_m2=600.0).cells, generate_floorplan("office", 600.0, 2).cells
+    )
     # slam: slam_style with seed 0 for the fixed layout, its unknown cells read as walls.
     plan = make_preset("small")
     expected = slam_style(plan, 0).cells.copy()
@@ -622,12 +643,18 @@ def test_map_area_and_style_settings_make_the_world_the_env_runs_on() -> None:
     np.testing.assert_array_equal(ACSlamEnv(map="small", num_robots=1).world.cells, plan.cells)
 
 
-@pytest.mark.parametrize(("settings", "message"), [
-    ({"map": "willow_garage", "map_area_m2": 600.0}, "'map_area_m2'.*fixed floor plan"),
-    ({"map": "office", "map_area_m2": 20.0}, "'map_area_m2'.*allowed range: \\[50.0, 20000.0\\]"),
-    ({"map": "office", "map_area_m2": 30000.0}, "'map_area_m2'"),
-    ({"map": "office", "map_style": "ragged"}, "'map_style'.*plan, slam"),
-])
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"map": "willow_garage", "map_area_m2": 600.0}, "'map_area_m2'.*fixed floor plan"),
+        (
+            {"map": "office", "map_area_m2": 20.0},
+            "'map_area_m2'.*allowed range: \\[50.0, 20000.0\\]",
+        ),
+        ({"map": "office", "map_area_m2": 30000.0}, "'map_area_m2'"),
+        ({"map": "office", "map_style": "ragged"}, "'map_style'.*plan, slam"),
+    ],
+)
 def test_map_area_and_style_errors_name_the_setting(settings: dict, message: str) -> None:
     from acslam_env.env import ACSlamEnv
 

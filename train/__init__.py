@@ -41,9 +41,11 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args[:1] == ["plot"]:
         return _plot(args[1:])
-    return run_command(lambda: _train(args),
-                       interrupted="interrupted: the checkpoints so far are kept; --resume "
-                                   "continues from the latest.")
+    return run_command(
+        lambda: _train(args),
+        interrupted="interrupted: the checkpoints so far are kept; --resume "
+        "continues from the latest.",
+    )
 
 
 def _train(args: list[str]) -> None:
@@ -51,9 +53,11 @@ def _train(args: list[str]) -> None:
     try:
         from .run import train
     except ImportError as err:
-        raise ConfigError(f"python -m train needs the rl extra (torch, stable-baselines3, "
-                          f"sb3-contrib, supersuit): pip install 'acslam-env[rl]' (from a "
-                          f"checkout: pip install -e '.[rl]'; {err})") from err
+        raise ConfigError(
+            f"python -m train needs the rl extra (torch, stable-baselines3, "
+            f"sb3-contrib, supersuit): pip install 'acslam-env[rl]' (from a "
+            f"checkout: pip install -e '.[rl]'; {err})"
+        ) from err
     train(settings, given)
 
 
@@ -64,10 +68,15 @@ def _plot(args: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog=f"{program_name('train')} plot",
         description="Draw the learning curve of a python -m train output folder (its eval.csv, "
-                    "episodes.csv and baselines.csv) to DIR/learning_curve.png.")
+        "episodes.csv and baselines.csv) to DIR/learning_curve.png.",
+    )
     parser.add_argument("dir", type=Path, help="the output folder of a run (--out)")
-    parser.add_argument("--png", type=Path, metavar="FILE",
-                        help="where to write the figure (default: DIR/learning_curve.png)")
+    parser.add_argument(
+        "--png",
+        type=Path,
+        metavar="FILE",
+        help="where to write the figure (default: DIR/learning_curve.png)",
+    )
     parsed = parser.parse_args(args)
 
     def plot() -> None:

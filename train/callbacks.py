@@ -121,16 +121,22 @@ class EpisodeLog(BaseCallback):
 
     def _on_step(self) -> bool:
         rows = []
-        for i, (done, info) in enumerate(zip(self.locals["dones"], self.locals["infos"],
-                                             strict=True)):
+        for i, (done, info) in enumerate(
+            zip(self.locals["dones"], self.locals["infos"], strict=True)
+        ):
             final = info.get("final")
             if not done or i % self.stride or final is None:
                 continue
             self._coverage.append(final["coverage"])
-            rows.append({"timesteps": self.num_timesteps, "wall_s": self._wall(),
-                         "env_steps": env_steps(self.settings, self.training_env,
-                                                self.num_timesteps),
-                         "return": info.get("episode", {}).get("r"), **final})
+            rows.append(
+                {
+                    "timesteps": self.num_timesteps,
+                    "wall_s": self._wall(),
+                    "env_steps": env_steps(self.settings, self.training_env, self.num_timesteps),
+                    "return": info.get("episode", {}).get("r"),
+                    **final,
+                }
+            )
         if rows:
             self.csv.write(rows)
         return True
@@ -143,9 +149,11 @@ class EpisodeLog(BaseCallback):
         self.logger.record("charts/env_steps_per_s", rate)
         if self._coverage:
             self.logger.record("charts/episode_coverage", float(np.mean(self._coverage)))
-            print(f"[train] {self.num_timesteps} timesteps, {steps} env steps, {wall:.0f} s: "
-                  f"{len(self._coverage)} episodes, coverage {np.mean(self._coverage):.1%}",
-                  flush=True)
+            print(
+                f"[train] {self.num_timesteps} timesteps, {steps} env steps, {wall:.0f} s: "
+                f"{len(self._coverage)} episodes, coverage {np.mean(self._coverage):.1%}",
+                flush=True,
+            )
             self._coverage = []
 
     def _wall(self) -> float:
@@ -156,8 +164,9 @@ class Checkpoints(BaseCallback):
     """``checkpoints/model_<timesteps>.zip`` every ``every`` timesteps (the rl model format),
     recording the training wall time so far (``wall_s``) for a resumed run."""
 
-    def __init__(self, every: int, folder: Path, metadata: dict[str, Any],
-                 wall_offset_s: float = 0.0) -> None:
+    def __init__(
+        self, every: int, folder: Path, metadata: dict[str, Any], wall_offset_s: float = 0.0
+    ) -> None:
         super().__init__()
         self.every, self.folder, self.metadata = every, folder, metadata
         self.wall_offset_s = wall_offset_s
@@ -172,8 +181,9 @@ class Checkpoints(BaseCallback):
             self._next += self.every
             path = checkpoint_path(self.folder, self.num_timesteps)
             wall = time.perf_counter() - self._start_wall + self.wall_offset_s
-            save(self.model, path, {**self.metadata, "timesteps": self.num_timesteps,
-                                    "wall_s": wall})
+            save(
+                self.model, path, {**self.metadata, "timesteps": self.num_timesteps, "wall_s": wall}
+            )
         return True
 
 
@@ -194,15 +204,18 @@ class Evaluation(BaseCallback):
     (means), ``eval/coverage/<map>``, and the rows of ``eval.csv`` (its ``train_*`` columns:
     where training was)."""
 
-    FIELDS = ("train_timesteps", "train_env_steps", "train_wall_s",
-              *EpisodeResult.__dataclass_fields__)
+    FIELDS = (
+        "train_timesteps",
+        "train_env_steps",
+        "train_wall_s",
+        *EpisodeResult.__dataclass_fields__,
+    )
 
     def __init__(self, settings: Settings, out: Path, wall_offset_s: float = 0.0) -> None:
         super().__init__()
         self.settings = settings
         self.wall_offset_s = wall_offset_s
-        self.jobs = evaluation_jobs(settings.eval_maps, settings.eval_episodes,
-                                    settings.eval_seed)
+        self.jobs = evaluation_jobs(settings.eval_maps, settings.eval_episodes, settings.eval_seed)
         self.env_settings = settings.env_settings()
         self.csv = CsvLog(out / "eval.csv", self.FIELDS)
         self.baselines_csv = CsvLog(out / "baselines.csv", EpisodeResult.__dataclass_fields__)
@@ -217,9 +230,11 @@ class Evaluation(BaseCallback):
 
     def run_baselines(self) -> None:
         """The scripted coordinators on the evaluation episodes, once per run."""
-        results = [evaluation_episode(policies.make(name), name, m, seed,
-                                      self.env_settings)
-                   for name in self.settings.eval_baselines for m, seed in self.jobs]
+        results = [
+            evaluation_episode(policies.make(name), name, m, seed, self.env_settings)
+            for name in self.settings.eval_baselines
+            for m, seed in self.jobs
+        ]
         self.baselines_csv.write(r.row() for r in results)
         for name in self.settings.eval_baselines:
             mine = [r.coverage for r in results if r.method == name]
@@ -239,21 +254,37 @@ class Evaluation(BaseCallback):
     def evaluate(self) -> list[EpisodeResult]:
         self._last = self.num_timesteps
         coordinator = RLCoordinator.from_model(self.model, deterministic=True)
-        results = [evaluation_episode(coordinator, "rl", m, seed, self.env_settings)
-                   for m, seed in self.jobs]
+        results = [
+            evaluation_episode(coordinator, "rl", m, seed, self.env_settings)
+            for m, seed in self.jobs
+        ]
         steps = env_steps(self.settings, self.training_env, self.num_timesteps)
         wall = time.perf_counter() - self._start_wall + self.wall_offset_s
-        self.csv.write({"train_timesteps": self.num_timesteps, "train_env_steps": steps,
-                        "train_wall_s": wall, **r.row()} for r in results)
+        self.csv.write(
+            {
+                "train_timesteps": self.num_timesteps,
+                "train_env_steps": steps,
+                "train_wall_s": wall,
+                **r.row(),
+            }
+            for r in results
+        )
         self.logger.record("eval/coverage", float(np.mean([r.coverage for r in results])))
-        self.logger.record("eval/coverage_mean",
-                           float(np.mean([r.coverage_mean for r in results])))
-        self.logger.record("eval/t90_s", float(np.nanmean([r.t90_s for r in results]))
-                           if any(np.isfinite(r.t90_s) for r in results) else float("nan"))
+        self.logger.record("eval/coverage_mean", float(np.mean([r.coverage_mean for r in results])))
+        self.logger.record(
+            "eval/t90_s",
+            float(np.nanmean([r.t90_s for r in results]))
+            if any(np.isfinite(r.t90_s) for r in results)
+            else float("nan"),
+        )
         for m in self.settings.eval_maps:
-            self.logger.record(f"eval/coverage/{m}",
-                               float(np.mean([r.coverage for r in results if r.map == m])))
-        print(f"[eval] {self.num_timesteps} timesteps: coverage "
-              f"{np.mean([r.coverage for r in results]):.1%}, time-averaged "
-              f"{np.mean([r.coverage_mean for r in results]):.1%}", flush=True)
+            self.logger.record(
+                f"eval/coverage/{m}", float(np.mean([r.coverage for r in results if r.map == m]))
+            )
+        print(
+            f"[eval] {self.num_timesteps} timesteps: coverage "
+            f"{np.mean([r.coverage for r in results]):.1%}, time-averaged "
+            f"{np.mean([r.coverage_mean for r in results]):.1%}",
+            flush=True,
+        )
         return results

@@ -34,14 +34,16 @@ def multi_map_env(settings: Settings) -> MultiMapEnv:
     if len(settings.robot_counts) == 1:
         return MultiMapEnv(settings.map, reward=settings.reward, **env_settings)
     env_settings.pop("num_robots")
-    return MultiMapEnv(settings.map, reward=settings.reward, robots=settings.robot_counts,
-                       **env_settings)
+    return MultiMapEnv(
+        settings.map, reward=settings.reward, robots=settings.robot_counts, **env_settings
+    )
 
 
 def make_vec_env(settings: Settings) -> VecEnv:
     """The training ``VecEnv`` of ``settings.algorithm``, monitored (episode returns in infos)."""
     if settings.algorithm == "ppo":
         return sb3_vec_env(multi_map_env(settings), settings.num_envs, seed=settings.seed)
+
     def make() -> CentralEnv:
         return CentralEnv(multi_map_env(settings), hand_points=settings.hand_points)
 

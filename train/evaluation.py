@@ -52,8 +52,9 @@ def evaluation_jobs(maps: list[str], episodes: int, first_seed: int) -> list[tup
     return [(m, first_seed + i) for m in maps for i in range(episodes)]
 
 
-def evaluation_episode(coordinator: Any, method: str, map_spec: str, seed: int,
-                       env_settings: dict[str, Any]) -> EpisodeResult:
+def evaluation_episode(
+    coordinator: Any, method: str, map_spec: str, seed: int, env_settings: dict[str, Any]
+) -> EpisodeResult:
     """Run ``coordinator`` for one episode of ``map_spec`` with ``seed``."""
     spec = parse_map_spec(map_spec)
     env = ACSlamEnv(**env_settings, **spec.settings(np.random.default_rng(seed)))
@@ -74,6 +75,13 @@ def evaluation_episode(coordinator: Any, method: str, map_spec: str, seed: int,
     # Coverage is sampled at decision points; hold each sample until the next (it only grows).
     mean = float(np.sum(c[:-1] * np.diff(t)) / max(t[-1] - t[0], 1e-9))
     return EpisodeResult(
-        method=method, map=map_spec, seed=seed, coverage=float(coverage[-1]),
-        coverage_mean=mean, t90_s=metrics.time_to_coverage_s(t, c, 0.9),
-        time_s=float(times[-1]), env_steps=steps, wall_s=time.perf_counter() - start)
+        method=method,
+        map=map_spec,
+        seed=seed,
+        coverage=float(coverage[-1]),
+        coverage_mean=mean,
+        t90_s=metrics.time_to_coverage_s(t, c, 0.9),
+        time_s=float(times[-1]),
+        env_steps=steps,
+        wall_s=time.perf_counter() - start,
+    )

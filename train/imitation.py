@@ -63,7 +63,8 @@ class AcslamExpert:
         if obs["phase"][0] < 0.5:
             table = obs["candidates"]
             reachable = (table[:, CandidateColumn.VALID] > 0.5) & (
-                table[:, CandidateColumn.PATH_M] >= 0)
+                table[:, CandidateColumn.PATH_M] >= 0
+            )
             return self._count(base, xy, np.flatnonzero(reachable), mask)
         rows = np.flatnonzero(mask)
         rewards = np.column_stack([obs["reward"][rows], xy[rows]])
@@ -77,9 +78,14 @@ class AcslamExpert:
         if self.assigned_xy_m and len(allowed):
             goals = np.asarray(self.assigned_xy_m)
             d2 = ((xy[allowed, None, :] - goals[None]) ** 2).sum(axis=-1)
-            allowed = allowed[(d2 >= SAME_GOAL_DISTANCE_M ** 2).all(axis=1)]
-        kept = int(manage_frontiers(base.server.merged_map(), xy[allowed], PAPER_MANAGEMENT)
-                   .keep.sum()) if len(allowed) else 0
+            allowed = allowed[(d2 >= SAME_GOAL_DISTANCE_M**2).all(axis=1)]
+        kept = (
+            int(
+                manage_frontiers(base.server.merged_map(), xy[allowed], PAPER_MANAGEMENT).keep.sum()
+            )
+            if len(allowed)
+            else 0
+        )
         counts = hand_counts(len(mask))
         choices = [i for i, c in enumerate(counts) if mask[i] and c >= max(kept, 1)]
         return choices[0] if choices else int(np.flatnonzero(mask)[-1])
@@ -107,9 +113,12 @@ def record(settings: Settings, episodes: int, out: Path) -> Any:
     with warnings.catch_warnings():  # no author, e-mail or permalink: a local dataset
         warnings.simplefilter("ignore", UserWarning)
         dataset = env.create_dataset(
-            dataset_id=DATASET_ID, algorithm_name="acslam expert (train/imitation.py)",
-            author="acslam-env", description="acslam's counts and goals on "
-            "CentralEnv(hand_points=True), one episode per seed")
+            dataset_id=DATASET_ID,
+            algorithm_name="acslam expert (train/imitation.py)",
+            author="acslam-env",
+            description="acslam's counts and goals on "
+            "CentralEnv(hand_points=True), one episode per seed",
+        )
     env.close()
     return dataset
 
@@ -124,8 +133,15 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
-def clone(policy: Any, dataset: Any, gamma: float, epochs: int = 50, batch_size: int = 256,
-          learning_rate: float = 1e-3, seed: int = 0) -> dict[str, float]:
+def clone(
+    policy: Any,
+    dataset: Any,
+    gamma: float,
+    epochs: int = 50,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+) -> dict[str, float]:
     """Fit ``policy`` (a ``MaskableCandidatePolicy``) to the dataset's actions and returns.
 
     Loss: -log pi(a_expert | s) + 0.5 (V(s) - G)^2, G the discounted return (``gamma``), Adam
@@ -151,7 +167,7 @@ def clone(policy: Any, dataset: Any, gamma: float, epochs: int = 50, batch_size:
         order = generator.permutation(n)
         totals[:] = 0.0
         for start in range(0, n, batch_size):
-            rows = order[start:start + batch_size]
+            rows = order[start : start + batch_size]
             batch, _ = policy.obs_to_tensor({k: v[rows] for k, v in obs.items()})
             values, log_prob, _ = policy.evaluate_actions(batch, action[rows])
             ce = -log_prob.mean()
@@ -167,5 +183,9 @@ def clone(policy: Any, dataset: Any, gamma: float, epochs: int = 50, batch_size:
         batch, _ = policy.obs_to_tensor(obs)
         probs = policy.get_distribution(batch).distribution.probs
         accuracy = float((probs.argmax(dim=-1) == action).float().mean())
-    return {"samples": n, "cross_entropy": totals[0] / n, "value_mse": totals[1] / n,
-            "accuracy": accuracy}
+    return {
+        "samples": n,
+        "cross_entropy": totals[0] / n,
+        "value_mse": totals[1] / n,
+        "accuracy": accuracy,
+    }

@@ -176,22 +176,38 @@ class MarlSettings:
         if self.algo not in ALGOS:
             raise ConfigError(f"--algo must be one of {', '.join(ALGOS)}; got {self.algo!r}")
         if self.critic_input not in CRITIC_INPUTS:
-            raise ConfigError(f"--critic-input must be one of {', '.join(CRITIC_INPUTS)}; "
-                              f"got {self.critic_input!r}")
-        for name in ("frames", "frames_per_batch", "epochs", "minibatch_size", "hidden",
-                     "robots", "torch_threads"):
+            raise ConfigError(
+                f"--critic-input must be one of {', '.join(CRITIC_INPUTS)}; "
+                f"got {self.critic_input!r}"
+            )
+        for name in (
+            "frames",
+            "frames_per_batch",
+            "epochs",
+            "minibatch_size",
+            "hidden",
+            "robots",
+            "torch_threads",
+        ):
             if getattr(self, name) < 1:
-                raise ConfigError(f"--{name.replace('_', '-')} must be >= 1; "
-                                  f"got {getattr(self, name)}")
+                raise ConfigError(
+                    f"--{name.replace('_', '-')} must be >= 1; got {getattr(self, name)}"
+                )
         if self.minibatch_size > self.frames_per_batch:
-            raise ConfigError(f"--minibatch-size ({self.minibatch_size}) must be <= "
-                              f"--frames-per-batch ({self.frames_per_batch})")
+            raise ConfigError(
+                f"--minibatch-size ({self.minibatch_size}) must be <= "
+                f"--frames-per-batch ({self.frames_per_batch})"
+            )
 
     def env_settings(self) -> dict[str, Any]:
         """The keywords of ``MultiMapEnv`` / ``acslam_env.parallel_env``."""
-        return {"num_robots": self.robots, "coordination": self.coordination,
-                "max_time_s": self.max_time_s, "max_candidates": self.max_candidates,
-                **parse_env_settings(self.env)}
+        return {
+            "num_robots": self.robots,
+            "coordination": self.coordination,
+            "max_time_s": self.max_time_s,
+            "max_candidates": self.max_candidates,
+            **parse_env_settings(self.env),
+        }
 
 
 # --------------------------------------------------------------------------------- env
@@ -234,13 +250,18 @@ def acslam_parallel_env(settings: MarlSettings) -> ParallelEnv:
 def make_env(settings: MarlSettings, seed: int | None = None) -> TransformedEnv:
     """The TorchRL env: ``PettingZooWrapper`` with the agent mask and the global state, and
     each robot's episode return summed under ``("robot", "episode_reward")``."""
-    env = PettingZooWrapper(acslam_parallel_env(settings), use_mask=True, return_state=True,
-                            categorical_actions=True,
-                            seed=settings.seed if seed is None else seed)
+    env = PettingZooWrapper(
+        acslam_parallel_env(settings),
+        use_mask=True,
+        return_state=True,
+        categorical_actions=True,
+        seed=settings.seed if seed is None else seed,
+    )
     if list(env.group_map) != [GROUP]:
         raise ConfigError(f"expected one agent group {GROUP!r}; got {env.group_map}")
-    return TransformedEnv(env, RewardSum(in_keys=[(GROUP, "reward")],
-                                         out_keys=[(GROUP, "episode_reward")]))
+    return TransformedEnv(
+        env, RewardSum(in_keys=[(GROUP, "reward")], out_keys=[(GROUP, "episode_reward")])
+    )
 
 
 # --------------------------------------------------------------------------------- networks
@@ -255,15 +276,26 @@ def make_actor(env: TransformedEnv, settings: MarlSettings) -> ProbabilisticActo
     """One shared MLP maps each robot's observation to action logits; ``MaskedCategorical``
     over the env's ``action_mask`` samples the action and its log-prob."""
     n_agents, n_obs, n_actions, _ = _sizes(env)
-    net = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=n_actions, n_agents=n_agents,
-                        centralised=False, share_params=True, depth=2,
-                        num_cells=settings.hidden, activation_class=nn.Tanh)
+    net = MultiAgentMLP(
+        n_agent_inputs=n_obs,
+        n_agent_outputs=n_actions,
+        n_agents=n_agents,
+        centralised=False,
+        share_params=True,
+        depth=2,
+        num_cells=settings.hidden,
+        activation_class=nn.Tanh,
+    )
     module = TensorDictModule(net, in_keys=[OBS], out_keys=[(GROUP, "logits")])
     return ProbabilisticActor(
-        module, spec=env.full_action_spec[GROUP, "action"],
+        module,
+        spec=env.full_action_spec[GROUP, "action"],
         in_keys={"logits": (GROUP, "logits"), "mask": (GROUP, "action_mask")},
-        out_keys=[(GROUP, "action")], distribution_class=MaskedCategorical,
-        return_log_prob=True, log_prob_key=(GROUP, "action_log_prob"))
+        out_keys=[(GROUP, "action")],
+        distribution_class=MaskedCategorical,
+        return_log_prob=True,
+        log_prob_key=(GROUP, "action_log_prob"),
+    )
 
 
 class StateCritic(nn.Module):
@@ -272,9 +304,16 @@ class StateCritic(nn.Module):
 
     def __init__(self, n_state: int, n_obs: int, n_agents: int, hidden: int) -> None:
         super().__init__()
-        self.mlp = MultiAgentMLP(n_agent_inputs=n_state + n_obs, n_agent_outputs=1,
-                                 n_agents=n_agents, centralised=False, share_params=True,
-                                 depth=2, num_cells=hidden, activation_class=nn.Tanh)
+        self.mlp = MultiAgentMLP(
+            n_agent_inputs=n_state + n_obs,
+            n_agent_outputs=1,
+            n_agents=n_agents,
+            centralised=False,
+            share_params=True,
+            depth=2,
+            num_cells=hidden,
+            activation_class=nn.Tanh,
+        )
 
     def forward(self, state: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
         # state (..., S), observation (..., n_agents, O) -> value (..., n_agents, 1)
@@ -288,44 +327,72 @@ def make_critic(env: TransformedEnv, settings: MarlSettings) -> TensorDictModule
     n_agents, n_obs, _, n_state = _sizes(env)
     out = [(GROUP, "state_value")]
     if settings.algo == "mappo" and settings.critic_input == "state":
-        return TensorDictModule(StateCritic(n_state, n_obs, n_agents, settings.hidden),
-                                in_keys=["state", OBS], out_keys=out)
-    net = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=n_agents,
-                        centralised=settings.algo == "mappo", share_params=True, depth=2,
-                        num_cells=settings.hidden, activation_class=nn.Tanh)
+        return TensorDictModule(
+            StateCritic(n_state, n_obs, n_agents, settings.hidden),
+            in_keys=["state", OBS],
+            out_keys=out,
+        )
+    net = MultiAgentMLP(
+        n_agent_inputs=n_obs,
+        n_agent_outputs=1,
+        n_agents=n_agents,
+        centralised=settings.algo == "mappo",
+        share_params=True,
+        depth=2,
+        num_cells=settings.hidden,
+        activation_class=nn.Tanh,
+    )
     return TensorDictModule(net, in_keys=[OBS], out_keys=out)
 
 
-def make_loss(actor: ProbabilisticActor, critic: TensorDictModule,
-              settings: MarlSettings) -> ClipPPOLoss:
+def make_loss(
+    actor: ProbabilisticActor, critic: TensorDictModule, settings: MarlSettings
+) -> ClipPPOLoss:
     """``ClipPPOLoss`` on the group's keys, with GAE as its value estimator."""
-    loss = ClipPPOLoss(actor_network=actor, critic_network=critic,
-                       clip_epsilon=settings.clip_epsilon, entropy_coeff=settings.entropy_coef,
-                       normalize_advantage=True)
-    loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"),
-                  sample_log_prob=(GROUP, "action_log_prob"), value=(GROUP, "state_value"),
-                  done=(GROUP, "done"), terminated=(GROUP, "terminated"),
-                  advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"))
+    loss = ClipPPOLoss(
+        actor_network=actor,
+        critic_network=critic,
+        clip_epsilon=settings.clip_epsilon,
+        entropy_coeff=settings.entropy_coef,
+        normalize_advantage=True,
+    )
+    loss.set_keys(
+        reward=(GROUP, "reward"),
+        action=(GROUP, "action"),
+        sample_log_prob=(GROUP, "action_log_prob"),
+        value=(GROUP, "state_value"),
+        done=(GROUP, "done"),
+        terminated=(GROUP, "terminated"),
+        advantage=(GROUP, "advantage"),
+        value_target=(GROUP, "value_target"),
+    )
     loss.make_value_estimator(ValueEstimators.GAE, gamma=settings.gamma, lmbda=settings.lmbda)
     return loss
 
 
 # --------------------------------------------------------------------------------- learning
-def ppo_update(loss: ClipPPOLoss, optimiser: torch.optim.Optimizer, batch: TensorDictBase,
-               settings: MarlSettings, generator: torch.Generator) -> dict[str, float]:
+def ppo_update(
+    loss: ClipPPOLoss,
+    optimiser: torch.optim.Optimizer,
+    batch: TensorDictBase,
+    settings: MarlSettings,
+    generator: torch.Generator,
+) -> dict[str, float]:
     """GAE on ``batch`` (time is its last batch dimension), then ``--epochs`` passes of
     shuffled minibatches; the mean of each loss term."""
     with torch.no_grad():
-        loss.value_estimator(batch, params=loss.critic_network_params,
-                             target_params=loss.target_critic_network_params)
+        loss.value_estimator(
+            batch,
+            params=loss.critic_network_params,
+            target_params=loss.target_critic_network_params,
+        )
     flat = batch.reshape(-1)
     sums: dict[str, float] = {}
     steps = 0
     for _ in range(settings.epochs):
         order = torch.randperm(flat.shape[0], generator=generator)
-        for start in range(0, flat.shape[0] - settings.minibatch_size + 1,
-                           settings.minibatch_size):
-            terms = loss(flat[order[start:start + settings.minibatch_size]])
+        for start in range(0, flat.shape[0] - settings.minibatch_size + 1, settings.minibatch_size):
+            terms = loss(flat[order[start : start + settings.minibatch_size]])
             total = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
             optimiser.zero_grad()
             total.backward()
@@ -343,16 +410,25 @@ def batch_stats(batch: TensorDictBase) -> dict[str, float | int]:
     done = batch["next", "done"].squeeze(-1)  # (..., T)
     returns = batch["next", GROUP, "episode_reward"].mean(dim=(-2, -1))[done]
     coverage = batch["next", GROUP, "info", "coverage"].mean(dim=-1)[done]
-    return {"episodes": int(done.sum()),
-            "episode_return": float(returns.mean()) if done.any() else float("nan"),
-            "final_coverage": float(coverage.mean()) if done.any() else float("nan")}
+    return {
+        "episodes": int(done.sum()),
+        "episode_return": float(returns.mean()) if done.any() else float("nan"),
+        "final_coverage": float(coverage.mean()) if done.any() else float("nan"),
+    }
 
 
-def local_collector(env: TransformedEnv, actor: ProbabilisticActor,
-                    settings: MarlSettings) -> Collector:
+def local_collector(
+    env: TransformedEnv, actor: ProbabilisticActor, settings: MarlSettings
+) -> Collector:
     """One env stepped in this process: batches of ``--frames-per-batch`` env steps."""
-    return Collector(env, actor, frames_per_batch=settings.frames_per_batch,
-                     total_frames=settings.frames, device="cpu", **COLLECTOR_KWARGS)
+    return Collector(
+        env,
+        actor,
+        frames_per_batch=settings.frames_per_batch,
+        total_frames=settings.frames,
+        device="cpu",
+        **COLLECTOR_KWARGS,
+    )
 
 
 def train(settings: MarlSettings, make_collector: Callable[..., Any] = local_collector) -> Path:
@@ -380,18 +456,28 @@ def train(settings: MarlSettings, make_collector: Callable[..., Any] = local_col
         terms = ppo_update(loss, optimiser, batch, settings, generator)
         collector.update_policy_weights_()  # the collector's actor copies take the new weights
         frames += batch.numel()
-        row = {"frames": frames, "collect_frames_per_s": batch.numel() / collect_s,
-               "frames_per_s": frames / (time.perf_counter() - start), **batch_stats(batch),
-               **terms}
+        row = {
+            "frames": frames,
+            "collect_frames_per_s": batch.numel() / collect_s,
+            "frames_per_s": frames / (time.perf_counter() - start),
+            **batch_stats(batch),
+            **terms,
+        }
         rows.append(row)
-        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                       for k, v in row.items()), flush=True)
+        print(
+            " ".join(
+                f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()
+            ),
+            flush=True,
+        )
         tick = time.perf_counter()
     collector.shutdown()
     save(out, settings, env, actor, critic, rows)
     env.close()
-    print(f"saved {out / 'policy.pt'}: {frames} frames in {time.perf_counter() - start:.1f} s, "
-          f"{frames / (time.perf_counter() - start):.1f} frames/s")
+    print(
+        f"saved {out / 'policy.pt'}: {frames} frames in {time.perf_counter() - start:.1f} s, "
+        f"{frames / (time.perf_counter() - start):.1f} frames/s"
+    )
     return out
 
 
@@ -405,19 +491,30 @@ def _differences(settings: MarlSettings, out: Path) -> list[str] | None:
         saved = json.loads((out / "settings.json").read_text())["settings"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return setting_differences(dataclasses.asdict(settings), saved,
-                               ignored=("out", "overwrite"))
+    return setting_differences(dataclasses.asdict(settings), saved, ignored=("out", "overwrite"))
 
 
-def save(out: Path, settings: MarlSettings, env: TransformedEnv, actor: nn.Module,
-         critic: nn.Module, rows: list[dict[str, Any]]) -> None:
+def save(
+    out: Path,
+    settings: MarlSettings,
+    env: TransformedEnv,
+    actor: nn.Module,
+    critic: nn.Module,
+    rows: list[dict[str, Any]],
+) -> None:
     """``policy.pt``, ``settings.json`` and ``progress.csv`` in ``out``."""
     n_agents, n_obs, n_actions, n_state = _sizes(env)
     torch.save({"actor": actor.state_dict(), "critic": critic.state_dict()}, out / "policy.pt")
-    meta = {"settings": dataclasses.asdict(settings),
-            "spaces": {"robots": n_agents, "observation": n_obs, "actions": n_actions,
-                       "state": n_state},
-            "torchrl_group": GROUP}
+    meta = {
+        "settings": dataclasses.asdict(settings),
+        "spaces": {
+            "robots": n_agents,
+            "observation": n_obs,
+            "actions": n_actions,
+            "state": n_state,
+        },
+        "torchrl_group": GROUP,
+    }
     (out / "settings.json").write_text(json.dumps(meta, indent=2) + "\n")
     if rows:
         with open(out / "progress.csv", "w", newline="") as f:
@@ -445,12 +542,15 @@ def _hyperparameter_table(settings: MarlSettings) -> str:
 
 
 # --------------------------------------------------------------------------------- command line
-def parser(cls: type = MarlSettings, prog: str = "python -m train.marl",
-           description: str = "IPPO / MAPPO on acslam_env through TorchRL.",
-           ) -> argparse.ArgumentParser:
+def parser(
+    cls: type = MarlSettings,
+    prog: str = "python -m train.marl",
+    description: str = "IPPO / MAPPO on acslam_env through TorchRL.",
+) -> argparse.ArgumentParser:
     """A command line with one option per dataclass field (its docstring is the help)."""
-    p = argparse.ArgumentParser(prog=prog, description=description,
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
     docs = {}
     for base in reversed(cls.__mro__[:-1]):  # a subclass's fields after its bases'
         docs.update(field_docs(base))
@@ -458,18 +558,21 @@ def parser(cls: type = MarlSettings, prog: str = "python -m train.marl",
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         flag = "--" + f.name.replace("_", "-")
         if isinstance(default, bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
-                           help=docs.get(f.name))
+            p.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=default, help=docs.get(f.name)
+            )
         elif isinstance(default, list):
-            p.add_argument(flag, nargs="*" if f.name == "env" else "+", default=default,
-                           help=docs.get(f.name))
+            p.add_argument(
+                flag, nargs="*" if f.name == "env" else "+", default=default, help=docs.get(f.name)
+            )
         else:
             p.add_argument(flag, type=type(default), default=default, help=docs.get(f.name))
     return p
 
 
-def parse(argv: list[str] | None = None, cls: type[MarlSettings] = MarlSettings,
-          **options: str) -> MarlSettings:
+def parse(
+    argv: list[str] | None = None, cls: type[MarlSettings] = MarlSettings, **options: str
+) -> MarlSettings:
     """Settings of ``cls`` from the command line (validated); ``options``: the ``parser``'s
     ``prog`` and ``description``."""
     settings = cls(**vars(parser(cls, **options).parse_args(argv)))
@@ -479,6 +582,7 @@ def parse(argv: list[str] | None = None, cls: type[MarlSettings] = MarlSettings,
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m train.marl ARGV``; a bad setting prints ``error: ...`` and returns 2."""
+
     def command() -> None:
         train(parse(argv))
 

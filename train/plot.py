@@ -33,15 +33,17 @@ def plot_run(folder: str | Path, path: str | Path | None = None) -> Path:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError as err:
-        raise ImportError("the learning curve needs matplotlib: pip install "
-                          "'acslam-env[eval]'") from err
+        raise ImportError(
+            "the learning curve needs matplotlib: pip install 'acslam-env[eval]'"
+        ) from err
     import numpy as np
 
     folder = Path(folder)
     evals = _rows(folder / "eval.csv")
     if not evals:
-        raise FileNotFoundError(f"{str(folder)!r} has no eval.csv: is it a python -m train "
-                                "output folder?")
+        raise FileNotFoundError(
+            f"{str(folder)!r} has no eval.csv: is it a python -m train output folder?"
+        )
     episodes = _rows(folder / "episodes.csv")
     baselines = _rows(folder / "baselines.csv")
     name = ""
@@ -49,8 +51,10 @@ def plot_run(folder: str | Path, path: str | Path | None = None) -> Path:
         name = json.loads((folder / "settings.json").read_text()).get("run_name", "")
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    for ax, key, label in ((axes[0], "coverage", "final coverage"),
-                           (axes[1], "coverage_mean", "time-averaged coverage")):
+    for ax, key, label in (
+        (axes[0], "coverage", "final coverage"),
+        (axes[1], "coverage_mean", "time-averaged coverage"),
+    ):
         by_step: dict[int, list[float]] = defaultdict(list)
         for r in evals:
             by_step[int(r["train_env_steps"])].append(float(r[key]))
@@ -63,8 +67,14 @@ def plot_run(folder: str | Path, path: str | Path | None = None) -> Path:
             ey = np.array([float(r["coverage"]) for r in episodes])
             window = max(1, len(ey) // 20)
             smooth = np.convolve(ey, np.ones(window) / window, mode="valid")
-            ax.plot(ex[window - 1:], smooth, color="C0", alpha=0.35, lw=1,
-                    label="rl (training episodes)")
+            ax.plot(
+                ex[window - 1 :],
+                smooth,
+                color="C0",
+                alpha=0.35,
+                lw=1,
+                label="rl (training episodes)",
+            )
         methods = sorted({r["method"] for r in baselines})
         for i, m in enumerate(methods):
             level = np.mean([float(r[key]) for r in baselines if r["method"] == m])
@@ -73,9 +83,12 @@ def plot_run(folder: str | Path, path: str | Path | None = None) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
     last = evals[-1]
-    axes[0].set_title(f"{name}\n{int(last['train_timesteps'])} timesteps, "
-                      f"{int(last['train_env_steps'])} env steps, "
-                      f"{float(last['train_wall_s']) / 60:.0f} min", fontsize=9)
+    axes[0].set_title(
+        f"{name}\n{int(last['train_timesteps'])} timesteps, "
+        f"{int(last['train_env_steps'])} env steps, "
+        f"{float(last['train_wall_s']) / 60:.0f} min",
+        fontsize=9,
+    )
     axes[1].set_xlabel("env steps (decision points)")
     fig.tight_layout()
     out = Path(path) if path is not None else folder / "learning_curve.png"

@@ -63,8 +63,7 @@ from acslam_env.errors import ConfigError
 from . import marl
 from .marl import COLLECTOR_KWARGS, MarlSettings, make_env, train
 
-__all__ = ["RaySettings", "main", "ray_collector", "run", "start_ray", "worker_env",
-           "worker_seed"]
+__all__ = ["RaySettings", "main", "ray_collector", "run", "start_ray", "worker_env", "worker_seed"]
 
 
 @dataclass
@@ -90,9 +89,11 @@ class RaySettings(MarlSettings):
         if self.workers < 1:
             raise ConfigError(f"--workers must be >= 1; got {self.workers}")
         if self.frames_per_batch % self.workers:
-            raise ConfigError(f"--frames-per-batch ({self.frames_per_batch}) must be a "
-                              f"multiple of --workers ({self.workers}): each worker "
-                              f"collects the same share")
+            raise ConfigError(
+                f"--frames-per-batch ({self.frames_per_batch}) must be a "
+                f"multiple of --workers ({self.workers}): each worker "
+                f"collects the same share"
+            )
         if self.cpus_per_worker <= 0 or self.worker_memory_mb <= 0:
             raise ConfigError("--cpus-per-worker and --worker-memory-mb must be > 0")
 
@@ -120,13 +121,17 @@ def start_ray(settings: RaySettings) -> dict[str, float]:
         ray.init(num_cpus=settings.num_cpus or None, include_dashboard=False)
     resources = ray.cluster_resources()
     nodes = [n for n in ray.nodes() if n.get("Alive")]
-    print(f"ray cluster: {len(nodes)} node(s), {resources.get('CPU', 0):g} CPUs, "
-          f"{resources.get('GPU', 0):g} GPUs; resources {resources}", flush=True)
+    print(
+        f"ray cluster: {len(nodes)} node(s), {resources.get('CPU', 0):g} CPUs, "
+        f"{resources.get('GPU', 0):g} GPUs; resources {resources}",
+        flush=True,
+    )
     return resources
 
 
-def ray_collector(env: TransformedEnv, actor: ProbabilisticActor,
-                  settings: RaySettings) -> RayCollector:
+def ray_collector(
+    env: TransformedEnv, actor: ProbabilisticActor, settings: RaySettings
+) -> RayCollector:
     """``train.marl.train``'s collector factory: ``--workers`` Ray actors, each a
     ``Collector`` over its own env copy, yielding synchronous ``(workers, T)`` batches of
     ``--frames-per-batch`` env steps in all (``env``, the driver's copy, only sized the
@@ -135,11 +140,19 @@ def ray_collector(env: TransformedEnv, actor: ProbabilisticActor,
     make = [functools.partial(worker_env, settings, i) for i in range(settings.workers)]
     with torch.random.fork_rng(devices=[]):  # the driver's copies must not reseed it
         collector = RayCollector(
-            make, actor, frames_per_batch=settings.frames_per_batch,
-            total_frames=settings.frames, sync=True, num_collectors=settings.workers,
-            remote_configs={"num_cpus": settings.cpus_per_worker, "num_gpus": 0,
-                            "memory": settings.worker_memory_mb * 2 ** 20},
-            collector_kwargs={"device": "cpu", **COLLECTOR_KWARGS})
+            make,
+            actor,
+            frames_per_batch=settings.frames_per_batch,
+            total_frames=settings.frames,
+            sync=True,
+            num_collectors=settings.workers,
+            remote_configs={
+                "num_cpus": settings.cpus_per_worker,
+                "num_gpus": 0,
+                "memory": settings.worker_memory_mb * 2**20,
+            },
+            collector_kwargs={"device": "cpu", **COLLECTOR_KWARGS},
+        )
     # Connects the weight sync and sends the actor's weights: later calls without an
     # argument send the same actor's current weights.
     collector.update_policy_weights_(actor)
@@ -158,13 +171,18 @@ def run(settings: RaySettings) -> Path:
 
 def parse(argv: list[str] | None = None) -> RaySettings:
     """Settings from the command line (validated)."""
-    return marl.parse(argv, RaySettings, prog=program_name("train.ray_rollouts"),
-                      description="IPPO / MAPPO on acslam_env, rollouts from Ray actors "
-                                  "(TorchRL's RayCollector), the PPO update in this process.")
+    return marl.parse(
+        argv,
+        RaySettings,
+        prog=program_name("train.ray_rollouts"),
+        description="IPPO / MAPPO on acslam_env, rollouts from Ray actors "
+        "(TorchRL's RayCollector), the PPO update in this process.",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m train.ray_rollouts ARGV``; a bad setting prints ``error: ...`` and returns 2."""
+
     def command() -> None:
         run(parse(argv))
 

@@ -53,19 +53,29 @@ ALGORITHMS = {"ppo": (PPO, CandidatePolicy), "central": (MaskablePPO, MaskableCa
 def run_name(settings: Settings) -> str:
     """CleanRL's ``{env}__{method}__{seed}__{time}``: maps, algorithm and robots, seed,
     unix time."""
-    maps = re.sub(r"[^A-Za-z0-9_.+:-]", "_", "+".join(Path(m).stem if m.endswith(
-        (".yaml", ".yml")) else m for m in settings.map)).replace(":", "-")
+    maps = re.sub(
+        r"[^A-Za-z0-9_.+:-]",
+        "_",
+        "+".join(Path(m).stem if m.endswith((".yaml", ".yml")) else m for m in settings.map),
+    ).replace(":", "-")
     robots = "-".join(str(n) for n in settings.robot_counts)
-    return (f"acslam_v0-{maps}__{settings.algorithm}-{robots}r-{settings.coordination}"
-            f"__{settings.seed}__{int(time.time())}")
+    return (
+        f"acslam_v0-{maps}__{settings.algorithm}-{robots}r-{settings.coordination}"
+        f"__{settings.seed}__{int(time.time())}"
+    )
 
 
 def model_metadata(settings: Settings, name: str) -> dict[str, Any]:
     """What ``acslam.json`` in every saved model records (``way``: the training algorithm, as
     the shipped models name it; ``algorithm`` there is the SB3 class, ``policies.rl.save``)."""
-    return {"way": settings.algorithm, "run_name": name, "maps": list(settings.map),
-            "reward": settings.reward, "settings": settings.env_settings(),
-            "train_settings": dataclasses.asdict(settings)}
+    return {
+        "way": settings.algorithm,
+        "run_name": name,
+        "maps": list(settings.map),
+        "reward": settings.reward,
+        "settings": settings.env_settings(),
+        "train_settings": dataclasses.asdict(settings),
+    }
 
 
 def hyperparameter_table(settings: Settings) -> str:
@@ -85,8 +95,10 @@ def timesteps_to_learn(settings: Settings, done: int = 0) -> tuple[int, str | No
     asked = max(settings.timesteps - done, 0)
     if settings.algorithm == "ppo":
         slots = settings.num_envs * settings.num_robots
-        how = (f"--n-steps {settings.n_steps} x {slots} vec slots (--num-envs "
-               f"{settings.num_envs} x {settings.num_robots} robots)")
+        how = (
+            f"--n-steps {settings.n_steps} x {slots} vec slots (--num-envs "
+            f"{settings.num_envs} x {settings.num_robots} robots)"
+        )
     else:
         slots = settings.num_envs
         how = f"--n-steps {settings.n_steps} x --num-envs {settings.num_envs}"
@@ -94,8 +106,10 @@ def timesteps_to_learn(settings: Settings, done: int = 0) -> tuple[int, str | No
     learned = -(-asked // rollout) * rollout
     if learned == asked:
         return asked, None
-    return learned, (f"--timesteps {settings.timesteps} is rounded up to {done + learned}: "
-                     f"PPO learns in whole rollouts of {rollout} timesteps, {how}")
+    return learned, (
+        f"--timesteps {settings.timesteps} is rounded up to {done + learned}: "
+        f"PPO learns in whole rollouts of {rollout} timesteps, {how}"
+    )
 
 
 def train(settings: Settings, given: set[str] | None = None) -> Path:
@@ -115,13 +129,19 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
         settings.validate()
     else:
         _require_bc(settings)
-        claim(out, TRAIN_FILES, settings.overwrite, _differences(settings, out),
-              resume_hint=" or --resume to continue it (with its saved settings; --timesteps "
-                          "may raise the total)")
+        claim(
+            out,
+            TRAIN_FILES,
+            settings.overwrite,
+            _differences(settings, out),
+            resume_hint=" or --resume to continue it (with its saved settings; --timesteps "
+            "may raise the total)",
+        )
         name = run_name(settings)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "settings.json").write_text(json.dumps(
-        {"run_name": name, "settings": dataclasses.asdict(settings)}, indent=2))
+    (out / "settings.json").write_text(
+        json.dumps({"run_name": name, "settings": dataclasses.asdict(settings)}, indent=2)
+    )
     torch.set_num_threads(settings.threads)
 
     # --- envs and model
@@ -135,27 +155,49 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
         cut_logs(out, model.num_timesteps)
         print(f"[train] resuming {name} from {checkpoint} ({model.num_timesteps} timesteps)")
     else:
-        lr = (LinearSchedule(settings.learning_rate, 0.0, 1.0) if settings.anneal_lr
-              else settings.learning_rate)
+        lr = (
+            LinearSchedule(settings.learning_rate, 0.0, 1.0)
+            if settings.anneal_lr
+            else settings.learning_rate
+        )
         model = algorithm(
-            policy, venv, learning_rate=lr, n_steps=settings.n_steps,
-            batch_size=settings.batch_size, n_epochs=settings.n_epochs, gamma=settings.gamma,
-            gae_lambda=settings.gae_lambda, clip_range=settings.clip_coef,
-            ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
-            max_grad_norm=settings.max_grad_norm, seed=settings.seed, device="cpu",
-            policy_kwargs={"hidden": settings.hidden}, verbose=0)
+            policy,
+            venv,
+            learning_rate=lr,
+            n_steps=settings.n_steps,
+            batch_size=settings.batch_size,
+            n_epochs=settings.n_epochs,
+            gamma=settings.gamma,
+            gae_lambda=settings.gae_lambda,
+            clip_range=settings.clip_coef,
+            ent_coef=settings.ent_coef,
+            vf_coef=settings.vf_coef,
+            max_grad_norm=settings.max_grad_norm,
+            seed=settings.seed,
+            device="cpu",
+            policy_kwargs={"hidden": settings.hidden},
+            verbose=0,
+        )
 
     # --- warm start: clone acslam's choices (policy and value) before PPO
     if checkpoint is None and settings.bc_episodes:
         from .imitation import clone, record
 
         dataset = record(settings, settings.bc_episodes, out / "minari")
-        stats = clone(model.policy, dataset, settings.gamma, settings.bc_epochs,
-                      settings.batch_size, seed=settings.seed)
-        print(f"[train] behaviour cloning of acslam: {settings.bc_episodes} episodes, "
-              f"{stats['samples']} samples, cross-entropy {stats['cross_entropy']:.3f}, value "
-              f"MSE {stats['value_mse']:.2f}, the expert's action matched in "
-              f"{100 * stats['accuracy']:.1f} %")
+        stats = clone(
+            model.policy,
+            dataset,
+            settings.gamma,
+            settings.bc_epochs,
+            settings.batch_size,
+            seed=settings.seed,
+        )
+        print(
+            f"[train] behaviour cloning of acslam: {settings.bc_episodes} episodes, "
+            f"{stats['samples']} samples, cross-entropy {stats['cross_entropy']:.3f}, value "
+            f"MSE {stats['value_mse']:.2f}, the expert's action matched in "
+            f"{100 * stats['accuracy']:.1f} %"
+        )
         (out / "bc.json").write_text(json.dumps(stats, indent=2))
 
     # --- logging: TensorBoard (charts/, losses/, eval/) and a CSV of the same scalars
@@ -171,10 +213,11 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     formats[0].writer.flush()
 
     metadata = model_metadata(settings, name)
-    callbacks = [EpisodeLog(settings, out, wall_offset),
-                 Checkpoints(settings.checkpoint_every, out / "checkpoints", metadata,
-                             wall_offset),
-                 Evaluation(settings, out, wall_offset)]
+    callbacks = [
+        EpisodeLog(settings, out, wall_offset),
+        Checkpoints(settings.checkpoint_every, out / "checkpoints", metadata, wall_offset),
+        Evaluation(settings, out, wall_offset),
+    ]
     if settings.curriculum_fraction:
         curriculum = Curriculum(settings.curriculum_fraction, settings.timesteps)
         callbacks.insert(0, curriculum)
@@ -185,11 +228,13 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     if note:
         print(f"[train] {note}")
     start = time.perf_counter()
-    model.learn(total_timesteps=remaining, callback=callbacks,
-                reset_num_timesteps=checkpoint is None)
+    model.learn(
+        total_timesteps=remaining, callback=callbacks, reset_num_timesteps=checkpoint is None
+    )
     wall = time.perf_counter() - start + wall_offset
-    path = save(model, out / "model.zip", {**metadata, "timesteps": model.num_timesteps,
-                                           "wall_s": wall})
+    path = save(
+        model, out / "model.zip", {**metadata, "timesteps": model.num_timesteps, "wall_s": wall}
+    )
     shutil.copyfile(path, checkpoint_path(out / "checkpoints", model.num_timesteps))
     venv.close()
     model.logger.close()  # progress.csv and the TensorBoard file
@@ -206,9 +251,11 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
 def _require_bc(settings: Settings) -> None:
     """--bc-episodes needs Minari (the ``bc`` extra): say so before anything runs."""
     if settings.bc_episodes and importlib.util.find_spec("minari") is None:
-        raise ConfigError("--bc-episodes records its dataset with Minari, which is not "
-                          "installed: pip install 'acslam-env[bc]' (from a checkout: "
-                          "pip install -e '.[bc]')")
+        raise ConfigError(
+            "--bc-episodes records its dataset with Minari, which is not "
+            "installed: pip install 'acslam-env[bc]' (from a checkout: "
+            "pip install -e '.[bc]')"
+        )
 
 
 def _differences(settings: Settings, out: Path) -> list[str] | None:
@@ -218,35 +265,44 @@ def _differences(settings: Settings, out: Path) -> list[str] | None:
         saved = Settings.from_saved(json.loads((out / "settings.json").read_text())["settings"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return setting_differences(dataclasses.asdict(settings), dataclasses.asdict(saved),
-                               ignored=("out", "resume", "overwrite"))
+    return setting_differences(
+        dataclasses.asdict(settings),
+        dataclasses.asdict(saved),
+        ignored=("out", "resume", "overwrite"),
+    )
 
 
-def _resumed(settings: Settings, out: Path,
-             given: set[str]) -> tuple[Settings, Path, str]:
+def _resumed(settings: Settings, out: Path, given: set[str]) -> tuple[Settings, Path, str]:
     """The saved settings of the run in ``out``, its latest checkpoint and its run name."""
     saved = out / "settings.json"
     if not saved.is_file():
-        raise ConfigError(f"--resume: {str(out)!r} holds no run (no settings.json); train "
-                          "without --resume first")
+        raise ConfigError(
+            f"--resume: {str(out)!r} holds no run (no settings.json); train without --resume first"
+        )
     checkpoint = latest_checkpoint(out / "checkpoints")
     if checkpoint is None:
-        raise ConfigError(f"--resume: {str(out)!r} holds a run (settings.json) but no "
-                          "checkpoint to continue from (checkpoints/model_*.zip): it stopped "
-                          "before its first one (--checkpoint-every; the final model is a "
-                          "checkpoint too, so a finished run always has one). Start it again "
-                          "with --overwrite")
+        raise ConfigError(
+            f"--resume: {str(out)!r} holds a run (settings.json) but no "
+            "checkpoint to continue from (checkpoints/model_*.zip): it stopped "
+            "before its first one (--checkpoint-every; the final model is a "
+            "checkpoint too, so a finished run always has one). Start it again "
+            "with --overwrite"
+        )
     record = json.loads(saved.read_text())
     resumed = Settings.from_saved(record["settings"])
     ignored = sorted(given - {"timesteps", "resume", "out", "algorithm"})
     if ignored:
-        print(f"[train] --resume keeps the run's saved settings; ignoring "
-              f"{', '.join('--' + k.replace('_', '-') for k in ignored)}")
+        print(
+            f"[train] --resume keeps the run's saved settings; ignoring "
+            f"{', '.join('--' + k.replace('_', '-') for k in ignored)}"
+        )
     if "timesteps" in given:
         resumed.timesteps = settings.timesteps
     resumed.resume, resumed.overwrite = True, False
     if resumed.algorithm != settings.algorithm:
-        raise ConfigError(f"--resume: the run in {str(out)!r} trained {resumed.algorithm!r}, "
-                          f"not {settings.algorithm!r}")
+        raise ConfigError(
+            f"--resume: the run in {str(out)!r} trained {resumed.algorithm!r}, "
+            f"not {settings.algorithm!r}"
+        )
     load_model(checkpoint)  # a clear error now if the checkpoint is damaged
     return resumed, checkpoint, record["run_name"]

@@ -19,19 +19,38 @@ from pathlib import Path
 from acslam_env.errors import ConfigError
 
 # The files and folders a python -m train run writes into --out (train/__init__.py).
-TRAIN_FILES = ("settings.json", "model.zip", "checkpoints", "tb", "eval.csv", "baselines.csv",
-               "episodes.csv", "progress.csv", "learning_curve.png", "bc.json", "minari")
+TRAIN_FILES = (
+    "settings.json",
+    "model.zip",
+    "checkpoints",
+    "tb",
+    "eval.csv",
+    "baselines.csv",
+    "episodes.csv",
+    "progress.csv",
+    "learning_curve.png",
+    "bc.json",
+    "minari",
+)
 # The CSV logs of python -m train, and their timesteps column.
-TIMESTEP_COLUMNS = {"episodes.csv": "timesteps", "eval.csv": "train_timesteps",
-                    "progress.csv": "time/total_timesteps"}
+TIMESTEP_COLUMNS = {
+    "episodes.csv": "timesteps",
+    "eval.csv": "train_timesteps",
+    "progress.csv": "time/total_timesteps",
+}
 
 
 class RunFolderError(ConfigError):
     """``--out`` holds another run (and neither ``--resume`` nor ``--overwrite`` was given)."""
 
 
-def claim(out: Path, files: Sequence[str], overwrite: bool,
-          differences: Sequence[str] | None, resume_hint: str = "") -> None:
+def claim(
+    out: Path,
+    files: Sequence[str],
+    overwrite: bool,
+    differences: Sequence[str] | None,
+    resume_hint: str = "",
+) -> None:
     """Make ``out`` ready for a new run: refuse it when it holds any of ``files``, or, with
     ``overwrite``, delete them first (nothing else in the folder is touched).
 
@@ -50,20 +69,29 @@ def claim(out: Path, files: Sequence[str], overwrite: bool,
             else:
                 path.unlink()
         return
-    what = ("its settings unknown (no readable settings.json)" if differences is None
-            else f"what differs: {'; '.join(differences)}" if differences
-            else "with the same settings")
+    what = (
+        "its settings unknown (no readable settings.json)"
+        if differences is None
+        else f"what differs: {'; '.join(differences)}"
+        if differences
+        else "with the same settings"
+    )
     raise RunFolderError(
         f"--out {str(out)!r} holds another run ({', '.join(found)}), {what}. Writing this run "
         f"into it would mix the two runs' files. Give another --out{resume_hint}, or add "
-        "--overwrite to delete that run's files and start afresh.")
+        "--overwrite to delete that run's files and start afresh."
+    )
 
 
-def setting_differences(here: dict[str, object], there: dict[str, object],
-                        ignored: Sequence[str] = ()) -> list[str]:
+def setting_differences(
+    here: dict[str, object], there: dict[str, object], ignored: Sequence[str] = ()
+) -> list[str]:
     """``"--timesteps: 4096 here, 2048 in the folder"`` for each setting that differs."""
-    return [f"--{name.replace('_', '-')}: {here.get(name)!r} here, {there.get(name)!r} in the "
-            "folder" for name in here if name not in ignored and here.get(name) != there.get(name)]
+    return [
+        f"--{name.replace('_', '-')}: {here.get(name)!r} here, {there.get(name)!r} in the folder"
+        for name in here
+        if name not in ignored and here.get(name) != there.get(name)
+    ]
 
 
 def cut_logs(out: Path, timesteps: int) -> None:

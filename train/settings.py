@@ -162,46 +162,69 @@ class Settings:
     def validate(self) -> None:
         """Raise ConfigError naming the first bad setting."""
         if self.algorithm not in ALGORITHM_NAMES:
-            raise ConfigError(f"algorithm is {self.algorithm!r}; allowed: "
-                              f"{', '.join(ALGORITHM_NAMES)}")
+            raise ConfigError(
+                f"algorithm is {self.algorithm!r}; allowed: {', '.join(ALGORITHM_NAMES)}"
+            )
         if self.reward not in REWARDS:
             raise ConfigError(f"reward is {self.reward!r}; allowed: {', '.join(REWARDS)}")
-        if not self.robots or not all(isinstance(n, int) and not isinstance(n, bool)
-                                      for n in self.robots):
+        if not self.robots or not all(
+            isinstance(n, int) and not isinstance(n, bool) for n in self.robots
+        ):
             raise ConfigError(f"--robots takes one or more integers, got {self.robots!r}")
         if min(self.robots) < 1:
             raise ConfigError(f"--robots must be >= 1, got {min(self.robots)}")
         if len(self.robot_counts) > 1 and self.algorithm != "central":
-            raise ConfigError(f"--robots {' '.join(map(str, self.robot_counts))}: several "
-                              "robot counts are for central training; ppo's SuperSuit vec env "
-                              "needs a fixed set of agents: give one count")
+            raise ConfigError(
+                f"--robots {' '.join(map(str, self.robot_counts))}: several "
+                "robot counts are for central training; ppo's SuperSuit vec env "
+                "needs a fixed set of agents: give one count"
+            )
         if not 0.0 <= self.curriculum_fraction <= 1.0:
-            raise ConfigError(f"--curriculum-fraction must lie in [0, 1], got "
-                              f"{self.curriculum_fraction}")
+            raise ConfigError(
+                f"--curriculum-fraction must lie in [0, 1], got {self.curriculum_fraction}"
+            )
         if self.curriculum_fraction and self.algorithm != "central":
-            raise ConfigError("--curriculum-fraction is for central training (its env copies "
-                              "take the level through env_method)")
-        for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs",
-                     "hidden", "checkpoint_every", "eval_episodes", "threads", "max_candidates"):
+            raise ConfigError(
+                "--curriculum-fraction is for central training (its env copies "
+                "take the level through env_method)"
+            )
+        for name in (
+            "timesteps",
+            "num_envs",
+            "n_steps",
+            "batch_size",
+            "n_epochs",
+            "hidden",
+            "checkpoint_every",
+            "eval_episodes",
+            "threads",
+            "max_candidates",
+        ):
             if getattr(self, name) < 1:
-                raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got "
-                                  f"{getattr(self, name)}")
-        for name in ("eval_every", "map_crop_px", "seed", "eval_seed", "bc_episodes",
-                     "bc_epochs"):
+                raise ConfigError(
+                    f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}"
+                )
+        for name in ("eval_every", "map_crop_px", "seed", "eval_seed", "bc_episodes", "bc_epochs"):
             if getattr(self, name) < 0:
-                raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got "
-                                  f"{getattr(self, name)}")
+                raise ConfigError(
+                    f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}"
+                )
         if self.subprocesses and self.algorithm != "central":
-            raise ConfigError("--subprocesses is for central training; ppo steps its SuperSuit "
-                              "vec env in this process")
+            raise ConfigError(
+                "--subprocesses is for central training; ppo steps its SuperSuit "
+                "vec env in this process"
+            )
         if self.bc_episodes and not (self.algorithm == "central" and self.hand_points):
-            raise ConfigError("--bc-episodes clones acslam on the server's env: it needs "
-                              "central training with --hand-points")
+            raise ConfigError(
+                "--bc-episodes clones acslam on the server's env: it needs "
+                "central training with --hand-points"
+            )
         if not self.map:
             raise ConfigError("--map needs at least one map spec")
         if self.resume and self.overwrite:
-            raise ConfigError("--resume continues the run in --out, --overwrite deletes it: "
-                              "give one of them")
+            raise ConfigError(
+                "--resume continues the run in --out, --overwrite deletes it: give one of them"
+            )
         for option, specs in (("--map", self.map), ("--eval-maps", self.eval_maps)):
             for spec in specs:
                 try:
@@ -214,8 +237,10 @@ class Settings:
         """The env settings of the run (every map): robots (the largest count),
         coordination, ... and ``--env``."""
         settings: dict[str, Any] = {
-            "num_robots": self.num_robots, "coordination": self.coordination,
-            "max_time_s": self.max_time_s, "max_candidates": self.max_candidates,
+            "num_robots": self.num_robots,
+            "coordination": self.coordination,
+            "max_time_s": self.max_time_s,
+            "max_candidates": self.max_candidates,
             "obs_map_crop_px": self.map_crop_px,
         }
         settings.update(parse_env_settings(self.env))
@@ -228,9 +253,13 @@ def field_docs(cls: type) -> dict[str, str]:
     body = tree.body[0].body
     docs = {}
     for node, after in itertools.pairwise(body):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
-                and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant)
-                and isinstance(after.value.value, str)):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(after, ast.Expr)
+            and isinstance(after.value, ast.Constant)
+            and isinstance(after.value.value, str)
+        ):
             docs[node.target.id] = " ".join(after.value.value.split())
     return docs
 
@@ -240,8 +269,9 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=program_name("train"),
         description="Train an RL coordinator on acslam_env (Stable-Baselines3). "
-                    "`python -m train plot DIR` draws a run's learning curve.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "`python -m train plot DIR` draws a run's learning curve.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     docs = field_docs(Settings)
     for f in dataclasses.fields(Settings):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
@@ -250,12 +280,17 @@ def parser() -> argparse.ArgumentParser:
             continue
         flag = "--" + f.name.replace("_", "-")
         if isinstance(default, bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
-                           help=docs[f.name])
+            p.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=default, help=docs[f.name]
+            )
         elif isinstance(default, list):
-            p.add_argument(flag, nargs="*" if f.name in ("env", "eval_baselines") else "+",
-                           type=int if f.name == "robots" else str,
-                           default=default, help=docs[f.name])
+            p.add_argument(
+                flag,
+                nargs="*" if f.name in ("env", "eval_baselines") else "+",
+                type=int if f.name == "robots" else str,
+                default=default,
+                help=docs[f.name],
+            )
         else:
             p.add_argument(flag, type=type(default), default=default, help=docs[f.name])
     return p

@@ -49,9 +49,15 @@ class FrontierList:
 
     def __init__(self, config: EnvConfig, rng: np.random.Generator) -> None:
         self.config = config
-        self.rrt = [RRTFrontierDetector(config.rrt_local_eta_m if d == "rrt_local"
-                                        else config.rrt_global_eta_m, d == "rrt_local", rng)
-                    for d in config.frontier_detectors if d.startswith("rrt")]
+        self.rrt = [
+            RRTFrontierDetector(
+                config.rrt_local_eta_m if d == "rrt_local" else config.rrt_global_eta_m,
+                d == "rrt_local",
+                rng,
+            )
+            for d in config.frontier_detectors
+            if d.startswith("rrt")
+        ]
         self.rrt_points = np.empty((0, 2))  # the RRT points that are still frontiers
         self._version = -1  # the map version the list was detected on
         self._grid: OccupancyGrid | None = None  # that version's crop, and its OpenCV points
@@ -60,8 +66,9 @@ class FrontierList:
         self._xy_m = np.empty((0, 2))
         self._radius_px = np.empty(0)
 
-    def update(self, lmap: LogOddsMap, robot_xy_m: np.ndarray,
-               rrt_iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    def update(
+        self, lmap: LogOddsMap, robot_xy_m: np.ndarray, rrt_iterations: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The list on the seen part of ``lmap`` (the robot's map), ``robot_xy_m`` its position
         in its frame: (K, 2) points in the robot's frame and each point's enclosing radius
         (K,) [px]; RRT points have no contour and get 0, so they rank after the OpenCV
@@ -73,8 +80,11 @@ class FrontierList:
             self._grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
             self._raw = None  # the filter reads the map too
             if "opencv" in cfg.frontier_detectors:
-                rc, rad = detect_frontiers(self._grid.cells, cfg.frontier_min_radius_px,
-                                           canny_thresholds=(0.0, cfg.frontier_canny_high))
+                rc, rad = detect_frontiers(
+                    self._grid.cells,
+                    cfg.frontier_min_radius_px,
+                    canny_thresholds=(0.0, cfg.frontier_canny_high),
+                )
                 self._opencv = (self._grid.cell_to_world(rc).reshape(-1, 2), rad)
         elif not self.rrt:
             return self._xy_m, self._radius_px
@@ -100,8 +110,9 @@ class FrontierList:
         return self._xy_m, self._radius_px
 
 
-def filter_list(grid: OccupancyGrid, xy_m: np.ndarray, radius_px: np.ndarray,
-                config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+def filter_list(
+    grid: OccupancyGrid, xy_m: np.ndarray, radius_px: np.ndarray, config: EnvConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """One robot's detected points through Placed's filter node, as far as the settings ask.
 
     1. ``frontier_cluster_bandwidth_m`` > 0: the points are clustered by mean shift
@@ -127,16 +138,21 @@ def filter_list(grid: OccupancyGrid, xy_m: np.ndarray, radius_px: np.ndarray,
         xy_m, radius_px = centres, top
     keep = np.ones(len(xy_m), dtype=bool)
     if config.frontier_costmap_threshold > 0:
-        keep &= (costmap_value(grid, xy_m, config.robot_radius_m)
-                 < config.frontier_costmap_threshold)
+        keep &= costmap_value(grid, xy_m, config.robot_radius_m) < config.frontier_costmap_threshold
     if config.frontier_min_unknown_m2 > 0:
-        keep &= (unknown_area_m2(grid, xy_m, config.frontier_unknown_radius_m)
-                 >= config.frontier_min_unknown_m2)
+        keep &= (
+            unknown_area_m2(grid, xy_m, config.frontier_unknown_radius_m)
+            >= config.frontier_min_unknown_m2
+        )
     return xy_m[keep], radius_px[keep]
 
 
-def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarray],
-                    finished_goals_xy_m: list[np.ndarray], config: EnvConfig) -> Candidates:
+def candidate_table(
+    lists_xy_m: list[np.ndarray],
+    lists_radius_px: list[np.ndarray],
+    finished_goals_xy_m: list[np.ndarray],
+    config: EnvConfig,
+) -> Candidates:
     """Every robot's frontier list (world frame) merged, de-duplicated and capped.
 
     Order: larger frontiers (enclosing radius) first, then by x, then y, so the table is the
@@ -175,7 +191,7 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
         return Candidates(xy_all[keep], rad_all[keep], seen[rows])
     unique: list[int] = []  # first point of each merged group, in the table's order
     seen_by: list[np.ndarray] = []
-    min_d2 = config.candidate_merge_radius_m ** 2
+    min_d2 = config.candidate_merge_radius_m**2
     for k in order:
         near = (((xy_all[unique] - xy_all[k]) ** 2).sum(axis=1) < min_d2) if unique else []
         if np.any(near):
@@ -189,8 +205,9 @@ def candidate_table(lists_xy_m: list[np.ndarray], lists_radius_px: list[np.ndarr
     return Candidates(xy_all[keep], rad_all[keep], seen[rows])
 
 
-def _exact_merge(xy_m: np.ndarray, source: np.ndarray,
-                 robots: int) -> tuple[np.ndarray, np.ndarray]:
+def _exact_merge(
+    xy_m: np.ndarray, source: np.ndarray, robots: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Positions (into ``xy_m``, ascending) of the first of each group of points with exactly
     the same coordinates, and (U, R) which robots' lists hold each group: Placed's server
     concatenates the robots' lists and drops exact duplicates only, so points a millimetre

@@ -62,8 +62,9 @@ def occupied_fraction(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float) ->
     return (_disc_values(grid, xy_m, radius_m) == OCCUPIED).mean(axis=1)
 
 
-def unknown_and_occupied_fractions(grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float
-                                   ) -> tuple[np.ndarray, np.ndarray]:
+def unknown_and_occupied_fractions(
+    grid: OccupancyGrid, xy_m: np.ndarray, radius_m: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(``unknown_fraction``, ``occupied_fraction``) of the points, from one pass over their
     discs (what Placed's ``cellInformation`` returns)."""
     values = _disc_values(grid, xy_m, radius_m)

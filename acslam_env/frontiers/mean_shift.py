@@ -35,8 +35,9 @@ __all__ = ["mean_shift"]
 _STOP_SHIFT = 1e-3  # a seed has converged when it moves no more than this times the bandwidth
 
 
-def mean_shift(points: np.ndarray, bandwidth: float,
-               max_iter: int = 300) -> tuple[np.ndarray, np.ndarray]:
+def mean_shift(
+    points: np.ndarray, bandwidth: float, max_iter: int = 300
+) -> tuple[np.ndarray, np.ndarray]:
     """Cluster centres of ``points`` by flat-kernel mean shift, and each point's cluster.
 
     Args:

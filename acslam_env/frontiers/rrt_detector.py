@@ -62,8 +62,12 @@ def _obstacle_free(cells, resolution_m, origin_x, origin_y, x0, y0, x1, y1, out_
     """
     rows, cols = cells.shape
     # t in [0, 1] along the segment, in cell units; the vertex's own cell is not checked.
-    walk, remaining = segment_walk((x0 - origin_x) / resolution_m, (y0 - origin_y) / resolution_m,
-                                   (x1 - x0) / resolution_m, (y1 - y0) / resolution_m)
+    walk, remaining = segment_walk(
+        (x0 - origin_x) / resolution_m,
+        (y0 - origin_y) / resolution_m,
+        (x1 - x0) / resolution_m,
+        (y1 - y0) / resolution_m,
+    )
     while remaining > 0:
         remaining -= 1
         walk, t_enter = next_cell(walk)

@@ -30,8 +30,7 @@ def coverage(merged_cells: np.ndarray, reachable: np.ndarray) -> float:
     return np.count_nonzero((merged_cells == FREE) & reachable) / total
 
 
-def coverage_paper(merged_cells: np.ndarray, resolution_m: float,
-                   area_m2: float | None) -> float:
+def coverage_paper(merged_cells: np.ndarray, resolution_m: float, area_m2: float | None) -> float:
     """The paper script's coverage: known (free + occupied) area of the merged map / ``area_m2``.
 
     Not clipped: it can exceed 1 (see the module).
@@ -47,8 +46,11 @@ def coverage_paper(merged_cells: np.ndarray, resolution_m: float,
     """
     if area_m2 is None:
         return float("nan")
-    if not (isinstance(area_m2, (int, float, np.floating, np.integer)) and np.isfinite(area_m2)
-            and area_m2 > 0):
+    if not (
+        isinstance(area_m2, (int, float, np.floating, np.integer))
+        and np.isfinite(area_m2)
+        and area_m2 > 0
+    ):
         raise ValueError(f"area_m2 must be a positive area [m²], got {area_m2!r}")
     known = np.count_nonzero((merged_cells == FREE) | (merged_cells == OCCUPIED))
     return float(known) * resolution_m**2 / float(area_m2)
@@ -73,8 +75,9 @@ def time_to_coverage_s(time_s: np.ndarray, coverage_series: np.ndarray, level: f
     t = np.asarray(time_s, dtype=np.float64)
     c = np.asarray(coverage_series, dtype=np.float64)
     if t.shape != c.shape or t.ndim != 1:
-        raise ValueError(f"time_s and coverage_series must be 1-D of one length, got {t.shape} "
-                         f"and {c.shape}")
+        raise ValueError(
+            f"time_s and coverage_series must be 1-D of one length, got {t.shape} and {c.shape}"
+        )
     reached = np.flatnonzero(c >= level)
     if reached.size == 0:
         return float("nan")

@@ -84,16 +84,22 @@ def evaluation_region(truth_cells: np.ndarray, reachable: np.ndarray) -> np.ndar
 
 def _check_pair(map_cells: np.ndarray, truth_cells: np.ndarray) -> None:
     if map_cells.shape != truth_cells.shape:
-        raise ValueError(f"the map {map_cells.shape} and the ground truth {truth_cells.shape} "
-                         "must have one shape: compare them in the world frame")
+        raise ValueError(
+            f"the map {map_cells.shape} and the ground truth {truth_cells.shape} "
+            "must have one shape: compare them in the world frame"
+        )
 
 
 def _region(region: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
     return np.ones(shape, dtype=bool) if region is None else np.asarray(region, dtype=bool)
 
 
-def ssim(map_cells: np.ndarray, truth_cells: np.ndarray, region: np.ndarray | None = None,
-         win_size: int = SSIM_WIN_SIZE) -> float:
+def ssim(
+    map_cells: np.ndarray,
+    truth_cells: np.ndarray,
+    region: np.ndarray | None = None,
+    win_size: int = SSIM_WIN_SIZE,
+) -> float:
     """Mean SSIM of the occupancy images over ``region`` (all cells when None); see the module.
 
     Only the region's bounding box, padded by the window, is computed: cells further away do
@@ -112,15 +118,16 @@ def ssim(map_cells: np.ndarray, truth_cells: np.ndarray, region: np.ndarray | No
     a = occupancy_values(map_cells[r0:r1, c0:c1])
     b = occupancy_values(truth_cells[r0:r1, c0:c1])
     if min(a.shape) < win_size:
-        raise ValueError(f"SSIM needs a region at least {win_size} cells on each side, got "
-                         f"{a.shape}")
-    _, local = structural_similarity(a, b, win_size=win_size, data_range=SSIM_DATA_RANGE,
-                                     full=True)
+        raise ValueError(
+            f"SSIM needs a region at least {win_size} cells on each side, got {a.shape}"
+        )
+    _, local = structural_similarity(a, b, win_size=win_size, data_range=SSIM_DATA_RANGE, full=True)
     return float(local[mask[r0:r1, c0:c1]].mean())
 
 
-def occupancy_rmse(map_cells: np.ndarray, truth_cells: np.ndarray,
-                   region: np.ndarray | None = None) -> float:
+def occupancy_rmse(
+    map_cells: np.ndarray, truth_cells: np.ndarray, region: np.ndarray | None = None
+) -> float:
     """sqrt(mean over ``region`` of (o_map - o_truth)²), in [0, 1]; NaN for an empty region."""
     _check_pair(map_cells, truth_cells)
     mask = _region(region, map_cells.shape)
@@ -130,8 +137,7 @@ def occupancy_rmse(map_cells: np.ndarray, truth_cells: np.ndarray,
     return float(np.sqrt(np.mean(diff**2)))
 
 
-def alignment_error_m(map_cells: np.ndarray, truth_walls: np.ndarray,
-                      resolution_m: float) -> float:
+def alignment_error_m(map_cells: np.ndarray, truth_walls: np.ndarray, resolution_m: float) -> float:
     """Mean distance [m] from the true wall cells the map knows to the nearest mapped wall.
 
     Args:
@@ -141,8 +147,9 @@ def alignment_error_m(map_cells: np.ndarray, truth_walls: np.ndarray,
     """
     walls = np.asarray(truth_walls, dtype=bool)
     if map_cells.shape != walls.shape:
-        raise ValueError(f"the map {map_cells.shape} and the wall mask {walls.shape} must have "
-                         "one shape")
+        raise ValueError(
+            f"the map {map_cells.shape} and the wall mask {walls.shape} must have one shape"
+        )
     checked = walls & (map_cells != UNKNOWN)
     mapped = map_cells == OCCUPIED
     if not checked.any() or not mapped.any():
@@ -153,8 +160,9 @@ def alignment_error_m(map_cells: np.ndarray, truth_walls: np.ndarray,
     return float(distance_px[checked].mean()) * resolution_m
 
 
-def acceptance_index(map_cells: np.ndarray, truth_cells: np.ndarray,
-                     region: np.ndarray | None = None) -> float:
+def acceptance_index(
+    map_cells: np.ndarray, truth_cells: np.ndarray, region: np.ndarray | None = None
+) -> float:
     """Birk & Carpin's agr / (agr + dis) over the cells of ``region`` known in both maps."""
     _check_pair(map_cells, truth_cells)
     mask = _region(region, map_cells.shape)
@@ -181,11 +189,12 @@ def known_bounding_box(map_image: np.ndarray) -> np.ndarray:
     rows, cols = np.nonzero(image != MAP_SAVER_UNKNOWN)
     if rows.size == 0:
         return image
-    return image[rows.min():rows.max() + 1, cols.min():cols.max() + 1]
+    return image[rows.min() : rows.max() + 1, cols.min() : cols.max() + 1]
 
 
-def paper_compat_scores(map_image: np.ndarray, truth_image: np.ndarray,
-                        crop_known: bool = False) -> dict[str, float]:
+def paper_compat_scores(
+    map_image: np.ndarray, truth_image: np.ndarray, crop_known: bool = False
+) -> dict[str, float]:
     """The paper's published SSIM, "RMSE" and AE on uint8 map_saver images (see the module).
 
     Args:
@@ -212,12 +221,16 @@ def paper_compat_scores(map_image: np.ndarray, truth_image: np.ndarray,
     score = structural_similarity(b_truth, b_map, win_size=win)
     alignment = np.sum(np.abs(b_truth - b_map))  # uint8 difference: wraps, as in the script
     rmse = np.sqrt(np.mean(b_map - b_truth) ** 2)
-    return {"ssim_paper_compat": float(score), "rmse_paper_compat": float(rmse),
-            "alignment_error_paper_compat": float(alignment)}
+    return {
+        "ssim_paper_compat": float(score),
+        "rmse_paper_compat": float(rmse),
+        "alignment_error_paper_compat": float(alignment),
+    }
 
 
-def map_quality_scores(map_cells: np.ndarray, truth_cells: np.ndarray, reachable: np.ndarray,
-                resolution_m: float) -> dict[str, float]:
+def map_quality_scores(
+    map_cells: np.ndarray, truth_cells: np.ndarray, reachable: np.ndarray, resolution_m: float
+) -> dict[str, float]:
     """Every measure of this module for a map in the world frame, Ω = ``evaluation_region``.
 
     Returns:
@@ -228,8 +241,9 @@ def map_quality_scores(map_cells: np.ndarray, truth_cells: np.ndarray, reachable
     return {
         "ssim": ssim(map_cells, truth_cells, region),
         "rmse": occupancy_rmse(map_cells, truth_cells, region),
-        "alignment_error_m": alignment_error_m(map_cells, bounding_walls(truth_cells, reachable),
-                                               resolution_m),
+        "alignment_error_m": alignment_error_m(
+            map_cells, bounding_walls(truth_cells, reachable), resolution_m
+        ),
         "acceptance_index": acceptance_index(map_cells, truth_cells, region),
         **paper_compat_scores(map_saver_image(map_cells), map_saver_image(truth_cells)),
     }

@@ -60,8 +60,9 @@ def coarse_cells(cells_rc: np.ndarray, factor: int) -> np.ndarray:
     return np.floor_divide(np.asarray(cells_rc, dtype=np.int64), int(factor))
 
 
-def refine_path(coarse_path_rc: np.ndarray, factor: int, start_rc: tuple[int, int],
-                shape: tuple[int, int]) -> np.ndarray:
+def refine_path(
+    coarse_path_rc: np.ndarray, factor: int, start_rc: tuple[int, int], shape: tuple[int, int]
+) -> np.ndarray:
     """A coarse path drawn on the fine grid: from the fine ``start_rc`` through the centre cell of
     each later block of the path, consecutive cells joined by straight 8-connected runs.
 

@@ -80,17 +80,25 @@ def traversal_cost(
         # Exact squared distances [cells²] to the nearest obstacle cell, wanted only up to a
         # cell beyond the band: integers, so the costs (and the path ties they decide) do not
         # depend on the memory layout or the thread count, as cv2.distanceTransform's did.
-        limit = traversal_influence_cells(robot_radius_m, resolution_m, clearance_m,
-                                          clearance_cost)
+        limit = traversal_influence_cells(robot_radius_m, resolution_m, clearance_m, clearance_cost)
         sq_cells = squared_distance_cells(obstacle, limit)
-        _inflate(cost, sq_cells, np.float32(radius_cells),
-                 np.float32(radius_cells + RADIUS_EPS_CELLS), np.float32(band_cells),
-                 np.float32(clearance_cost))
+        _inflate(
+            cost,
+            sq_cells,
+            np.float32(radius_cells),
+            np.float32(radius_cells + RADIUS_EPS_CELLS),
+            np.float32(band_cells),
+            np.float32(clearance_cost),
+        )
     return cost
 
 
-def traversal_influence_cells(robot_radius_m: float, resolution_m: float, clearance_m: float = 0.0,
-                              clearance_cost: float = 0.0) -> int:
+def traversal_influence_cells(
+    robot_radius_m: float,
+    resolution_m: float,
+    clearance_m: float = 0.0,
+    clearance_cost: float = 0.0,
+) -> int:
     """How far [cells] an obstacle reaches in :func:`traversal_cost`: a cell's cost depends only
     on its own value and on the cells nearer than this (Euclidean, centre to centre), so a
     change of one cell changes no cost this far from it or farther."""
@@ -149,12 +157,14 @@ def updated_traversal_cost(
     if previous_cost.shape != (h, w):
         raise ValueError(f"previous_cost has shape {previous_cost.shape}, previous_cells {(h, w)}")
     if r0 < 0 or c0 < 0 or r0 + h > H or c0 + w > W:
-        raise ValueError(f"the earlier grid ({h}, {w}) at {(r0, c0)} does not lie inside the "
-                         f"grid {(H, W)}")
+        raise ValueError(
+            f"the earlier grid ({h}, {w}) at {(r0, c0)} does not lie inside the grid {(H, W)}"
+        )
 
     def full() -> np.ndarray:
-        return traversal_cost(cells, robot_radius_m, resolution_m, unknown_cost, clearance_m,
-                              clearance_cost)
+        return traversal_cost(
+            cells, robot_radius_m, resolution_m, unknown_cost, clearance_m, clearance_cost
+        )
 
     if h * w == 0:
         return full()
@@ -167,21 +177,35 @@ def updated_traversal_cost(
     read = 0
     for a0, b0, a1, b1 in _split_tiles(dirty, 2 * reach / tile):
         # The costs that can change: the tiles, widened by the reach ...
-        out = (max(a0 * tile - reach, 0), max(b0 * tile - reach, 0),
-               min(a1 * tile + reach, H), min(b1 * tile + reach, W))
+        out = (
+            max(a0 * tile - reach, 0),
+            max(b0 * tile - reach, 0),
+            min(a1 * tile + reach, H),
+            min(b1 * tile + reach, W),
+        )
         # ... computed from the cells within the reach of those.
-        src = (max(out[0] - reach, 0), max(out[1] - reach, 0), min(out[2] + reach, H),
-               min(out[3] + reach, W))
+        src = (
+            max(out[0] - reach, 0),
+            max(out[1] - reach, 0),
+            min(out[2] + reach, H),
+            min(out[3] + reach, W),
+        )
         windows.append((out, src))
         read += (src[2] - src[0]) * (src[3] - src[1])
     if read > UPDATE_FULL_SHARE * H * W:
         return full()
     cost = np.empty((H, W), dtype=np.float32)
-    cost[r0:r0 + h, c0:c0 + w] = previous_cost  # what lies outside is in a window
+    cost[r0 : r0 + h, c0 : c0 + w] = previous_cost  # what lies outside is in a window
     for (a0, b0, a1, b1), (s0, t0, s1, t1) in windows:
-        part = traversal_cost(cells[s0:s1, t0:t1], robot_radius_m, resolution_m, unknown_cost,
-                              clearance_m, clearance_cost)
-        cost[a0:a1, b0:b1] = part[a0 - s0:a1 - s0, b0 - t0:b1 - t0]
+        part = traversal_cost(
+            cells[s0:s1, t0:t1],
+            robot_radius_m,
+            resolution_m,
+            unknown_cost,
+            clearance_m,
+            clearance_cost,
+        )
+        cost[a0:a1, b0:b1] = part[a0 - s0 : a1 - s0, b0 - t0 : b1 - t0]
     return cost
 
 
@@ -204,8 +228,10 @@ def _split_tiles(dirty: np.ndarray, pad: float) -> list[tuple[int, int, int, int
             cut = _best_cut(sub, pad)
             if cut is not None and cut[0] < best:
                 best = cut[0]
-                parts = [(a0, b0, a1, b1) if axis == 0 else (b0, a0, b1, a1)
-                         for a0, b0, a1, b1 in cut[1:]]
+                parts = [
+                    (a0, b0, a1, b1) if axis == 0 else (b0, a0, b1, a1)
+                    for a0, b0, a1, b1 in cut[1:]
+                ]
         if parts is None:
             out.append((r0, c0, r1, c1))
         else:
@@ -231,16 +257,20 @@ def _best_cut(sub: np.ndarray, pad: float):
     bottom_first = np.minimum.accumulate(np.where(hit, idx, n)[::-1])[::-1][1:]
     bottom_c0 = np.minimum.accumulate(first_col[::-1])[::-1][1:]
     bottom_c1 = np.maximum.accumulate(last_col[::-1])[::-1][1:]
-    total = ((top_last + 1 + 2 * pad) * (top_c1 - top_c0 + 1 + 2 * pad)
-             + (n - bottom_first + 2 * pad) * (bottom_c1 - bottom_c0 + 1 + 2 * pad))
+    total = (top_last + 1 + 2 * pad) * (top_c1 - top_c0 + 1 + 2 * pad) + (
+        n - bottom_first + 2 * pad
+    ) * (bottom_c1 - bottom_c0 + 1 + 2 * pad)
     k = int(np.argmin(total))
-    return (float(total[k]),
-            (0, int(top_c0[k]), int(top_last[k]) + 1, int(top_c1[k]) + 1),
-            (int(bottom_first[k]), int(bottom_c0[k]), n, int(bottom_c1[k]) + 1))
+    return (
+        float(total[k]),
+        (0, int(top_c0[k]), int(top_last[k]) + 1, int(top_c1[k]) + 1),
+        (int(bottom_first[k]), int(bottom_c0[k]), n, int(bottom_c1[k]) + 1),
+    )
 
 
-def _dirty_tiles(cells: np.ndarray, previous: np.ndarray, r0: int, c0: int,
-                 tile: int) -> np.ndarray:
+def _dirty_tiles(
+    cells: np.ndarray, previous: np.ndarray, r0: int, c0: int, tile: int
+) -> np.ndarray:
     """bool (ceil(H / tile), ceil(W / tile)): the tiles of ``cells`` with a cell that differs
     from ``previous`` (lying at ``r0``, ``c0``) or lies outside it. ``tile``: a multiple of 8."""
     H, W = cells.shape
@@ -249,7 +279,7 @@ def _dirty_tiles(cells: np.ndarray, previous: np.ndarray, r0: int, c0: int,
     changed = np.ones((th * tile, tw * tile), dtype=bool)
     changed[H:, :] = False
     changed[:, W:] = False
-    np.not_equal(cells[r0:r0 + h, c0:c0 + w], previous, out=changed[r0:r0 + h, c0:c0 + w])
+    np.not_equal(cells[r0 : r0 + h, c0 : c0 + w], previous, out=changed[r0 : r0 + h, c0 : c0 + w])
     # Eight cells a word: the test of a tile's row is one or two word compares.
     return _tiles_with_bits(changed.view(np.uint64), tile)
 
@@ -326,8 +356,9 @@ def escape_start(
     c0, c1 = max(c - g, 0), min(c + g + 1, cost.shape[1])
     rr, cc = np.mgrid[r0:r1, c0:c1]
     window = cells[r0:r1, c0:c1]
-    free = ((rr - r) ** 2 + (cc - c) ** 2 <= radius_cells**2) & ((window == FREE)
-                                                                  | (window == UNKNOWN))
+    free = ((rr - r) ** 2 + (cc - c) ** 2 <= radius_cells**2) & (
+        (window == FREE) | (window == UNKNOWN)
+    )
     out = cost.copy()
     patch = out[r0:r1, c0:c1]
     patch[free & ~np.isfinite(patch)] = np.float32(escape_cost)

@@ -112,7 +112,7 @@ def _dijkstra_kernel(
 
     framed = np.full((H + 2) * Wf, inf, np.float32)
     for r in range(H):
-        framed[(r + 1) * Wf + 1:(r + 1) * Wf + 1 + W] = cost[r]
+        framed[(r + 1) * Wf + 1 : (r + 1) * Wf + 1 + W] = cost[r]
     start_row = start // W
     start_f = (start_row + 1) * Wf + (start - start_row * W) + 1
     # The start is passable even when its cost says otherwise (robot brushing an inflated wall).

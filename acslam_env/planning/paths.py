@@ -134,8 +134,9 @@ class PathLengths(NamedTuple):
         return out
 
 
-def _goal_discs(goals_rc: np.ndarray, shape: tuple[int, int], resolution_m: float,
-                goal_radius_cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _goal_discs(
+    goals_rc: np.ndarray, shape: tuple[int, int], resolution_m: float, goal_radius_cells: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The goals rounded to cells, and the flat cells of their discs inside the grid with the
     goal each belongs to: ``(goals_i (K, 2), flat_cells (M,), goal_ids (M,))``."""
     if not resolution_m > 0:
@@ -156,8 +157,9 @@ def _goal_discs(goals_rc: np.ndarray, shape: tuple[int, int], resolution_m: floa
     return goals_i, window[..., 0][inside] * W + window[..., 1][inside], ids[inside]
 
 
-def _lengths(reached: np.ndarray, parent: np.ndarray, dist: np.ndarray,
-             resolution_m: float) -> PathLengths:
+def _lengths(
+    reached: np.ndarray, parent: np.ndarray, dist: np.ndarray, resolution_m: float
+) -> PathLengths:
     W = parent.shape[1]
     ok = reached >= 0
     reached_rc = np.full((len(reached), 2), -1, np.int64)
@@ -197,8 +199,9 @@ def path_lengths_m(
         gives the weighted cost to each goal (for choosing; ``length_m`` is for reporting).
     """
     cost = check_cost(cost)
-    goals_i, flat_cells, goal_ids = _goal_discs(goals_rc, cost.shape, resolution_m,
-                                                goal_radius_cells)
+    goals_i, flat_cells, goal_ids = _goal_discs(
+        goals_rc, cost.shape, resolution_m, goal_radius_cells
+    )
     K = len(goals_i)
     # A goal whose disc lies in another connected region would defeat the early exit (the search
     # would exhaust the whole reachable space first): drop those cells. 8-connected regions are
@@ -211,17 +214,20 @@ def path_lengths_m(
     # 1.0824 (the largest octile / Euclidean ratio) times the radius from the centre in octile.
     slack = 1.0824 * goal_radius_cells + 1e-6 if K == 1 else -1.0
     toward = (float(goals_i[0, 0]), float(goals_i[0, 1])) if K == 1 else (0.0, 0.0)
-    dist, parent, reached, _ = run_search(cost, start_rc, flat_cells[same_region],
-                                    goal_ids[same_region], K, True, toward, slack)
+    dist, parent, reached, _ = run_search(
+        cost, start_rc, flat_cells[same_region], goal_ids[same_region], K, True, toward, slack
+    )
     return _lengths(reached, parent, dist, resolution_m)
 
 
-def path_lengths_from_tree(tree: SearchTree, goals_rc: np.ndarray, resolution_m: float,
-                           goal_radius_cells: int) -> PathLengths:
+def path_lengths_from_tree(
+    tree: SearchTree, goals_rc: np.ndarray, resolution_m: float, goal_radius_cells: int
+) -> PathLengths:
     """:func:`path_lengths_m`'s answer for two goals or more, read from a whole search: each
     goal is reached at the first-settled cell of its disc (the early exit's rule)."""
-    goals_i, flat_cells, goal_ids = _goal_discs(goals_rc, tree.dist.shape, resolution_m,
-                                                goal_radius_cells)
+    goals_i, flat_cells, goal_ids = _goal_discs(
+        goals_rc, tree.dist.shape, resolution_m, goal_radius_cells
+    )
     rank = tree.settled.ravel()[flat_cells].astype(np.int64)
     ok = rank >= 0
     reached = np.full(len(goals_i), -1, np.int64)
@@ -317,8 +323,13 @@ def path_meets_inflation(
     if not ((path[:, 0] >= 0) & (path[:, 0] < H) & (path[:, 1] >= 0) & (path[:, 1] < W)).all():
         return True
     offsets = inflation_offsets(float(robot_radius_m), float(resolution_m))
-    return bool(_disc_meets(np.ascontiguousarray(obstacle, dtype=np.bool_), path,
-                            np.ascontiguousarray(offsets, dtype=np.int64)))
+    return bool(
+        _disc_meets(
+            np.ascontiguousarray(obstacle, dtype=np.bool_),
+            path,
+            np.ascontiguousarray(offsets, dtype=np.int64),
+        )
+    )
 
 
 @njit(cache=True)

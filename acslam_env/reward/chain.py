@@ -123,12 +123,14 @@ def graph_cache(graph: PoseGraph, loop_closures: bool = False) -> GraphCache:
         raise ValueError("the pose graph has no nodes")
     weights = np.atleast_1d(edge_weight(graph.edge_info)) if graph.num_edges else np.zeros(0)
     log_tree = log_spanning_tree_count(graph.num_nodes, graph.edge_i, graph.edge_j, weights)
-    return GraphCache(weights, log_tree,
-                      first_edge_information(graph) if loop_closures else None)
+    return GraphCache(weights, log_tree, first_edge_information(graph) if loop_closures else None)
 
 
-def hallucinated_node_indices(num_points: int, path_points_per_node: int = PATH_POINTS_PER_NODE,
-                              num_intermediate: int | None = None) -> np.ndarray:
+def hallucinated_node_indices(
+    num_points: int,
+    path_points_per_node: int = PATH_POINTS_PER_NODE,
+    num_intermediate: int | None = None,
+) -> np.ndarray:
     """Indices into a path of P points of the hallucinated nodes, M = m + 1 of them: m evenly
     spaced ones, floor(k (P - 1) / (m + 1)) for k = 1 .. m (strictly between the path's ends
     when P >= m + 2; on its first point otherwise), then the last point, P - 1.
@@ -157,8 +159,11 @@ def hallucinated_node_indices(num_points: int, path_points_per_node: int = PATH_
     return np.append((k * (p - 1)) // (m + 1), p - 1)
 
 
-def path_node_indices(path_xy_m: np.ndarray, path_points_per_node: int = PATH_POINTS_PER_NODE,
-                      node_spacing_m: float | None = None) -> np.ndarray:
+def path_node_indices(
+    path_xy_m: np.ndarray,
+    path_points_per_node: int = PATH_POINTS_PER_NODE,
+    node_spacing_m: float | None = None,
+) -> np.ndarray:
     """``hallucinated_node_indices`` of a path: one intermediate node per
     ``path_points_per_node`` points (``node_spacing_m=None``), or m = max(1, ceil(length /
     node_spacing_m)) of them, length the path's polyline length [m] (so a 5 m path at 1 m
@@ -187,20 +192,28 @@ def _chain_weights(unknown_fractions: np.ndarray, spec: RewardSpec) -> np.ndarra
     return np.atleast_1d(edge_weight((1.0 + u)[:, None, None] * info[None]))
 
 
-def _check_path(path_xy_m: np.ndarray, unknown_fractions: np.ndarray,
-                spec: RewardSpec) -> tuple[np.ndarray, np.ndarray]:
+def _check_path(
+    path_xy_m: np.ndarray, unknown_fractions: np.ndarray, spec: RewardSpec
+) -> tuple[np.ndarray, np.ndarray]:
     path = np.asarray(path_xy_m, dtype=np.float64).reshape(-1, 2)
     idx = path_node_indices(path, spec.path_points_per_node, spec.node_spacing_m)
     u = np.asarray(unknown_fractions, dtype=np.float64).reshape(-1)
     if len(u) != len(idx):
-        raise ValueError(f"a path of {len(path)} points gets {len(idx)} hallucinated nodes, "
-                         f"so {len(idx)} unknown fractions; got {len(u)}")
+        raise ValueError(
+            f"a path of {len(path)} points gets {len(idx)} hallucinated nodes, "
+            f"so {len(idx)} unknown fractions; got {len(u)}"
+        )
     return path[idx], u
 
 
-def _grow(graph: PoseGraph, weights: np.ndarray, nodes_xy: np.ndarray, u: np.ndarray,
-          spec: RewardSpec, closures: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-          ) -> HallucinatedGraph:
+def _grow(
+    graph: PoseGraph,
+    weights: np.ndarray,
+    nodes_xy: np.ndarray,
+    u: np.ndarray,
+    spec: RewardSpec,
+    closures: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+) -> HallucinatedGraph:
     """The graph grown by the chain through ``nodes_xy`` and the ``closures`` (i, j, Ω)."""
     n, m = graph.num_nodes, len(u)
     chain = np.arange(n - 1, n + m, dtype=np.int64)
@@ -219,23 +232,38 @@ def _grow(graph: PoseGraph, weights: np.ndarray, nodes_xy: np.ndarray, u: np.nda
     )
 
 
-def _hallucinate(graph: PoseGraph, path_xy_m: np.ndarray, unknown_fractions: np.ndarray,
-                 spec: RewardSpec, occupied_fractions: np.ndarray | None,
-                 cache: GraphCache | None) -> tuple:
+def _hallucinate(
+    graph: PoseGraph,
+    path_xy_m: np.ndarray,
+    unknown_fractions: np.ndarray,
+    spec: RewardSpec,
+    occupied_fractions: np.ndarray | None,
+    cache: GraphCache | None,
+) -> tuple:
     """(the new nodes (M, 2), their u (M,), the graph's cache, the closures (i, j, Ω) or None
     when no occupied fractions are given)."""
     nodes_xy, u = _check_path(path_xy_m, unknown_fractions, spec)
     if cache is None:
         cache = graph_cache(graph, occupied_fractions is not None)
-    closures = None if occupied_fractions is None else hallucinated_loop_closures(
-        graph, nodes_xy, u, occupied_fractions, spec, cache.first_edge_info)
+    closures = (
+        None
+        if occupied_fractions is None
+        else hallucinated_loop_closures(
+            graph, nodes_xy, u, occupied_fractions, spec, cache.first_edge_info
+        )
+    )
     return nodes_xy, u, cache, closures
 
 
-def hallucinated_graph(graph: PoseGraph, path_xy_m: np.ndarray, unknown_fractions: np.ndarray,
-                       spec: RewardSpec = DEFAULT_SPEC, *,
-                       occupied_fractions: np.ndarray | None = None,
-                       cache: GraphCache | None = None) -> HallucinatedGraph:
+def hallucinated_graph(
+    graph: PoseGraph,
+    path_xy_m: np.ndarray,
+    unknown_fractions: np.ndarray,
+    spec: RewardSpec = DEFAULT_SPEC,
+    *,
+    occupied_fractions: np.ndarray | None = None,
+    cache: GraphCache | None = None,
+) -> HallucinatedGraph:
     """The pose graph grown along a path, as edge arrays (see the module docstring).
 
     Args:
@@ -249,15 +277,21 @@ def hallucinated_graph(graph: PoseGraph, path_xy_m: np.ndarray, unknown_fraction
             hallucinated loop closures are added (``hallucinated_loop_closures``).
         cache: ``graph_cache(graph, ...)``, if already computed.
     """
-    nodes_xy, u, cache, closures = _hallucinate(graph, path_xy_m, unknown_fractions, spec,
-                                                occupied_fractions, cache)
+    nodes_xy, u, cache, closures = _hallucinate(
+        graph, path_xy_m, unknown_fractions, spec, occupied_fractions, cache
+    )
     return _grow(graph, cache.weights, nodes_xy, u, spec, closures)
 
 
-def hallucinated_reward(graph: PoseGraph, path_xy_m: np.ndarray, unknown_fractions: np.ndarray,
-                        spec: RewardSpec = DEFAULT_SPEC, *,
-                        occupied_fractions: np.ndarray | None = None,
-                        cache: GraphCache | None = None) -> HallucinatedReward:
+def hallucinated_reward(
+    graph: PoseGraph,
+    path_xy_m: np.ndarray,
+    unknown_fractions: np.ndarray,
+    spec: RewardSpec = DEFAULT_SPEC,
+    *,
+    occupied_fractions: np.ndarray | None = None,
+    cache: GraphCache | None = None,
+) -> HallucinatedReward:
     """Placed's reward of a path: (n · τ_w)^(1/n) of the graph grown along it, n = N + M.
 
     Equal to ``d_optimality(*hallucinated_graph(...)[:4])`` (tested). Without loop closures it
@@ -270,8 +304,9 @@ def hallucinated_reward(graph: PoseGraph, path_xy_m: np.ndarray, unknown_fractio
         cache: ``graph_cache(graph, ...)``, if already computed (a caller scoring many paths on
             one graph pays for the eigenvalues and the sparse LU once).
     """
-    nodes_xy, u, cache, closures = _hallucinate(graph, path_xy_m, unknown_fractions, spec,
-                                                occupied_fractions, cache)
+    nodes_xy, u, cache, closures = _hallucinate(
+        graph, path_xy_m, unknown_fractions, spec, occupied_fractions, cache
+    )
     if closures is not None and len(closures[0]):
         grown = _grow(graph, cache.weights, nodes_xy, u, spec, closures)
         t = log_spanning_tree_count(grown.num_nodes, grown.edge_i, grown.edge_j, grown.weights)

@@ -55,7 +55,6 @@ def _check_occupied(occupied_fractions: np.ndarray, m: int) -> np.ndarray:
     return occ
 
 
-
 def first_edge_information(graph: PoseGraph) -> tuple[np.ndarray, np.ndarray]:
     """The information of each node's "first edge", as the public code reads it.
 
@@ -146,8 +145,9 @@ def hallucinated_loop_closures(
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 3, 3)))
     if n == 0:
         raise ValueError("the pose graph has no nodes")
-    info_old, has_old = first_edge_info if first_edge_info is not None else (
-        first_edge_information(graph))
+    info_old, has_old = (
+        first_edge_info if first_edge_info is not None else (first_edge_information(graph))
+    )
     wants = occ > LOOP_CLOSURE_OCCUPIED_SHARE
     if m == 0 or not has_old[n - 1] or not wants.any():
         return empty
@@ -168,8 +168,14 @@ def hallucinated_loop_closures(
     if not ks or not sum(len(j) for j in js):
         return empty
     k_arr, j_arr = np.concatenate(ks), np.concatenate(js)
-    area = footprint_overlap_area(xy[k_arr, 0], xy[k_arr, 1], theta[k_arr],
-                                  all_xy[j_arr, 0], all_xy[j_arr, 1], all_theta[j_arr])
+    area = footprint_overlap_area(
+        xy[k_arr, 0],
+        xy[k_arr, 1],
+        theta[k_arr],
+        all_xy[j_arr, 0],
+        all_xy[j_arr, 1],
+        all_theta[j_arr],
+    )
     keep = area > LOOP_CLOSURE_MIN_OVERLAP * FOOTPRINT_AREA_M2
     k_arr, j_arr = k_arr[keep], j_arr[keep]
     old = j_arr < n

@@ -14,8 +14,13 @@ from acslam_env.slam.occupancy import FREE_THRESHOLD, OCC_THRESHOLD
 from acslam_env.world.grid import world_to_cell
 from acslam_env.world.raycast import segment_cells
 
-__all__ = ["DISTANCE_DECAY_PER_M", "digits_before_decimal", "entropy_variant_reward",
-           "mean_ray_entropy", "ray_cells"]
+__all__ = [
+    "DISTANCE_DECAY_PER_M",
+    "digits_before_decimal",
+    "entropy_variant_reward",
+    "mean_ray_entropy",
+    "ray_cells",
+]
 
 DISTANCE_DECAY_PER_M = 0.6  # the entropy variant's exp(-0.6 d) ("decay_factor") [1/m]
 
@@ -48,8 +53,7 @@ def entropy_variant_reward(spann: float, mean_entropy: float, distance_m: float)
         distance_m: d >= 0, the Euclidean distance from the robot to the goal [m].
     """
     eta = 10.0 ** digits_before_decimal(spann)
-    return float(spann + (1.0 - mean_entropy) * eta
-                 + np.exp(-DISTANCE_DECAY_PER_M * distance_m))
+    return float(spann + (1.0 - mean_entropy) * eta + np.exp(-DISTANCE_DECAY_PER_M * distance_m))
 
 
 # Bresenham's error term after i column and j row steps is (2j + 1)|Δc| - (2i + 1)|Δr|: it steps
@@ -117,14 +121,11 @@ def mean_ray_entropy(
     if cell_model not in _CELL_MODELS:
         raise ValueError(f"cell_model is {cell_model!r}; allowed: {', '.join(_CELL_MODELS)}")
     grid = np.asarray(logodds)
-    a = world_to_cell(np.asarray(from_xy_m, dtype=np.float64).reshape(2), resolution_m,
-                      origin_xy_m)
-    b = world_to_cell(np.asarray(to_xy_m, dtype=np.float64).reshape(2), resolution_m,
-                      origin_xy_m)
+    a = world_to_cell(np.asarray(from_xy_m, dtype=np.float64).reshape(2), resolution_m, origin_xy_m)
+    b = world_to_cell(np.asarray(to_xy_m, dtype=np.float64).reshape(2), resolution_m, origin_xy_m)
     cells = ray_cells((a[0], a[1]), (b[0], b[1]))
     rows, cols = grid.shape
-    inside = ((cells[:, 0] >= 0) & (cells[:, 0] < rows) & (cells[:, 1] >= 0)
-              & (cells[:, 1] < cols))
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < rows) & (cells[:, 1] >= 0) & (cells[:, 1] < cols)
     log_odds = np.zeros(len(cells))
     log_odds[inside] = grid[cells[inside, 0], cells[inside, 1]]
     if cell_model == "public_code":
@@ -133,6 +134,5 @@ def mean_ray_entropy(
     else:
         p = 1.0 - 1.0 / (1.0 + np.exp(log_odds))
     with np.errstate(divide="ignore", invalid="ignore"):
-        h = -(np.where(p > 0, p * np.log2(p), 0.0)
-              + np.where(p < 1, (1 - p) * np.log2(1 - p), 0.0))
+        h = -(np.where(p > 0, p * np.log2(p), 0.0) + np.where(p < 1, (1 - p) * np.log2(1 - p), 0.0))
     return float(h.mean())

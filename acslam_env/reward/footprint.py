@@ -25,19 +25,29 @@ def _footprint_local() -> np.ndarray:
     0, 45, 90, 135 and 180 degrees (a half-octagon on the node's left), counter-clockwise."""
     c, s = math.cos(_FOOTPRINT_STEP_RAD), math.sin(_FOOTPRINT_STEP_RAD)
     r = FOOTPRINT_RANGE_M
-    return np.array([[0.0, 0.0], [r, 0.0], [r * c, r * s], [0.0, r], [-r * s, r * c],
-                     [-r, 0.0]])
+    return np.array([[0.0, 0.0], [r, 0.0], [r * c, r * s], [0.0, r], [-r * s, r * c], [-r, 0.0]])
 
 
 _FOOTPRINT = _footprint_local()
 _FOOTPRINT.setflags(write=False)
-FOOTPRINT_AREA_M2 = 0.5 * abs(float(np.sum(
-    _FOOTPRINT[:, 0] * np.roll(_FOOTPRINT[:, 1], -1)
-    - np.roll(_FOOTPRINT[:, 0], -1) * _FOOTPRINT[:, 1])))
+FOOTPRINT_AREA_M2 = 0.5 * abs(
+    float(
+        np.sum(
+            _FOOTPRINT[:, 0] * np.roll(_FOOTPRINT[:, 1], -1)
+            - np.roll(_FOOTPRINT[:, 0], -1) * _FOOTPRINT[:, 1]
+        )
+    )
+)
 
 
-def footprint_overlap_area(x1: np.ndarray, y1: np.ndarray, theta1: np.ndarray,
-                           x2: np.ndarray, y2: np.ndarray, theta2: np.ndarray) -> np.ndarray:
+def footprint_overlap_area(
+    x1: np.ndarray,
+    y1: np.ndarray,
+    theta1: np.ndarray,
+    x2: np.ndarray,
+    y2: np.ndarray,
+    theta2: np.ndarray,
+) -> np.ndarray:
     """(K,) area [m²] common to the footprints of pairs of poses, as
     ``find_overlapping_neighbors`` computes it with shapely: each footprint the polygon of
     ``_footprint_local`` rotated counter-clockwise by the pose's heading about it and moved
@@ -45,8 +55,10 @@ def footprint_overlap_area(x1: np.ndarray, y1: np.ndarray, theta1: np.ndarray,
     (Sutherland-Hodgman), its area by the shoelace formula. The footprint's own area is
     4 · ½ · 6² · sin 45° = 50.9 m².
     """
-    xa, ya, ta, xb, yb, tb = (np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1))
-                              for a in (x1, y1, theta1, x2, y2, theta2))
+    xa, ya, ta, xb, yb, tb = (
+        np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1))
+        for a in (x1, y1, theta1, x2, y2, theta2)
+    )
     return _overlap_kernel(xa, ya, ta, xb, yb, tb, _FOOTPRINT)
 
 

@@ -50,8 +50,9 @@ class RewardMatrix(NamedTuple):
     hallucinated_closures: int
 
 
-def reward_matrix(robot: Robot, navigator: Navigator, plan: Plan, xy_m: np.ndarray,
-                  spec: RewardSpec) -> RewardMatrix:
+def reward_matrix(
+    robot: Robot, navigator: Navigator, plan: Plan, xy_m: np.ndarray, spec: RewardSpec
+) -> RewardMatrix:
     """R = [reward, x, y]: the robot's reward of each world point (see the module docstring).
 
     Args:
@@ -73,8 +74,9 @@ def reward_matrix(robot: Robot, navigator: Navigator, plan: Plan, xy_m: np.ndarr
     return RewardMatrix(out, nodes, closures)
 
 
-def _placed_rewards(robot: Robot, navigator: Navigator, plan: Plan, num_points: int,
-                    spec: RewardSpec) -> tuple[np.ndarray, int, int]:
+def _placed_rewards(
+    robot: Robot, navigator: Navigator, plan: Plan, num_points: int, spec: RewardSpec
+) -> tuple[np.ndarray, int, int]:
     """(K,) D-optimality rewards (-inf: unreachable), the nodes and the closures hallucinated
     in all."""
     lmap = robot.map
@@ -85,8 +87,9 @@ def _placed_rewards(robot: Robot, navigator: Navigator, plan: Plan, num_points: 
         if len(path_rc) == 0:
             continue
         path_xy = cell_to_world(path_rc, lmap.resolution_m, origin)  # the robot's frame
-        nodes_xy = path_xy[path_node_indices(path_xy, spec.path_points_per_node,
-                                             spec.node_spacing_m)]
+        nodes_xy = path_xy[
+            path_node_indices(path_xy, spec.path_points_per_node, spec.node_spacing_m)
+        ]
         paths.append((k, path_xy, nodes_xy))
     rewards = np.full(num_points, -np.inf)
     if not paths:
@@ -104,11 +107,12 @@ def _placed_rewards(robot: Robot, navigator: Navigator, plan: Plan, num_points: 
     cache = graph_cache(graph, spec.loop_closures)
     start, closures = 0, 0
     for k, path_xy, nodes_xy in paths:
-        u = u_all[start: start + len(nodes_xy)]
-        occ = None if occ_all is None else occ_all[start: start + len(nodes_xy)]
+        u = u_all[start : start + len(nodes_xy)]
+        occ = None if occ_all is None else occ_all[start : start + len(nodes_xy)]
         start += len(nodes_xy)
-        rewards[k], num_closures = hallucinated_reward(graph, path_xy, u, spec,
-                                                       occupied_fractions=occ, cache=cache)
+        rewards[k], num_closures = hallucinated_reward(
+            graph, path_xy, u, spec, occupied_fractions=occ, cache=cache
+        )
         closures += num_closures
     return rewards, len(nodes), closures
 

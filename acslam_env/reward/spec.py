@@ -14,8 +14,14 @@ import numpy as np
 
 from acslam_env.errors import ConfigError
 
-__all__ = ["DEFAULT_SPEC", "INFO_RADIUS_M", "ODOM_COV", "PATH_POINTS_PER_NODE", "REWARD_VARIANTS",
-           "RewardSpec"]
+__all__ = [
+    "DEFAULT_SPEC",
+    "INFO_RADIUS_M",
+    "ODOM_COV",
+    "PATH_POINTS_PER_NODE",
+    "REWARD_VARIANTS",
+    "RewardSpec",
+]
 
 REWARD_VARIANTS = ("placed", "entropy")
 # The public code's odometry covariance of a hallucinated edge (x [m²], y [m²], yaw [rad²]).
@@ -56,8 +62,9 @@ class RewardSpec:
 
     def __post_init__(self) -> None:
         if self.variant not in REWARD_VARIANTS:
-            raise ConfigError(f"reward variant {self.variant!r} is unknown; valid: "
-                              f"{', '.join(REWARD_VARIANTS)}")
+            raise ConfigError(
+                f"reward variant {self.variant!r} is unknown; valid: {', '.join(REWARD_VARIANTS)}"
+            )
         if not self.info_radius_m > 0:
             raise ConfigError(f"info_radius_m must be > 0, got {self.info_radius_m}")
         shape = np.shape(self.odom_cov)

@@ -56,8 +56,13 @@ def _cast(occupied, resolution_m, origin_x, origin_y, poses, angles, range_m, ra
             t = 0.0
             hit = False
             while t <= max_t:
-                if (walk.x < 0 or walk.y < 0 or walk.x >= cols or walk.y >= rows
-                        or occupied[walk.y, walk.x]):
+                if (
+                    walk.x < 0
+                    or walk.y < 0
+                    or walk.x >= cols
+                    or walk.y >= rows
+                    or occupied[walk.y, walk.x]
+                ):
                     hit = True
                     break
                 walk, t = next_cell(walk)
@@ -144,14 +149,14 @@ class Lidar:
             ranges = np.where(hits, np.clip(ranges + noise, 0.0, self.spec.range_m), ranges)
         return ranges, hits, true_ranges
 
-
     def line_of_sight(self, a_xy_m: np.ndarray, b_xy_m: np.ndarray) -> bool:
         """Whether the straight segment from a to b [m] crosses no wall."""
         d = np.asarray(b_xy_m, dtype=np.float64) - np.asarray(a_xy_m, dtype=np.float64)
         gap = float(np.hypot(d[0], d[1]))
         ray = np.array([[a_xy_m[0], a_xy_m[1], np.arctan2(d[1], d[0])]])
-        _, hit = cast_rays(self._occupied, self._resolution_m, self._origin_xy_m, ray,
-                           np.zeros(1), max(gap, 1e-9))
+        _, hit = cast_rays(
+            self._occupied, self._resolution_m, self._origin_xy_m, ray, np.zeros(1), max(gap, 1e-9)
+        )
         return not hit[0, 0]
 
 

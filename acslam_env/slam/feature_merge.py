@@ -128,9 +128,7 @@ def _pixel_to_metres(grid: OccupancyGrid, uv: np.ndarray) -> np.ndarray:
     return np.asarray(grid.origin_xy_m, np.float64) + (uv + 0.5) * grid.resolution_m
 
 
-def _keypoint_uv(
-    keypoints: Sequence[cv2.KeyPoint], finder: cv2.Feature2D
-) -> np.ndarray:
+def _keypoint_uv(keypoints: Sequence[cv2.KeyPoint], finder: cv2.Feature2D) -> np.ndarray:
     """Keypoint positions (N, 2) as (col, row) [px] of the full-resolution image.
 
     ORB finds a keypoint on pyramid level ``octave`` (scaled down by s = scaleFactor^octave) and

@@ -83,8 +83,10 @@ class SlamSpec:
     @classmethod
     def from_config(cls, config: EnvConfig, **overrides) -> SlamSpec:
         """The spec of ``config``'s settings; ``overrides`` replace some (tests, benchmarks)."""
-        values = {name: getattr(config, "slam" if name == "mode" else name)
-                  for name in cls.__dataclass_fields__}
+        values = {
+            name: getattr(config, "slam" if name == "mode" else name)
+            for name in cls.__dataclass_fields__
+        }
         values["odometry_alphas"] = tuple(values["odometry_alphas"])
         return cls(**{**values, **overrides})
 
@@ -129,8 +131,13 @@ def _odometry_covariance(odometry, alphas):  # pragma: no cover - compiled
 def _accumulate(since, since_cov, odometry, alphas):  # pragma: no cover - compiled
     """since ⊕ odometry and its covariance J_a Σ J_aᵀ + J_u C J_uᵀ (first-order propagation)."""
     c, s = np.cos(since[2]), np.sin(since[2])
-    j_a = np.array([[1.0, 0.0, -s * odometry[0] - c * odometry[1]],
-                    [0.0, 1.0, c * odometry[0] - s * odometry[1]], [0.0, 0.0, 1.0]])
+    j_a = np.array(
+        [
+            [1.0, 0.0, -s * odometry[0] - c * odometry[1]],
+            [0.0, 1.0, c * odometry[0] - s * odometry[1]],
+            [0.0, 0.0, 1.0],
+        ]
+    )
     j_u = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     cov = j_a @ since_cov @ j_a.T + j_u @ _odometry_covariance(odometry, alphas) @ j_u.T
     out = np.empty(3)
@@ -144,8 +151,9 @@ def odometry_covariance(
     odometry: np.ndarray, alphas: tuple[float, float, float, float]
 ) -> np.ndarray:
     """3x3 covariance of one odometry reading (x, y, yaw) under the odometry noise model."""
-    return _odometry_covariance(np.asarray(odometry, dtype=np.float64),
-                                np.asarray(alphas, dtype=np.float64))
+    return _odometry_covariance(
+        np.asarray(odometry, dtype=np.float64), np.asarray(alphas, dtype=np.float64)
+    )
 
 
 class GraphSLAM:
@@ -190,7 +198,8 @@ class GraphSLAM:
         """Fold one tick's odometry in; returns the new estimated pose."""
         self._true_pose = relative(self._start, true_pose_world)
         self._since, self._since_cov = _accumulate(
-            self._since, self._since_cov, np.asarray(odometry, dtype=np.float64), self._alphas)
+            self._since, self._since_cov, np.asarray(odometry, dtype=np.float64), self._alphas
+        )
         if self.spec.mode == "perfect":
             self.pose = self._true_pose
         else:
@@ -202,9 +211,12 @@ class GraphSLAM:
         """Whether the next scan is a keyframe: the robot moved enough since the last one, or
         has none yet, or one was requested."""
         spec = self.spec
-        return (not self.keyframe_scans or self._keyframe_requested
-                or np.hypot(self._since[0], self._since[1]) >= spec.keyframe_distance_m
-                or abs(self._since[2]) >= spec.keyframe_rotation_rad)
+        return (
+            not self.keyframe_scans
+            or self._keyframe_requested
+            or np.hypot(self._since[0], self._since[1]) >= spec.keyframe_distance_m
+            or abs(self._since[2]) >= spec.keyframe_rotation_rad
+        )
 
     def request_keyframe(self) -> None:
         """Make the next scan a keyframe whatever the motion (a robot that stops at its goal
@@ -242,8 +254,9 @@ class GraphSLAM:
             return False
         prev = self.graph.num_nodes - 1
         if self.spec.keyframe_edges == "scan_match":
-            z, info = self._scan_match(ranges_m if true_ranges_m is None else true_ranges_m,
-                                       hits, rng)
+            z, info = self._scan_match(
+                ranges_m if true_ranges_m is None else true_ranges_m, hits, rng
+            )
             if self.spec.mode != "perfect":
                 self.pose = compose(self.graph.poses[prev], z)
         else:
@@ -259,17 +272,21 @@ class GraphSLAM:
             return False
         return self._close_loop(node, rng, footprints_overlap)
 
-    def _scan_match(self, ranges_m: np.ndarray, hits: np.ndarray,
-                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def _scan_match(
+        self, ranges_m: np.ndarray, hits: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The sequential scan match of the new keyframe against the last: (z, Ω)."""
         true_z = relative(self._true_kf[-1], self._true_pose)
-        scan_info = scan_information(self._beam_angles, ranges_m, hits,
-                                     self.spec.lidar_noise_std_m)
+        scan_info = scan_information(self._beam_angles, ranges_m, hits, self.spec.lidar_noise_std_m)
         cov = scan_match_covariance(scan_info, self._since_cov + COVARIANCE_FLOOR, true_z[2])
         return draw_scan_match(true_z, cov, rng), np.linalg.inv(cov)
 
-    def _close_loop(self, node: int, rng: np.random.Generator,
-                    footprints_overlap: Callable[[np.ndarray, np.ndarray], bool]) -> bool:
+    def _close_loop(
+        self,
+        node: int,
+        rng: np.random.Generator,
+        footprints_overlap: Callable[[np.ndarray, np.ndarray], bool],
+    ) -> bool:
         spec = self.spec
         if node - self._last_closure_node < spec.loop_closure_separation:
             return False
@@ -289,8 +306,9 @@ class GraphSLAM:
             break
         else:
             return False
-        sigma = np.array([spec.scan_match_std_xy_m, spec.scan_match_std_xy_m,
-                          spec.scan_match_std_yaw_rad])
+        sigma = np.array(
+            [spec.scan_match_std_xy_m, spec.scan_match_std_xy_m, spec.scan_match_std_yaw_rad]
+        )
         z = relative(true_kf[k], true_kf[node]) + rng.normal(0.0, sigma)
         z[2] = wrap_angle(z[2])
         self.graph.add_edge(int(k), node, z, np.diag(1.0 / sigma**2), "loop")

@@ -37,8 +37,6 @@ def solve_spd(M: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray | None:
     return x if np.isfinite(x).all() else None
 
 
-
-
 class SuperLU:
     """SciPy's SuperLU on H + λ I as SciPy's sparse sum makes it (``solve_spd``): a fresh
     ordering and factorisation at every iteration."""
@@ -66,8 +64,10 @@ class LDLT:
 
     def __init__(self, pattern: SystemPattern) -> None:
         n = pattern.size // 3
-        node_graph = sp.csr_matrix((np.ones(len(pattern.indices)),
-                                    (pattern.indices // 3, pattern.column // 3)), shape=(n, n))
+        node_graph = sp.csr_matrix(
+            (np.ones(len(pattern.indices)), (pattern.indices // 3, pattern.column // 3)),
+            shape=(n, n),
+        )
         nodes = reverse_cuthill_mckee(node_graph, symmetric_mode=True)
         self.perm = (3 * nodes[:, None].astype(np.int64) + np.arange(3)).ravel()  # new <- old
         inverse = np.empty_like(self.perm)
@@ -86,8 +86,9 @@ class LDLT:
     def solve(self, h_data: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray | None:
         ax = h_data[self.gather]
         ax[self.diagonal] += lam
-        permuted, ok = _ldl_solve(self.size, self.ap, self.ai, ax, self.parent, self.lp,
-                                  rhs[self.perm])
+        permuted, ok = _ldl_solve(
+            self.size, self.ap, self.ai, ax, self.parent, self.lp, rhs[self.perm]
+        )
         if not ok:
             return None
         x = np.empty_like(rhs)

@@ -42,19 +42,27 @@ def _pose_matrix(pose: np.ndarray) -> np.ndarray:
     return np.array([[c, -s, pose[0]], [s, c, pose[1]], [0.0, 0.0, 1.0]])
 
 
-def _local_px_from_world_px(local: LogOddsMap, world_from_local: np.ndarray,
-                            world_resolution_m: float,
-                            world_origin_xy_m: tuple[float, float]) -> np.ndarray:
+def _local_px_from_world_px(
+    local: LogOddsMap,
+    world_from_local: np.ndarray,
+    world_resolution_m: float,
+    world_origin_xy_m: tuple[float, float],
+) -> np.ndarray:
     """3x3: for each world pixel, where to read in the local image (the inverse map OpenCV
     wants)."""
     world_px_to_m = _pixel_to_frame(world_resolution_m, world_origin_xy_m)
     local_px_to_m = _pixel_to_frame(local.resolution_m, local.origin_xy_m)
-    return (np.linalg.inv(local_px_to_m) @ np.linalg.inv(_pose_matrix(world_from_local))
-            @ world_px_to_m)
+    return (
+        np.linalg.inv(local_px_to_m) @ np.linalg.inv(_pose_matrix(world_from_local)) @ world_px_to_m
+    )
 
 
-def _warp(image: np.ndarray, local_px_from_world_px: np.ndarray, world_shape: tuple[int, int],
-          outside: float) -> np.ndarray:
+def _warp(
+    image: np.ndarray,
+    local_px_from_world_px: np.ndarray,
+    world_shape: tuple[int, int],
+    outside: float,
+) -> np.ndarray:
     """float32 ``image`` resampled (nearest pixel) onto the world grid; ``outside`` where a
     world pixel reads past the image."""
     return cv2.warpAffine(
@@ -80,9 +88,12 @@ def warp_to_world(
     Args:
         world_from_local: (3,) pose of the robot's map frame in the world frame.
     """
-    return _warp(local.evidence.astype(np.float32),
-                 _local_px_from_world_px(local, world_from_local, world_resolution_m,
-                                         world_origin_xy_m), world_shape, 0.0)
+    return _warp(
+        local.evidence.astype(np.float32),
+        _local_px_from_world_px(local, world_from_local, world_resolution_m, world_origin_xy_m),
+        world_shape,
+        0.0,
+    )
 
 
 class _MapWarp:
@@ -107,20 +118,21 @@ class _MapWarp:
         self._source: np.ndarray | None = None
         self.warped: np.ndarray = np.zeros(world.shape, dtype=np.float32)
 
-    def update(self, local: LogOddsMap, world_from_local: np.ndarray
-               ) -> tuple[int, int, int, int] | None:
+    def update(
+        self, local: LogOddsMap, world_from_local: np.ndarray
+    ) -> tuple[int, int, int, int] | None:
         """Bring ``warped`` up to date with the map in the frame ``world_from_local``; returns
         the box (r0, c0, r1, c1) of world pixels it may have changed (None: none)."""
         box = self._changed.take(local.version)
         world = self._world
         if world_from_local.tobytes() != self._frame:
             self._frame = world_from_local.tobytes()
-            self._matrix = _local_px_from_world_px(local, world_from_local, world.resolution_m,
-                                                   world.origin_xy_m)
+            self._matrix = _local_px_from_world_px(
+                local, world_from_local, world.resolution_m, world.origin_xy_m
+            )
             self._world_px_from_local_px = np.linalg.inv(self._matrix)
             self._source = None
-            self.warped = _warp(local.evidence.astype(np.float32), self._matrix, world.shape,
-                                0.0)
+            self.warped = _warp(local.evidence.astype(np.float32), self._matrix, world.shape, 0.0)
             return (0, 0, *world.shape)
         if box is None:
             return None
@@ -143,13 +155,18 @@ class _MapWarp:
         1/1024 px fixed point), so one that reads a cell of the box lands within half a pixel
         of it; the box's corners one pixel wider, taken back to the world, bound them."""
         r0, c0, r1, c1 = box
-        corners = np.array([[c0 - 1, r0 - 1, 1], [c1, r0 - 1, 1], [c0 - 1, r1, 1], [c1, r1, 1]],
-                           dtype=np.float64)
+        corners = np.array(
+            [[c0 - 1, r0 - 1, 1], [c1, r0 - 1, 1], [c0 - 1, r1, 1], [c1, r1, 1]], dtype=np.float64
+        )
         world_px = (self._world_px_from_local_px @ corners.T)[:2]
         (x0, y0), (x1, y1) = np.floor(world_px.min(axis=1)), np.ceil(world_px.max(axis=1))
         rows, cols = self._world.shape
-        return (int(max(y0 - 1, 0)), int(max(x0 - 1, 0)),
-                int(min(y1 + 2, rows)), int(min(x1 + 2, cols)))
+        return (
+            int(max(y0 - 1, 0)),
+            int(max(x0 - 1, 0)),
+            int(min(y1 + 2, rows)),
+            int(min(x1 + 2, cols)),
+        )
 
 
 def merge_logodds(
@@ -185,7 +202,8 @@ class MapMerger:
         self.world = world
         estimated = config.map_merge == "estimated"
         self.merge_from_local: list[np.ndarray | None] = [
-            pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(start_poses)]
+            pose.copy() if i == 0 or not estimated else None for i, pose in enumerate(start_poses)
+        ]
         self._next_estimate_s = 0.0
         self._warps: dict[int, _MapWarp] = {}  # robot -> its map's warp
         self._merged: np.ndarray | None = None  # the sum of the warps of ``_placed``
@@ -236,8 +254,9 @@ class MapMerger:
 
         reference = seen(maps[0])
         for i in range(1, len(maps)):
-            found = estimate_relative_pose(reference, seen(maps[i]),
-                                           confidence_threshold=self.config.merge_confidence)
+            found = estimate_relative_pose(
+                reference, seen(maps[i]), confidence_threshold=self.config.merge_confidence
+            )
             if found is not None:
                 anchor = self.merge_from_local[0]
                 assert anchor is not None  # robot_0's frame is known from the start

@@ -38,7 +38,8 @@ def _fma(typingctx, a, b, c):  # pragma: no cover - compiled
     def codegen(context, builder, signature, args):
         double = ir.DoubleType()
         fn = builder.module.declare_intrinsic(
-            "llvm.fma", [double], ir.FunctionType(double, [double, double, double]))
+            "llvm.fma", [double], ir.FunctionType(double, [double, double, double])
+        )
         return builder.call(fn, args)
 
     return sig, codegen
@@ -226,8 +227,7 @@ class SystemPattern:
         rows = 3 * block_row[:, :, None, None] + r3[None, None, :, None]  # (E, 4, 3, 1)
         cols = 3 * block_col[:, :, None, None] + r3[None, None, None, :]  # (E, 4, 1, 3)
         rows, cols = np.broadcast_arrays(rows, cols)
-        keep = np.broadcast_to(((block_row >= 0) & (block_col >= 0))[:, :, None, None],
-                               rows.shape)
+        keep = np.broadcast_to(((block_row >= 0) & (block_col >= 0))[:, :, None, None], rows.shape)
         kept = np.flatnonzero(keep.ravel())
         rows, cols = rows[keep], cols[keep]
         # SciPy's conversion, on tags.
@@ -236,7 +236,8 @@ class SystemPattern:
         np.cumsum(np.bincount(cols, minlength=self.size), out=indptr[1:])
         tagged = sp.csc_matrix(
             (by_col.astype(np.float64), rows[by_col].astype(np.int32), indptr),
-            shape=(self.size, self.size))
+            shape=(self.size, self.size),
+        )
         tagged.sort_indices()
         self.source = kept[tagged.data.astype(np.int64)]
         indices = tagged.indices
@@ -278,14 +279,17 @@ class SystemPattern:
             return self.matrix(damped)
         indptr = np.zeros(self.size + 1, dtype=np.int32)
         np.cumsum(np.bincount(self.column[nonzero], minlength=self.size), out=indptr[1:])
-        return sp.csc_matrix((damped[nonzero], self.indices[nonzero], indptr),
-                             shape=(self.size, self.size))
+        return sp.csc_matrix(
+            (damped[nonzero], self.indices[nonzero], indptr), shape=(self.size, self.size)
+        )
 
-    def system(self, poses: np.ndarray, ei: np.ndarray, ej: np.ndarray, ez: np.ndarray,
-               info: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def system(
+        self, poses: np.ndarray, ei: np.ndarray, ej: np.ndarray, ez: np.ndarray, info: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """H's data (on this pattern) and b at ``poses`` (``linear_system``)."""
-        return _system_kernel(poses, ei, ej, ez, info, self.source, self.slot,
-                              len(self.indices), self.size)
+        return _system_kernel(
+            poses, ei, ej, ez, info, self.source, self.slot, len(self.indices), self.size
+        )
 
 
 def linear_system(

@@ -35,8 +35,7 @@ OCC_THRESHOLD, FREE_THRESHOLD = OCC_ABOVE * LOGODDS_UNIT, FREE_BELOW * LOGODDS_U
 
 
 @njit(cache=True)
-def _integrate(evidence, resolution_m, origin_x, origin_y, pose, angles, ranges, hits, bbox,
-               sign):
+def _integrate(evidence, resolution_m, origin_x, origin_y, pose, angles, ranges, hits, bbox, sign):
     rows, cols = evidence.shape
     hit, miss = sign * HIT, sign * PASS
     px = (pose[0] - origin_x) / resolution_m
@@ -167,7 +166,11 @@ class LogOddsMap:
         return self.evidence.astype(np.float32) * np.float32(LOGODDS_UNIT)
 
     def integrate(
-        self, pose: np.ndarray, angles_rad: np.ndarray, ranges_m: np.ndarray, hits: np.ndarray,
+        self,
+        pose: np.ndarray,
+        angles_rad: np.ndarray,
+        ranges_m: np.ndarray,
+        hits: np.ndarray,
         sign: int = 1,
     ) -> None:
         """Fuse one scan taken at ``pose`` (x, y, yaw) in this map's frame; ``sign=-1`` takes
@@ -220,8 +223,9 @@ class LogOddsMap:
         """
         old = np.asarray(old_poses, dtype=np.float64)
         new = np.asarray(new_poses, dtype=np.float64)
-        shift_m = (np.hypot(*(new[:, :2] - old[:, :2]).T)
-                   + range_m * np.abs(wrap_angle(new[:, 2] - old[:, 2])))
+        shift_m = np.hypot(*(new[:, :2] - old[:, :2]).T) + range_m * np.abs(
+            wrap_angle(new[:, 2] - old[:, 2])
+        )
         moved = np.flatnonzero(shift_m > tolerance_m)
         placed = old.copy()
         placed[moved] = new[moved]
@@ -250,16 +254,23 @@ class LogOddsMap:
         to the map: where planning and frontier detection need to look."""
         r0, c0, r1, c1 = self.seen_box
         rows, cols = self.evidence.shape
-        return (max(r0 - margin_cells, 0), max(c0 - margin_cells, 0),
-                min(r1 + margin_cells, rows), min(c1 + margin_cells, cols))
+        return (
+            max(r0 - margin_cells, 0),
+            max(c0 - margin_cells, 0),
+            min(r1 + margin_cells, rows),
+            min(c1 + margin_cells, cols),
+        )
 
     def crop_origin(self, r0: int, c0: int) -> tuple[float, float]:
         """Lower-left corner [m] of the crop whose first cell is (``r0``, ``c0``)."""
-        return (self.origin_xy_m[0] + c0 * self.resolution_m,
-                self.origin_xy_m[1] + r0 * self.resolution_m)
+        return (
+            self.origin_xy_m[0] + c0 * self.resolution_m,
+            self.origin_xy_m[1] + r0 * self.resolution_m,
+        )
 
     def crop_grid(self, box: tuple[int, int, int, int]) -> OccupancyGrid:
         """The classified cells of ``box`` (r0, c0, r1, c1) as a grid in the map's frame."""
         r0, c0, r1, c1 = box
-        return OccupancyGrid(self.cells[r0:r1, c0:c1].copy(), self.resolution_m,
-                             self.crop_origin(r0, c0))
+        return OccupancyGrid(
+            self.cells[r0:r1, c0:c1].copy(), self.resolution_m, self.crop_origin(r0, c0)
+        )

@@ -214,8 +214,9 @@ class PoseGraph:
         """χ² = Σ e_ijᵀ Ω_ij e_ij at the current poses (dimensionless)."""
         return chi2_of(self.errors(), self.edge_info)
 
-    def optimize(self, max_iterations: int = 20, tolerance: float = 1e-6,
-                 solver: str = "superlu") -> OptimizationResult:
+    def optimize(
+        self, max_iterations: int = 20, tolerance: float = 1e-6, solver: str = "superlu"
+    ) -> OptimizationResult:
         """Minimise χ² by sparse Levenberg–Marquardt; updates ``poses`` in place.
 
         Each iteration linearises every edge at the current poses (Grisetti et al., Eqs. 28-31),

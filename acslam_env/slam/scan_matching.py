@@ -59,8 +59,16 @@ MIN_RANGE_STD_M = 1e-3
 # and FineSearchAngleOffset (0.2°) [rad]; the rounding to them, step²/12 per variance.
 KARTO_SEARCH_RESOLUTION_M = 0.01
 KARTO_FINE_ANGLE_RESOLUTION_RAD = np.deg2rad(0.2)
-SEARCH_QUANTISATION_COV = np.diag([KARTO_SEARCH_RESOLUTION_M**2, KARTO_SEARCH_RESOLUTION_M**2,
-                                   KARTO_FINE_ANGLE_RESOLUTION_RAD**2]) / 12.0
+SEARCH_QUANTISATION_COV = (
+    np.diag(
+        [
+            KARTO_SEARCH_RESOLUTION_M**2,
+            KARTO_SEARCH_RESOLUTION_M**2,
+            KARTO_FINE_ANGLE_RESOLUTION_RAD**2,
+        ]
+    )
+    / 12.0
+)
 
 
 def scan_points(angles_rad: np.ndarray, ranges_m: np.ndarray) -> np.ndarray:
@@ -150,6 +158,7 @@ def draw_scan_match(
     """A scan match's measured relative pose: ``true_relative`` + N(0, ``covariance``), the yaw
     wrapped to [-π, π) (three standard normal draws from ``rng``)."""
     z = np.asarray(true_relative, dtype=np.float64) + (
-        np.linalg.cholesky(covariance) @ rng.standard_normal(3))
+        np.linalg.cholesky(covariance) @ rng.standard_normal(3)
+    )
     z[2] = (z[2] + np.pi) % (2.0 * np.pi) - np.pi
     return z

@@ -151,9 +151,7 @@ def _furnish_ward(cells: np.ndarray, room: Room, res: float) -> None:
         _put(cells, room, (centre + 0.45, centre + 0.9), (0.0, 0.45), res)
 
 
-def _furnish_treatment(
-    rng: np.random.Generator, cells: np.ndarray, room: Room, res: float
-) -> None:
+def _furnish_treatment(rng: np.random.Generator, cells: np.ndarray, room: Room, res: float) -> None:
     """A treatment or staff room: a table against the back wall and a cabinet row along one
     side wall."""
     width_m = (room.x1 - room.x0) * res

@@ -50,9 +50,19 @@ from acslam_env.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid
 from acslam_env.world.map_loader import load_map
 from acslam_env.world.slam_style import slam_style
 
-__all__ = ["MAPS_DIR", "MAP_STYLES", "PAPER_AREAS_M2", "PAPER_START_POSES", "load_world",
-           "paper_area_m2", "paper_start_poses", "presets", "shipped_map_path", "shipped_maps",
-           "slam_style_seed"]
+__all__ = [
+    "MAPS_DIR",
+    "MAP_STYLES",
+    "PAPER_AREAS_M2",
+    "PAPER_START_POSES",
+    "load_world",
+    "paper_area_m2",
+    "paper_start_poses",
+    "presets",
+    "shipped_map_path",
+    "shipped_maps",
+    "slam_style_seed",
+]
 
 MAPS_DIR = Path(__file__).resolve().parent.parent / "maps"
 """The folder of the shipped maps (package data)."""
@@ -66,8 +76,18 @@ _SLAM_STREAM = 1
 _SHIPPED = ("willow_garage", "aws_hospital", "aws_small_house", "aws_bookstore")
 _YAML_SUFFIXES = (".yaml", ".yml")
 # Images map_server (and OpenCV) read: what a user may pass by mistake instead of the yaml.
-_IMAGE_SUFFIXES = (".pgm", ".png", ".ppm", ".pbm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff",
-                   ".webp")
+_IMAGE_SUFFIXES = (
+    ".pgm",
+    ".png",
+    ".ppm",
+    ".pbm",
+    ".bmp",
+    ".jpg",
+    ".jpeg",
+    ".tif",
+    ".tiff",
+    ".webp",
+)
 
 
 PAPER_AREAS_M2: dict[str, float] = {
@@ -138,8 +158,12 @@ def shipped_map_path(name: str) -> Path:
     return MAPS_DIR / f"{name}.yaml"
 
 
-def load_world(map: str | os.PathLike, map_seed: int | None = None,
-               map_area_m2: float | None = None, map_style: str = "plan") -> OccupancyGrid:
+def load_world(
+    map: str | os.PathLike,
+    map_seed: int | None = None,
+    map_area_m2: float | None = None,
+    map_style: str = "plan",
+) -> OccupancyGrid:
     """The ground truth named by the ``map`` setting.
 
     Args:
@@ -163,8 +187,7 @@ def load_world(map: str | os.PathLike, map_seed: int | None = None,
         MapFileNotFoundError: the yaml, or the image it names, does not exist.
     """
     if map_style not in MAP_STYLES:
-        raise ConfigError(f"setting 'map_style' is {map_style!r}; allowed: "
-                          f"{', '.join(MAP_STYLES)}")
+        raise ConfigError(f"setting 'map_style' is {map_style!r}; allowed: {', '.join(MAP_STYLES)}")
     grid = _load_plan(map, map_seed, map_area_m2)
     if map_style == "slam":
         styled = slam_style(grid, slam_style_seed(map_seed))
@@ -182,17 +205,22 @@ def slam_style_seed(map_seed: int | None) -> int:
     return int(np.random.SeedSequence((int(map_seed), _SLAM_STREAM)).generate_state(1)[0])
 
 
-def _load_plan(map: str | os.PathLike, map_seed: int | None,
-               map_area_m2: float | None) -> OccupancyGrid:
+def _load_plan(
+    map: str | os.PathLike, map_seed: int | None, map_area_m2: float | None
+) -> OccupancyGrid:
     """The ground truth of ``map`` as drawn (``load_world`` without its style)."""
     name = os.fspath(map) if isinstance(map, os.PathLike) else map
     if not isinstance(name, str) or not name:
-        raise ConfigError(f"setting 'map' must be a map name ({', '.join(presets())}) or the "
-                          f"path of a map_server yaml, got {map!r}")
+        raise ConfigError(
+            f"setting 'map' must be a map name ({', '.join(presets())}) or the "
+            f"path of a map_server yaml, got {map!r}"
+        )
     if name in procedural_presets():
         if map_area_m2 is not None and not AREA_RANGE_M2[0] <= map_area_m2 <= AREA_RANGE_M2[1]:
-            raise ConfigError(f"setting 'map_area_m2' is {map_area_m2!r}; allowed range: "
-                              f"[{AREA_RANGE_M2[0]}, {AREA_RANGE_M2[1]}] m²")
+            raise ConfigError(
+                f"setting 'map_area_m2' is {map_area_m2!r}; allowed range: "
+                f"[{AREA_RANGE_M2[0]}, {AREA_RANGE_M2[1]}] m²"
+            )
         return make_preset(name, seed=map_seed, area_m2=map_area_m2)
     if name in _SHIPPED:
         path = shipped_map_path(name)
@@ -227,7 +255,11 @@ def _image_given(path: Path) -> str:
     """The message for a map image passed where its map_server yaml is expected."""
     beside = [p for p in (path.with_suffix(s) for s in _YAML_SUFFIXES) if p.is_file()]
     if beside:
-        return (f"map {str(path)!r} is an image; pass the map_server yaml that names it "
-                f"instead: {str(beside[0])!r}")
-    return (f"map {str(path)!r} is an image; pass the map_server yaml that names it "
-            f"(image, resolution, origin, negate, occupied_thresh, free_thresh) instead")
+        return (
+            f"map {str(path)!r} is an image; pass the map_server yaml that names it "
+            f"instead: {str(beside[0])!r}"
+        )
+    return (
+        f"map {str(path)!r} is an image; pass the map_server yaml that names it "
+        f"(image, resolution, origin, negate, occupied_thresh, free_thresh) instead"
+    )

@@ -123,13 +123,13 @@ def preset_area_m2(name: str) -> float:
         ConfigError: unknown name.
     """
     if name not in _PRESETS:
-        raise ConfigError(f"unknown procedural map preset {name!r}; valid presets: "
-                          f"{', '.join(_PRESETS)}")
+        raise ConfigError(
+            f"unknown procedural map preset {name!r}; valid presets: {', '.join(_PRESETS)}"
+        )
     return _PRESETS[name][1]
 
 
-def make_preset(name: str, seed: int | None = None,
-                area_m2: float | None = None) -> OccupancyGrid:
+def make_preset(name: str, seed: int | None = None, area_m2: float | None = None) -> OccupancyGrid:
     """A procedural built-in world.
 
     Args:
@@ -145,11 +145,13 @@ def make_preset(name: str, seed: int | None = None,
         ConfigError: unknown name, or an area out of range.
     """
     if name not in _PRESETS:
-        raise ConfigError(f"unknown procedural map preset {name!r}; valid presets: "
-                          f"{', '.join(_PRESETS)}")
+        raise ConfigError(
+            f"unknown procedural map preset {name!r}; valid presets: {', '.join(_PRESETS)}"
+        )
     kind, own_area_m2, fixed_seed = _PRESETS[name]
-    return generate_floorplan(kind, own_area_m2 if area_m2 is None else area_m2,
-                              fixed_seed if seed is None else seed)
+    return generate_floorplan(
+        kind, own_area_m2 if area_m2 is None else area_m2, fixed_seed if seed is None else seed
+    )
 
 
 def generate_floorplan(

@@ -88,8 +88,11 @@ def load_map(path: str | os.PathLike, *, strict: bool = False) -> OccupancyGrid:
         message = f"map {yaml_path}: {problem}"
         if strict:
             raise MapFileError(message)
-        warnings.warn(message + " (load_map(..., strict=True) refuses such a map)",
-                      MapSanityWarning, stacklevel=2)
+        warnings.warn(
+            message + " (load_map(..., strict=True) refuses such a map)",
+            MapSanityWarning,
+            stacklevel=2,
+        )
     cells = np.where(np.flipud(free), FREE, OCCUPIED).astype(np.int8)
     return OccupancyGrid(
         cells=np.ascontiguousarray(cells),
@@ -140,8 +143,9 @@ def save_map(grid: OccupancyGrid, path: str | os.PathLike) -> Path:
     return yaml_path
 
 
-def _free_space_problem(free: np.ndarray, value: np.ndarray, dtype: np.dtype,
-                        meta: dict[str, Any]) -> str | None:
+def _free_space_problem(
+    free: np.ndarray, value: np.ndarray, dtype: np.dtype, meta: dict[str, Any]
+) -> str | None:
     """What is wrong with the largest free region of the image, or None when nothing is.
 
     Args:
@@ -163,8 +167,11 @@ def _free_space_problem(free: np.ndarray, value: np.ndarray, dtype: np.dtype,
     on_edge = region & edge
     if not on_edge.any() and share <= MOST_OF_IMAGE:
         return None
-    where = ("touches the image's border" if on_edge.any()
-             else f"is more than {MOST_OF_IMAGE:.0%} of the image")
+    where = (
+        "touches the image's border"
+        if on_edge.any()
+        else f"is more than {MOST_OF_IMAGE:.0%} of the image"
+    )
     # The grey level the wrongly free pixels most often have: the outside's, usually.
     probe = on_edge if on_edge.any() else region
     levels, counts = np.unique(value[probe], return_counts=True)
@@ -177,8 +184,10 @@ def _free_space_problem(free: np.ndarray, value: np.ndarray, dtype: np.dtype,
         f"value {level}, occupancy p = {p:.3f}, below free_thresh ({meta['free_thresh']}). "
     )
     if p > 0:
-        problem += (f"Check the yaml: a free_thresh below {p:.3f} reads them as unknown (a wall "
-                    f"in a ground truth); ")
+        problem += (
+            f"Check the yaml: a free_thresh below {p:.3f} reads them as unknown (a wall "
+            f"in a ground truth); "
+        )
     return problem + (
         f"negate (now {int(meta['negate'])}) if white means occupied in this image; "
         f"occupied_thresh ({meta['occupied_thresh']}) for the walls. Or paint the outside of "

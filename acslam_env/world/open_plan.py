@@ -100,8 +100,9 @@ def build_open_plan(
     y_in1 = y_in0 + s.depth
     x_in0 = s.outside + s.outer
     x_in1 = x_in0 + length
-    cells = np.full((y_in1 + s.outer + s.outside, x_in1 + s.outer + s.outside), OCCUPIED,
-                    dtype=np.int8)
+    cells = np.full(
+        (y_in1 + s.outer + s.outside, x_in1 + s.outer + s.outside), OCCUPIED, dtype=np.int8
+    )
     # The hall's y range, and the strip of rooms beside it behind a wall.
     if s.rooms and s.depth - s.rooms - t >= to_cells(6.0, res):
         if s.rooms_below:
@@ -196,13 +197,15 @@ def _columns(
         for nx in range(x0 + pitch // 2, x1, pitch):
             # Top-left corners (of the column with its clearance) within reach of the node.
             wy0, wx0 = max(y0, ny - reach - foot // 2), max(x0, nx - reach - foot // 2)
-            window = (cells[wy0 : min(y1, ny + reach + foot), wx0 : min(x1, nx + reach + foot)]
-                      == FREE).astype(np.uint8)
+            window = (
+                cells[wy0 : min(y1, ny + reach + foot), wx0 : min(x1, nx + reach + foot)] == FREE
+            ).astype(np.uint8)
             if window.shape[0] < foot or window.shape[1] < foot:
                 continue
             # cv2.erode with an anchor at the kernel's corner: 1 where the whole foot is free.
-            fits = cv2.erode(window, kernel, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT,
-                             borderValue=0)
+            fits = cv2.erode(
+                window, kernel, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0
+            )
             ys, xs = np.nonzero(fits)
             if not len(ys):
                 continue

@@ -68,20 +68,35 @@ def start_walk(x0, y0, dx, dy):
     y = int(np.floor(y0))
     t_max_x, t_delta_x = _axis(x0, x, dx)
     t_max_y, t_delta_y = _axis(y0, y, dy)
-    return CellWalk(x, y, 1 if dx > 0 else -1, 1 if dy > 0 else -1,
-                    t_max_x, t_max_y, t_delta_x, t_delta_y)
+    return CellWalk(
+        x, y, 1 if dx > 0 else -1, 1 if dy > 0 else -1, t_max_x, t_max_y, t_delta_x, t_delta_y
+    )
 
 
 @njit(cache=True)
 def next_cell(walk):
     """One step: (the walk in the next cell, the t at which the ray entered it)."""
     if walk.t_max_x < walk.t_max_y:
-        return CellWalk(walk.x + walk.step_x, walk.y, walk.step_x, walk.step_y,
-                        walk.t_max_x + walk.t_delta_x, walk.t_max_y,
-                        walk.t_delta_x, walk.t_delta_y), walk.t_max_x
-    return CellWalk(walk.x, walk.y + walk.step_y, walk.step_x, walk.step_y,
-                    walk.t_max_x, walk.t_max_y + walk.t_delta_y,
-                    walk.t_delta_x, walk.t_delta_y), walk.t_max_y
+        return CellWalk(
+            walk.x + walk.step_x,
+            walk.y,
+            walk.step_x,
+            walk.step_y,
+            walk.t_max_x + walk.t_delta_x,
+            walk.t_max_y,
+            walk.t_delta_x,
+            walk.t_delta_y,
+        ), walk.t_max_x
+    return CellWalk(
+        walk.x,
+        walk.y + walk.step_y,
+        walk.step_x,
+        walk.step_y,
+        walk.t_max_x,
+        walk.t_max_y + walk.t_delta_y,
+        walk.t_delta_x,
+        walk.t_delta_y,
+    ), walk.t_max_y
 
 
 @njit(cache=True)

@@ -42,8 +42,9 @@ def disc_kernel(radius_m: float, resolution_m: float) -> np.ndarray:
     k = math.ceil(radius_m / resolution_m + 0.5)
     # A disc that only grazes a square (distance == radius) does not touch it; the slack keeps
     # radii that are exact multiples of half a cell from flipping on rounding.
-    offsets = disc_offsets(radius_m / resolution_m, squared_slack=-1e-9, strict=True,
-                           to_square=True)
+    offsets = disc_offsets(
+        radius_m / resolution_m, squared_slack=-1e-9, strict=True, to_square=True
+    )
     kernel = np.zeros((2 * k + 1, 2 * k + 1), np.uint8)
     kernel[offsets[:, 0] + k, offsets[:, 1] + k] = 1
     kernel[k, k] = 1
@@ -174,7 +175,8 @@ def sample_start_poses(
     r = _check_radius(robot_radius_m)
     spread = _check_radius(spread_m, "spread_m")
     clearance = _check_radius(
-        _PREFERRED_CLEARANCE_M if clearance_m is None else clearance_m, "clearance_m")
+        _PREFERRED_CLEARANCE_M if clearance_m is None else clearance_m, "clearance_m"
+    )
 
     centre_free = center_free_mask(grid, r)
     count, labels = _components(centre_free)

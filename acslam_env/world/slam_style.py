@@ -30,7 +30,7 @@ def _neighbours_any(mask: np.ndarray) -> np.ndarray:
     for dr in (-1, 0, 1):
         for dc in (-1, 0, 1):
             if dr or dc:
-                out |= padded[1 + dr:1 + dr + H, 1 + dc:1 + dc + W]
+                out |= padded[1 + dr : 1 + dr + H, 1 + dc : 1 + dc + W]
     return out
 
 

@@ -35,8 +35,10 @@ __all__ = [
 ]
 # Imported on first use (they import SuperSuit and Stable-Baselines3): not in ``__all__``, so
 # ``from acslam_env.wrappers import *`` works without the rl extra.
-_LAZY = {"SeededSuperSuitVecEnv": "acslam_env.wrappers.sb3",
-         "sb3_vec_env": "acslam_env.wrappers.sb3"}
+_LAZY = {
+    "SeededSuperSuitVecEnv": "acslam_env.wrappers.sb3",
+    "sb3_vec_env": "acslam_env.wrappers.sb3",
+}
 
 
 def __getattr__(name: str) -> Any:

@@ -118,8 +118,9 @@ def hand_counts(max_candidates: int) -> tuple[int, ...]:
     return tuple(c for c in HAND_COUNTS if c <= max_candidates)
 
 
-def central_observation_space(max_candidates: int, obs_map_crop_px: int = 0,
-                              hand_points: bool = False) -> spaces.Dict:
+def central_observation_space(
+    max_candidates: int, obs_map_crop_px: int = 0, hand_points: bool = False
+) -> spaces.Dict:
     """The observation space of ``CentralEnv`` for K = ``max_candidates`` and crop side P."""
     k = max_candidates
     obs: dict[str, spaces.Space] = {
@@ -143,15 +144,25 @@ def server_vector(base: ACSlamEnv, waiting: int) -> np.ndarray:
     """(4,) the ``server`` key: time until the server is free [s], the robots waiting for a
     goal, and the server's cost per point and per request [s]."""
     cfg = base.config
-    return np.array([max(base.server.busy_until_s - base.sim.time_s, 0.0), waiting,
-                     cfg.server_time_per_point_s, cfg.server_time_per_request_s],
-                    dtype=np.float32)
+    return np.array(
+        [
+            max(base.server.busy_until_s - base.sim.time_s, 0.0),
+            waiting,
+            cfg.server_time_per_point_s,
+            cfg.server_time_per_request_s,
+        ],
+        dtype=np.float32,
+    )
 
 
-def served_observation(obs: Mapping[str, np.ndarray], index: int, num_robots: int,
-                       candidates_xy_m: np.ndarray,
-                       pending_goals_xy_m: Sequence[np.ndarray] = (),
-                       server: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def served_observation(
+    obs: Mapping[str, np.ndarray],
+    index: int,
+    num_robots: int,
+    candidates_xy_m: np.ndarray,
+    pending_goals_xy_m: Sequence[np.ndarray] = (),
+    server: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
     """The central observation of robot ``index`` from its ParallelEnv observation ``obs``.
 
     Args:
@@ -175,10 +186,12 @@ def served_observation(obs: Mapping[str, np.ndarray], index: int, num_robots: in
         "candidates": table,
         "self": np.asarray(obs["self"], dtype=np.float32).copy(),
         "action_mask": np.asarray(obs["action_mask"][:-1], dtype=np.int8).copy(),
-        "served": np.array([index / (num_robots - 1) if num_robots > 1 else 0.0],
-                           dtype=np.float32),
-        "server": (np.zeros(SERVER_FEATURES, np.float32) if server is None
-                   else np.asarray(server, dtype=np.float32).copy()),
+        "served": np.array([index / (num_robots - 1) if num_robots > 1 else 0.0], dtype=np.float32),
+        "server": (
+            np.zeros(SERVER_FEATURES, np.float32)
+            if server is None
+            else np.asarray(server, dtype=np.float32).copy()
+        ),
     }
     if "map" in obs:
         out["map"] = np.asarray(obs["map"], dtype=np.uint8).copy()
@@ -207,8 +220,9 @@ def handed_rows(candidates: np.ndarray, allowed: np.ndarray, count: int) -> np.n
     with the largest unknown share (``CandidateColumn.UNKNOWN``), ties by the shorter path,
     then the lower row; in that order."""
     rows = np.flatnonzero(allowed)
-    order = np.lexsort((rows, candidates[rows, CandidateColumn.PATH_M],
-                        -candidates[rows, CandidateColumn.UNKNOWN]))
+    order = np.lexsort(
+        (rows, candidates[rows, CandidateColumn.PATH_M], -candidates[rows, CandidateColumn.UNKNOWN])
+    )
     return rows[order][:count]
 
 
@@ -224,8 +238,9 @@ def hand_mask(allowed: np.ndarray, max_candidates: int) -> np.ndarray:
     return mask
 
 
-def hand_points(base: ACSlamEnv, agent: str, candidates: np.ndarray, allowed: np.ndarray,
-                count: int) -> HandedPoints | None:
+def hand_points(
+    base: ACSlamEnv, agent: str, candidates: np.ndarray, allowed: np.ndarray, count: int
+) -> HandedPoints | None:
     """The robot ``agent`` hands ``count`` points to the server (``handed_rows``): merged
     (``Server.apply_merge_timeout``) and rewarded (``Server.reward_matrix``), both charged to the
     server's clock. None when the server gives it nothing to choose from (the merge timed out,
@@ -246,8 +261,9 @@ def hand_points(base: ACSlamEnv, agent: str, candidates: np.ndarray, allowed: np
     return HandedPoints(rows[finite], reward, handed)
 
 
-def with_hand_keys(obs: dict[str, np.ndarray], reachable: np.ndarray,
-                   handed: HandedPoints | None) -> dict[str, np.ndarray]:
+def with_hand_keys(
+    obs: dict[str, np.ndarray], reachable: np.ndarray, handed: HandedPoints | None
+) -> dict[str, np.ndarray]:
     """``obs`` (a ``served_observation``) with the keys of ``hand_points``: phase 0 (``handed``
     None: the mask allows the counts) or phase 1 (the server's answer: the mask allows the
     goals it left to choose from); ``reachable`` (K,) is the robot's reachable candidates."""
@@ -280,27 +296,31 @@ class CentralEnv(gym.Env):
     """
 
     # Not a ClassVar: gymnasium.Env declares metadata an instance attribute.
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"],  # noqa: RUF012
-                                "render_fps": 4}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 4}  # noqa: RUF012
 
-    def __init__(self, env: ParallelEnv | None = None, hand_points: bool = False,
-                 **settings: Any) -> None:
+    def __init__(
+        self, env: ParallelEnv | None = None, hand_points: bool = False, **settings: Any
+    ) -> None:
         if env is None:
             env = parallel_env(**settings)
         elif settings:
-            raise ConfigError(f"CentralEnv: give either env or settings, not both "
-                              f"(got settings {', '.join(settings)})")
+            raise ConfigError(
+                f"CentralEnv: give either env or settings, not both "
+                f"(got settings {', '.join(settings)})"
+            )
         self.env = env
         config = env.unwrapped.config
         self.num_robots = config.num_robots
         self.max_candidates = config.max_candidates
         self.hand_points = bool(hand_points)
         if self.hand_points and len(hand_counts(config.max_candidates)) > config.max_candidates:
-            raise ConfigError(f"CentralEnv: hand_points needs max_candidates >= 3, got "
-                              f"{config.max_candidates}")
+            raise ConfigError(
+                f"CentralEnv: hand_points needs max_candidates >= 3, got {config.max_candidates}"
+            )
         self.render_mode = env.unwrapped.render_mode
         self.observation_space = central_observation_space(
-            config.max_candidates, config.obs_map_crop_px, self.hand_points)
+            config.max_candidates, config.obs_map_crop_px, self.hand_points
+        )
         self.action_space = spaces.Discrete(config.max_candidates)
         self._obs: dict[str, dict[str, np.ndarray]] = {}
         self._infos: dict[str, dict] = {}
@@ -315,8 +335,9 @@ class CentralEnv(gym.Env):
         """Steps of the wrapped env since construction (all episodes)."""
 
     # ----------------------------------------------------------------------- API
-    def reset(self, *, seed: int | None = None,
-              options: dict | None = None) -> tuple[dict[str, np.ndarray], dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict]:
         super().reset(seed=seed)
         self._obs, self._infos = self.env.reset(seed=seed, options=options)
         # The episode's count: a MultiMapEnv may draw another one every episode.
@@ -333,11 +354,15 @@ class CentralEnv(gym.Env):
         if isinstance(action, np.ndarray) and action.shape in ((), (1,)):
             action = action.reshape(()).item()
         if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
-            raise ActionError(f"CentralEnv: action must be an integer in "
-                              f"[0, {self.max_candidates - 1}], got {action!r}")
+            raise ActionError(
+                f"CentralEnv: action must be an integer in "
+                f"[0, {self.max_candidates - 1}], got {action!r}"
+            )
         if not 0 <= action < self.max_candidates:
-            raise ActionError(f"CentralEnv: action {action} is out of range; valid: "
-                              f"[0, {self.max_candidates - 1}]")
+            raise ActionError(
+                f"CentralEnv: action {action} is out of range; valid: "
+                f"[0, {self.max_candidates - 1}]"
+            )
         if self.hand_points and self._handed is None:
             return self._hand(int(action))
         agent = self._queue.pop(0)
@@ -378,8 +403,10 @@ class CentralEnv(gym.Env):
         """
         setter = getattr(self.env, "set_curriculum", None)
         if setter is None:
-            raise ConfigError(f"CentralEnv: the wrapped {type(self.env).__name__} has no "
-                              "curriculum; wrap a MultiMapEnv")
+            raise ConfigError(
+                f"CentralEnv: the wrapped {type(self.env).__name__} has no "
+                "curriculum; wrap a MultiMapEnv"
+            )
         setter(level)
 
     @property
@@ -413,8 +440,9 @@ class CentralEnv(gym.Env):
         allowed = self._reachable(agent)
         # A masked count hands what it can: every reachable point.
         count = counts[min(action, len(counts) - 1)]
-        handed = hand_points(self.env.unwrapped, agent, self._obs[agent]["candidates"],
-                             allowed, count)
+        handed = hand_points(
+            self.env.unwrapped, agent, self._obs[agent]["candidates"], allowed, count
+        )
         if handed is not None:
             self._handed = handed
             return self._observation(), 0.0, False, False, self._info()
@@ -430,8 +458,7 @@ class CentralEnv(gym.Env):
     def _new_cycle(self) -> None:
         """Queue the robots served at the current decision point of the wrapped env."""
         base = self.env.unwrapped
-        agents = sorted((a for a in self.env.agents if self._servable(a)),
-                        key=base.agent_index)
+        agents = sorted((a for a in self.env.agents if self._servable(a)), key=base.agent_index)
         self._waiting = len(agents)
         if base.config.coordination == "async":
             agents = agents[: base.config.server_capacity]
@@ -463,10 +490,14 @@ class CentralEnv(gym.Env):
         base = self.env.unwrapped
         done = self._done
         waiting = 0 if done else self._waiting
-        out = served_observation(self._obs[agent], base.agent_index(agent), self.num_robots,
-                                 base.decision.candidates.xy_m,
-                                 [] if done else self._pending_xy,
-                                 server_vector(base, waiting))
+        out = served_observation(
+            self._obs[agent],
+            base.agent_index(agent),
+            self.num_robots,
+            base.decision.candidates.xy_m,
+            [] if done else self._pending_xy,
+            server_vector(base, waiting),
+        )
         if self.hand_points:
             with_hand_keys(out, self._reachable(agent), None if done else self._handed)
         return out

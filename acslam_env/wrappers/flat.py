@@ -70,8 +70,9 @@ class FlatLayout(BaseParallelWrapper):
             self.env.observation_space(agent)
             raise
 
-    def reset(self, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[dict, dict]:
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict, dict]:
         observations, infos = self.env.reset(seed=seed, options=options)
         return self._flat(observations), infos
 
@@ -88,8 +89,10 @@ class FlatLayout(BaseParallelWrapper):
             if key in observation:
                 part = np.asarray(observation[key], dtype=np.float32).ravel()
                 parts.append(part * np.float32(_MAP_SCALE) if key == "map" else part)
-        return {"observation": np.concatenate(parts),
-                "action_mask": np.asarray(observation["action_mask"], dtype=np.int8)}
+        return {
+            "observation": np.concatenate(parts),
+            "action_mask": np.asarray(observation["action_mask"], dtype=np.int8),
+        }
 
     def _flat(self, observations: Mapping[str, Mapping[str, np.ndarray]]) -> dict:
         return {agent: self.flatten(obs) for agent, obs in observations.items()}
@@ -103,8 +106,10 @@ def flat_space(space: spaces.Space) -> spaces.Dict:
     """
     needed = ("candidates", "self", "action_mask")
     if not isinstance(space, spaces.Dict) or any(k not in space.spaces for k in needed):
-        raise ValueError(f"FlatLayout needs an AC-SLAM observation space, a Dict with "
-                         f"{', '.join(needed)} (and optionally map); got {space}")
+        raise ValueError(
+            f"FlatLayout needs an AC-SLAM observation space, a Dict with "
+            f"{', '.join(needed)} (and optionally map); got {space}"
+        )
     lows, highs = [], []
     for key in _PARTS:
         if key not in space.spaces:
@@ -114,7 +119,11 @@ def flat_space(space: spaces.Space) -> spaces.Dict:
         lows.append(np.asarray(part.low, dtype=np.float32).ravel() * np.float32(scale))
         highs.append(np.asarray(part.high, dtype=np.float32).ravel() * np.float32(scale))
     mask = space.spaces["action_mask"]
-    return spaces.Dict({
-        "observation": spaces.Box(np.concatenate(lows), np.concatenate(highs), dtype=np.float32),
-        "action_mask": spaces.Box(0, 1, shape=mask.shape, dtype=np.int8),
-    })
+    return spaces.Dict(
+        {
+            "observation": spaces.Box(
+                np.concatenate(lows), np.concatenate(highs), dtype=np.float32
+            ),
+            "action_mask": spaces.Box(0, 1, shape=mask.shape, dtype=np.int8),
+        }
+    )

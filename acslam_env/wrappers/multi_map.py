@@ -136,8 +136,11 @@ class MapSpec:
             return {"map": self.name, "map_seed": self.layout_seed, **extra}
         if rng is None:
             raise ConfigError(f"map spec {self.label!r} needs a generator to draw its layout")
-        return {"map": self.name,
-                "map_seed": int(rng.integers(_RANDOM_SEED_LO, _RANDOM_SEED_HI)), **extra}
+        return {
+            "map": self.name,
+            "map_seed": int(rng.integers(_RANDOM_SEED_LO, _RANDOM_SEED_HI)),
+            **extra,
+        }
 
     def size_m2(self) -> float:
         """The spec's free area [m²] (the curriculum's order): ``@AREA``, else the procedural
@@ -164,17 +167,21 @@ def parse_map_spec(spec: str) -> MapSpec:
     if spec.endswith(_SLAM_SUFFIX):
         style, world = "slam", spec[: -len(_SLAM_SUFFIX)]
     elif "+" in Path(spec).name:
-        raise ConfigError(f"map spec {spec!r}: after '+' only 'slam' is allowed (a ragged, "
-                          "SLAM-made look: map_style='slam')")
+        raise ConfigError(
+            f"map spec {spec!r}: after '+' only 'slam' is allowed (a ragged, "
+            "SLAM-made look: map_style='slam')"
+        )
     area_m2: float | None = None
     if not world.endswith((".yaml", ".yml")) and "@" in world:
         world, _, area_text = world.rpartition("@")
         area_m2 = _parse_area(spec, area_text)
     parsed = _parse_world(spec, _ALIASES.get(world, world))
     if area_m2 is not None and parsed.name not in procedural_presets():
-        raise ConfigError(f"map spec {spec!r}: '@AREA' sizes a procedural preset "
-                          f"({', '.join(procedural_presets())}); {parsed.name!r} is a fixed "
-                          "floor plan")
+        raise ConfigError(
+            f"map spec {spec!r}: '@AREA' sizes a procedural preset "
+            f"({', '.join(procedural_presets())}); {parsed.name!r} is a fixed "
+            "floor plan"
+        )
     return MapSpec(parsed.name, parsed.layout_seed, parsed.random, area_m2, style)
 
 
@@ -186,17 +193,21 @@ def _parse_area(spec: str, text: str) -> float:
     except ValueError:
         area = math.nan
     if not (math.isfinite(area) and lo <= area <= hi):
-        raise ConfigError(f"map spec {spec!r}: after '@' give the free area in m², a number in "
-                          f"[{lo:g}, {hi:g}], got {text!r}")
+        raise ConfigError(
+            f"map spec {spec!r}: after '@' give the free area in m², a number in "
+            f"[{lo:g}, {hi:g}], got {text!r}"
+        )
     return area
 
 
 def _parse_world(spec: str, world: str) -> MapSpec:
     """The ``WORLD`` part of a spec: a name, ``PRESET:SEED``, ``PRESET:random`` or a yaml."""
-    allowed = (f"a map name ({', '.join(presets())}), PRESET:SEED, PRESET:random for a "
-               f"procedural preset ({', '.join(procedural_presets())}), 'procedural' or the path "
-               "of a map_server .yaml, each optionally followed by @AREA (a procedural preset's "
-               "free area [m²]) and +slam")
+    allowed = (
+        f"a map name ({', '.join(presets())}), PRESET:SEED, PRESET:random for a "
+        f"procedural preset ({', '.join(procedural_presets())}), 'procedural' or the path "
+        "of a map_server .yaml, each optionally followed by @AREA (a procedural preset's "
+        "free area [m²]) and +slam"
+    )
     if world.endswith((".yaml", ".yml")):
         if not Path(world).is_file():
             raise ConfigError(f"map spec {spec!r}: no such yaml file {world!r}")
@@ -205,8 +216,10 @@ def _parse_world(spec: str, world: str) -> MapSpec:
         return MapSpec(world)
     name, sep, rest = world.partition(":")
     if name in shipped_maps():
-        raise ConfigError(f"map spec {spec!r}: {name!r} is a fixed floor plan, it has no "
-                          f"layout seeds; give {allowed}")
+        raise ConfigError(
+            f"map spec {spec!r}: {name!r} is a fixed floor plan, it has no "
+            f"layout seeds; give {allowed}"
+        )
     if name not in procedural_presets():
         raise ConfigError(f"map spec {spec!r}: {name!r} is not a map name; give {allowed}")
     if not sep:
@@ -215,8 +228,10 @@ def _parse_world(spec: str, world: str) -> MapSpec:
         return MapSpec(name, random=True)
     if rest.isdigit():
         return MapSpec(name, layout_seed=int(rest))
-    raise ConfigError(f"map spec {spec!r}: after ':' give a layout seed (an integer >= 0) or "
-                      f"'random'; allowed specs: {allowed}")
+    raise ConfigError(
+        f"map spec {spec!r}: after ':' give a layout seed (an integer >= 0) or "
+        f"'random'; allowed specs: {allowed}"
+    )
 
 
 class MultiMapEnv(ParallelEnv):
@@ -241,8 +256,13 @@ class MultiMapEnv(ParallelEnv):
 
     metadata: ClassVar[dict[str, Any]] = {**ACSlamEnv.metadata, "name": "acslam_multimap_v0"}
 
-    def __init__(self, maps: str | Sequence[str] = ("procedural",), reward: str = "area",
-                 robots: int | Sequence[int] | None = None, **settings: Any) -> None:
+    def __init__(
+        self,
+        maps: str | Sequence[str] = ("procedural",),
+        reward: str = "area",
+        robots: int | Sequence[int] | None = None,
+        **settings: Any,
+    ) -> None:
         for name in ("map", "map_seed", "map_area_m2", "map_style"):
             if name in settings:
                 raise ConfigError(f"MultiMapEnv takes its maps from 'maps'; do not give {name!r}")
@@ -255,8 +275,9 @@ class MultiMapEnv(ParallelEnv):
         self.reward = reward
         self.settings = dict(settings)
         if robots is not None and "num_robots" in settings:
-            raise ConfigError("MultiMapEnv: give the robot count as robots or as num_robots, "
-                              "not both")
+            raise ConfigError(
+                "MultiMapEnv: give the robot count as robots or as num_robots, not both"
+            )
         self._rng = np.random.default_rng()
         self._fixed: dict[tuple[MapSpec, int | None], ACSlamEnv] = {}
         counts = _robot_counts(robots)
@@ -265,10 +286,12 @@ class MultiMapEnv(ParallelEnv):
             EnvConfig.from_kwargs(**{**self.settings, "num_robots": n})
         # The first map's env with the most robots gives the spaces and possible_agents (and
         # validates the settings now).
-        self._env = self._make(self.specs[0], np.random.default_rng(0),
-                               None if counts is None else counts[-1])
+        self._env = self._make(
+            self.specs[0], np.random.default_rng(0), None if counts is None else counts[-1]
+        )
         self.robot_counts: tuple[int, ...] = (
-            (self._env.config.num_robots,) if counts is None else counts)
+            (self._env.config.num_robots,) if counts is None else counts
+        )
         """The robot counts episodes draw from, ascending."""
         self.map_label = self._label(self.specs[0], self._env)
         self.possible_agents = self._env.possible_agents[:]
@@ -305,9 +328,11 @@ class MultiMapEnv(ParallelEnv):
         Raises:
             ConfigError: ``level`` is not a number in [0, 1].
         """
-        if (isinstance(level, bool) or not isinstance(level, (int, float, np.integer,
-                                                              np.floating))
-                or not 0.0 <= float(level) <= 1.0):
+        if (
+            isinstance(level, bool)
+            or not isinstance(level, (int, float, np.integer, np.floating))
+            or not 0.0 <= float(level) <= 1.0
+        ):
             raise ConfigError(f"curriculum level must be a number in [0, 1], got {level!r}")
         self.curriculum_level = float(level)
 
@@ -316,13 +341,13 @@ class MultiMapEnv(ParallelEnv):
         level = self.curriculum_level
         sizes = sorted(set(self._sizes))
         largest = sizes[math.floor(level * (len(sizes) - 1))]
-        specs = tuple(s for s, size in zip(self.specs, self._sizes, strict=True)
-                      if size <= largest)
+        specs = tuple(s for s, size in zip(self.specs, self._sizes, strict=True) if size <= largest)
         counts = self.robot_counts[: 1 + math.floor(level * (len(self.robot_counts) - 1))]
         return specs, counts
 
-    def reset(self, seed: int | None = None,
-              options: dict | None = None) -> tuple[dict[str, dict], dict[str, dict]]:
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, dict], dict[str, dict]]:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         specs, counts = self.allowed()
@@ -350,8 +375,9 @@ class MultiMapEnv(ParallelEnv):
         infos = self._tag(infos)
         if any(terminations.values()) or any(truncations.values()):
             for info in infos.values():
-                info["final"] = {key: info[key] for key in ("coverage", "explored_m2", "time_s",
-                                                            "map")}
+                info["final"] = {
+                    key: info[key] for key in ("coverage", "explored_m2", "time_s", "map")
+                }
         return obs, rewards, terminations, truncations, infos
 
     def render(self):
@@ -386,8 +412,9 @@ class MultiMapEnv(ParallelEnv):
         """``agent`` if it is one of ``possible_agents`` (every count's per-agent spaces are
         the same: the current env's first agent stands for the ones it lacks)."""
         if agent not in self.possible_agents:
-            raise ConfigError(f"unknown agent {agent!r}; possible agents: "
-                              f"{', '.join(self.possible_agents)}")
+            raise ConfigError(
+                f"unknown agent {agent!r}; possible agents: {', '.join(self.possible_agents)}"
+            )
         return agent if agent in self._env.possible_agents else self._env.possible_agents[0]
 
     @staticmethod
@@ -411,11 +438,18 @@ def _robot_counts(robots: int | Sequence[int] | None) -> tuple[int, ...] | None:
     if robots is None:
         return None
     counts = [robots] if isinstance(robots, (int, np.integer)) else robots
-    if (isinstance(counts, (str, bytes)) or not isinstance(counts, Sequence) or not counts
-            or not all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1
-                       for n in counts)):
-        raise ConfigError(f"robots must be a robot count (an integer >= 1) or a non-empty "
-                          f"sequence of them, got {robots!r}")
+    if (
+        isinstance(counts, (str, bytes))
+        or not isinstance(counts, Sequence)
+        or not counts
+        or not all(
+            isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1 for n in counts
+        )
+    ):
+        raise ConfigError(
+            f"robots must be a robot count (an integer >= 1) or a non-empty "
+            f"sequence of them, got {robots!r}"
+        )
     return tuple(sorted({int(n) for n in counts}))
 
 

@@ -30,8 +30,10 @@ try:
     from stable_baselines3.common.vec_env import VecEnv, VecMonitor
     from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 except ImportError as err:  # pragma: no cover - depends on the installed extras
-    raise ImportError(f"acslam_env.wrappers.sb3_vec_env needs SuperSuit and Stable-Baselines3: "
-                      f"pip install 'acslam-env[rl]' ({err})") from err
+    raise ImportError(
+        f"acslam_env.wrappers.sb3_vec_env needs SuperSuit and Stable-Baselines3: "
+        f"pip install 'acslam-env[rl]' ({err})"
+    ) from err
 import numpy as np
 from pettingzoo import ParallelEnv
 
@@ -69,8 +71,9 @@ class SeededSuperSuitVecEnv(SB3VecEnvWrapper):
         return observations
 
 
-def sb3_vec_env(env: ParallelEnv, num_envs: int = 1, *, seed: int | None = None,
-                monitor: bool = True) -> VecEnv:
+def sb3_vec_env(
+    env: ParallelEnv, num_envs: int = 1, *, seed: int | None = None, monitor: bool = True
+) -> VecEnv:
     """An SB3 ``VecEnv`` of ``num_envs`` copies of ``env``, one slot per robot.
 
     Args:

@@ -64,16 +64,46 @@ class Budget:
     protocol_time_s: float  # simulated length of each sampled protocol episode
 
 
-FULL = Budget(micro_runs=7, lidar_batches=200, reference_batches=1, mapping_scans=600,
-              sim_runs=3, sim_time_s=300.0, share_time_s=300.0, decision_time_s=180.0,
-              willow_time_s=1200.0, willow_runs=3, willow_budget_s=40.0, willow_timeout_s=400.0,
-              scaling_runs=3, scaling_time_s=90.0, warmup_time_s=20.0,
-              rl_time_s=300.0, rl_episodes=2, protocol_time_s=1200.0)
-QUICK = Budget(micro_runs=3, lidar_batches=60, reference_batches=1, mapping_scans=150,
-               sim_runs=1, sim_time_s=60.0, share_time_s=60.0, decision_time_s=30.0,
-               willow_time_s=60.0, willow_runs=1, willow_budget_s=0.0, willow_timeout_s=120.0,
-               scaling_runs=1, scaling_time_s=15.0, warmup_time_s=10.0,
-               rl_time_s=30.0, rl_episodes=1, protocol_time_s=20.0)
+FULL = Budget(
+    micro_runs=7,
+    lidar_batches=200,
+    reference_batches=1,
+    mapping_scans=600,
+    sim_runs=3,
+    sim_time_s=300.0,
+    share_time_s=300.0,
+    decision_time_s=180.0,
+    willow_time_s=1200.0,
+    willow_runs=3,
+    willow_budget_s=40.0,
+    willow_timeout_s=400.0,
+    scaling_runs=3,
+    scaling_time_s=90.0,
+    warmup_time_s=20.0,
+    rl_time_s=300.0,
+    rl_episodes=2,
+    protocol_time_s=1200.0,
+)
+QUICK = Budget(
+    micro_runs=3,
+    lidar_batches=60,
+    reference_batches=1,
+    mapping_scans=150,
+    sim_runs=1,
+    sim_time_s=60.0,
+    share_time_s=60.0,
+    decision_time_s=30.0,
+    willow_time_s=60.0,
+    willow_runs=1,
+    willow_budget_s=0.0,
+    willow_timeout_s=120.0,
+    scaling_runs=1,
+    scaling_time_s=15.0,
+    warmup_time_s=10.0,
+    rl_time_s=30.0,
+    rl_episodes=1,
+    protocol_time_s=20.0,
+)
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -140,15 +170,25 @@ def machine_info(pinned_cpu: int | None) -> dict[str, Any]:
                 cpu = line.split(":", 1)[1].strip()
                 break
     versions: dict[str, str | None] = {}
-    for name, module in (("numpy", "numpy"), ("numba", "numba"), ("scipy", "scipy"),
-                         ("opencv", "cv2")):
+    for name, module in (
+        ("numpy", "numpy"),
+        ("numba", "numba"),
+        ("scipy", "scipy"),
+        ("opencv", "cv2"),
+    ):
         try:
             versions[name] = __import__(module).__version__
         except (ImportError, AttributeError):
             versions[name] = None
-    return {"cpu": cpu, "cores": os.cpu_count(), "pinned_cpu": pinned_cpu,
-            "load_average_at_start": load_average(),
-            "platform": platform.platform(), "python": platform.python_version(), **versions}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "pinned_cpu": pinned_cpu,
+        "load_average_at_start": load_average(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        **versions,
+    }
 
 
 def peak_rss_mib() -> float:
@@ -209,8 +249,13 @@ def make_env(map_spec: str, robots: int, time_s: float, **settings: Any):
     ``--env`` settings, then ``settings``."""
     import acslam_env
 
-    return acslam_env.parallel_env(map=map_spec, num_robots=robots, slam="pose_graph",
-                                   max_time_s=time_s, **{**_ENV_OVERRIDES, **settings})
+    return acslam_env.parallel_env(
+        map=map_spec,
+        num_robots=robots,
+        slam="pose_graph",
+        max_time_s=time_s,
+        **{**_ENV_OVERRIDES, **settings},
+    )
 
 
 def coordinators() -> list[str]:
@@ -218,4 +263,3 @@ def coordinators() -> list[str]:
     import policies
 
     return list(policies.scripted())
-

@@ -36,11 +36,16 @@ class EpisodeStats:
         return self.robots * self.ticks / self.wall_s if self.wall_s > 0 else math.nan
 
 
-def timed_episode(map_spec: str, robots: int, time_s: float,
-                  coordinator: str = CHEAP_COORDINATOR, seed: int = SEED,
-                  latencies: bool = False,
-                  instrument: Callable[[Any, Any], None] | None = None,
-                  **settings: Any) -> EpisodeStats:
+def timed_episode(
+    map_spec: str,
+    robots: int,
+    time_s: float,
+    coordinator: str = CHEAP_COORDINATOR,
+    seed: int = SEED,
+    latencies: bool = False,
+    instrument: Callable[[Any, Any], None] | None = None,
+    **settings: Any,
+) -> EpisodeStats:
     """One episode; times the ticks (stage ``ticks`` of ``probes.STAGES``) and, with
     ``latencies``, every decision (stage ``decide`` + ``act``). ``instrument(env, coordinator)``
     runs before reset."""
@@ -90,8 +95,16 @@ def timed_episode(map_spec: str, robots: int, time_s: float,
         wall = time.perf_counter() - start
     ticks = round(sim.time_s / base.config.dt_s)
     coverage = next(iter(outcome.infos.values()), {}).get("coverage", math.nan)
-    return EpisodeStats(robots, ticks, wall, tick_s[0] if "ticks" in found else math.nan,
-                        outcome.decisions, float(sim.time_s), decisions, float(coverage))
+    return EpisodeStats(
+        robots,
+        ticks,
+        wall,
+        tick_s[0] if "ticks" in found else math.nan,
+        outcome.decisions,
+        float(sim.time_s),
+        decisions,
+        float(coverage),
+    )
 
 
 def warm_up(budget: Budget, report: Report) -> None:
@@ -101,4 +114,3 @@ def warm_up(budget: Budget, report: Report) -> None:
     for name in coordinators():
         timed_episode("small", 3, budget.warmup_time_s, coordinator=name)
     report.line(f"warm-up: {time.perf_counter() - start:.1f} s (short episodes on 'small')")
-

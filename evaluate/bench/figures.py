@@ -41,10 +41,16 @@ class Figure:
         return bool(self.target.met(self.value))
 
     def to_json(self) -> dict[str, Any]:
-        return {"label": self.label, "value": finite_or_none(self.value), "unit": self.unit,
-                "target": None if self.target is None else asdict(self.target),
-                "met": self.met, "runs": self.runs, "shortened": self.shortened,
-                "note": self.note}
+        return {
+            "label": self.label,
+            "value": finite_or_none(self.value),
+            "unit": self.unit,
+            "target": None if self.target is None else asdict(self.target),
+            "met": self.met,
+            "runs": self.runs,
+            "shortened": self.shortened,
+            "note": self.note,
+        }
 
 
 def finite_or_none(value: float | None) -> float | None:
@@ -98,4 +104,3 @@ class Report:
         if figure.note and len(figure.note) > 40:
             self._out(f"      ({figure.note})")
         return figure
-

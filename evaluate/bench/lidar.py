@@ -32,8 +32,10 @@ def lidar_setup():
 
 
 def bench_lidar(budget: Budget, report: Report) -> None:
-    report.section(f"lidar: {SIM_ROBOTS} robots x {LIDAR_BEAMS} beams, {LIDAR_RANGE_M:g} m, "
-                   f"0.05 m grid ('{SIM_MAP}')")
+    report.section(
+        f"lidar: {SIM_ROBOTS} robots x {LIDAR_BEAMS} beams, {LIDAR_RANGE_M:g} m, "
+        f"0.05 m grid ('{SIM_MAP}')"
+    )
     world, lidar, rng = lidar_setup()
     poses = free_poses(world, SIM_ROBOTS * budget.lidar_batches, rng).reshape(-1, SIM_ROBOTS, 3)
     lidar.scan(poses[0], rng)  # compile
@@ -48,8 +50,9 @@ def bench_lidar(budget: Budget, report: Report) -> None:
 
     def reference() -> None:
         for pose in ref_poses:
-            reference_first_hit_cells(occupied, world.resolution_m, world.origin_xy_m, pose,
-                                      angles, LIDAR_RANGE_M)
+            reference_first_hit_cells(
+                occupied, world.resolution_m, world.origin_xy_m, pose, angles, LIDAR_RANGE_M
+            )
 
     fast_s, ref_s = [], []
     for _ in range(budget.micro_runs):  # interleaved: both see the same machine state
@@ -58,15 +61,46 @@ def bench_lidar(budget: Budget, report: Report) -> None:
     rays = poses.shape[0] * poses.shape[1] * LIDAR_BEAMS
     fast = rays / median(fast_s)
     ref = len(ref_poses) * LIDAR_BEAMS / median(ref_s)
-    report.add(Figure("lidar.rays_per_s", "rays/s (Lidar.scan, batched)", fast, "rays/s",
-                      runs=budget.micro_runs, shortened=report.quick))
-    report.add(Figure("lidar.reference_rays_per_s", "rays/s of the dense brute-force reference",
-                      ref, "rays/s", runs=budget.micro_runs, shortened=report.quick))
-    report.add(Figure("lidar.speedup_vs_reference", "ratio: Lidar.scan / dense reference",
-                      fast / ref, "x", runs=budget.micro_runs, shortened=report.quick))
+    report.add(
+        Figure(
+            "lidar.rays_per_s",
+            "rays/s (Lidar.scan, batched)",
+            fast,
+            "rays/s",
+            runs=budget.micro_runs,
+            shortened=report.quick,
+        )
+    )
+    report.add(
+        Figure(
+            "lidar.reference_rays_per_s",
+            "rays/s of the dense brute-force reference",
+            ref,
+            "rays/s",
+            runs=budget.micro_runs,
+            shortened=report.quick,
+        )
+    )
+    report.add(
+        Figure(
+            "lidar.speedup_vs_reference",
+            "ratio: Lidar.scan / dense reference",
+            fast / ref,
+            "x",
+            runs=budget.micro_runs,
+            shortened=report.quick,
+        )
+    )
     agree = lidar_agreement(world, occupied, angles, ref_poses)
-    report.add(Figure("lidar.reference_agreement", "beams whose first wall cell agrees with it",
-                      agree, "%", note="noise-free cast_rays against the reference"))
+    report.add(
+        Figure(
+            "lidar.reference_agreement",
+            "beams whose first wall cell agrees with it",
+            agree,
+            "%",
+            note="noise-free cast_rays against the reference",
+        )
+    )
 
 
 def lidar_agreement(world, occupied, angles, poses) -> float:
@@ -74,16 +108,18 @@ def lidar_agreement(world, occupied, angles, poses) -> float:
 
     same = total = 0
     for pose in poses:
-        ranges, hits = cast_rays(occupied, world.resolution_m, world.origin_xy_m, pose[None],
-                                 angles, LIDAR_RANGE_M)
-        mine = first_hit_cells(ranges[0], hits[0], world.resolution_m, world.origin_xy_m, pose,
-                                angles)
-        ref = reference_first_hit_cells(occupied, world.resolution_m, world.origin_xy_m, pose,
-                                        angles, LIDAR_RANGE_M)
+        ranges, hits = cast_rays(
+            occupied, world.resolution_m, world.origin_xy_m, pose[None], angles, LIDAR_RANGE_M
+        )
+        mine = first_hit_cells(
+            ranges[0], hits[0], world.resolution_m, world.origin_xy_m, pose, angles
+        )
+        ref = reference_first_hit_cells(
+            occupied, world.resolution_m, world.origin_xy_m, pose, angles, LIDAR_RANGE_M
+        )
         same += int(np.all(mine == ref, axis=1).sum())
         total += len(angles)
     return 100.0 * same / total
-
 
 
 def first_hit_cells(ranges, hits, resolution_m, origin_xy_m, pose, angles_rad) -> np.ndarray:
@@ -92,7 +128,8 @@ def first_hit_cells(ranges, hits, resolution_m, origin_xy_m, pose, angles_rad) -
     px = (pose[0] - origin_xy_m[0]) / resolution_m
     py = (pose[1] - origin_xy_m[1]) / resolution_m
     theta = pose[2] + angles_rad
-    out = np.stack([np.floor(py + t * np.sin(theta)), np.floor(px + t * np.cos(theta))],
-                   1).astype(np.int64)
+    out = np.stack([np.floor(py + t * np.sin(theta)), np.floor(px + t * np.cos(theta))], 1).astype(
+        np.int64
+    )
     out[~hits] = -1
     return out

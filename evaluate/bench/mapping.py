@@ -14,8 +14,10 @@ from .lidar import lidar_setup
 def bench_mapping(budget: Budget, report: Report) -> None:
     from acslam_env.slam.occupancy import LogOddsMap
 
-    report.section(f"scan integration: LogOddsMap.integrate, {LIDAR_BEAMS} beams, "
-                   f"{LIDAR_RANGE_M:g} m, a '{SIM_MAP}'-sized map")
+    report.section(
+        f"scan integration: LogOddsMap.integrate, {LIDAR_BEAMS} beams, "
+        f"{LIDAR_RANGE_M:g} m, a '{SIM_MAP}'-sized map"
+    )
     world, lidar, rng = lidar_setup()
     poses = free_poses(world, budget.mapping_scans, rng)
     ranges, hits = lidar.scan(poses, rng)
@@ -33,7 +35,13 @@ def bench_mapping(budget: Budget, report: Report) -> None:
         for k in range(len(poses)):
             lmap.integrate(poses[k], angles, ranges[k], hits[k])
         times.append(time.perf_counter() - start)
-    report.add(Figure("mapping.scans_per_s", "scans/s integrated into the occupancy grid",
-                      len(poses) / median(times), "scans/s", runs=budget.micro_runs,
-                      shortened=report.quick))
-
+    report.add(
+        Figure(
+            "mapping.scans_per_s",
+            "scans/s integrated into the occupancy grid",
+            len(poses) / median(times),
+            "scans/s",
+            runs=budget.micro_runs,
+            shortened=report.quick,
+        )
+    )

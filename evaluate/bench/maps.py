@@ -37,21 +37,28 @@ def _merge_and_frontiers_s(sim: Any, incremental: bool) -> tuple[float, float]:
     else:
         frames = sim.merger.merge_from_local
         placed = [i for i, pose in enumerate(frames) if pose is not None]
-        merge_logodds([maps[i] for i in placed], [frames[i] for i in placed], world.shape,
-                      world.resolution_m, world.origin_xy_m)
+        merge_logodds(
+            [maps[i] for i in placed],
+            [frames[i] for i in placed],
+            world.shape,
+            world.resolution_m,
+            world.origin_xy_m,
+        )
     merged = time.perf_counter()
     for lmap in maps:
         r0, c0, r1, c1 = box = lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS)
-        cells = (lmap.crop_grid(box).cells if incremental
-                 else classify(lmap.evidence[r0:r1, c0:c1]))
-        detect_frontiers(cells, cfg.frontier_min_radius_px,
-                         canny_thresholds=(0.0, cfg.frontier_canny_high))
+        cells = lmap.crop_grid(box).cells if incremental else classify(lmap.evidence[r0:r1, c0:c1])
+        detect_frontiers(
+            cells, cfg.frontier_min_radius_px, canny_thresholds=(0.0, cfg.frontier_canny_high)
+        )
     return merged - start, time.perf_counter() - merged
 
 
 def bench_maps(budget: Budget, report: Report) -> None:
-    report.section(f"maps: {SIM_ROBOTS} robots on '{SIM_MAP}', {budget.decision_time_s:g} s; "
-                   "per decision point: merged map + OpenCV frontier lists")
+    report.section(
+        f"maps: {SIM_ROBOTS} robots on '{SIM_MAP}', {budget.decision_time_s:g} s; "
+        "per decision point: merged map + OpenCV frontier lists"
+    )
     rows: list[tuple[float, float, float, float]] = []  # incremental merge, frontiers; scratch
 
     def instrument(env: Any, _agent: Any) -> None:
@@ -59,8 +66,7 @@ def bench_maps(budget: Budget, report: Report) -> None:
         decide = sim.decide
 
         def measured_decide(*args, **kwargs):
-            rows.append((*_merge_and_frontiers_s(sim, True),
-                         *_merge_and_frontiers_s(sim, False)))
+            rows.append((*_merge_and_frontiers_s(sim, True), *_merge_and_frontiers_s(sim, False)))
             return decide(*args, **kwargs)
 
         sim.decide = measured_decide
@@ -76,9 +82,22 @@ def bench_maps(budget: Budget, report: Report) -> None:
         ("frontiers_scratch_ms", "frontier lists, from scratch: median", ms[:, 3], "ms"),
         ("total_ms", "merge + frontiers, incremental: median", incremental, "ms"),
         ("total_scratch_ms", "merge + frontiers, from scratch: median", scratch, "ms"),
-        ("speedup", "merge + frontiers: from scratch / incremental, median",
-         scratch / np.maximum(incremental, 1e-9), "x"),
+        (
+            "speedup",
+            "merge + frontiers: from scratch / incremental, median",
+            scratch / np.maximum(incremental, 1e-9),
+            "x",
+        ),
     ]
     for key, label, values, unit in figures:
-        report.add(Figure(f"maps.{key}", label, median(list(values)), unit, runs=n,
-                          shortened=report.quick, note=f"{n} decisions"))
+        report.add(
+            Figure(
+                f"maps.{key}",
+                label,
+                median(list(values)),
+                unit,
+                runs=n,
+                shortened=report.quick,
+                note=f"{n} decisions",
+            )
+        )

@@ -33,8 +33,16 @@ SHARE_PARTS: tuple[tuple[str, str], ...] = (
     ("env_other", "observations and infos"),
 )
 PROFILED_STAGES = tuple(part for part, _ in SHARE_PARTS if part in probes.STAGES)
-REQUIRED_PARTS = ("lidar", "mapping", "slam_optimisation", "map_rebuild", "merge", "frontiers",
-                  "planning", "coordinator")
+REQUIRED_PARTS = (
+    "lidar",
+    "mapping",
+    "slam_optimisation",
+    "map_rebuild",
+    "merge",
+    "frontiers",
+    "planning",
+    "coordinator",
+)
 # Calls of a part made inside these parts count as theirs (integrations of a map correction;
 # the unknown fraction the server and the coordinators compute for themselves).
 SHARE_INHERIT = {"mapping": ("map_rebuild",), "decision_other": ("server", "coordinator")}
@@ -78,9 +86,11 @@ class Profiler:
     def installed(self, missing: list[str]) -> Iterator[Profiler]:
         """Wrap the callables of the stages of ``SHARE_PARTS`` (``probes.STAGES``); undone on
         exit. Names not found are appended to ``missing``."""
-        with probes.wrapped(PROFILED_STAGES,
-                            lambda part, fn: self.wrap(fn, part, SHARE_INHERIT.get(part, ())),
-                            missing) as found:
+        with probes.wrapped(
+            PROFILED_STAGES,
+            lambda part, fn: self.wrap(fn, part, SHARE_INHERIT.get(part, ())),
+            missing,
+        ) as found:
             self.wrapped |= found
             yield self
 
@@ -99,9 +109,11 @@ def bench_shares(budget: Budget, report: Report, unprofiled_s: float | None) -> 
     # method found at all is reported.
     absent = [part for part in PROFILED_STAGES if part not in profiler.wrapped]
     report.missing.extend(m for m in missing if m.rsplit("(", 1)[1].rstrip(")") in absent)
-    overhead = (f"; unprofiled {unprofiled_s:.2f} s" if unprofiled_s is not None else "")
-    report.line(f"share of time per part, one profiled {budget.share_time_s:g} s episode "
-                f"({stats.wall_s:.2f} s wall{overhead}), exclusive times, % of its wall time:")
+    overhead = f"; unprofiled {unprofiled_s:.2f} s" if unprofiled_s is not None else ""
+    report.line(
+        f"share of time per part, one profiled {budget.share_time_s:g} s episode "
+        f"({stats.wall_s:.2f} s wall{overhead}), exclusive times, % of its wall time:"
+    )
     wall = stats.wall_s
     accounted = 0.0
     for part, label in SHARE_PARTS:
@@ -112,19 +124,41 @@ def bench_shares(budget: Budget, report: Report, unprofiled_s: float | None) -> 
             note = "method not found: its time is in the parts around it"
         elif part in REQUIRED_PARTS and profiler.calls.get(part, 0) == 0:
             note = "not called in this episode"
-        report.add(Figure(f"sim.share.{part}", "  " + label, 100.0 * seconds / wall, "%",
-                          shortened=report.quick,
-                          note=note or f"{profiler.calls.get(part, 0)} calls, {seconds:.2f} s"))
-    report.add(Figure("sim.share.rest", "  rest (reset, env.step bookkeeping, loop)",
-                      100.0 * max(wall - accounted, 0.0) / wall, "%", shortened=report.quick))
-    report.add(Figure("sim.share.profiled_wall_s", "  wall time of the profiled episode", wall,
-                      "s", shortened=report.quick))
+        report.add(
+            Figure(
+                f"sim.share.{part}",
+                "  " + label,
+                100.0 * seconds / wall,
+                "%",
+                shortened=report.quick,
+                note=note or f"{profiler.calls.get(part, 0)} calls, {seconds:.2f} s",
+            )
+        )
+    report.add(
+        Figure(
+            "sim.share.rest",
+            "  rest (reset, env.step bookkeeping, loop)",
+            100.0 * max(wall - accounted, 0.0) / wall,
+            "%",
+            shortened=report.quick,
+        )
+    )
+    report.add(
+        Figure(
+            "sim.share.profiled_wall_s",
+            "  wall time of the profiled episode",
+            wall,
+            "s",
+            shortened=report.quick,
+        )
+    )
     ranked = sorted(profiler.by_method.items(), key=lambda item: -item[1])
     report.methods = {name: 100.0 * seconds / wall for name, seconds in ranked}
     top = ", ".join(f"{name} {share:.1f} %" for name, share in list(report.methods.items())[:8])
     for text in textwrap.wrap("top methods: " + top, width=96, subsequent_indent="    "):
         report.line(text)
     if absent:
-        report.line("parts with no method found (their time is in the parts around them): "
-                    + ", ".join(absent))
-
+        report.line(
+            "parts with no method found (their time is in the parts around them): "
+            + ", ".join(absent)
+        )

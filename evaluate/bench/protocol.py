@@ -31,12 +31,19 @@ def bench_protocol(budget: Budget, report: Report) -> None:
     preset = get_preset(PRESET)
     sample_s = min(budget.protocol_time_s, preset.time_s)
     scale = preset.time_s / sample_s
-    total = (len(preset.maps) * len(preset.robots) * len(preset.coordination)
-             * len(preset.methods) * preset.seeds)
+    total = (
+        len(preset.maps)
+        * len(preset.robots)
+        * len(preset.coordination)
+        * len(preset.methods)
+        * preset.seeds
+    )
     per_cell = total // (len(preset.maps) * len(preset.methods))
-    report.section(f"protocol: the '{PRESET}' preset ({total} episodes of {preset.time_s:g} s) "
-                   f"projected on {WORKERS} workers from one {sample_s:g} s episode per "
-                   "map x method")
+    report.section(
+        f"protocol: the '{PRESET}' preset ({total} episodes of {preset.time_s:g} s) "
+        f"projected on {WORKERS} workers from one {sample_s:g} s episode per "
+        "map x method"
+    )
     settings = list(itertools.product(preset.robots, preset.coordination))
     projected, failed, sampled = 0.0, [], 0.0
     for i, map_spec in enumerate(preset.maps):
@@ -44,21 +51,41 @@ def bench_protocol(budget: Budget, report: Report) -> None:
             # Forwards on one map, backwards on the next: each method meets both robot counts
             # and both coordinations (async episodes make more decisions than sync ones).
             robots, coordination = settings[(j if i % 2 == 0 else -1 - j) % len(settings)]
-            job = Job(map_spec, map_label(map_spec), robots, coordination, method, SEED,
-                      sample_s, dict(preset.env))
+            job = Job(
+                map_spec,
+                map_label(map_spec),
+                robots,
+                coordination,
+                method,
+                SEED,
+                sample_s,
+                dict(preset.env),
+            )
             record, _ = run_job(job)
             wall = record["timing"]["wall_s"]
             sampled += wall
             if record["status"] != "ok":
                 failed.append(f"{map_label(map_spec)}/{method}: {record['error']}")
-            report.line(f"{map_label(map_spec):<14} {method:<13} {robots} robots "
-                        f"{coordination:<5} {wall:6.1f} s")
+            report.line(
+                f"{map_label(map_spec):<14} {method:<13} {robots} robots "
+                f"{coordination:<5} {wall:6.1f} s"
+            )
             projected += wall * scale * per_cell
     value = None if failed else projected / WORKERS
-    how = (f"{sampled:.0f} s of sampled episodes; each stands for its {per_cell} map x method "
-           f"episodes" + (f", scaled x{scale:g} by simulated time" if scale != 1 else ""))
-    report.add(Figure("protocol.paper_wall_s",
-                      f"'{PRESET}' protocol, {total} episodes, {WORKERS} workers, projected",
-                      value, "s", Target("<=", TARGET_PROTOCOL_WALL_S), runs=1,
-                      shortened=scale != 1, judged=scale == 1,
-                      note=how if not failed else "failed: " + "; ".join(failed)))
+    how = (
+        f"{sampled:.0f} s of sampled episodes; each stands for its {per_cell} map x method "
+        f"episodes" + (f", scaled x{scale:g} by simulated time" if scale != 1 else "")
+    )
+    report.add(
+        Figure(
+            "protocol.paper_wall_s",
+            f"'{PRESET}' protocol, {total} episodes, {WORKERS} workers, projected",
+            value,
+            "s",
+            Target("<=", TARGET_PROTOCOL_WALL_S),
+            runs=1,
+            shortened=scale != 1,
+            judged=scale == 1,
+            note=how if not failed else "failed: " + "; ".join(failed),
+        )
+    )

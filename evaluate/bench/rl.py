@@ -40,8 +40,7 @@ def central_env(time_s: float):
 
     Settings = importlib.import_module(TRAIN_SETTINGS).Settings
     settings = Settings(algorithm="central", map=[SIM_MAP], robots=SIM_ROBOTS, max_time_s=time_s)
-    return CentralEnv(MultiMapEnv(settings.map, reward=settings.reward,
-                                  **settings.env_settings()))
+    return CentralEnv(MultiMapEnv(settings.map, reward=settings.reward, **settings.env_settings()))
 
 
 def random_valid(mask: np.ndarray, rng: np.random.Generator) -> int:
@@ -72,10 +71,8 @@ def vectorised(time_s: float, steps: int) -> tuple[int, float]:
     (each step is one decision of every copy; finished copies reset themselves)."""
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    method = ("forkserver" if "forkserver" in multiprocessing.get_all_start_methods()
-              else "spawn")
-    venv = SubprocVecEnv([functools.partial(central_env, time_s)] * VEC_ENVS,
-                         start_method=method)
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    venv = SubprocVecEnv([functools.partial(central_env, time_s)] * VEC_ENVS, start_method=method)
     try:
         venv.seed(SEED)
         venv.reset()
@@ -91,16 +88,27 @@ def vectorised(time_s: float, steps: int) -> tuple[int, float]:
 
 
 def bench_rl(budget: Budget, report: Report) -> None:
-    report.section(f"rl: central wrapper on '{SIM_MAP}', {SIM_ROBOTS} robots, "
-                   f"{budget.rl_time_s:g} s episodes, random valid actions (env only, no PPO)")
+    report.section(
+        f"rl: central wrapper on '{SIM_MAP}', {SIM_ROBOTS} robots, "
+        f"{budget.rl_time_s:g} s episodes, random valid actions (env only, no PPO)"
+    )
     decisions, wall = one_process(budget.rl_time_s, budget.rl_episodes)
     per_s = decisions / wall if wall > 0 else None
     short = report.quick
-    report.add(Figure("rl.central_decisions_per_s", "central wrapper: decisions/s, one process",
-                      per_s, "1/s", Target(">=", TARGET_RL_DECISIONS_PER_S), runs=decisions,
-                      shortened=short, judged=not short,
-                      note=f"{decisions} decisions in {budget.rl_episodes} episode(s), "
-                           f"{decisions / max(budget.rl_episodes, 1):.0f} per episode"))
+    report.add(
+        Figure(
+            "rl.central_decisions_per_s",
+            "central wrapper: decisions/s, one process",
+            per_s,
+            "1/s",
+            Target(">=", TARGET_RL_DECISIONS_PER_S),
+            runs=decisions,
+            shortened=short,
+            judged=not short,
+            note=f"{decisions} decisions in {budget.rl_episodes} episode(s), "
+            f"{decisions / max(budget.rl_episodes, 1):.0f} per episode",
+        )
+    )
     value: float | None = None
     note: dict[str, Any] | str
     try:
@@ -110,7 +118,16 @@ def bench_rl(budget: Budget, report: Report) -> None:
         note = f"{done} decisions over {VEC_ENVS} processes on {cores} CPU(s)"
     except Exception as err:  # the figure is reported missing, with the reason
         note = f"missing: SubprocVecEnv failed ({type(err).__name__}: {err})"
-    report.add(Figure("rl.central_vec_decisions_per_s",
-                      f"central wrapper: decisions/s, SubprocVecEnv x{VEC_ENVS}", value, "1/s",
-                      Target(">=", TARGET_RL_VEC_DECISIONS_PER_S), runs=1, shortened=short,
-                      judged=not short, note=note))
+    report.add(
+        Figure(
+            "rl.central_vec_decisions_per_s",
+            f"central wrapper: decisions/s, SubprocVecEnv x{VEC_ENVS}",
+            value,
+            "1/s",
+            Target(">=", TARGET_RL_VEC_DECISIONS_PER_S),
+            runs=1,
+            shortened=short,
+            judged=not short,
+            note=note,
+        )
+    )

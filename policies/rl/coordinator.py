@@ -73,8 +73,13 @@ class RLCoordinator(Coordinator):
 
     name = "rl"
 
-    def __init__(self, path: str | os.PathLike, deterministic: bool = True, seed: int = 0,
-                 device: str = "cpu") -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        deterministic: bool = True,
+        seed: int = 0,
+        device: str = "cpu",
+    ) -> None:
         super().__init__()
         self.path = str(path)
         self.deterministic = bool(deterministic)
@@ -85,8 +90,9 @@ class RLCoordinator(Coordinator):
             try:
                 from policies.rl.torchrl_actor import load_actor
             except ImportError as err:
-                raise ImportError(f"rl: loading {self.path!r} needs torch: {EXTRA_HINT} (or "
-                                  "the marl extra)") from err
+                raise ImportError(
+                    f"rl: loading {self.path!r} needs torch: {EXTRA_HINT} (or the marl extra)"
+                ) from err
             self.model: Any = load_actor(policy, device=device)  # or SB3's PPO / MaskablePPO
         else:
             self.model, self.metadata = load_model(path, device=device)
@@ -98,11 +104,17 @@ class RLCoordinator(Coordinator):
         self = cls.__new__(cls)
         Coordinator.__init__(self)
         algorithm = type(model).__name__
-        self.path, self.deterministic, self.seed, self.device = "<in memory>", deterministic, \
-            seed, str(model.device)
+        self.path, self.deterministic, self.seed, self.device = (
+            "<in memory>",
+            deterministic,
+            seed,
+            str(model.device),
+        )
         self.model = model
-        self.metadata = {"algorithm": algorithm,
-                         "kind": "central" if algorithm == "MaskablePPO" else "decentralised"}
+        self.metadata = {
+            "algorithm": algorithm,
+            "kind": "central" if algorithm == "MaskablePPO" else "decentralised",
+        }
         self._generator = None
         return self
 
@@ -130,16 +142,17 @@ class RLCoordinator(Coordinator):
         self._generator.manual_seed(self.seed)
 
     # ----------------------------------------------------------------------- choice
-    def _choose(self, idle: list[str], observations: Observations,
-                infos: Infos) -> dict[str, int]:
+    def _choose(self, idle: list[str], observations: Observations, infos: Infos) -> dict[str, int]:
         return (self._choose_central if self.central else self._choose_decentralised)(
-            idle, observations)
+            idle, observations
+        )
 
     def _choose_decentralised(self, idle: list[str], observations: Observations) -> dict:
         wait = self.env.wait_action
         rows = [observations[a] for a in idle]
-        actions = self._actions(_stack([FlatLayout.flatten(o) for o in rows] if self.torchrl
-                                       else rows))
+        actions = self._actions(
+            _stack([FlatLayout.flatten(o) for o in rows] if self.torchrl else rows)
+        )
         goals: dict[str, int] = {}
         for agent, action in zip(idle, actions, strict=True):
             if len(goals) >= self.capacity:
@@ -159,14 +172,20 @@ class RLCoordinator(Coordinator):
         pending: list[np.ndarray] = []
         for agent in servable[: self.capacity]:
             reachable = np.asarray(observations[agent]["action_mask"][:-1], dtype=np.int8)
-            obs = served_observation(observations[agent], env.agent_index(agent),
-                                     env.config.num_robots, xy, pending,
-                                     server_vector(env, waiting))
+            obs = served_observation(
+                observations[agent],
+                env.agent_index(agent),
+                env.config.num_robots,
+                xy,
+                pending,
+                server_vector(env, waiting),
+            )
             if self.hand_points:
                 counts = hand_counts(env.config.max_candidates)
                 choice = int(self._actions(_stack([with_hand_keys(obs, reachable, None)]))[0])
-                handed = hand_points(env, agent, obs["candidates"], reachable,
-                                     counts[min(choice, len(counts) - 1)])
+                handed = hand_points(
+                    env, agent, obs["candidates"], reachable, counts[min(choice, len(counts) - 1)]
+                )
                 if handed is None:  # nothing to choose from: it waits for the next cycle
                     waiting -= 1
                     continue
@@ -204,8 +223,9 @@ class RLCoordinator(Coordinator):
         env = self.env
         cfg = env.config
         if self.central:
-            expected = central_observation_space(cfg.max_candidates, cfg.obs_map_crop_px,
-                                                 self.hand_points)
+            expected = central_observation_space(
+                cfg.max_candidates, cfg.obs_map_crop_px, self.hand_points
+            )
             actions = cfg.max_candidates
         else:
             expected = env.observation_space(env.possible_agents[0])
@@ -215,21 +235,30 @@ class RLCoordinator(Coordinator):
         trained = self.metadata.get("settings", {})
         model_k = _rows(model_obs, "candidates")
         if model_k is not None and model_k != cfg.max_candidates:
-            problems.append(f"max_candidates: the model was trained with {model_k}, the env has "
-                            f"{cfg.max_candidates}")
+            problems.append(
+                f"max_candidates: the model was trained with {model_k}, the env has "
+                f"{cfg.max_candidates}"
+            )
         model_map = _rows(model_obs, "map", axis=1) or 0
         if model_map != cfg.obs_map_crop_px:
-            problems.append(f"obs_map_crop_px: the model was trained with {model_map}, the env "
-                            f"has {cfg.obs_map_crop_px}")
-        if not problems and (getattr(model_act, "n", None) != actions
-                             or not _same_dict_space(model_obs, expected)):
-            problems.append(f"spaces: the model has observation {model_obs} and action "
-                            f"{model_act}; this env needs {expected} and Discrete({actions})")
+            problems.append(
+                f"obs_map_crop_px: the model was trained with {model_map}, the env "
+                f"has {cfg.obs_map_crop_px}"
+            )
+        if not problems and (
+            getattr(model_act, "n", None) != actions or not _same_dict_space(model_obs, expected)
+        ):
+            problems.append(
+                f"spaces: the model has observation {model_obs} and action "
+                f"{model_act}; this env needs {expected} and Discrete({actions})"
+            )
         if problems:
             where = f" (trained on {trained})" if trained else ""
-            raise ModelMismatchError(f"rl: model {self.path!r} ({self.metadata['kind']}, "
-                                     f"{self.metadata['algorithm']}) does not fit this env"
-                                     f"{where}: " + "; ".join(problems))
+            raise ModelMismatchError(
+                f"rl: model {self.path!r} ({self.metadata['kind']}, "
+                f"{self.metadata['algorithm']}) does not fit this env"
+                f"{where}: " + "; ".join(problems)
+            )
 
     def _check_actor(self) -> None:
         """Raise ModelMismatchError unless the TorchRL actor takes this env's ``FlatLayout``
@@ -241,32 +270,41 @@ class RLCoordinator(Coordinator):
         model_k, model_size = self.model.actions - 1, self.model.observation_size
         problems = []
         if model_k != cfg.max_candidates:
-            problems.append(f"max_candidates: the model was trained with {model_k}, the env has "
-                            f"{cfg.max_candidates}")
+            problems.append(
+                f"max_candidates: the model was trained with {model_k}, the env has "
+                f"{cfg.max_candidates}"
+            )
         elif model_size != size:
             extra = model_size - 8 * (model_k + 1)  # the map crop's P² floats
             crop = math.isqrt(max(extra, 0))
             if crop * crop == extra and crop != cfg.obs_map_crop_px:
-                problems.append(f"obs_map_crop_px: the model was trained with {crop}, the env "
-                                f"has {cfg.obs_map_crop_px}")
+                problems.append(
+                    f"obs_map_crop_px: the model was trained with {crop}, the env "
+                    f"has {cfg.obs_map_crop_px}"
+                )
             else:
-                problems.append(f"observation size: the model takes {model_size} floats, this "
-                                f"env's FlatLayout vector has {size}")
+                problems.append(
+                    f"observation size: the model takes {model_size} floats, this "
+                    f"env's FlatLayout vector has {size}"
+                )
         if problems:
             trained = self.metadata.get("settings")
             where = f" (trained on {trained})" if trained else ""
-            raise ModelMismatchError(f"rl: model {self.path!r} ({self.metadata['kind']}, "
-                                     f"{self.metadata['algorithm']}, TorchRL) does not fit this "
-                                     f"env{where}: " + "; ".join(problems))
+            raise ModelMismatchError(
+                f"rl: model {self.path!r} ({self.metadata['kind']}, "
+                f"{self.metadata['algorithm']}, TorchRL) does not fit this "
+                f"env{where}: " + "; ".join(problems)
+            )
 
     def __repr__(self) -> str:
-        return (f"RLCoordinator(path={self.path!r}, kind={self.metadata['kind']!r}, "
-                f"deterministic={self.deterministic})")
+        return (
+            f"RLCoordinator(path={self.path!r}, kind={self.metadata['kind']!r}, "
+            f"deterministic={self.deterministic})"
+        )
 
 
 def _stack(observations: list[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    return {key: np.stack([np.asarray(o[key]) for o in observations])
-            for key in observations[0]}
+    return {key: np.stack([np.asarray(o[key]) for o in observations]) for key in observations[0]}
 
 
 def _rows(space: Any, key: str, axis: int = 0) -> int | None:

@@ -87,25 +87,35 @@ def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
         with zipfile.ZipFile(path) as archive:
             names = set(archive.namelist())
             if "data" not in names or "policy.pth" not in names:
-                raise ModelFileError(f"rl: {str(path)!r} is a zip but not a Stable-Baselines3 "
-                                     "model (no 'data' / 'policy.pth' in it)")
+                raise ModelFileError(
+                    f"rl: {str(path)!r} is a zip but not a Stable-Baselines3 "
+                    "model (no 'data' / 'policy.pth' in it)"
+                )
             if METADATA_NAME in names:
                 record = json.loads(archive.read(METADATA_NAME))
                 if record.get("format") != FORMAT:
-                    raise ModelFileError(f"rl: {str(path)!r} has model format "
-                                         f"{record.get('format')!r}; this version reads {FORMAT}")
+                    raise ModelFileError(
+                        f"rl: {str(path)!r} has model format "
+                        f"{record.get('format')!r}; this version reads {FORMAT}"
+                    )
                 return record
             data = json.loads(archive.read("data"))
     except zipfile.BadZipFile:
-        raise ModelFileError(f"rl: {str(path)!r} is not a model file (not a zip archive); "
-                             "give a .zip saved by python -m train or SB3's model.save") from None
+        raise ModelFileError(
+            f"rl: {str(path)!r} is not a model file (not a zip archive); "
+            "give a .zip saved by python -m train or SB3's model.save"
+        ) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ModelFileError(f"rl: {str(path)!r} has a malformed {METADATA_NAME} or data "
-                             f"member: {err}") from None
+        raise ModelFileError(
+            f"rl: {str(path)!r} has a malformed {METADATA_NAME} or data member: {err}"
+        ) from None
     policy = json.dumps(data.get("policy_class", ""))
     algorithm = "MaskablePPO" if "Maskable" in policy else "PPO"
-    return {"format": None, "algorithm": algorithm,
-            "kind": "central" if algorithm == "MaskablePPO" else "decentralised"}
+    return {
+        "format": None,
+        "algorithm": algorithm,
+        "kind": "central" if algorithm == "MaskablePPO" else "decentralised",
+    }
 
 
 def load_model(path: str | os.PathLike, device: str = "cpu") -> tuple[Any, dict[str, Any]]:
@@ -113,21 +123,27 @@ def load_model(path: str | os.PathLike, device: str = "cpu") -> tuple[Any, dict[
     ``read_metadata``, and ``ModelFileError`` when SB3 cannot load it."""
     record = read_metadata(path)
     if record["algorithm"] not in KINDS.values():
-        raise ModelFileError(f"rl: {str(path)!r} holds a {record['algorithm']} model; "
-                             f"supported: {', '.join(KINDS.values())}")
+        raise ModelFileError(
+            f"rl: {str(path)!r} holds a {record['algorithm']} model; "
+            f"supported: {', '.join(KINDS.values())}"
+        )
     try:
         from sb3_contrib import MaskablePPO
         from stable_baselines3 import PPO
     except ImportError as err:
-        raise ImportError(f"rl: loading {str(path)!r} needs Stable-Baselines3: {EXTRA_HINT}") \
-            from err
+        raise ImportError(
+            f"rl: loading {str(path)!r} needs Stable-Baselines3: {EXTRA_HINT}"
+        ) from err
     algorithm = MaskablePPO if record["algorithm"] == "MaskablePPO" else PPO
     try:
-        model = algorithm.load(Path(path), device=device,
-                               custom_objects=_network_class(path, record["algorithm"]))
+        model = algorithm.load(
+            Path(path), device=device, custom_objects=_network_class(path, record["algorithm"])
+        )
     except Exception as err:  # SB3 raises many types for a damaged or foreign zip
-        raise ModelFileError(f"rl: {str(path)!r} could not be loaded as a "
-                             f"{record['algorithm']} model: {type(err).__name__}: {err}") from err
+        raise ModelFileError(
+            f"rl: {str(path)!r} could not be loaded as a "
+            f"{record['algorithm']} model: {type(err).__name__}: {err}"
+        ) from err
     return model, record
 
 
@@ -152,30 +168,47 @@ def read_marl_metadata(path: str | os.PathLike) -> tuple[Path, dict[str, Any]]:
     folder, policy = (path, path / MARL_POLICY) if path.is_dir() else (path.parent, path)
     if not policy.is_file():
         if path.is_dir():
-            hint = (f"; {str(path / 'model.zip')!r} is there: give it for a python -m train "
-                    "model") if (path / "model.zip").is_file() else ""
+            hint = (
+                (f"; {str(path / 'model.zip')!r} is there: give it for a python -m train model")
+                if (path / "model.zip").is_file()
+                else ""
+            )
             raise ModelFileNotFoundError(
                 f"rl: no {MARL_POLICY} in folder {str(path)!r} (a python -m train.marl / "
                 f"train.ray_rollouts output folder holds {MARL_POLICY} and {MARL_SETTINGS})"
-                f"{hint}")
+                f"{hint}"
+            )
         raise ModelFileNotFoundError(f"rl: no model file at {str(path)!r}")
-    record: dict[str, Any] = {"format": MARL_FORMAT, "library": "torchrl",
-                              "kind": "decentralised", "algorithm": "IPPO/MAPPO"}
+    record: dict[str, Any] = {
+        "format": MARL_FORMAT,
+        "library": "torchrl",
+        "kind": "decentralised",
+        "algorithm": "IPPO/MAPPO",
+    }
     if not (folder / MARL_SETTINGS).is_file():
         return policy, record
     try:
         meta = json.loads((folder / MARL_SETTINGS).read_text())
         trained = dict(meta["settings"])
-        settings = {"num_robots": trained["robots"], "coordination": trained["coordination"],
-                    "max_time_s": trained["max_time_s"],
-                    "max_candidates": trained["max_candidates"],
-                    **parse_env_settings(trained.get("env", []))}
+        settings = {
+            "num_robots": trained["robots"],
+            "coordination": trained["coordination"],
+            "max_time_s": trained["max_time_s"],
+            "max_candidates": trained["max_candidates"],
+            **parse_env_settings(trained.get("env", [])),
+        }
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
-        raise ModelFileError(f"rl: {str(folder / MARL_SETTINGS)!r} is not the settings.json "
-                             f"of python -m train.marl: {type(err).__name__}: {err}") from None
-    record.update(algorithm=str(trained.get("algo", "")).upper() or "IPPO/MAPPO",
-                  settings=settings, maps=trained.get("map"), train_settings=trained,
-                  spaces=meta.get("spaces"))
+        raise ModelFileError(
+            f"rl: {str(folder / MARL_SETTINGS)!r} is not the settings.json "
+            f"of python -m train.marl: {type(err).__name__}: {err}"
+        ) from None
+    record.update(
+        algorithm=str(trained.get("algo", "")).upper() or "IPPO/MAPPO",
+        settings=settings,
+        maps=trained.get("map"),
+        train_settings=trained,
+        spaces=meta.get("spaces"),
+    )
     return policy, record
 
 

@@ -117,11 +117,27 @@ def candidate_inputs(table: th.Tensor, allowed: th.Tensor) -> th.Tensor:
     # log(1 + path) relative to the best allowed one (0 where nothing is allowed).
     best = th.where(ok > 0, log_path, th.full_like(log_path, 1e4)).amin(dim=1, keepdim=True)
     best = th.where(best < 1e3, best, th.zeros_like(best))
-    features = th.stack([
-        valid, dx * inv, dy * inv, log_d, reach, log_path, (log_path - log_d) * reach,
-        unknown, unknown_gap, has_robot, th.log1p(robot.clamp_min(0.0)), has_goal,
-        th.log1p(goal.clamp_min(0.0)), table[..., CandidateColumn.OWN], ok, (log_path - best) * ok,
-    ], dim=-1)
+    features = th.stack(
+        [
+            valid,
+            dx * inv,
+            dy * inv,
+            log_d,
+            reach,
+            log_path,
+            (log_path - log_d) * reach,
+            unknown,
+            unknown_gap,
+            has_robot,
+            th.log1p(robot.clamp_min(0.0)),
+            has_goal,
+            th.log1p(goal.clamp_min(0.0)),
+            table[..., CandidateColumn.OWN],
+            ok,
+            (log_path - best) * ok,
+        ],
+        dim=-1,
+    )
     return features * valid.unsqueeze(-1)
 
 
@@ -134,8 +150,7 @@ def handed_inputs(reward: th.Tensor, handed: th.Tensor) -> th.Tensor:
     top = th.where(on, reward, th.full_like(reward, -th.inf)).amax(dim=1, keepdim=True)
     low = th.where(on, reward, th.full_like(reward, th.inf)).amin(dim=1, keepdim=True)
     spread = (top - low).nan_to_num(0.0, 0.0, 0.0)
-    place = th.where(on & (spread > 0), (reward - low) / spread.clamp_min(1e-9),
-                     on.float())
+    place = th.where(on & (spread > 0), (reward - low) / spread.clamp_min(1e-9), on.float())
     best = (on & (reward >= top)).float()
     return th.stack([on.float(), place * on.float(), best], dim=-1)
 
@@ -156,8 +171,18 @@ def self_inputs(own: th.Tensor, table: th.Tensor, allowed: th.Tensor) -> th.Tens
     valid = (table[..., CandidateColumn.VALID] > 0.5).float()
     n_valid = valid.sum(dim=1)
     n_allowed = (allowed.float() * valid).sum(dim=1)
-    return th.stack([own[:, 0], own[:, 7], th.log1p(gd), gx * inv, gy * inv,
-                     th.log1p(n_valid), th.log1p(n_allowed)], dim=-1)
+    return th.stack(
+        [
+            own[:, 0],
+            own[:, 7],
+            th.log1p(gd),
+            gx * inv,
+            gy * inv,
+            th.log1p(n_valid),
+            th.log1p(n_allowed),
+        ],
+        dim=-1,
+    )
 
 
 # ------------------------------------------------------------------------------ network
@@ -167,9 +192,14 @@ class _MapEncoder(nn.Module):
     def __init__(self, out: int) -> None:
         super().__init__()
         self.net = nn.Sequential(
-            nn.Conv2d(1, 16, 5, stride=2, padding=2), nn.ReLU(),
-            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
-            nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(32 * 16, out), nn.ReLU(),
+            nn.Conv2d(1, 16, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.AdaptiveAvgPool2d(4),
+            nn.Flatten(),
+            nn.Linear(32 * 16, out),
+            nn.ReLU(),
         )
 
     def forward(self, image: th.Tensor) -> th.Tensor:
@@ -188,24 +218,31 @@ class CandidateScorer(nn.Module):
             actions, scored by a head on the context); 0: no phase 0.
     """
 
-    def __init__(self, has_wait: bool, use_map: bool, hidden: int = 64,
-                 use_server: bool = False, hand_counts: int = 0) -> None:
+    def __init__(
+        self,
+        has_wait: bool,
+        use_map: bool,
+        hidden: int = 64,
+        use_server: bool = False,
+        hand_counts: int = 0,
+    ) -> None:
         super().__init__()
         self.has_wait, self.use_map = has_wait, use_map
         self.use_server, self.hand_counts = use_server, hand_counts
         inputs = CANDIDATE_INPUTS + (HANDED_INPUTS if hand_counts else 0)
-        self.phi = nn.Sequential(nn.Linear(inputs, hidden), nn.ReLU(),
-                                 nn.Linear(hidden, hidden), nn.ReLU())
+        self.phi = nn.Sequential(
+            nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU()
+        )
         self.map_encoder = _MapEncoder(hidden) if use_map else None
-        robot_inputs = (SELF_INPUTS + (hidden if use_map else 0)
-                        + (SERVER_INPUTS if use_server else 0))
+        robot_inputs = (
+            SELF_INPUTS + (hidden if use_map else 0) + (SERVER_INPUTS if use_server else 0)
+        )
         self.sigma = nn.Sequential(nn.Linear(robot_inputs, hidden), nn.ReLU())
         self.hand_head = nn.Linear(hidden, hand_counts) if hand_counts else None
         self.rho = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.ReLU())
         self.psi = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
         self.wait_head = nn.Linear(hidden, 1) if has_wait else None
-        self.value_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(),
-                                        nn.Linear(hidden, 1))
+        self.value_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
         # Near-uniform first policy over the candidates (small last layers, as SB3's orthogonal
         # init with gain 0.01), WAIT unlikely (WAIT_PRIOR_LOGIT).
         for head in (cast(nn.Linear, self.psi[-1]), self.wait_head, self.hand_head):
@@ -226,20 +263,20 @@ class CandidateScorer(nn.Module):
         inputs = candidate_inputs(table, allowed)
         if self.hand_head is not None:
             inputs = th.cat([inputs, handed_inputs(obs["reward"], obs["handed"])], dim=-1)
-        h = self.phi(inputs)                                                  # (B, K, H)
+        h = self.phi(inputs)  # (B, K, H)
         count = valid.float().sum(dim=1).clamp_min(1.0)
         mean = (h * valid).sum(dim=1) / count
-        top = th.where(valid, h, th.zeros_like(h)).amax(dim=1)               # h >= 0 (ReLU)
+        top = th.where(valid, h, th.zeros_like(h)).amax(dim=1)  # h >= 0 (ReLU)
         robot = self_inputs(own, table, allowed)
         if self.map_encoder is not None:
             robot = th.cat([robot, self.map_encoder(obs["map"])], dim=-1)
         if self.use_server:
             robot = th.cat([robot, server_inputs(obs["server"], phase)], dim=-1)
-        context = self.rho(th.cat([mean, top, self.sigma(robot)], dim=-1))   # (B, H)
+        context = self.rho(th.cat([mean, top, self.sigma(robot)], dim=-1))  # (B, H)
         scores = self.psi(th.cat([h, context.unsqueeze(1).expand(-1, k, -1)], dim=-1))
-        logits = scores.squeeze(-1)                                          # (B, K)
+        logits = scores.squeeze(-1)  # (B, K)
         if self.wait_head is not None:
-            logits = th.cat([logits, self.wait_head(context)], dim=-1)       # (B, K + 1)
+            logits = th.cat([logits, self.wait_head(context)], dim=-1)  # (B, K + 1)
         if self.hand_head is not None:  # phase 0 scores the counts
             counts = th.full_like(logits, MASKED_LOGIT)
             counts[:, : self.hand_counts] = self.hand_head(context)
@@ -265,15 +302,22 @@ class _PassThrough(BaseFeaturesExtractor):
 def _check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> bool:
     """Whether the spaces fit the policy; returns ``has_wait``. Raises ValueError otherwise."""
     if not isinstance(observation_space, spaces.Dict) or not {
-            "candidates", "self", "action_mask"} <= set(observation_space.spaces):
-        raise ValueError("the candidate policy needs a Dict observation with 'candidates', "
-                         f"'self' and 'action_mask' (an acslam env), got {observation_space}")
+        "candidates",
+        "self",
+        "action_mask",
+    } <= set(observation_space.spaces):
+        raise ValueError(
+            "the candidate policy needs a Dict observation with 'candidates', "
+            f"'self' and 'action_mask' (an acslam env), got {observation_space}"
+        )
     if not isinstance(action_space, spaces.Discrete):
         raise ValueError(f"the candidate policy needs a Discrete action space, got {action_space}")
     k = _candidate_count(observation_space)
     if action_space.n not in (k, k + 1):
-        raise ValueError(f"action space Discrete({action_space.n}) fits neither K = {k} "
-                         f"candidates nor K + 1 (with WAIT)")
+        raise ValueError(
+            f"action space Discrete({action_space.n}) fits neither K = {k} "
+            f"candidates nor K + 1 (with WAIT)"
+        )
     return action_space.n == k + 1
 
 
@@ -299,16 +343,23 @@ class _CandidateMixin(BasePolicy):
         hand_counts = 0
         if "phase" in keys:
             hand_counts = len(counts_for(_candidate_count(self.observation_space)))
-        self.scorer = CandidateScorer(has_wait, "map" in keys, self.hidden,
-                                      use_server="server" in keys, hand_counts=hand_counts)
+        self.scorer = CandidateScorer(
+            has_wait,
+            "map" in keys,
+            self.hidden,
+            use_server="server" in keys,
+            hand_counts=hand_counts,
+        )
         # SB3 types optimizer_class as type[Optimizer], whose __init__ takes no lr (SB3 ignores
         # the same call).
         self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
-            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
 
     def _scores(self, obs: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
-        prepared = preprocess_obs(obs, self.observation_space,
-                                  normalize_images=self.normalize_images)
+        prepared = preprocess_obs(
+            obs, self.observation_space, normalize_images=self.normalize_images
+        )
         return self.scorer(prepared)
 
     def _constructor_extras(self, data: dict[str, Any]) -> dict[str, Any]:
@@ -328,8 +379,14 @@ class CandidatePolicy(_CandidateMixin, ActorCriticPolicy):
             ``optimizer_kwargs``, ``normalize_images``); the MLP ones are not used.
     """
 
-    def __init__(self, observation_space: spaces.Dict, action_space: spaces.Discrete,
-                 lr_schedule, hidden: int = 64, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Discrete,
+        lr_schedule,
+        hidden: int = 64,
+        **kwargs: Any,
+    ) -> None:
         self.hidden = int(hidden)
         kwargs.setdefault("features_extractor_class", _PassThrough)
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
@@ -362,14 +419,21 @@ class MaskableCandidatePolicy(_CandidateMixin, MaskableActorCriticPolicy):
     """The candidate-scoring policy for sb3-contrib's ``MaskablePPO``; arguments as
     ``CandidatePolicy``. The env's ``action_masks`` are applied on top of the observation's."""
 
-    def __init__(self, observation_space: spaces.Dict, action_space: spaces.Discrete,
-                 lr_schedule, hidden: int = 64, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Discrete,
+        lr_schedule,
+        hidden: int = 64,
+        **kwargs: Any,
+    ) -> None:
         self.hidden = int(hidden)
         kwargs.setdefault("features_extractor_class", _PassThrough)
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
-    def _distribution(self, logits: th.Tensor,
-                      action_masks: np.ndarray | th.Tensor | None) -> MaskableDistribution:
+    def _distribution(
+        self, logits: th.Tensor, action_masks: np.ndarray | th.Tensor | None
+    ) -> MaskableDistribution:
         distribution = self.action_dist.proba_distribution(action_logits=logits)
         if action_masks is not None:
             distribution.apply_masking(action_masks)

@@ -78,23 +78,32 @@ def load_actor(path: str | os.PathLike, device: str = "cpu") -> MarlActor:
     try:
         saved = torch.load(path, map_location=device, weights_only=True)
     except Exception as err:  # torch raises many types for a damaged or foreign file
-        raise ModelFileError(f"rl: {where} could not be read as a torch file: "
-                             f"{type(err).__name__}: {err}") from err
+        raise ModelFileError(
+            f"rl: {where} could not be read as a torch file: {type(err).__name__}: {err}"
+        ) from err
     if not isinstance(saved, dict) or not isinstance(saved.get("actor"), dict):
-        raise ModelFileError(f"rl: {where} has no 'actor' state_dict (python -m train.marl "
-                             "saves {'actor': ..., 'critic': ...})")
-    params = {k[len(PARAMS_PREFIX):]: v for k, v in saved["actor"].items()
-              if k.startswith(PARAMS_PREFIX)}
+        raise ModelFileError(
+            f"rl: {where} has no 'actor' state_dict (python -m train.marl "
+            "saves {'actor': ..., 'critic': ...})"
+        )
+    params = {
+        k[len(PARAMS_PREFIX) :]: v for k, v in saved["actor"].items() if k.startswith(PARAMS_PREFIX)
+    }
     layers = sorted({int(k.split(".")[0]) for k in params if k.split(".")[0].isdigit()})
     expected = {f"{i}.{p}" for i in layers for p in ("weight", "bias")}
     shapes = [tuple(params[f"{i}.weight"].shape) for i in layers if f"{i}.weight" in params]
-    if (not layers or layers != list(range(0, 2 * len(layers), 2)) or set(params) != expected
-            or any(len(s) != 2 for s in shapes)
-            or any(a[0] != b[1] for a, b in itertools.pairwise(shapes))):
+    if (
+        not layers
+        or layers != list(range(0, 2 * len(layers), 2))
+        or set(params) != expected
+        or any(len(s) != 2 for s in shapes)
+        or any(a[0] != b[1] for a, b in itertools.pairwise(shapes))
+    ):
         raise ModelFileError(
             f"rl: {where} is not the actor of python -m train.marl: expected one MLP shared "
             f"by every robot, {PARAMS_PREFIX}{{0,2,4}}.weight/bias with 2-D weights; got "
-            f"{sorted(saved['actor'])[:6]} with shapes {shapes}")
+            f"{sorted(saved['actor'])[:6]} with shapes {shapes}"
+        )
     modules: list[nn.Module] = []
     for n, (out_features, in_features) in enumerate(shapes):
         if n:
