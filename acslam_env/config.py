@@ -11,13 +11,10 @@ from __future__ import annotations
 
 import difflib
 import math
-import os
-from collections.abc import Mapping
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
-import numpy as np
-
+from acslam_env.config_fields import check_setting, plain_value, setting
 from acslam_env.errors import ConfigError
 from acslam_env.profiles import profile_names, profile_settings
 from acslam_env.world.catalog import MAP_STYLES
@@ -28,50 +25,24 @@ from acslam_env.world.floorplan import AREA_RANGE_M2
 DEFAULT_ODOMETRY_ALPHAS = (0.001, 0.0001, 0.002, 0.0001)
 
 
-def _setting(
-    default: Any,
-    doc: str,
-    unit: str = "",
-    lo: float | None = None,
-    hi: float | None = None,
-    choices: tuple | None = None,
-    optional: bool = False,
-    choices_each: tuple | None = None,
-    inf_ok: bool = False,
-):
-    return field(
-        default=default,
-        metadata={
-            "doc": doc,
-            "unit": unit,
-            "lo": lo,
-            "hi": hi,
-            "choices": choices,
-            "optional": optional,
-            "choices_each": choices_each,
-            "inf_ok": inf_ok,
-        },
-    )
-
-
 @dataclass(frozen=True)
 class EnvConfig:
     """Settings of ``acslam_env.parallel_env``; see each field's ``metadata['doc']``."""
 
-    profile: str = _setting(
+    profile: str = setting(
         "default",
         "named set of defaults (acslam_env.profiles()): default, the ideal fast "
         "system; ahmed2024, the paper's ROS system; explicit settings override it",
         choices=profile_names(),
     )
-    map: str = _setting("hospital", "preset name (see acslam_env.presets()) or a map_server yaml")
-    map_seed: int | None = _setting(
+    map: str = setting("hospital", "preset name (see acslam_env.presets()) or a map_server yaml")
+    map_seed: int | None = setting(
         None,
         "seed of a fresh procedural layout for a preset; None: the preset's own layout",
         optional=True,
         lo=0,
     )
-    map_area_m2: float | None = _setting(
+    map_area_m2: float | None = setting(
         None,
         "free floor area of a procedural preset's layout (generate_floorplan's area_m2): "
         "a building of the preset's kind of this size; None: the preset's own size; an error "
@@ -81,7 +52,7 @@ class EnvConfig:
         hi=AREA_RANGE_M2[1],
         optional=True,
     )
-    map_style: str = _setting(
+    map_style: str = setting(
         "plan",
         "plan: the ground truth as drawn; slam: made ragged like a SLAM-made map "
         "(acslam_env.world.slam_style: walls grown 0-2 cells cell by cell, unknown speckle, "
@@ -90,40 +61,40 @@ class EnvConfig:
         "all maps keeps a map list and a style independent",
         choices=MAP_STYLES,
     )
-    num_robots: int = _setting(3, "number of robots", lo=1, hi=32)
-    coordination: str = _setting(
+    num_robots: int = setting(3, "number of robots", lo=1, hi=32)
+    coordination: str = setting(
         "async",
         "async: decide when any robot is idle; sync: when all are",
         choices=("async", "sync"),
     )
-    slam: str = _setting(
+    slam: str = setting(
         "pose_graph",
         "localization: pose_graph (with loop closures), odometry (no loop "
         "closures: dead reckoning, or the scan matcher's drift with keyframe_edges=scan_match) "
         "or perfect (the true pose)",
         choices=("pose_graph", "odometry", "perfect"),
     )
-    map_merge: str = _setting(
+    map_merge: str = setting(
         "known",
         "frames of the merged map: known (from the start poses) or estimated (feature "
         "matching of the maps, as multirobot_map_merge without initial poses)",
         choices=("known", "estimated"),
     )
-    merge_confidence: float = _setting(
+    merge_confidence: float = setting(
         1.0,
         "estimated merging leaves a map out until a match reaches this confidence (then "
         "keeps its last confident frame)",
         lo=0.0,
         hi=100.0,
     )
-    merge_period_s: float = _setting(
+    merge_period_s: float = setting(
         10.0, "how often estimated frames are re-estimated", "s", lo=0.1
     )
-    max_time_s: float = _setting(1200.0, "episode length (truncation)", "s", lo=1.0)
-    dt_s: float = _setting(0.25, "simulation tick", "s", lo=0.01, hi=1.0)
-    max_candidates: int = _setting(32, "size of the candidate table", lo=1, hi=1024)
-    server_period_s: float = _setting(1.0, "period of the server cycle", "s", lo=0.01)
-    retarget_period_s: float = _setting(
+    max_time_s: float = setting(1200.0, "episode length (truncation)", "s", lo=1.0)
+    dt_s: float = setting(0.25, "simulation tick", "s", lo=0.01, hi=1.0)
+    max_candidates: int = setting(32, "size of the candidate table", lo=1, hi=1024)
+    server_period_s: float = setting(1.0, "period of the server cycle", "s", lo=0.01)
+    retarget_period_s: float = setting(
         0.0,
         "busy robots may also be given a new goal at a decision point every this long "
         "(at the first server cycle at or after each multiple of it from reset at which the "
@@ -132,61 +103,61 @@ class EnvConfig:
         "s",
         lo=0.0,
     )
-    server_capacity: int = _setting(
+    server_capacity: int = setting(
         1, "goal requests served per server cycle in async mode", lo=1, hi=64
     )
-    server_time_per_point_s: float = _setting(
+    server_time_per_point_s: float = setting(
         0.0, "simulated server time charged per evaluated frontier point", "s", lo=0.0
     )
-    server_time_per_request_s: float = _setting(
+    server_time_per_request_s: float = setting(
         0.0,
         "simulated server time charged once per robot request that uses the server "
         "(sync: a round costs the maximum over robots, async: the sum)",
         "s",
         lo=0.0,
     )
-    controller_overhead_s: float = _setting(
+    controller_overhead_s: float = setting(
         0.0,
         "a robot whose request used the server starts its goal (and its timers) this long "
         "after the server releases it: the controller loop's overheads",
         "s",
         lo=0.0,
     )
-    merge_timeout_share: float = _setting(
+    merge_timeout_share: float = setting(
         0.0,
         "share of the merge-points requests on long lists (merge_timeout_min_points) "
         "that time out and return no points, spread evenly; 0: none",
         lo=0.0,
         hi=1.0,
     )
-    merge_timeout_min_points: int = _setting(
+    merge_timeout_min_points: int = setting(
         50, "a merge-points request on at least this many points is a long one", lo=1
     )
-    merge_timeout_s: float = _setting(
+    merge_timeout_s: float = setting(
         2.5, "a timed-out merge-points request holds the server this long", "s", lo=0.0
     )
-    lidar_beams: int = _setting(360, "beams per scan", lo=1, hi=4096)
-    lidar_fov_rad: float = _setting(
+    lidar_beams: int = setting(360, "beams per scan", lo=1, hi=4096)
+    lidar_fov_rad: float = setting(
         2 * math.pi, "lidar field of view", "rad", lo=0.01, hi=2 * math.pi
     )
-    lidar_range_m: float = _setting(8.0, "lidar maximum range", "m", lo=0.1, hi=100.0)
-    lidar_noise_std_m: float = _setting(0.01, "lidar range noise (std)", "m", lo=0.0, hi=1.0)
-    robot_radius_m: float = _setting(0.2, "robot footprint radius", "m", lo=0.01, hi=2.0)
-    max_speed_mps: float = _setting(0.5, "robot speed limit", "m/s", lo=0.01, hi=10.0)
-    max_turn_rate_radps: float = _setting(1.5, "robot turn-rate limit", "rad/s", lo=0.01, hi=20.0)
-    odometry_alphas: tuple[float, float, float, float] = _setting(
+    lidar_range_m: float = setting(8.0, "lidar maximum range", "m", lo=0.1, hi=100.0)
+    lidar_noise_std_m: float = setting(0.01, "lidar range noise (std)", "m", lo=0.0, hi=1.0)
+    robot_radius_m: float = setting(0.2, "robot footprint radius", "m", lo=0.01, hi=2.0)
+    max_speed_mps: float = setting(0.5, "robot speed limit", "m/s", lo=0.01, hi=10.0)
+    max_turn_rate_radps: float = setting(1.5, "robot turn-rate limit", "rad/s", lo=0.01, hi=20.0)
+    odometry_alphas: tuple[float, float, float, float] = setting(
         DEFAULT_ODOMETRY_ALPHAS,
         "α1..α4 of the odometry noise model (Probabilistic Robotics, 5.4)",
         lo=0.0,
         hi=1.0,
     )
-    keyframe_distance_m: float = _setting(
+    keyframe_distance_m: float = setting(
         0.5, "a keyframe is added after this much travel", "m", lo=0.01, hi=10.0
     )
-    keyframe_rotation_rad: float = _setting(
+    keyframe_rotation_rad: float = setting(
         0.5, "... or after this much rotation", "rad", lo=0.01, hi=2 * math.pi
     )
-    keyframe_edges: str = _setting(
+    keyframe_edges: str = setting(
         "odometry",
         "measurement of the edge between consecutive keyframes: odometry (dead "
         "reckoning, the odometry since the last keyframe and its covariance) or scan_match (Open "
@@ -195,25 +166,25 @@ class EnvConfig:
         "its axis to the odometry)",
         choices=("odometry", "scan_match"),
     )
-    loop_closure_radius_m: float = _setting(
+    loop_closure_radius_m: float = setting(
         2.0, "loop closures are sought among keyframes this close (estimated)", "m", lo=0.0, hi=50.0
     )
-    loop_closure_min_node_gap: int = _setting(
+    loop_closure_min_node_gap: int = setting(
         20, "... and more than this many keyframes back", lo=1, hi=100000
     )
-    loop_closure_probability: float = _setting(
+    loop_closure_probability: float = setting(
         1.0, "probability that the scan matcher finds a valid closure", lo=0.0, hi=1.0
     )
-    loop_closure_separation: int = _setting(
+    loop_closure_separation: int = setting(
         3, "keyframes between two loop closures of one robot", lo=1, hi=100000
     )
-    scan_match_std_xy_m: float = _setting(
+    scan_match_std_xy_m: float = setting(
         0.02, "noise (std) of a loop closure's measured translation", "m", lo=1e-6, hi=1.0
     )
-    scan_match_std_yaw_rad: float = _setting(
+    scan_match_std_yaw_rad: float = setting(
         0.005, "noise (std) of a loop closure's measured rotation", "rad", lo=1e-7, hi=1.0
     )
-    pose_graph_solver: str = _setting(
+    pose_graph_solver: str = setting(
         "superlu",
         "linear solver of the pose graph's Levenberg-Marquardt steps "
         "(acslam_env.slam.linear_solvers): superlu (SciPy's SuperLU, ordered and factorised "
@@ -222,14 +193,14 @@ class EnvConfig:
         "the same bits)",
         choices=("superlu", "ldlt"),
     )
-    goal_tolerance_m: float = _setting(
+    goal_tolerance_m: float = setting(
         0.3, "a goal is reached within this distance", "m", lo=0.01, hi=5.0
     )
-    goal_timeout_s: float = _setting(120.0, "a goal not reached by then is given up", "s", lo=1.0)
-    stuck_timeout_s: float = _setting(
+    goal_timeout_s: float = setting(120.0, "a goal not reached by then is given up", "s", lo=1.0)
+    stuck_timeout_s: float = setting(
         15.0, "a goal is aborted after this long without moving 0.1 m", "s", lo=1.0
     )
-    unknown_cost: float = _setting(
+    unknown_cost: float = setting(
         2.0,
         "path cost of an unknown cell relative to a free one; inf: unknown space is "
         "impassable, as navfn with allow_unknown false (goals are still reached at a free cell "
@@ -238,7 +209,7 @@ class EnvConfig:
         hi=1000.0,
         inf_ok=True,
     )
-    planner_window_m: float | None = _setting(
+    planner_window_m: float | None = setting(
         None,
         "side of the square window, centred on the robot and aligned with its map, that "
         "its planner sees, as move_base's rolling global costmap: paths stay inside it and "
@@ -248,7 +219,7 @@ class EnvConfig:
         hi=10000.0,
         optional=True,
     )
-    planner_resolution_m: float | None = _setting(
+    planner_resolution_m: float | None = setting(
         None,
         "cell side of the coarse grid on which a robot's planner ranks its candidates "
         "(the cost map max-pooled onto it: a coarse cell is passable when any of its cells is, "
@@ -261,7 +232,7 @@ class EnvConfig:
         hi=10.0,
         optional=True,
     )
-    hallucination_node_spacing_m: float | None = _setting(
+    hallucination_node_spacing_m: float | None = setting(
         None,
         "the D-optimality reward hallucinates one pose-graph node per this much of the "
         "planned path (ceil(length / spacing) nodes, plus one at its end); None: one per 100 "
@@ -272,31 +243,31 @@ class EnvConfig:
         hi=1000.0,
         optional=True,
     )
-    hallucination_loop_closures: bool = _setting(
+    hallucination_loop_closures: bool = setting(
         False,
         "the D-optimality reward also hallucinates loop closures from each new node to "
         "the old nodes it overlaps where the map around it is more than 3 % occupied, as "
         "Placed's controller (acslam_env.reward); False: the chain alone",
     )
-    frontier_min_radius_px: float = _setting(
+    frontier_min_radius_px: float = setting(
         5.0, "frontier contours whose enclosing radius is not above this are dropped", "px", lo=0.0
     )
-    frontier_detectors: tuple[str, ...] = _setting(
+    frontier_detectors: tuple[str, ...] = setting(
         ("opencv",),
         "frontier detectors whose points make each robot's frontier list; Placed's system "
         "runs all three: ('opencv', 'rrt_global', 'rrt_local')",
         choices_each=("opencv", "rrt_global", "rrt_local"),
     )
-    rrt_global_eta_m: float = _setting(
+    rrt_global_eta_m: float = setting(
         15.0, "steer step of the global RRT detector", "m", lo=0.05, hi=100.0
     )
-    rrt_local_eta_m: float = _setting(
+    rrt_local_eta_m: float = setting(
         1.0, "steer step of the local RRT detector", "m", lo=0.05, hi=100.0
     )
-    rrt_rate_hz: float = _setting(
+    rrt_rate_hz: float = setting(
         100.0, "RRT iterations per simulated second, per detector", "1/s", lo=0.0, hi=1e5
     )
-    frontier_canny_high: float = _setting(
+    frontier_canny_high: float = setting(
         100.0,
         "Canny high threshold of the frontier detector. Placed's code has 255, which "
         "keeps a free/unknown boundary only where it touches a wall (their system found the "
@@ -304,7 +275,7 @@ class EnvConfig:
         lo=1.0,
         hi=1000.0,
     )
-    frontier_cluster_bandwidth_m: float = _setting(
+    frontier_cluster_bandwidth_m: float = setting(
         0.0,
         "each robot's frontier list is clustered by mean shift with this bandwidth and "
         "replaced by the cluster centres, as Placed's filter node (1.5 m); 0: no clustering",
@@ -312,7 +283,7 @@ class EnvConfig:
         lo=0.0,
         hi=20.0,
     )
-    frontier_min_unknown_m2: float = _setting(
+    frontier_min_unknown_m2: float = setting(
         0.0,
         "points of a robot's list with less unknown area than this within "
         "frontier_unknown_radius_m on its map are dropped, as Placed's filter (0.45 m²); "
@@ -321,10 +292,10 @@ class EnvConfig:
         lo=0.0,
         hi=1000.0,
     )
-    frontier_unknown_radius_m: float = _setting(
+    frontier_unknown_radius_m: float = setting(
         1.0, "radius of the disc of frontier_min_unknown_m2", "m", lo=0.05, hi=20.0
     )
-    frontier_costmap_threshold: int = _setting(
+    frontier_costmap_threshold: int = setting(
         0,
         "points of a robot's list on a cell of its costmap at or above this are dropped, as "
         "Placed's filter (70); the costmap is 100 on obstacles, 99 within robot_radius_m of "
@@ -332,40 +303,40 @@ class EnvConfig:
         lo=0,
         hi=100,
     )
-    candidate_merge: str = _setting(
+    candidate_merge: str = setting(
         "radius",
         "how the server merges the robots' lists: radius (points within "
         "candidate_merge_radius_m become one) or exact (concatenate, drop exact duplicates "
         "only, as Placed's server)",
         choices=("radius", "exact"),
     )
-    candidate_merge_radius_m: float = _setting(
+    candidate_merge_radius_m: float = setting(
         0.5,
         "candidates closer than this are merged into one (candidate_merge radius)",
         "m",
         lo=0.0,
         hi=10.0,
     )
-    blacklist_radius_m: float = _setting(
+    blacklist_radius_m: float = setting(
         0.5,
         "candidates this close to a goal that already ended are left out; 0: never",
         "m",
         lo=0.0,
         hi=10.0,
     )
-    info_radius_m: float = _setting(
+    info_radius_m: float = setting(
         1.0, "radius of the unknown-fraction feature around a candidate", "m", lo=0.05, hi=10.0
     )
-    done_coverage: float = _setting(
+    done_coverage: float = setting(
         0.99, "terminate once this share of the reachable free area is explored", lo=0.0, hi=1.0
     )
-    start_poses: tuple | None = _setting(
+    start_poses: tuple | None = setting(
         None,
         "explicit start poses ((x, y, yaw), ...) in the world frame; None: by start_layout",
         "m, m, rad",
         optional=True,
     )
-    start_layout: str = _setting(
+    start_layout: str = setting(
         "seeded",
         "start poses when start_poses is None: seeded (drawn close together from the "
         "reset seed) or paper (the paper's start poses on willow_garage and aws_hospital, from "
@@ -373,29 +344,29 @@ class EnvConfig:
         "other map or for more robots)",
         choices=("seeded", "paper"),
     )
-    start_spread_m: float = _setting(
+    start_spread_m: float = setting(
         1.0, "seeded start poses lie within this of each other", "m", lo=0.0, hi=50.0
     )
-    reward_travel_weight: float = _setting(
+    reward_travel_weight: float = setting(
         0.0,
         "reward term: minus this times the metres the team travelled in the step",
         "1/m",
         lo=0.0,
     )
-    reward_uncertainty_weight: float = _setting(
+    reward_uncertainty_weight: float = setting(
         0.0,
         "reward term: this times the step's change of the sum over robots of log "
         "D-optimality of their pose graphs (rises with loop closures)",
         lo=0.0,
     )
-    obs_map_crop_px: int = _setting(
+    obs_map_crop_px: int = setting(
         0, "side of the egocentric merged-map crop in the observation; 0: none", "px", lo=0, hi=512
     )
-    obs_map_crop_m: float = _setting(16.0, "side of that crop", "m", lo=0.5, hi=200.0)
-    state_map_px: int = _setting(
+    obs_map_crop_m: float = setting(16.0, "side of that crop", "m", lo=0.5, hi=200.0)
+    state_map_px: int = setting(
         64, "side of the downsampled merged map in the global state (state())", "px", lo=4, hi=512
     )
-    render_mode: str | None = _setting(
+    render_mode: str | None = setting(
         None, "rgb_array, human or None", choices=("rgb_array", "human"), optional=True
     )
 
@@ -410,7 +381,7 @@ class EnvConfig:
                     f"unknown setting {name!r}{hint}. Valid settings: {', '.join(sorted(known))}"
                 )
         defaults = {f.name: f.default for f in fields(cls)}
-        profile = _plain(settings.get("profile", "default"), "")
+        profile = plain_value(settings.get("profile", "default"), "")
         if not isinstance(profile, str) or profile not in profile_names():
             raise ConfigError(
                 f"setting 'profile' is {profile!r}; valid profiles: "
@@ -418,13 +389,13 @@ class EnvConfig:
             )
         # The profile's values first, then every explicit setting over them.
         merged = {**profile_settings(profile), **settings}
-        config = cls(**{name: _plain(value, defaults[name]) for name, value in merged.items()})
+        config = cls(**{name: plain_value(value, defaults[name]) for name, value in merged.items()})
         config.validate()
         return config
 
     def validate(self) -> None:
         for f in fields(self):
-            _check(f.name, getattr(self, f.name), f.default, f.metadata)
+            check_setting(f.name, getattr(self, f.name), f.default, f.metadata)
         if self.start_poses is not None and len(self.start_poses) != self.num_robots:
             raise ConfigError(
                 f"start_poses has {len(self.start_poses)} poses; num_robots is {self.num_robots}"
@@ -442,110 +413,3 @@ class EnvConfig:
             )
             for f in fields(cls)
         ]
-
-
-def _check(name: str, value: Any, default: Any, meta: Mapping[str, Any]) -> None:
-    if value is None:
-        if meta["optional"]:
-            return
-        raise ConfigError(f"setting {name!r} may not be None")
-    choices, lo, hi = meta["choices"], meta["lo"], meta["hi"]
-    if meta["choices_each"] is not None:
-        allowed = meta["choices_each"]
-        if (
-            not isinstance(value, (tuple, list))
-            or not value
-            or not all(v in allowed for v in value)
-        ):
-            raise ConfigError(
-                f"setting {name!r} is {value!r}; give one or more of: {', '.join(allowed)}"
-            )
-        return
-    if choices is not None:
-        # Every choice is a string: anything else (an array, a list) is wrong, not compared.
-        if not isinstance(value, str) or value not in choices:
-            raise ConfigError(f"setting {name!r} is {value!r}; allowed: {', '.join(choices)}")
-        return
-    if name == "map":
-        if not isinstance(value, str) or not value:
-            raise ConfigError(f"setting 'map' must be a preset name or a yaml path, got {value!r}")
-        return
-    if name == "start_poses":
-        if not isinstance(value, (tuple, list)):
-            raise ConfigError(
-                f"setting 'start_poses' must be a sequence of (x, y, yaw) poses "
-                f"[m, m, rad], got {value!r}"
-            )
-        for i, pose in enumerate(value):
-            if (
-                not isinstance(pose, (tuple, list))
-                or len(pose) != 3
-                or not all(_is_finite_number(v) for v in pose)
-            ):
-                raise ConfigError(
-                    f"start_poses[{i}] must be (x, y, yaw) of finite numbers, got {_short(pose)}"
-                )
-        return
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"setting {name!r} must be True or False, got {_short(value)}")
-        return
-    if meta["inf_ok"] and _is_number(value) and value == math.inf:
-        return  # +inf: allowed beyond the finite range (the message below says so)
-    values = value if isinstance(default, tuple) else (value,)
-    if isinstance(default, tuple) and (
-        not isinstance(values, (tuple, list)) or len(values) != len(default)
-    ):
-        raise ConfigError(f"setting {name!r} needs {len(default)} values, got {value!r}")
-    wants_int = (isinstance(default, int) and not isinstance(default, bool)) or name == "map_seed"
-    for v in values:
-        if wants_int and not (isinstance(v, int) and not isinstance(v, bool)):
-            raise ConfigError(f"setting {name!r} must be an integer, got {v!r}")
-        # An integer setting takes any int; a real one a number that is finite as a float
-        # (an int beyond the float range would overflow in the simulation's arithmetic).
-        if not wants_int and not _is_finite_number(v):
-            kind = "a finite number or inf" if meta["inf_ok"] else "a finite number"
-            raise ConfigError(f"setting {name!r} must be {kind}, got {_short(v)}")
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise ConfigError(
-                f"setting {name!r} is {_short(v)}; allowed range: "
-                f"[{lo}, {'inf' if hi is None else hi}]"
-                + (" or inf" if meta["inf_ok"] and hi is not None else "")
-            )
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _is_finite_number(v: Any) -> bool:
-    """A number (not a bool) that is finite as a float."""
-    if not _is_number(v):
-        return False
-    try:
-        return math.isfinite(float(v))
-    except OverflowError:  # an int beyond the float range
-        return False
-
-
-def _short(v: Any, limit: int = 60) -> str:
-    """``repr(v)``, shortened in the middle beyond ``limit`` characters (a 400-digit int)."""
-    text = repr(v)
-    return text if len(text) <= limit else f"{text[: limit // 2]}...{text[-limit // 4 :]}"
-
-
-def _plain(value: Any, default: Any) -> Any:
-    """A setting's value with NumPy scalars and arrays made plain Python numbers and tuples,
-    so a value from a NumPy sweep (``np.int64(3)``, ``np.arange(...)``) is checked and stored
-    like the Python one, and a path (``os.PathLike``) a ``str``; anything else is returned as
-    given, to be checked."""
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    if isinstance(value, (np.bool_, np.integer, np.floating)):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, (list, tuple)) and (isinstance(default, tuple) or default is None):
-        # Sequences are stored as tuples (start_poses as a tuple of tuples), so a config hashes.
-        return tuple(_plain(v, ()) for v in value)
-    return value
