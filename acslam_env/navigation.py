@@ -130,13 +130,7 @@ class Navigator:
                     np.full((len(goals_rc), 2), -1),
                 )
         if self.coarse_factor is not None and len(goals_rc) >= 2:
-            cost = planning.escape_start(
-                cost,
-                cells,
-                start,
-                self.inflation_m / lmap.resolution_m + 1.0,
-                1.0 + PLAN_CLEARANCE_COST,
-            )
+            cost = self._escape_start(cost, cells, start, lmap.resolution_m)
             return self._coarse_plan(cost, offset, start, goals_rc, lmap.resolution_m)
         key = (lmap.version, box, offset, cost.shape, start)
         cached = robot.search_cache
@@ -145,13 +139,7 @@ class Navigator:
                 cached[1], goals_rc, lmap.resolution_m, self.goal_radius_cells
             )
             return Plan(offset, start, parent, lengths, reached)
-        cost = planning.escape_start(
-            cost,
-            cells,
-            start,
-            self.inflation_m / lmap.resolution_m + 1.0,
-            1.0 + PLAN_CLEARANCE_COST,
-        )
+        cost = self._escape_start(cost, cells, start, lmap.resolution_m)
         if len(goals_rc) >= 2 and cached is not None and cached[0] == key:
             # The robot asks again from where it stood on the same map (it waits for the
             # server): search the whole map once, and read the next answers from that search.
@@ -168,6 +156,15 @@ class Navigator:
         if len(goals_rc) >= 2:
             robot.search_cache = (key, None)
         return Plan(offset, start, parent, lengths, reached)
+
+    def _escape_start(
+        self, cost: np.ndarray, cells: np.ndarray, start: tuple[int, int], resolution_m: float
+    ) -> np.ndarray:
+        """``planning.escape_start`` with this navigator's inflation radius: a way out of the
+        inflation for a robot whose map puts it there, at the clearance cost per cell."""
+        return planning.escape_start(
+            cost, cells, start, self.inflation_m / resolution_m + 1.0, 1.0 + PLAN_CLEARANCE_COST
+        )
 
     def _coarse_plan(
         self,

@@ -79,6 +79,17 @@ class Problem:
         """χ² of ``poses`` under this problem's edges (our error, ``PoseGraph.chi2``)."""
         return chi2_of(edge_errors(poses, self.edge_i, self.edge_j, self.edge_z), self.edge_info)
 
+    def graph_before(self) -> PoseGraph:
+        """A new ``PoseGraph``: the graph as it stood before the call (``before``, the edges)."""
+        graph = PoseGraph()
+        for pose in self.before:
+            graph.add_node(pose)
+        for i, j, z, info in zip(
+            self.edge_i, self.edge_j, self.edge_z, self.edge_info, strict=True
+        ):
+            graph.add_edge(int(i), int(j), z, info)
+        return graph
+
 
 @contextlib.contextmanager
 def recording_optimize() -> Iterator[list[Problem]]:
@@ -270,18 +281,6 @@ _MEASURED_SOLVERS = {
 }
 
 
-def _rebuilt(problem: Problem) -> PoseGraph:
-    """The graph of ``problem`` as it stood before its call."""
-    graph = PoseGraph()
-    for pose in problem.before:
-        graph.add_node(pose)
-    for i, j, z, info in zip(
-        problem.edge_i, problem.edge_j, problem.edge_z, problem.edge_info, strict=True
-    ):
-        graph.add_edge(int(i), int(j), z, info)
-    return graph
-
-
 def compare_solvers(
     problems: list[Problem], solvers: tuple[str, ...] | None = None
 ) -> dict[str, dict[str, np.ndarray]]:
@@ -302,7 +301,7 @@ def compare_solvers(
             for name in dict.fromkeys(("superlu", *solvers)):  # superlu first: the reference
                 runs = []
                 for _ in range(2):
-                    graph = _rebuilt(p)
+                    graph = p.graph_before()
                     start = time.perf_counter()
                     graph.optimize(tolerance=p.tolerance, solver=name)
                     runs.append((time.perf_counter() - start, graph.chi2(), graph.poses.copy()))

@@ -22,6 +22,7 @@ from acslam_env.slam.occupancy import FREE_BELOW, OCC_ABOVE
 from acslam_env.world import OccupancyGrid, cell_to_world
 from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN
 from acslam_env.world.map_loader import save_map
+from known_map import give_map, map_cells_world_xy
 
 # ------------------------------------------------------------------- (d) the settings
 
@@ -69,24 +70,15 @@ def corridor_env(tmp_path, free_to_x_m=None, **settings):
         map=str(yaml), num_robots=1, max_time_s=30.0, start_poses=[(5.0, 1.5, 0.0)], **settings
     )
     env.reset(seed=0)
-    sim = env.unwrapped.sim
-    robot = sim.robots[0]
-    lmap = robot.map
-    rows, cols = lmap.evidence.shape
-    rc = np.stack(np.mgrid[0:rows, 0:cols], axis=-1).reshape(-1, 2)
-    world = transform_points(
-        robot.world_from_local, cell_to_world(rc, lmap.resolution_m, lmap.origin_xy_m)
-    )
+    robot = env.unwrapped.sim.robots[0]
+    world = map_cells_world_xy(robot)
     inside = (world[:, 0] > 0) & (world[:, 0] < 60) & (world[:, 1] > 0) & (world[:, 1] < 3)
     wall = inside & ((world[:, 1] < 0.05) | (world[:, 1] > 2.95))
     known = inside & (world[:, 0] <= (60 if free_to_x_m is None else free_to_x_m))
-    evidence = np.zeros(rows * cols, dtype=np.int32)
+    evidence = np.zeros(len(world), dtype=np.int32)
     evidence[known] = 4 * FREE_BELOW
     evidence[known & wall] = 4 * OCC_ABOVE
-    lmap.evidence[:] = evidence.reshape(rows, cols)
-    lmap.seen_box[:] = (0, 0, rows, cols)
-    lmap.version += 1
-    robot.est_pose = np.zeros(3)  # at its start, exactly
+    give_map(robot, evidence)
     return env
 
 

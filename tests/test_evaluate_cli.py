@@ -9,6 +9,7 @@ import pytest
 from evaluate import cli
 from evaluate.jobs import build_jobs, sweep_identity
 from evaluate.store import default_out_dir
+from sweep_args import tiny_sweep_args
 
 TIME_S = 20.0
 
@@ -35,21 +36,7 @@ def test_a_default_folder_is_named_by_the_sweep():
 def test_two_sweeps_without_out_both_run(tmp_path, monkeypatch, capsys):
     """The README's own example after the Quick start: no refusal."""
     monkeypatch.chdir(tmp_path)
-    base = [
-        "--maps",
-        "small",
-        "--robots",
-        "2",
-        "--coordination",
-        "async",
-        "--methods",
-        "frontier",
-        "--seeds",
-        "1",
-        "--workers",
-        "0",
-        "--no-progress",
-    ]
+    base = tiny_sweep_args()
     assert cli.main([*base, "--time", str(TIME_S)]) == 0
     assert cli.main([*base, "--time", str(TIME_S / 2)]) == 0
     folders = sorted(p.name for p in (tmp_path / "out" / "evaluate").iterdir())
@@ -66,27 +53,7 @@ def test_two_sweeps_without_out_both_run(tmp_path, monkeypatch, capsys):
     ],
 )
 def test_failed_episodes_give_a_status_a_script_can_check(tmp_path, capsys, methods, status, said):
-    rc = cli.main(
-        [
-            "--maps",
-            "small",
-            "--robots",
-            "2",
-            "--coordination",
-            "async",
-            "--methods",
-            *methods,
-            "--seeds",
-            "1",
-            "--time",
-            str(TIME_S),
-            "--workers",
-            "0",
-            "--no-progress",
-            "--out",
-            str(tmp_path),
-        ]
-    )
+    rc = cli.main(tiny_sweep_args(methods=methods, time_s=TIME_S, out=tmp_path))
     assert rc == status
     assert said in capsys.readouterr().err
 

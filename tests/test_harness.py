@@ -24,6 +24,7 @@ from evaluate.statistics import mann_whitney, summary
 from evaluate.store import EpisodeLog, OutputError
 from evaluate.sweep import run_sweep
 from evaluate.tables import paper_coverage_table, series_at
+from sweep_args import tiny_sweep_args
 
 TIME_S = 20.0
 
@@ -186,27 +187,13 @@ def test_a_failed_write_names_the_folder_and_keeps_the_records(tmp_path, monkeyp
 def test_the_command_line_runs_a_sweep_and_the_report_rebuilds(tmp_path, capsys):
     out = tmp_path / "out"
     rc = cli.main(
-        [
-            "--maps",
-            "small",
-            str(tmp_path / "missing.yaml"),
-            "--robots",
-            "2",
-            "--coordination",
-            "async",
-            "--methods",
-            "frontier",
-            "acslam",
-            "--seeds",
-            "2",
-            "--time",
-            str(TIME_S),
-            "--workers",
-            "0",
-            "--out",
-            str(out),
-            "--no-progress",
-        ]
+        tiny_sweep_args(
+            maps=("small", str(tmp_path / "missing.yaml")),
+            methods=("frontier", "acslam"),
+            seeds=2,
+            time_s=TIME_S,
+            out=out,
+        )
     )
     assert rc == 0
     report = (out / "report.md").read_text()

@@ -10,12 +10,12 @@ import pytest
 import acslam_env
 from acslam_env.config import EnvConfig
 from acslam_env.errors import ConfigError
-from acslam_env.geometry import transform_points
 from acslam_env.slam.occupancy import FREE_BELOW, OCC_ABOVE
-from acslam_env.world import OccupancyGrid, cell_to_world, world_to_cell
+from acslam_env.world import OccupancyGrid, world_to_cell
 from acslam_env.world.grid import FREE, OCCUPIED
 from acslam_env.world.map_loader import save_map
 from evaluate.episode import Job, run_job
+from known_map import give_map, map_cells_world_xy
 
 RES_M = 0.05
 # Behind the wall at x = 2 m; behind it too; on the robot's side.
@@ -37,21 +37,12 @@ def walled_room_env(tmp_path, gap_cells: int, **settings):
     )
     env.reset(seed=0)
     robot = env.unwrapped.sim.robots[0]
-    lmap = robot.map
-    rows, cols = lmap.evidence.shape
-    rc = np.stack(np.mgrid[0:rows, 0:cols], axis=-1).reshape(-1, 2)
-    xy = transform_points(
-        robot.world_from_local, cell_to_world(rc, lmap.resolution_m, lmap.origin_xy_m)
-    )
-    truth = world_to_cell(xy, RES_M, (0.0, 0.0))
+    truth = world_to_cell(map_cells_world_xy(robot), RES_M, (0.0, 0.0))
     inside = world.contains(truth)
-    evidence = np.zeros(rows * cols, dtype=np.int32)
+    evidence = np.zeros(len(truth), dtype=np.int32)
     value = cells[truth[inside, 0], truth[inside, 1]]
     evidence[inside] = np.where(value == OCCUPIED, 4 * OCC_ABOVE, 4 * FREE_BELOW)
-    lmap.evidence[:] = evidence.reshape(rows, cols)
-    lmap.seen_box[:] = (0, 0, rows, cols)
-    lmap.version += 1
-    robot.est_pose = np.zeros(3)  # at its start, exactly
+    give_map(robot, evidence)
     return env
 
 

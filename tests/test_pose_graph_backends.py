@@ -8,17 +8,6 @@ from evaluate.pose_graph_backends import compare, compare_solvers, recording_opt
 from evaluate.slam_benchmark import synthetic_graph
 
 
-def _rebuilt(problem) -> PoseGraph:
-    graph = PoseGraph()
-    for pose in problem.before:
-        graph.add_node(pose)
-    for i, j, z, info in zip(
-        problem.edge_i, problem.edge_j, problem.edge_z, problem.edge_info, strict=True
-    ):
-        graph.add_edge(int(i), int(j), z, info)
-    return graph
-
-
 def test_a_recorded_problem_solves_again_to_the_same_poses():
     graph = synthetic_graph(nodes=400, closures=20, seed=3)
     start = graph.poses.copy()
@@ -29,7 +18,7 @@ def test_a_recorded_problem_solves_again_to_the_same_poses():
     np.testing.assert_array_equal(problem.before, start)
     np.testing.assert_array_equal(problem.after, graph.poses)
     assert problem.tolerance == 1e-5 and problem.time_s > 0
-    again = _rebuilt(problem)
+    again = problem.graph_before()
     again.optimize(tolerance=problem.tolerance)
     np.testing.assert_array_equal(again.poses, problem.after)
     # Dead reckoning is far worse than the optimum it reached.

@@ -23,6 +23,7 @@ from evaluate.report import build_report
 from evaluate.statistics import compare, mann_whitney, smallest_p, summary
 from evaluate.store import OutputError, SweepLockedError, SweepMismatchError
 from evaluate.sweep import run_sweep
+from sweep_args import tiny_sweep_args
 
 TIME_S = 20.0
 ROOT = Path(__file__).resolve().parent.parent
@@ -64,23 +65,7 @@ def table_rows(report: str, first_header: str) -> list[list[str]]:
 # --------------------------------------------------------------------- sweeps that cannot mix
 def test_a_different_sweep_is_refused_naming_what_differs_unless_appended(tmp_path, capsys):
     out = tmp_path / "out"
-    args = [
-        "--maps",
-        "small",
-        "--robots",
-        "2",
-        "--coordination",
-        "async",
-        "--methods",
-        "frontier",
-        "--seeds",
-        "1",
-        "--workers",
-        "0",
-        "--out",
-        str(out),
-        "--no-progress",
-    ]
+    args = tiny_sweep_args(out=out)
     assert cli.main([*args, "--time", "20"]) == 0
     before = (out / "episodes.jsonl").read_bytes()
     capsys.readouterr()
@@ -243,24 +228,7 @@ def killed_parent(tmp_path_factory):
             sys.executable,
             "-c",
             SLOW_PARENT,
-            "--maps",
-            "small",
-            "--robots",
-            "2",
-            "--coordination",
-            "async",
-            "--methods",
-            "frontier",
-            "test_slow",
-            "--seeds",
-            "1",
-            "--time",
-            str(TIME_S),
-            "--workers",
-            "0",
-            "--out",
-            str(out),
-            "--no-progress",
+            *tiny_sweep_args(methods=("frontier", "test_slow"), time_s=TIME_S, out=out),
         ],
         cwd=ROOT,
         env=env,
