@@ -574,6 +574,103 @@ def test_each_committed_model_loads_and_takes_a_decision(th, path):
     assert any(a != env.unwrapped.wait_action for a in actions.values())
 
 
+K128_MODEL = Path(__file__).parents[1] / "models" / "central_hand_points_ahmed2024_gae1.zip"
+
+
+@pytest.mark.parametrize("k", [32, 64])
+def test_a_k128_model_acts_on_an_env_with_another_k_and_fewer_robots(th, k):
+    """The candidate network scores the env's own table: a committed K = 128, 3-robot model
+    takes valid, masked goals for a whole episode on K = 32 and 64 with 2 robots."""
+    coordinator = policies.make("rl", path=K128_MODEL)
+    assert coordinator.metadata["settings"]["max_candidates"] == 128
+    env = acslam_env.parallel_env(
+        map="small",
+        num_robots=2,
+        coordination="async",
+        max_time_s=120.0,
+        max_candidates=k,
+        slam="perfect",
+        lidar_beams=90,
+    )
+    obs, infos = env.reset(seed=0)
+    coordinator.reset(env)
+    goals = 0
+    while env.agents:
+        actions = coordinator.act(obs, infos)
+        for agent, action in actions.items():
+            assert 0 <= action <= k and obs[agent]["action_mask"][action], (agent, action)
+        goals += sum(a != env.unwrapped.wait_action for a in actions.values())
+        obs, _, _, _, infos = env.step(actions)
+    assert goals >= 4 and infos["robot_0"]["coverage"] > 0.3
+
+
+def test_the_rows_scores_are_the_same_whether_the_table_has_32_or_128_rows(th):
+    """One state of the env with K = 32 and with K = 128 (fewer than 32 candidates: the same
+    rows, padded): the model gives the rows present the same count and goal scores, and the
+    same value."""
+    from acslam_env.wrappers.central import HandedPoints, server_vector, with_hand_keys
+
+    model = policies.rl.load_model(K128_MODEL)[0]
+    scored = []
+    for k in (32, 128):
+        env = acslam_env.parallel_env(
+            map="small",
+            num_robots=2,
+            max_candidates=k,
+            **{key: FAST[key] for key in ("slam", "lidar_beams")},
+        )
+        obs, _ = env.reset(seed=0)
+        base = env.unwrapped
+        served = served_observation(
+            obs["robot_0"], 0, 2, base.decision.candidates.xy_m, server=server_vector(base, 2)
+        )
+        reachable = served["action_mask"].copy()
+        rows = np.flatnonzero(reachable)  # all handed, each with its reward
+        reward = np.zeros(k, np.float32)
+        reward[rows] = np.linspace(1.0, 5.0, len(rows))
+        handed = np.zeros(k, np.int8)
+        handed[rows] = 1
+        phases = [
+            with_hand_keys(dict(served), reachable, None),
+            with_hand_keys(dict(served), reachable, HandedPoints(rows, reward, handed)),
+        ]
+        with th.no_grad():
+            scored.append(
+                [
+                    model.policy.scorer(
+                        {key: th.as_tensor(v[None]).float() for key, v in o.items()}
+                    )
+                    for o in phases
+                ]
+            )
+        valid = served["candidates"][:, Col.VALID] > 0.5
+    n = int(valid.sum())
+    assert 3 <= n < 32 and not valid[32:].any() and len(rows) >= 3
+    (short, long) = scored
+    assert short[1][0][0, rows].std() > 1e-4  # the goal scores differ: the test is not vacuous
+    for (logits_32, value_32), (logits_128, value_128) in zip(short, long, strict=True):
+        np.testing.assert_allclose(
+            logits_32[0, :n].numpy(), logits_128[0, :n].numpy(), rtol=1e-5, atol=1e-5
+        )
+        np.testing.assert_allclose(value_32.numpy(), value_128.numpy(), rtol=1e-5, atol=1e-5)
+    # The counts (0, 1, 2, ..., 32) of the K = 32 env are the first of the K = 128 model's.
+    allowed = short[0][0][0] > -1e7
+    assert allowed[:7].any() and not allowed[7:].any()
+
+
+def test_a_model_that_cannot_be_mapped_onto_the_env_is_a_mismatch_error(th):
+    coordinator = policies.make("rl", path=K128_MODEL)
+    for settings, words in (
+        ({"num_robots": 4}, ["num_robots", "at most 3 robots", "the env has 4"]),
+        ({"obs_map_crop_px": 16}, ["obs_map_crop_px", "trained with 0", "has 16"]),
+    ):
+        env = acslam_env.parallel_env(map="small", **{**FAST, **settings})
+        env.reset(seed=0)
+        with pytest.raises(policies.rl.ModelMismatchError) as err:
+            coordinator.reset(env)
+        assert all(w in str(err.value) for w in words), str(err.value)
+
+
 def test_cli_help_comes_from_the_settings_docstrings():
     from train.settings import Settings, field_docs, parse, parser
 
@@ -678,13 +775,17 @@ def test_smoke_train_decentralised_ppo_save_reload_evaluate_resume(tmp_path, cap
     coordinator = evaluate_one_episode(out / "model.zip", "async")
     assert coordinator.metadata["kind"] == "decentralised"
     assert coordinator.metadata["settings"]["num_robots"] == 2
-    # A model trained with K = 32 on an env with K = 16: the error names the setting.
+    # A model trained with K = 32 acts on an env with K = 16; not on more robots.
     env = acslam_env.parallel_env(map="small", max_candidates=16, **FAST)
+    obs, infos = env.reset(seed=0)
+    coordinator.reset(env)
+    for agent, action in coordinator.act(obs, infos).items():
+        assert obs[agent]["action_mask"][action]
+    env = acslam_env.parallel_env(map="small", **{**FAST, "num_robots": 3})
     env.reset(seed=0)
     with pytest.raises(policies.rl.ModelMismatchError) as err:
         coordinator.reset(env)
-    assert "max_candidates" in str(err.value) and "32" in str(err.value)
-    assert "16" in str(err.value)
+    assert "num_robots: the model was trained with at most 2 robots" in str(err.value)
     # --resume continues from the latest checkpoint to the new total.
     from train import main
 

@@ -7,11 +7,19 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
 
 import pytest
 
 from train import main
-from train.run_folder import claim, cut_logs, kept_progress
+from train.run_folder import TIMESTEP_COLUMNS, claim, cut_logs, kept_progress
+
+REPO = Path(__file__).parents[1]
 
 TINY = [
     "--map",
@@ -40,6 +48,21 @@ TINY = [
     "--env",
     "slam=perfect",
     "lidar_beams=60",
+]
+
+# TINY with frequent checkpoints and evaluations, and one env copy: rollouts of 32 timesteps
+# (16 steps x 2 robots), each logged to progress.csv at its end, and a checkpoint every 48, so
+# that the run logs past its latest checkpoint before the next.
+TINY_LOGGED = [
+    *TINY,
+    "--num-envs",
+    "1",
+    "--checkpoint-every",
+    "48",
+    "--eval-every",
+    "48",
+    "--threads",
+    "1",
 ]
 
 
@@ -126,3 +149,122 @@ def test_bc_episodes_without_minari_names_the_extra(tmp_path, capsys, monkeypatc
     assert main(["central", "--hand-points", "--bc-episodes", "1", "--out", str(out)]) == 2
     assert "pip install 'acslam-env[bc]'" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_run_killed_by_sigkill_resumes_from_its_checkpoint_as_one_run(tmp_path):
+    """A real ``python -m train`` killed (SIGKILL) after its first checkpoint, once it has
+    logged past it: the resumed run continues from that checkpoint with the saved settings,
+    and its logs read as one run (the CSVs: one header, timesteps increasing, none twice, the
+    killed run's rows up to the checkpoint kept; TensorBoard: none of the killed run's steps
+    past the checkpoint)."""
+    pytest.importorskip("sb3_contrib")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    out = tmp_path / "run"
+    first = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "train",
+            "ppo",
+            *TINY_LOGGED,
+            "--timesteps",
+            "100000",
+            "--out",
+            str(out),
+        ],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+
+    def logged_past_a_checkpoint() -> bool:
+        found = sorted((out / "checkpoints").glob("model_*.zip"))
+        progress = out / "progress.csv"
+        return (
+            bool(found)
+            and progress.is_file()
+            and any(
+                s > int(found[-1].stem.removeprefix("model_"))
+                for s in _rows(progress, "time/total_timesteps")
+            )
+        )
+
+    deadline = time.monotonic() + 120.0
+    while not logged_past_a_checkpoint():
+        if first.poll() is not None:
+            pytest.fail(f"the run ended before its first checkpoint: {first.stderr.read()}")
+        if time.monotonic() > deadline:
+            first.kill()
+            pytest.fail("no checkpoint after 120 s")
+        time.sleep(0.02)
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    first.stderr.close()
+    assert first.returncode == -signal.SIGKILL
+    latest = sorted((out / "checkpoints").glob("model_*.zip"))[-1]
+    step = int(latest.stem.removeprefix("model_"))
+    before = {
+        name: _rows(out / name, column)
+        for name, column in TIMESTEP_COLUMNS.items()
+        if (out / name).is_file()
+    }
+    assert max(before["progress.csv"]) > step  # the killed run logged past its checkpoint
+
+    total = step + 64
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "train",
+            "ppo",
+            "--resume",
+            "--timesteps",
+            str(total),
+            "--out",
+            str(out),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert f"from {latest} ({step} timesteps)" in done.stdout
+    saved = json.loads((out / "settings.json").read_text())["settings"]
+    assert (saved["checkpoint_every"], saved["num_envs"], saved["seed"]) == (48, 1, 0)
+    final = json.loads(zipfile.ZipFile(out / "model.zip").read("acslam.json"))
+    assert final["timesteps"] >= total
+    for name, column in TIMESTEP_COLUMNS.items():
+        lines = (out / name).read_text().splitlines()
+        assert sum(line == lines[0] for line in lines) == 1, name  # one header
+        steps = _rows(out / name, column)
+        assert steps == sorted(set(steps)), (name, steps)  # increasing, none twice
+        assert [s for s in steps if s <= step] == [s for s in before.get(name, []) if s <= step]
+        assert max(steps) > step, (name, steps)
+    assert max(_rows(out / "progress.csv", "time/total_timesteps")) == final["timesteps"]
+    (tb,) = (out / "tb").iterdir()
+    events = EventAccumulator(str(tb))
+    events.Reload()
+    steps = [e.step for e in events.Scalars("charts/SPS")]
+    assert steps == _rows(out / "progress.csv", "time/total_timesteps"), steps
+
+
+def test_a_model_is_saved_whole_or_not_at_all(tmp_path):
+    """A save killed midway (SIGKILL while SB3 writes the zip) leaves the model that was there,
+    and no checkpoint for --resume to find."""
+    from policies.rl import save
+    from train.callbacks import checkpoint_path, latest_checkpoint
+
+    class KilledWhileSaving:
+        def save(self, path):
+            Path(path).write_bytes(b"PK\x03\x04 half a zip")
+            raise KeyboardInterrupt  # the process ends here
+
+    (tmp_path / "model.zip").write_bytes(b"the previous model")
+    for path in (tmp_path / "model.zip", checkpoint_path(tmp_path, 48)):
+        with pytest.raises(KeyboardInterrupt):
+            save(KilledWhileSaving(), path, {})
+    assert (tmp_path / "model.zip").read_bytes() == b"the previous model"
+    assert latest_checkpoint(tmp_path) is None

@@ -18,7 +18,6 @@ import dataclasses
 import importlib.util
 import json
 import re
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
 from stable_baselines3.common.utils import LinearSchedule
+from tensorboard.compat.proto.event_pb2 import Event, SessionLog
 
 from acslam_env.errors import ConfigError
 from policies.rl import load_model, read_metadata, save
@@ -208,6 +208,10 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     if kept_rows:  # SB3's writer starts the file anew: give it back the rows to the checkpoint
         formats[1].file.write(kept_rows)
         formats[1].keys = kept_columns
+    if checkpoint is not None:  # TensorBoard hides what a killed run logged past it
+        formats[0].writer.file_writer.add_event(
+            Event(step=model.num_timesteps, session_log=SessionLog(status=SessionLog.START))
+        )
     model.set_logger(CleanRLLogger(str(tb), formats))
     formats[0].writer.add_text("hyperparameters", hyperparameter_table(settings))
     formats[0].writer.flush()
@@ -232,10 +236,9 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
         total_timesteps=remaining, callback=callbacks, reset_num_timesteps=checkpoint is None
     )
     wall = time.perf_counter() - start + wall_offset
-    path = save(
-        model, out / "model.zip", {**metadata, "timesteps": model.num_timesteps, "wall_s": wall}
-    )
-    shutil.copyfile(path, checkpoint_path(out / "checkpoints", model.num_timesteps))
+    final = {**metadata, "timesteps": model.num_timesteps, "wall_s": wall}
+    path = save(model, out / "model.zip", final)
+    save(model, checkpoint_path(out / "checkpoints", model.num_timesteps), final)
     venv.close()
     model.logger.close()  # progress.csv and the TensorBoard file
     print(f"[train] {model.num_timesteps} timesteps in {wall:.0f} s; model: {path}")

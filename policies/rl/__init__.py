@@ -2,7 +2,7 @@
 
     coordinator = policies.make("rl", path="runs/ppo/model.zip")   # PPO or MaskablePPO, detected
     coordinator = policies.make("rl", path="runs/mappo")           # a train.marl output folder
-    coordinator.reset(env)            # checks the model's spaces against this env
+    coordinator.reset(env)            # checks the model against this env (any K)
     actions = coordinator.act(obs, infos)
 
 =================  ============================================================================
@@ -18,11 +18,12 @@ module             holds
 =================  ============================================================================
 
 Errors: a missing file is a ``ModelFileNotFoundError`` naming the path; a file that is not a
-model of this kind is a ``ModelFileError`` saying why; a model whose spaces do not fit the env
-is a ``ModelMismatchError`` at ``reset(env)``. Loading needs the ``rl`` extra (``pip install
-'acslam-env[rl]'``; a TorchRL model needs only its torch, which the ``marl`` extra brings too);
-importing ``policies`` (or ``policies.rl``) does not import torch: ``network`` and
-``torchrl_actor`` are imported only when a model is built or loaded.
+model of this kind is a ``ModelFileError`` saying why; a model that cannot run on the env (more
+robots than it trained with, other observation keys; another K only for a network over the
+flattened observation) is a ``ModelMismatchError`` at ``reset(env)``. Loading needs the ``rl``
+extra (``pip install 'acslam-env[rl]'``; a TorchRL model needs only its torch, which the ``marl``
+extra brings too); importing ``policies`` (or ``policies.rl``) does not import torch:
+``network`` and ``torchrl_actor`` are imported only when a model is built or loaded.
 """
 
 from __future__ import annotations

@@ -17,13 +17,21 @@ Three kinds of model, as the training commands make them:
   centralised critic is not needed to act), rebuilt with torch alone
   (``policies.rl.torchrl_actor`` says why), so neither torchrl nor the checkout's ``train`` is
   needed. The number of robots may differ from training's; K and the observation size may
-  not.
+  not (the actor is an MLP over the flattened observation).
 
 Acts deterministically (the most probable action) unless ``deterministic=False``, when it
 samples with its own seeded generator (torch's, seeded from ``seed`` at every ``reset``).
-A model whose spaces do not fit the env (another ``max_candidates``, a map crop it did not
-see, ...) is a ``ModelMismatchError`` at ``reset(env)`` naming the setting, the model's value
-and the env's.
+
+**Another K, fewer robots.** The candidate network of ``train ppo`` / ``train central``
+(``policies.rl.network``) scores each row of the table with the same weights, so it runs on
+the env's own table whatever its ``max_candidates``: a model trained with K = 128 acts on an
+env with K = 32 (its scores of the rows present are the same either way; with ``hand_points``
+it chooses among the counts up to the env's K), and on any robot count up to the largest it
+trained with (the ``settings`` of its ``acslam.json``). What cannot be mapped is a
+``ModelMismatchError`` at ``reset(env)`` naming the setting, the model's value and the env's,
+and why: more robots than trained with, a map crop it did not see, another set of observation
+keys or feature columns; for a network over the flattened observation (a TorchRL actor, an
+SB3 model with another policy) also another K.
 """
 
 from __future__ import annotations
@@ -52,7 +60,11 @@ from policies.rl.model_file import EXTRA_HINT, is_torchrl_output, load_model, re
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["RLCoordinator"]
+__all__ = ["ROW_KEYS", "RLCoordinator"]
+
+ROW_KEYS = frozenset({"candidates", "action_mask", "handed", "reward"})
+"""Observation keys whose first axis is the candidate table's rows (K; K + 1 for the
+decentralised ``action_mask``, WAIT last)."""
 
 
 class RLCoordinator(Coordinator):
@@ -198,6 +210,16 @@ class RLCoordinator(Coordinator):
                 pending.append(np.asarray(xy[action], dtype=np.float64))
         return goals
 
+    @property
+    def scores_rows(self) -> bool:
+        """Whether the model is the candidate network (``policies.rl.network``): one score per
+        candidate row, so it runs on a table of any K."""
+        if self.torchrl:
+            return False
+        from policies.rl.network import CandidatePolicy, MaskableCandidatePolicy
+
+        return isinstance(self.model.policy, (CandidatePolicy, MaskableCandidatePolicy))
+
     def _actions(self, batch: dict[str, np.ndarray]) -> np.ndarray:
         """Actions (B,) of the model for a batch of observations (the env's Dict layout; for
         a TorchRL actor ``FlatLayout``'s), masks applied: the most probable, or sampled."""
@@ -208,9 +230,17 @@ class RLCoordinator(Coordinator):
         else:
             policy = self.model.policy
             policy.set_training_mode(False)
-            tensors, _ = policy.obs_to_tensor(batch)
             with torch.no_grad():
-                probs = policy.get_distribution(tensors).distribution.probs
+                if self.scores_rows:  # the env's own table, whatever its K
+                    probs = policy.probabilities(
+                        {
+                            key: torch.as_tensor(value, device=policy.device)
+                            for key, value in batch.items()
+                        }
+                    )
+                else:
+                    tensors, _ = policy.obs_to_tensor(batch)
+                    probs = policy.get_distribution(tensors).distribution.probs
         if self.deterministic:
             actions = probs.argmax(dim=-1)
         else:
@@ -219,7 +249,9 @@ class RLCoordinator(Coordinator):
 
     # ----------------------------------------------------------------------- checks
     def _check_spaces(self) -> None:
-        """Raise ModelMismatchError unless the model's spaces are this env's."""
+        """Raise ModelMismatchError unless the model runs on this env: the same spaces, or for
+        the candidate network the same spaces but for the number of table rows K, and at
+        most the robots it trained with."""
         env = self.env
         cfg = env.config
         if self.central:
@@ -231,13 +263,15 @@ class RLCoordinator(Coordinator):
             expected = env.observation_space(env.possible_agents[0])
             actions = cfg.max_candidates + 1
         model_obs, model_act = self.model.observation_space, self.model.action_space
+        any_k = self.scores_rows
         problems = []
         trained = self.metadata.get("settings", {})
         model_k = _rows(model_obs, "candidates")
-        if model_k is not None and model_k != cfg.max_candidates:
+        if model_k is not None and model_k != cfg.max_candidates and not any_k:
             problems.append(
                 f"max_candidates: the model was trained with {model_k}, the env has "
-                f"{cfg.max_candidates}"
+                f"{cfg.max_candidates} (its network takes the observation whole, "
+                "so its size fixes K)"
             )
         model_map = _rows(model_obs, "map", axis=1) or 0
         if model_map != cfg.obs_map_crop_px:
@@ -245,7 +279,21 @@ class RLCoordinator(Coordinator):
                 f"obs_map_crop_px: the model was trained with {model_map}, the env "
                 f"has {cfg.obs_map_crop_px}"
             )
-        if not problems and (
+        robots = trained.get("num_robots")
+        if any_k and robots is not None and cfg.num_robots > robots:
+            problems.append(
+                f"num_robots: the model was trained with at most {robots} robots, "
+                f"the env has {cfg.num_robots} (a scene it never saw)"
+            )
+        if any_k and self.hand_points and len(hand_counts(cfg.max_candidates)) > cfg.max_candidates:
+            problems.append(
+                f"max_candidates: the model hands points to the server, which "
+                f"needs K >= 3 actions for its counts; the env has "
+                f"{cfg.max_candidates}"
+            )
+        if not problems and any_k:
+            problems += _row_space_differences(model_obs, model_act, expected, actions)
+        elif not problems and (
             getattr(model_act, "n", None) != actions or not _same_dict_space(model_obs, expected)
         ):
             problems.append(
@@ -312,6 +360,36 @@ def _rows(space: Any, key: str, axis: int = 0) -> int | None:
     if not spaces_ or key not in spaces_:
         return None
     return int(spaces_[key].shape[axis])
+
+
+def _row_space_differences(
+    model_obs: Any, model_act: Any, expected: Any, actions: int
+) -> list[str]:
+    """What differs between the candidate network's spaces and the env's, the number of
+    table rows K aside (the first axis of ``ROW_KEYS``, and the action count but for WAIT)."""
+    sm, se = getattr(model_obs, "spaces", {}), expected.spaces
+    problems = []
+    if set(sm) != set(se):
+        problems.append(
+            f"observation keys: the model takes {sorted(sm)}, the env gives {sorted(se)}"
+        )
+    for key in sorted(set(sm) & set(se)):
+        shape_m, shape_e = sm[key].shape, se[key].shape
+        if key in ROW_KEYS:
+            shape_m, shape_e = shape_m[1:], shape_e[1:]
+        if shape_m != shape_e or sm[key].dtype != se[key].dtype:
+            problems.append(
+                f"observation {key!r}: the model takes {sm[key].dtype} "
+                f"{sm[key].shape}, the env gives {se[key].dtype} {se[key].shape} "
+                "(another set of features)"
+            )
+    model_k, env_k = sm["candidates"].shape[0], se["candidates"].shape[0]
+    if getattr(model_act, "n", None) is None or model_act.n - model_k != actions - env_k:
+        problems.append(
+            f"actions: the model has {model_act} over K = {model_k} rows, the env "
+            f"Discrete({actions}) over K = {env_k} (WAIT differs)"
+        )
+    return problems
 
 
 def _same_dict_space(a: Any, b: Any) -> bool:

@@ -59,16 +59,21 @@ NETWORK_CLASSES = {"PPO": "CandidatePolicy", "MaskablePPO": "MaskableCandidatePo
 
 def save(model: Any, path: str | os.PathLike, metadata: Mapping[str, Any]) -> Path:
     """Save ``model`` (PPO or MaskablePPO) to ``path`` (``.zip`` added when missing) with
-    ``metadata`` (JSON-serialisable: kind, settings, maps, ...) as ``acslam.json``."""
+    ``metadata`` (JSON-serialisable: kind, settings, maps, ...) as ``acslam.json``.
+
+    Written whole or not at all: into ``.NAME.partial.zip`` beside it, then renamed, so that a
+    run killed while saving (SIGKILL) leaves no torn model for ``--resume`` to load."""
     path = Path(path)
     if path.suffix != ".zip":
         path = path.with_name(path.name + ".zip")
-    model.save(path)
+    partial = path.with_name(f".{path.stem}.partial.zip")
+    model.save(partial)
     algorithm = type(model).__name__
     kind = "central" if algorithm == "MaskablePPO" else "decentralised"
     record = {"format": FORMAT, "algorithm": algorithm, "kind": kind, **dict(metadata)}
-    with zipfile.ZipFile(path, "a") as archive:
+    with zipfile.ZipFile(partial, "a") as archive:
         archive.writestr(METADATA_NAME, json.dumps(record, indent=2, default=str))
+    os.replace(partial, path)
     return path
 
 

@@ -15,8 +15,12 @@ with a set-level context:
    allowed actions only.
 
 Permuting the candidate rows permutes the probabilities the same way, and no weight depends on
-K, so the same network scores any number of candidates on any map (the spaces of a trained model
-still fix K: see ``policies.rl.coordinator``).
+K, so the same network scores any number of candidates on any map: rows with no candidate (VALID
+0) enter nothing, so the scores of a table's rows are the same whether it is padded to K = 32 or
+to 128, and a model trained with one K acts on an env with another (``probabilities``, which
+``policies.rl.coordinator`` calls; SB3's own entry points keep the training K). The phase-0 head
+of ``hand_points`` scores the counts ``HAND_COUNTS`` (0, 1, 2, 4, ...) by value, so a smaller
+K offers a prefix of them.
 
 Candidate features f_i (16), all 0 on empty rows: valid; unit direction (dx, dy) / d and
 log(1 + d), d the straight-line distance [m] in the robot's heading frame; reachable, log(1 +
@@ -277,10 +281,11 @@ class CandidateScorer(nn.Module):
         logits = scores.squeeze(-1)  # (B, K)
         if self.wait_head is not None:
             logits = th.cat([logits, self.wait_head(context)], dim=-1)  # (B, K + 1)
-        if self.hand_head is not None:  # phase 0 scores the counts
+        if self.hand_head is not None:  # phase 0 scores the counts (those up to K apply)
             counts = th.full_like(logits, MASKED_LOGIT)
-            counts[:, : self.hand_counts] = self.hand_head(context)
-            logits = th.where(obs["phase"] > 0.5, logits, counts)
+            known = min(self.hand_counts, k)
+            counts[:, :known] = self.hand_head(context)[:, :known]
+            logits = th.where(obs["phase"] > 0.5, logits, counts)  # a hand model has a phase
         permitted = mask[:, : logits.shape[1]] > 0.5
         # A row with nothing allowed (only a terminal observation can have one) stays
         # unmasked: uniform-ish rather than NaN.
@@ -361,6 +366,12 @@ class _CandidateMixin(BasePolicy):
             obs, self.observation_space, normalize_images=self.normalize_images
         )
         return self.scorer(prepared)
+
+    def probabilities(self, obs: dict[str, th.Tensor]) -> th.Tensor:
+        """(B, A) action probabilities (the observation's mask applied) for a batch of
+        observation tensors with a table of any K, A = K (+ 1 for WAIT): the scorer's, past
+        SB3's checks and distributions, which are sized for the training K."""
+        return th.distributions.Categorical(logits=self._scores(obs)[0]).probs
 
     def _constructor_extras(self, data: dict[str, Any]) -> dict[str, Any]:
         data.update(hidden=self.hidden)
