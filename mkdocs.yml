@@ -58,6 +58,7 @@ nav:
   - Results:
       - The paper's protocol: results/paper-protocol.md
       - RL coordinators: results/rl-coordinators.md
+      - Speed: results/speed.md
       - "Report: paper, ahmed2024": results/paper_ahmed2024/report.md
       - "Report: paper, default": results/paper_default/report.md
       - "Report: RL hand points, ahmed2024": results/rl_hand_points_ahmed2024/report.md
