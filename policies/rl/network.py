@@ -342,6 +342,18 @@ class _CandidateMixin(BasePolicy):
     observation_space: spaces.Dict
     hidden: int
 
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Discrete,
+        lr_schedule,
+        hidden: int = 64,
+        **kwargs: Any,
+    ) -> None:
+        self.hidden = int(hidden)  # before SB3's constructor, which calls _build
+        kwargs.setdefault("features_extractor_class", _PassThrough)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
     def _build(self, lr_schedule) -> None:  # replaces SB3's mlp_extractor / action_net
         has_wait = _check_spaces(self.observation_space, self.action_space)
         keys = self.observation_space.spaces
@@ -390,18 +402,6 @@ class CandidatePolicy(_CandidateMixin, ActorCriticPolicy):
             ``optimizer_kwargs``, ``normalize_images``); the MLP ones are not used.
     """
 
-    def __init__(
-        self,
-        observation_space: spaces.Dict,
-        action_space: spaces.Discrete,
-        lr_schedule,
-        hidden: int = 64,
-        **kwargs: Any,
-    ) -> None:
-        self.hidden = int(hidden)
-        kwargs.setdefault("features_extractor_class", _PassThrough)
-        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
-
     def _distribution(self, logits: th.Tensor) -> Distribution:
         return self.action_dist.proba_distribution(action_logits=logits)
 
@@ -429,18 +429,6 @@ class CandidatePolicy(_CandidateMixin, ActorCriticPolicy):
 class MaskableCandidatePolicy(_CandidateMixin, MaskableActorCriticPolicy):
     """The candidate-scoring policy for sb3-contrib's ``MaskablePPO``; arguments as
     ``CandidatePolicy``. The env's ``action_masks`` are applied on top of the observation's."""
-
-    def __init__(
-        self,
-        observation_space: spaces.Dict,
-        action_space: spaces.Discrete,
-        lr_schedule,
-        hidden: int = 64,
-        **kwargs: Any,
-    ) -> None:
-        self.hidden = int(hidden)
-        kwargs.setdefault("features_extractor_class", _PassThrough)
-        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
     def _distribution(
         self, logits: th.Tensor, action_masks: np.ndarray | th.Tensor | None
