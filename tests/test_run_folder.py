@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import shlex
 import signal
 import subprocess
 import sys
@@ -21,34 +22,11 @@ from train.run_folder import TIMESTEP_COLUMNS, claim, cut_logs, kept_progress
 
 REPO = Path(__file__).parents[1]
 
-TINY = [
-    "--map",
-    "small",
-    "--robots",
-    "2",
-    "--timesteps",
-    "64",
-    "--n-steps",
-    "16",
-    "--batch-size",
-    "32",
-    "--n-epochs",
-    "1",
-    "--max-time-s",
-    "20",
-    "--max-candidates",
-    "8",
-    "--eval-every",
-    "0",
-    "--eval-episodes",
-    "1",
-    "--eval-maps",
-    "small",
-    "--eval-baselines",
-    "--env",
-    "slam=perfect",
-    "lidar_beams=60",
-]
+TINY = shlex.split(
+    "--map small --robots 2 --timesteps 64 --n-steps 16 --batch-size 32 --n-epochs 1 "
+    "--max-time-s 20 --max-candidates 8 --eval-every 0 --eval-episodes 1 --eval-maps "
+    "small --eval-baselines --env slam=perfect lidar_beams=60"
+)
 
 # TINY with frequent checkpoints and evaluations, and one env copy: rollouts of 32 timesteps
 # (16 steps x 2 robots), each logged to progress.csv at its end, and a checkpoint every 48, so

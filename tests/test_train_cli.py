@@ -4,6 +4,7 @@ exit status 2 (as ``python -m evaluate``), and the timesteps PPO really runs."""
 from __future__ import annotations
 
 import csv
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -162,39 +163,12 @@ def test_a_curriculum_run_draws_its_first_episodes_at_level_zero(tmp_path):
     out = tmp_path / "curriculum"
     main(
         [
-            "central",
-            "--map",
-            "small:random@300",
-            "small",
-            "--robots",
-            "3",
-            "2",
-            "--curriculum-fraction",
-            "1",
-            "--timesteps",
-            "64",
-            "--n-steps",
-            "32",
-            "--batch-size",
-            "32",
-            "--n-epochs",
-            "1",
-            "--max-time-s",
-            "30",
-            "--max-candidates",
-            "8",
-            "--eval-every",
-            "0",
-            "--eval-episodes",
-            "1",
-            "--eval-maps",
-            "small",
-            "--eval-baselines",
-            "--env",
-            "slam=perfect",
-            "lidar_beams=60",
-            "--seed",
-            "0",
+            *shlex.split(
+                "central --map small:random@300 small --robots 3 2 --curriculum-fraction 1 "
+                "--timesteps 64 --n-steps 32 --batch-size 32 --n-epochs 1 --max-time-s 30 "
+                "--max-candidates 8 --eval-every 0 --eval-episodes 1 --eval-maps small "
+                "--eval-baselines --env slam=perfect lidar_beams=60 --seed 0"
+            ),
             "--out",
             str(out),
         ]
