@@ -18,8 +18,9 @@ and what broke):
 - coverage lies in [0, 1] and never falls by more than ``coverage_drop_tolerance`` in one step
   (default ``COVERAGE_DROP_TOLERANCE``, 2 %: coverage is not monotonic, since a scan from a
   drifted pose, a noisy beam end, a loop closure that moves scans, or the merge's resampling can
-  turn a mapped free cell unknown or occupied; on the shipped maps such dips stay below 0.2 % a
-  step, so a larger fall means a lost map, not a moved scan); the simulated time increases at
+  turn a mapped free cell unknown or occupied; in full 1200 s ``frontier`` episodes (seed 0) on
+  the four shipped maps the largest dip was 0.21 percentage points in a step (aws_hospital), so a
+  fall of 2 % means a lost map, not a moved scan); the simulated time increases at
   every step and never passes ``max_time_s`` by a tick; the episode ends (terminated or
   truncated, the same for every agent) no later than ``max_time_s``, and within
   ``max_time_s / dt_s`` steps;
