@@ -185,7 +185,7 @@ class EnvConfig:
         0.005, "noise (std) of a loop closure's measured rotation", "rad", lo=1e-7, hi=1.0
     )
     pose_graph_solver: str = setting(
-        "superlu",
+        "ldlt",
         "linear solver of the pose graph's Levenberg-Marquardt steps "
         "(acslam_env.slam.linear_solvers): superlu (SciPy's SuperLU, ordered and factorised "
         "afresh at every step) or ldlt (a compiled sparse LDLᵀ, its ordering and "
@@ -220,13 +220,14 @@ class EnvConfig:
         optional=True,
     )
     planner_resolution_m: float | None = setting(
-        None,
+        0.2,
         "cell side of the coarse grid on which a robot's planner ranks its candidates "
         "(the cost map max-pooled onto it: a coarse cell is passable when any of its cells is, "
         "at the cost of its dearest passable one); only the assigned goal's path is then "
         "planned at the map's resolution (an A* search), and a goal that search cannot reach "
-        "is aborted as unreachable; a multiple of the map's resolution, e.g. 0.1 or 0.2 on a "
-        "0.05 m map; None: rank at the map's resolution",
+        "is aborted as unreachable; the coarse side is the largest whole multiple of the map's "
+        "resolution not above this (at least one cell: 0.2 m on a 0.05 m map, 0.18 m on a "
+        "0.03 m one); None: rank at the map's resolution",
         "m",
         lo=0.001,
         hi=10.0,

@@ -29,13 +29,13 @@ the edge of the known space is a free cell.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from acslam_env import planning
 from acslam_env.config import EnvConfig
-from acslam_env.errors import ConfigError
 from acslam_env.geometry import inverse, transform_points
 from acslam_env.robot import Robot
 from acslam_env.slam.occupancy import OCC_ABOVE
@@ -360,18 +360,12 @@ class Navigator:
 
 def _coarse_factor(planner_resolution_m: float | None, resolution_m: float) -> int | None:
     """Fine cells per coarse cell side for ``planner_resolution_m`` on a map of
-    ``resolution_m``; None when it is None. A ConfigError unless it is a whole multiple."""
+    ``resolution_m``: the most whole cells whose side is not above it, at least one; None when
+    it is None."""
     if planner_resolution_m is None:
         return None
-    ratio = planner_resolution_m / resolution_m
-    factor = round(ratio)
-    if factor < 1 or abs(ratio - factor) > 1e-6 * max(1.0, ratio):
-        raise ConfigError(
-            f"setting 'planner_resolution_m' is {planner_resolution_m} m; it must be a whole "
-            f"multiple (1, 2, 3, ...) of the map's resolution, {resolution_m} m (e.g. "
-            f"{2 * resolution_m:g} or {4 * resolution_m:g})"
-        )
-    return factor
+    # The tolerance keeps 0.2 / 0.05 at 4 whatever the float rounding of the quotient.
+    return max(1, math.floor(planner_resolution_m / resolution_m + 1e-6))
 
 
 def _cell(rc: np.ndarray) -> tuple[int, int]:

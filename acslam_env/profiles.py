@@ -88,6 +88,12 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "acslam_env default: the hallucinated chain alone, no closures",
         ),
         "keyframe_edges": ("odometry", "acslam_env default: dead reckoning between keyframes"),
+        "planner_resolution_m": (
+            0.2,
+            "acslam_env default: candidates ranked on a 0.2 m grid, the assigned goal's path "
+            "planned at the map's resolution (docs/results/speed.md: 1.75x faster on Willow "
+            "Garage)",
+        ),
     },
     "ahmed2024": {
         "server_time_per_request_s": (
@@ -219,6 +225,12 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "(sequential scan matcher), so a keyframe edge is a scan match, not dead reckoning "
             "(acslam_env.slam.scan_matching: Open Karto's fine search steps, 0.01 m and 0.2°, "
             "from its Mapper.cpp defaults)",
+        ),
+        "planner_resolution_m": (
+            None,
+            f"{_REF}, Server and timing: the controller calls navfn make_plan for every "
+            "point on the full-resolution global costmap, and move_base plans its goal on the "
+            "same costmap: every path at the map's resolution",
         ),
     },
 }

@@ -61,7 +61,8 @@ def test_the_settings_and_their_ranges():
 def corridor_env(tmp_path, free_to_x_m=None, **settings):
     """One robot at (5, 1.5) heading east in a 60 m x 3 m corridor, its map made to know the
     corridor (free inside, walls at its sides) up to x = ``free_to_x_m`` (all of it: None),
-    unknown beyond."""
+    unknown beyond. The planner at the map's resolution, as navfn (the lengths are exact)."""
+    settings = {"planner_resolution_m": None, **settings}
     cells = np.full((64, 1204), UNKNOWN, dtype=np.int8)  # outside the building: unknown
     cells[2:-2, 2:-2] = OCCUPIED
     cells[3:-3, 3:-3] = FREE

@@ -159,7 +159,7 @@ def test_the_pose_graph_solver_setting_reaches_the_optimiser():
         EnvConfig.__dataclass_fields__["pose_graph_solver"].metadata["choices"]
         == POSE_GRAPH_SOLVERS
     )
-    assert EnvConfig().pose_graph_solver == "superlu"
+    assert EnvConfig().pose_graph_solver == "ldlt"
     poses = {}
     for solver in POSE_GRAPH_SOLVERS:
         spec = SlamSpec.from_config(EnvConfig(pose_graph_solver=solver))

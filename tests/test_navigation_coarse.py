@@ -12,7 +12,7 @@ from acslam_env.config import EnvConfig
 from acslam_env.errors import ConfigError
 from acslam_env.slam.occupancy import FREE_BELOW, OCC_ABOVE
 from acslam_env.world import OccupancyGrid, world_to_cell
-from acslam_env.world.grid import FREE, OCCUPIED
+from acslam_env.world.grid import FREE, OCCUPIED, UNKNOWN
 from acslam_env.world.map_loader import save_map
 from evaluate.episode import Job, run_job
 from known_map import give_map, map_cells_world_xy
@@ -48,7 +48,7 @@ def walled_room_env(tmp_path, gap_cells: int, **settings):
 
 def test_the_coarse_ranking_and_the_assigned_goals_fine_path(tmp_path):
     # A 13-cell (0.65 m) door: open at both resolutions.
-    fine_env = walled_room_env(tmp_path, 13)
+    fine_env = walled_room_env(tmp_path, 13, planner_resolution_m=None)
     coarse_env = walled_room_env(tmp_path, 13, planner_resolution_m=0.2)
     fine_sim, coarse_sim = fine_env.unwrapped.sim, coarse_env.unwrapped.sim
     fine_plan = fine_sim.navigator.plan(fine_sim.robots[0], GOALS_XY_M)
@@ -81,7 +81,7 @@ def test_the_coarse_ranking_and_the_assigned_goals_fine_path(tmp_path):
 def test_a_goal_the_fine_search_cannot_reach_is_aborted_as_unreachable(tmp_path):
     # A 9-cell (0.45 m) gap: after the 0.25 m inflation no cell of the wall's column is
     # passable, but passable cells lie on both sides of it within 8-adjacent 0.2 m blocks.
-    fine_env = walled_room_env(tmp_path, 9)
+    fine_env = walled_room_env(tmp_path, 9, planner_resolution_m=None)
     fine_sim = fine_env.unwrapped.sim
     lengths = fine_sim.navigator.plan(fine_sim.robots[0], GOALS_XY_M).lengths_m
     assert np.isinf(lengths[:2]).all() and np.isfinite(lengths[2])
@@ -108,17 +108,27 @@ def test_a_goal_the_fine_search_cannot_reach_is_aborted_as_unreachable(tmp_path)
     assert len(robot.waypoints) > 0
 
 
-def test_planner_resolution_must_be_a_multiple_of_the_maps():
-    assert EnvConfig.from_kwargs().planner_resolution_m is None
+def test_the_coarse_side_is_the_most_whole_cells_not_above_the_setting(tmp_path):
+    # On by default (0.2 m), off in ahmed2024 (navfn plans at full resolution).
+    assert EnvConfig.from_kwargs().planner_resolution_m == 0.2
+    assert EnvConfig.from_kwargs(profile="ahmed2024").planner_resolution_m is None
     with pytest.raises(ConfigError, match="planner_resolution_m"):
         EnvConfig.from_kwargs(planner_resolution_m=-0.2)
-    for ok in (0.05, 0.1, 0.2):
-        env = acslam_env.parallel_env(map="small", num_robots=1, planner_resolution_m=ok)
-        assert env.unwrapped.sim.navigator.coarse_factor == round(ok / 0.05)
-    assert acslam_env.parallel_env(map="small").unwrapped.sim.navigator.coarse_factor is None
-    for bad in (0.03, 0.07, 0.125):
-        with pytest.raises(ConfigError, match=r"multiple .* 0\.05 m"):
-            acslam_env.parallel_env(map="small", num_robots=1, planner_resolution_m=bad)
+    # On the 0.05 m "small" map: 0.2 / 0.05 = 4 cells; 0.07 -> 1 (0.05 <= 0.07 < 0.1);
+    # 0.125 -> 2; 0.03, below one cell -> 1.
+    for setting, cells in ((0.05, 1), (0.1, 2), (0.2, 4), (0.07, 1), (0.125, 2), (0.03, 1)):
+        env = acslam_env.parallel_env(map="small", num_robots=1, planner_resolution_m=setting)
+        assert env.unwrapped.sim.navigator.coarse_factor == cells, setting
+    assert acslam_env.parallel_env(map="small").unwrapped.sim.navigator.coarse_factor == 4
+    none = acslam_env.parallel_env(map="small", planner_resolution_m=None)
+    assert none.unwrapped.sim.navigator.coarse_factor is None
+    # A 0.03 m map: the default 0.2 m is 6 cells (0.18 m), not an error.
+    cells = np.full((200, 200), UNKNOWN, dtype=np.int8)
+    cells[50:150, 50:150] = OCCUPIED
+    cells[51:149, 51:149] = FREE
+    yaml = save_map(OccupancyGrid(cells, 0.03, (0.0, 0.0)), tmp_path / "fine.yaml")
+    env = acslam_env.parallel_env(map=str(yaml), num_robots=1)
+    assert env.unwrapped.sim.navigator.coarse_factor == 6
 
 
 def test_episodes_with_the_coarse_planner_are_deterministic():
@@ -139,4 +149,4 @@ def test_episodes_with_the_coarse_planner_are_deterministic():
 
     first = record({"planner_resolution_m": 0.2})
     assert first == record({"planner_resolution_m": 0.2})
-    assert first != record({})  # the setting changes the episode
+    assert first != record({"planner_resolution_m": None})  # the setting changes it
