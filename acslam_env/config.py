@@ -92,6 +92,16 @@ class EnvConfig:
     )
     max_time_s: float = setting(1200.0, "episode length (truncation)", "s", lo=1.0)
     dt_s: float = setting(0.25, "simulation tick", "s", lo=0.01, hi=1.0)
+    real_time_factor: float = setting(
+        1.0,
+        "simulated seconds per second of the env's clock, as Gazebo's real-time factor while "
+        "the logs count wall-clock seconds: the robots move, and their ROS timers run "
+        "(goal_timeout_s, stuck_timeout_s, planner_patience_s, controller_overhead_s, "
+        "server_period_s, retarget_period_s, rrt_rate_hz), this much slower than the env's clock, on which the "
+        "server's time per request and per point is counted",
+        lo=0.01,
+        hi=1.0,
+    )
     max_candidates: int = setting(32, "size of the candidate table", lo=1, hi=1024)
     server_period_s: float = setting(1.0, "period of the server cycle", "s", lo=0.01)
     retarget_period_s: float = setting(
@@ -145,6 +155,14 @@ class EnvConfig:
     robot_radius_m: float = setting(0.2, "robot footprint radius", "m", lo=0.01, hi=2.0)
     max_speed_mps: float = setting(0.5, "robot speed limit", "m/s", lo=0.01, hi=10.0)
     max_turn_rate_radps: float = setting(1.5, "robot turn-rate limit", "rad/s", lo=0.01, hi=20.0)
+    max_turn_accel_radps2: float = setting(
+        math.inf,
+        "robot turn acceleration limit (TrajectoryPlannerROS's acc_lim_theta): the turn rate "
+        "changes by at most this much per second; inf: none",
+        "rad/s²",
+        lo=0.01,
+        inf_ok=True,
+    )
     odometry_alphas: tuple[float, float, float, float] = setting(
         DEFAULT_ODOMETRY_ALPHAS,
         "α1..α4 of the odometry noise model (Probabilistic Robotics, 5.4)",
@@ -199,6 +217,38 @@ class EnvConfig:
     goal_timeout_s: float = setting(120.0, "a goal not reached by then is given up", "s", lo=1.0)
     stuck_timeout_s: float = setting(
         15.0, "a goal is aborted after this long without moving 0.1 m", "s", lo=1.0
+    )
+    navfn_goal_tolerance_m: float | None = setting(
+        None,
+        "move_base's global planner for a robot's goal, as navfn's default_tolerance: the plan "
+        "ends at a passable cell within this square half-side of the goal (0: the goal's own "
+        "cell must be passable, not unknown with unknown_cost inf, nor within the inflation of "
+        "an obstacle); a goal it cannot plan waits out planner_patience_s and the recovery "
+        "behaviours, then is aborted; None: the goal is planned like a reward's path, to the "
+        "cheapest cell within goal_tolerance_m plus robot_radius_m",
+        "m",
+        lo=0.0,
+        hi=10.0,
+        optional=True,
+    )
+    planner_patience_s: float = setting(
+        5.0,
+        "move_base's planner_patience: how long a robot with no plan to its goal keeps trying "
+        "before its first recovery behaviour (only with navfn_goal_tolerance_m set)",
+        "s",
+        lo=0.0,
+        hi=600.0,
+    )
+    recovery_behaviors: tuple[str, ...] = setting(
+        (),
+        "move_base's recovery behaviours, in order, run one by one while a goal has no plan "
+        "after planner_patience_s (re-planning after each; the goal is aborted after the "
+        "last): 'clear' (clear_costmap_recovery: the map a robot plans on is its SLAM map, "
+        "which a reset leaves as it is, so it takes no time and changes no plan) and 'rotate' "
+        "(rotate_recovery: a full turn in place, scanning as it turns); move_base's defaults "
+        "are ('clear', 'rotate', 'clear', 'rotate'); (): none",
+        choices_each=("clear", "rotate"),
+        empty_ok=True,
     )
     unknown_cost: float = setting(
         2.0,
@@ -370,6 +420,11 @@ class EnvConfig:
     render_mode: str | None = setting(
         None, "rgb_array, human or None", choices=("rgb_array", "human"), optional=True
     )
+
+    def env_s(self, ros_s: float) -> float:
+        """A duration of the robots' ROS clock [s] on the env's clock [s]
+        (``real_time_factor``)."""
+        return ros_s / self.real_time_factor
 
     @classmethod
     def from_kwargs(cls, **settings: Any) -> EnvConfig:

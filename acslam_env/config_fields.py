@@ -31,6 +31,7 @@ def setting(
     optional: bool = False,
     choices_each: tuple | None = None,
     inf_ok: bool = False,
+    empty_ok: bool = False,
 ):
     return field(
         default=default,
@@ -43,6 +44,7 @@ def setting(
             "optional": optional,
             "choices_each": choices_each,
             "inf_ok": inf_ok,
+            "empty_ok": empty_ok,
         },
     )
 
@@ -57,11 +59,12 @@ def check_setting(name: str, value: Any, default: Any, meta: Mapping[str, Any]) 
         allowed = meta["choices_each"]
         if (
             not isinstance(value, (tuple, list))
-            or not value
+            or not (value or meta["empty_ok"])
             or not all(v in allowed for v in value)
         ):
+            some = "any" if meta["empty_ok"] else "one or more"
             raise ConfigError(
-                f"setting {name!r} is {value!r}; give one or more of: {', '.join(allowed)}"
+                f"setting {name!r} is {value!r}; give {some} of: {', '.join(allowed)}"
             )
         return
     if choices is not None:

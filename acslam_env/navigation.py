@@ -100,7 +100,24 @@ class Navigator:
         self.coarse_factor = _coarse_factor(config.planner_resolution_m, resolution_m)
 
     def plan(self, robot: Robot, goals_world_xy: np.ndarray) -> Plan:
-        """Shortest paths on ``robot``'s map from its estimated pose to world points."""
+        """Shortest paths on ``robot``'s map from its estimated pose to world points; with
+        ``navfn_goal_tolerance_m`` set, a point whose cell navfn refuses (``navfn_accepts``)
+        is unreachable, as the paper's controller plans each point through navfn's
+        make_plan service (tolerance 0)."""
+        plan = self._search(robot, goals_world_xy)
+        tolerance_m = self.config.navfn_goal_tolerance_m
+        if tolerance_m is None or len(plan.lengths_m) == 0:
+            return plan
+        grid, cost = robot.traversal_cache[1], robot.traversal_cache[2]
+        local_xy = transform_points(inverse(robot.world_from_local), goals_world_xy)
+        accepted = navfn_accepts(
+            cost, grid.world_to_cell(local_xy).reshape(-1, 2), tolerance_m / grid.resolution_m
+        )
+        plan.lengths_m = np.where(accepted, plan.lengths_m, np.inf)
+        return plan
+
+    def _search(self, robot: Robot, goals_world_xy: np.ndarray) -> Plan:
+        """``plan`` without navfn's rule for the goal cells."""
         lmap = robot.map
         box = lmap.crop_box(PLAN_CROP_MARGIN_CELLS)
         cached = robot.traversal_cache
@@ -356,6 +373,23 @@ class Navigator:
             return False
         robot.goal_started_s, robot.last_progress_s = started, progress_s
         return True
+
+
+def navfn_accepts(cost: np.ndarray, goals_rc: np.ndarray, tolerance_cells: float) -> np.ndarray:
+    """(K,) bool: navfn plans to each goal cell of the cost grid ``cost`` (inf: impassable):
+    some cell within the square of half-side ``tolerance_cells`` around it is passable (0: the
+    goal's own cell). navfn (navfn.cpp, setCostmap) makes inscribed, lethal and, with
+    allow_unknown false, unknown cells impassable, and with its default_tolerance of 0 a plan
+    must end on the goal's cell (navfn_ros.cpp); cells off the grid are refused."""
+    half = math.floor(tolerance_cells + 1e-9)
+    rows, cols = cost.shape
+    accepted = np.zeros(len(goals_rc), dtype=bool)
+    for dr in range(-half, half + 1):
+        for dc in range(-half, half + 1):
+            r, c = goals_rc[:, 0] + dr, goals_rc[:, 1] + dc
+            on = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+            accepted[on] |= np.isfinite(cost[r[on], c[on]])
+    return accepted
 
 
 def _coarse_factor(planner_resolution_m: float | None, resolution_m: float) -> int | None:

@@ -88,6 +88,15 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "acslam_env default: the hallucinated chain alone, no closures",
         ),
         "keyframe_edges": ("odometry", "acslam_env default: dead reckoning between keyframes"),
+        "navfn_goal_tolerance_m": (
+            None,
+            "acslam_env default: a goal is planned like a reward's path, to the cheapest "
+            "cell within the goal tolerance; one no path reaches is aborted at once",
+        ),
+        "planner_patience_s": (5.0, "acslam_env default (inactive: navfn_goal_tolerance_m None)"),
+        "recovery_behaviors": ((), "acslam_env default: no recovery behaviours"),
+        "max_turn_rate_radps": (1.5, "acslam_env default"),
+        "max_turn_accel_radps2": (math.inf, "acslam_env default: no turn-acceleration limit"),
         "planner_resolution_m": (
             0.2,
             "acslam_env default: candidates ranked on a 0.2 m grid, the assigned goal's path "
@@ -225,6 +234,35 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "(sequential scan matcher), so a keyframe edge is a scan match, not dead reckoning "
             "(acslam_env.slam.scan_matching: Open Karto's fine search steps, 0.01 m and 0.2°, "
             "from its Mapper.cpp defaults)",
+        ),
+        "navfn_goal_tolerance_m": (
+            0.0,
+            f"{_REF}, Robots and navigation: move_base plans a goal with navfn, whose "
+            "default_tolerance is 0.0 (navfn_ros.cpp; the launch files set no other): the plan "
+            "must end on the goal's cell, and navfn's setCostmap makes inscribed (253), lethal "
+            "(254) and, with allow_unknown false, unknown (255) cells impassable (navfn.cpp)",
+        ),
+        "planner_patience_s": (
+            5.0,
+            f"{_REF}, Robots and navigation: move_base's planner_patience, 5 s by default "
+            '(move_base.cpp: private_nh.param("planner_patience", planner_patience_, 5.0))',
+        ),
+        "recovery_behaviors": (
+            ("clear", "rotate", "clear", "rotate"),
+            f"{_REF}, Robots and navigation: move_base's default recovery behaviours "
+            "(move_base.cpp, loadDefaultRecoveryBehaviors: conservative_reset, rotate_recovery, "
+            "aggressive_reset, rotate_recovery; clearing_rotation_allowed true)",
+        ),
+        "max_turn_rate_radps": (
+            3.0,
+            f"{_REF}, Robots and navigation: TrajectoryPlannerROS, whose limits are in "
+            "trajectory_planner.yaml (MF-Ahmed/ACSLAM_Karto, MAGS branch, "
+            "graph_d_exploration/param): max_vel_theta 3.0; rotate_recovery reads the same",
+        ),
+        "max_turn_accel_radps2": (
+            1.0,
+            f"{_REF}, Robots and navigation: the same trajectory_planner.yaml, acc_lim_theta "
+            "1.0 (its acc_lim_x 1.5 m/s² reaches 0.35 m/s within one 0.25 s tick: not modelled)",
         ),
         "planner_resolution_m": (
             None,

@@ -35,8 +35,22 @@ LOOKAHEAD_M = 0.5  # pure-pursuit look-ahead of a RosBot-class controller [m]
 
 class GoalOutcome(enum.Enum):
     REACHED = "goal_reached"
-    ABORTED = "goal_aborted"  # no progress, or the goal became unreachable
+    ABORTED = "goal_aborted"  # no progress, the goal became unreachable, or no plan (move_base)
     TIMED_OUT = "goal_timed_out"
+
+
+class NavState(enum.Enum):
+    """Where a robot's goal stands in move_base (``acslam_env.move_base``)."""
+
+    CONTROLLING = "controlling"  # following its path (every goal, without move_base's rules)
+    PLANNING = "planning"  # no plan: standing, waiting out the planner's patience
+    RECOVERING = "recovering"  # a rotate recovery: turning in place
+
+
+# What a robot's time goes to, in the order of ``Robot.activity_s``: moving forward; turning
+# in place towards its path; no goal, or one the server has not released yet; waiting out
+# move_base's planner patience; a recovery behaviour; a goal under way but not moving.
+ACTIVITIES = ("driving", "rotating", "waiting_for_server", "planning", "recovering", "stalled")
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,7 @@ class RobotSpec:
         radius_m: footprint radius [m].
         max_speed_mps: forward speed limit [m/s].
         max_turn_rate_radps: turn-rate limit [rad/s].
+        max_turn_accel_radps2: turn-acceleration limit [rad/s²] (inf: none).
         lookahead_m: pure-pursuit look-ahead along the path [m].
         goal_tolerance_m: the goal counts as reached within this distance [m].
         odometry_alphas: (α1, α2, α3, α4) of the odometry noise model (see module docstring).
@@ -55,6 +70,7 @@ class RobotSpec:
     radius_m: float
     max_speed_mps: float
     max_turn_rate_radps: float
+    max_turn_accel_radps2: float
     lookahead_m: float
     goal_tolerance_m: float
     odometry_alphas: tuple[float, float, float, float]
@@ -66,6 +82,7 @@ class RobotSpec:
             radius_m=config.robot_radius_m,
             max_speed_mps=config.max_speed_mps,
             max_turn_rate_radps=config.max_turn_rate_radps,
+            max_turn_accel_radps2=config.max_turn_accel_radps2,
             lookahead_m=LOOKAHEAD_M,
             goal_tolerance_m=config.goal_tolerance_m,
             odometry_alphas=(a1, a2, a3, a4),
@@ -98,6 +115,21 @@ def follow_path(
     v = 0.0 if abs(heading_error) > np.pi / 3 else spec.max_speed_mps * np.cos(heading_error)
     v = min(v, float(d[-1]) / 0.5 * spec.max_speed_mps)  # ease into the goal
     return max(v, 0.0), w, first
+
+
+# rotate_recovery's slowest turn: min_in_place_vel_theta of the paper's trajectory_planner.yaml
+# (0.2 rad/s; the ROS default is 0.4), which rotate_recovery reads from the local planner.
+ROTATE_RECOVERY_MIN_RATE_RADPS = 0.2
+
+
+def rotate_recovery_rate(turned_rad: float, spec: RobotSpec) -> float:
+    """rotate_recovery's command [rad/s] when it has turned ``turned_rad`` (signed, from its
+    start, in (-pi, pi]): sqrt(2 a (pi - turned)), clipped to [min rate, max turn rate], with
+    a the turn-acceleration limit (rotate_recovery.cpp; it slows towards the half turn)."""
+    if math.isinf(spec.max_turn_accel_radps2):
+        return spec.max_turn_rate_radps
+    rate = math.sqrt(2.0 * spec.max_turn_accel_radps2 * (math.pi - turned_rad))
+    return min(max(rate, ROTATE_RECOVERY_MIN_RATE_RADPS), spec.max_turn_rate_radps)
 
 
 def unicycle_step(pose: np.ndarray, v_mps: float, w_radps: float, dt_s: float) -> np.ndarray:
@@ -194,6 +226,13 @@ class Robot:
         self.search_cache: tuple | None = None
         self.distance_m = 0.0
         self.blocked = False  # a wall stopped the last translation
+        self.turn_rate_radps = 0.0  # the last tick's turn rate [rad/s]
+        self.nav_state = NavState.CONTROLLING
+        self.nav_until_s = 0.0  # PLANNING: when the planner's patience runs out
+        self.recovery_index = 0  # the next recovery behaviour of this goal
+        self.recovery_start_yaw = 0.0  # RECOVERING: its estimated yaw when the turn began
+        self.recovery_past_half = False  # RECOVERING: the turn passed 180 degrees
+        self.activity_s = np.zeros(len(ACTIVITIES))  # seconds spent on each of ACTIVITIES
         self.trajectory: list[np.ndarray] = [self.true_pose[:2].copy()]
 
     @property
@@ -222,6 +261,8 @@ class Robot:
         self.last_progress_s = released_s
         self.progress_xy_m = self.est_pose[:2].copy()
         self.path_checked_version = -1  # a new path: check it on the next round
+        self.nav_state = NavState.CONTROLLING
+        self.recovery_index = 0
 
     def clear_goal(self) -> None:
         self.goal_xy_m = None
@@ -230,7 +271,13 @@ class Robot:
 
     def command(self, now_s: float) -> tuple[float, float]:
         """(v, w) towards the current path; (0, 0) when idle or not yet released."""
-        if self.idle or len(self.waypoints) == 0 or now_s < self.released_s:
+        if self.idle or now_s < self.released_s:
+            return 0.0, 0.0
+        if self.nav_state is NavState.RECOVERING:
+            return 0.0, rotate_recovery_rate(
+                float(wrap_angle(self.est_pose[2] - self.recovery_start_yaw)), self.spec
+            )
+        if self.nav_state is NavState.PLANNING or len(self.waypoints) == 0:
             return 0.0, 0.0
         # After a wall stopped it, the robot steers at the next waypoint only, which pivots it
         # back onto the (collision-free) path instead of pushing on along the cut corner.
@@ -242,7 +289,12 @@ class Robot:
     def move(
         self, v_mps: float, w_radps: float, dt_s: float, is_free: Callable[[float, float], bool]
     ) -> np.ndarray:
-        """Move the true pose; a wall stops the translation. Returns the true relative motion."""
+        """Move the true pose; a wall stops the translation. Returns the true relative motion.
+        The turn rate reaches ``w_radps`` within the turn-acceleration limit."""
+        step = self.spec.max_turn_accel_radps2 * dt_s
+        if step < math.inf:
+            w_radps = min(max(w_radps, self.turn_rate_radps - step), self.turn_rate_radps + step)
+        self.turn_rate_radps = w_radps
         new_pose = unicycle_step(self.true_pose, v_mps, w_radps, dt_s)
         self.blocked = v_mps > 0 and not is_free(new_pose[0], new_pose[1])
         if self.blocked:
@@ -256,8 +308,14 @@ class Robot:
     def goal_status(
         self, now_s: float, goal_timeout_s: float, stuck_timeout_s: float
     ) -> GoalOutcome | None:
-        """The outcome of the current goal at ``now_s``, or None while it is still under way."""
+        """The outcome of the current goal at ``now_s``, or None while it is still under way.
+        While move_base plans or recovers (``nav_state``) only the goal timeout runs."""
         if self.goal_xy_m is None:  # idle
+            return None
+        if self.nav_state is not NavState.CONTROLLING:
+            if now_s - self.goal_started_s >= goal_timeout_s:
+                return GoalOutcome.TIMED_OUT
+            self.last_progress_s = now_s  # move_base has no progress timer while it plans
             return None
         if float(np.hypot(*(self.goal_xy_m - self.est_pose[:2]))) <= self.spec.goal_tolerance_m:
             return GoalOutcome.REACHED

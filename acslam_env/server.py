@@ -109,8 +109,8 @@ class Server:
         self._evaluating: set[int] = set()
         self._events: list[Event] = []
         self._merge_outcome: bool | None = None  # sync: the round's one merge
-        self.next_cycle_s = self.config.server_period_s  # the decision at reset is cycle 0
-        self.next_retarget_s = self.config.retarget_period_s  # 0: no retarget points
+        self.next_cycle_s = self.config.env_s(self.config.server_period_s)  # reset: cycle 0
+        self.next_retarget_s = self.config.env_s(self.config.retarget_period_s)  # 0: none
         self._retarget_due = False
         self.points_evaluated = 0
         self.calls = 0
@@ -202,7 +202,7 @@ class Server:
         now = sim.time_s
         requesting = self._fold()
         release_s = max(now, self._busy_s)
-        overhead_s = self.config.controller_overhead_s
+        overhead_s = self.config.env_s(self.config.controller_overhead_s)
         capacity = (
             self.config.server_capacity if self.config.coordination == "async" else len(sim.robots)
         )
@@ -222,7 +222,7 @@ class Server:
             if capacity == 0:
                 events.append(Event(now, index, RequestOutcome.DEFERRED.value, {"action": k}))
                 continue
-            sim.navigator.assign(
+            sim.move_base.send(
                 robot, plan, k, goal, release_s + (overhead_s if index in requesting else 0.0)
             )
             capacity -= 1
@@ -252,8 +252,8 @@ class Server:
         (a *retarget point*) even when no robot asks for a goal, and there the busy robots are
         askable too (``Simulation.decide``). Multiples passed while the server is busy make
         one retarget point, when it is free."""
-        sim, period = self.sim, self.config.server_period_s
-        retarget_s = self.config.retarget_period_s
+        sim, period = self.sim, self.config.env_s(self.config.server_period_s)
+        retarget_s = self.config.env_s(self.config.retarget_period_s)
         self._fold()
         retarget = False
         while sim.time_s < self.config.max_time_s - 1e-9:

@@ -34,8 +34,9 @@ from acslam_env.config import EnvConfig
 from acslam_env.frontiers import unknown_fraction
 from acslam_env.frontiers.candidates import Candidates, FrontierList, candidate_table
 from acslam_env.geometry import inverse, transform_points
+from acslam_env.move_base import MoveBase
 from acslam_env.navigation import REPLAN_CHECK_PERIOD_S, Navigator, Plan
-from acslam_env.robot import GoalOutcome, Robot, RobotSpec, noisy_odometry
+from acslam_env.robot import ACTIVITIES, GoalOutcome, NavState, Robot, RobotSpec, noisy_odometry
 from acslam_env.sensors import Lidar, LidarSpec
 from acslam_env.slam.graph_slam import GraphSLAM, ScanOverlap, SlamSpec
 from acslam_env.slam.merge import MapMerger
@@ -53,6 +54,10 @@ LOCAL_MAP_MARGIN_M = 3.0  # room around the building in each robot's map, for dr
 # A corrected keyframe scan is moved in the map when some beam end would move by more than this
 # share of a cell; smaller moves would change almost no cell.
 MAP_CORRECTION_TOLERANCE_CELLS = 0.5
+_DRIVING, _ROTATING, _WAITING, _PLANNING, _RECOVERING, _STALLED = (
+    ACTIVITIES.index(name)
+    for name in ("driving", "rotating", "waiting_for_server", "planning", "recovering", "stalled")
+)
 
 
 @dataclass
@@ -102,6 +107,7 @@ class Simulation:
         self.config = config
         self.world = world
         self.dt_s = config.dt_s
+        self.ros_dt_s = config.dt_s * config.real_time_factor  # the robots' time per tick
         self.tick_listeners: list[Callable[[Simulation], None]] = []
         self.robot_spec = RobotSpec.from_config(config)
         self.slam_spec = SlamSpec.from_config(config)
@@ -117,6 +123,7 @@ class Simulation:
         # Where the robot's centre may be without its disc touching a wall (ground truth).
         self.center_free = center_free_mask(world, config.robot_radius_m)
         self.navigator = Navigator(config, world.resolution_m)
+        self.move_base = MoveBase(config, self.navigator)
         self.rng = np.random.default_rng()
         self.robots: list[Robot] = []
         self.merger = MapMerger(config, world, np.zeros((0, 3)))
@@ -186,7 +193,9 @@ class Simulation:
     def tick(self) -> None:
         cfg = self.config
         for robot in self.robots:
-            motion = robot.move(*robot.command(self.time_s), self.dt_s, self._is_free)
+            v_mps, w_radps = robot.command(self.time_s)
+            robot.activity_s[self._activity(robot, v_mps, w_radps)] += self.dt_s
+            motion = robot.move(v_mps, w_radps, self.ros_dt_s, self._is_free)
             odometry = noisy_odometry(motion, self.robot_spec.odometry_alphas, self.rng)
             robot.est_pose = robot.slam.update(odometry, robot.true_pose)
         self.time_s += self.dt_s
@@ -196,16 +205,36 @@ class Simulation:
             for robot in self.robots:
                 if (
                     not robot.idle
+                    and robot.nav_state is NavState.CONTROLLING
                     and self.navigator.blocked(robot)
                     and not self.navigator.replan(robot, self.time_s)
                 ):
-                    self._finish_goal(robot, GoalOutcome.ABORTED, reason="unreachable")
+                    if self.move_base.enabled:
+                        self.move_base.path_failed(robot, self.time_s)
+                    else:
+                        self._finish_goal(robot, GoalOutcome.ABORTED, reason="unreachable")
         for robot in self.robots:
-            outcome = robot.goal_status(self.time_s, cfg.goal_timeout_s, cfg.stuck_timeout_s)
+            if not robot.idle and self.move_base.step(robot, self.time_s) is not None:
+                self._finish_goal(robot, GoalOutcome.ABORTED, reason="no_plan")
+            outcome = robot.goal_status(
+                self.time_s, cfg.env_s(cfg.goal_timeout_s), cfg.env_s(cfg.stuck_timeout_s)
+            )
             if outcome is not None:
                 self._finish_goal(robot, outcome)
         for listener in self.tick_listeners:
             listener(self)
+
+    def _activity(self, robot: Robot, v_mps: float, w_radps: float) -> int:
+        """Index into ``ACTIVITIES`` of what ``robot`` does this tick under command (v, w)."""
+        if robot.idle or self.time_s < robot.released_s:
+            return _WAITING
+        if robot.nav_state is NavState.PLANNING:
+            return _PLANNING
+        if robot.nav_state is NavState.RECOVERING:
+            return _RECOVERING
+        if v_mps > 0.0:
+            return _DRIVING
+        return _ROTATING if w_radps != 0.0 else _STALLED
 
     def _is_free(self, x: float, y: float) -> bool:
         # world_to_cell's arithmetic on plain floats (once per robot and tick).
@@ -311,7 +340,11 @@ class Simulation:
 
     def candidates(self) -> Candidates:
         """Every robot's frontier list in the world frame, merged (``candidate_table``)."""
-        rrt_iterations = round(self.config.rrt_rate_hz * (self.time_s - self._rrt_time_s))
+        rrt_iterations = round(
+            self.config.rrt_rate_hz
+            * self.config.real_time_factor
+            * (self.time_s - self._rrt_time_s)
+        )
         self._rrt_time_s = self.time_s
         xy, radius = [], []
         for robot in self.robots:

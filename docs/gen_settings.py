@@ -58,7 +58,8 @@ def _allowed(meta: dict[str, Any]) -> str:
     if meta["choices"] is not None:
         text = ", ".join(f"`{c}`" for c in meta["choices"])
     elif meta["choices_each"] is not None:
-        text = "one or more of " + ", ".join(f"`{c}`" for c in meta["choices_each"])
+        some = "any" if meta["empty_ok"] else "one or more"
+        text = f"{some} of " + ", ".join(f"`{c}`" for c in meta["choices_each"])
     elif meta["lo"] is not None or meta["hi"] is not None:
         lo = "-inf" if meta["lo"] is None else _bound(meta["lo"])
         hi = "inf" if meta["hi"] is None else _bound(meta["hi"])

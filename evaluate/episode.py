@@ -23,7 +23,9 @@ The record (one line of ``episodes.jsonl``):
 - ``management``: per request of a coordinator that records them (``acslam``):
   ``points_before``, ``points_after``, ``per_unk``, ``rad_m``, ``merge_timeout`` (the
   request's merge-points call timed out: ``merge_timeout_share``); else None.
-- ``robots``: per robot ``distance_m`` (true path), ``ate_m``, ``loop_closures``.
+- ``robots``: per robot ``distance_m`` (true path), ``ate_m``, ``loop_closures``, and
+  ``activity_s``: {activity: seconds per robot} over ``acslam_env.robot.ACTIVITIES`` (what each
+  robot's time went to; per robot they add up to the episode's length).
 - ``timing``: everything that differs between two runs of one job (wall time, host, process,
   attempts); drop it and two runs of one seed give the same record.
 
@@ -54,6 +56,7 @@ import policies
 from acslam_env import metrics
 from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
+from acslam_env.robot import ACTIVITIES
 from acslam_env.world import paper_area_m2
 
 from . import probes
@@ -361,7 +364,15 @@ def _simulate(job: Job) -> tuple[dict[str, Any], np.ndarray]:
         "metrics": final,
         "series": series,
         "management": management,
-        "robots": {"distance_m": distances, "ate_m": ate, "loop_closures": closures},
+        "robots": {
+            "distance_m": distances,
+            "ate_m": ate,
+            "loop_closures": closures,
+            "activity_s": {
+                name: [float(robot.activity_s[i]) for robot in sim.robots]
+                for i, name in enumerate(ACTIVITIES)
+            },
+        },
     }
     return body, merged.cells
 

@@ -139,6 +139,7 @@ def test_the_servers_reward_with_closures_is_the_explicit_graphs():
         max_time_s=240.0,
         hallucination_loop_closures=True,
         hallucination_node_spacing_m=0.5,
+        planner_resolution_m=None,  # the explicit graphs' paths: at the map's resolution
     )
     obs, infos = env.reset(seed=0)
     coordinator = policies.make("frontier")

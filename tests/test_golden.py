@@ -5,9 +5,9 @@ MAGS and AC-SLAM, seeds 0 and 1; 3 robots, 90 s), the metrics, the coverage seri
 per-robot figures and the management records; each replay must equal them exactly, so a
 behaviour-neutral change is checked to be one.
 
-A metric or series the fixture does not hold is not compared (it is new, not changed); every
-one it holds must be there, equal. A change that is meant to alter behaviour re-records the
-fixture, and says why in its commit:
+A metric, series or per-robot figure the fixture does not hold is not compared (it is new,
+not changed); every one it holds must be there, equal. A change that is meant to alter
+behaviour re-records the fixture, and says why in its commit:
 
     GOLDEN_RECORD=1 python -m pytest tests/test_golden.py
 """
@@ -59,6 +59,6 @@ if os.environ.get("GOLDEN_RECORD") == "1":
 def test_episode_replays_the_recorded_one(job: Job) -> None:
     expected = json.loads(FIXTURE.read_text())[job.key]
     replayed = _replay(job)
-    for name in ("metrics", "series"):  # names the fixture does not hold are left out
+    for name in ("metrics", "series", "robots"):  # names the fixture lacks are left out
         replayed[name] = {k: v for k, v in replayed[name].items() if k in expected[name]}
     assert replayed == expected

@@ -24,7 +24,11 @@ from acslam_env.world import cell_to_world
 @pytest.fixture
 def small_env():
     env = acslam_env.parallel_env(
-        map="small", num_robots=2, max_time_s=60.0, server_time_per_point_s=0.5
+        map="small",
+        num_robots=2,
+        max_time_s=60.0,
+        server_time_per_point_s=0.5,
+        planner_resolution_m=None,  # the spec's paths: at the map's resolution
     )
     env.reset(seed=0)
     return env
