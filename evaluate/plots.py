@@ -8,6 +8,8 @@
   (Fig. 5).
 - ``merged_maps``: the final merged maps of the first seed, a row per setting and a column per
   method, beside the ground truth, one figure per map (Figs. 2, 7).
+- ``time_breakdown``: the robots' time by activity, a stacked bar of shares per setting and
+  method (``evaluate.calibration.activity_shares``).
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .calibration import activity_shares
 
 SERIES_STEP_S = 10.0  # the common time grid the seeds' series are averaged on
 LINESTYLES = {"async": "-", "sync": "--"}
@@ -227,3 +231,41 @@ def merged_maps(
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def time_breakdown(groups: dict[tuple, list[dict]], path: Path) -> bool:
+    """One bar per setting and method, the activities stacked as shares of the robots' time
+    [%] (``calibration.ACTIVITIES`` in their order, bottom up); False (no file) when no
+    record holds the breakdown."""
+    bars = []
+    for key, records in sorted(groups.items()):
+        shares = activity_shares(records)
+        if shares is not None:
+            label = (
+                f"{key[0]}\n{key[1]}R {key[2][0].upper()}"
+                + (f" [{key[3]}]" if key[3] else "")
+                + f"\n{key[4]}"
+            )
+            bars.append((label, shares))
+    if not bars:
+        return False
+    plt = _pyplot()
+    names = list(dict.fromkeys(name for _, shares in bars for name in shares))
+    colours = _colours(names)
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(bars) + 2.5), 4.5))
+    xs = np.arange(len(bars))
+    bottom = np.zeros(len(bars))
+    for name in names:
+        heights = np.array([100 * shares.get(name, 0.0) for _, shares in bars])
+        ax.bar(xs, heights, 0.7, bottom=bottom, color=colours[name], label=name)
+        bottom += heights
+    ax.set_xticks(xs)
+    ax.set_xticklabels([label for label, _ in bars], fontsize=7)
+    ax.set_ylabel("share of the robots' time [%]")
+    ax.set_ylim(0, 100)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True

@@ -3,7 +3,8 @@
 
 Its parts: the header (what ran, what it cost), the paper's claims and figures
 (``evaluate.paper_comparison``), the tables (``evaluate.tables``) over the rows of
-``evaluate.records`` with the statistics of ``evaluate.statistics``, and the figures.
+``evaluate.records`` with the statistics of ``evaluate.statistics``, the calibration against the
+public runs (``evaluate.calibration``), and the figures.
 """
 
 from __future__ import annotations
@@ -25,12 +26,14 @@ from .paper_comparison import claims, paper_comparison
 from .records import Key, group, load, method_order
 from .store import EpisodeLog, slug, truth_file
 from .tables import (
+    calibration_table,
     coverage_table,
     management_tables,
     mann_whitney_table,
     map_quality_table,
     markdown_table,
     paper_coverage_table,
+    time_breakdown_table,
 )
 
 
@@ -99,6 +102,7 @@ def build_report(out_dir: Path) -> Path:
         lines += ["## Frontier management", "", *management_tables(groups)]
         if plots.frontier_points(groups, out_dir / "frontier_points.png"):
             lines += ["![frontier points](frontier_points.png)", ""]
+        lines += _calibration(out_dir, groups)
         lines += [
             "## Map quality (Table III)",
             "",
@@ -142,6 +146,43 @@ def build_report(out_dir: Path) -> Path:
     path = out_dir / "report.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _calibration(out_dir: Path, groups: dict[Key, list[dict]]) -> list[str]:
+    """The "Calibration" section: the figures of ``evaluate.calibration`` beside the public
+    runs, and the robots' time breakdown with its figure; empty when no record holds them."""
+    table = calibration_table(groups)
+    breakdown = time_breakdown_table(groups)
+    if not table and not breakdown:
+        return []
+    lines = ["## Calibration", ""]
+    if table:
+        lines += [
+            "The figures of the public runs of the paper's ROS system "
+            '(`shared/reference/ahmed2024-real-system.md`, "Observed behaviour of the real '
+            'runs"; Willow Garage, per 1000 s of wall clock), computed per 1000 s of simulated '
+            "time for each episode: mean (lowest-highest) over the episodes. Distance: the "
+            "mean over a team's robots; requests: the team's requests that used the server "
+            "(timed-out merges included); rounds (sync): the decisions at which some robot's "
+            "request used the server, from the management records; points before / after "
+            "management: each episode's median over those requests; merge timeouts: their "
+            "share of the requests. At the head of each Willow Garage setting, the public "
+            "runs' ranges (sync runs count rounds, not requests); *vs public runs* says "
+            "whether each mean is in, above or below its range (within half a unit of the "
+            "range's ends counts as in: the reference gives whole numbers).",
+            "",
+            *table,
+        ]
+    if breakdown:
+        plots.time_breakdown(groups, out_dir / "time_breakdown.png")
+        lines += [
+            "The robots' time by activity (`robots.activity_s`), mean share over the episodes [%]:",
+            "",
+            *breakdown,
+            "![time breakdown](time_breakdown.png)",
+            "",
+        ]
+    return lines
 
 
 def _map_figures(out_dir: Path, groups: dict[Key, list[dict]], methods: list[str]) -> list[str]:

@@ -1,6 +1,8 @@
 """The report's tables, in Markdown: coverage (Fig. 3), coverage by the paper script's measure,
-map quality (Table III), frontier management (Fig. 5, Tables I and II) and the Mann-Whitney
-tests of final coverage; one row per setting and method (``evaluate.records.group``).
+map quality (Table III), frontier management (Fig. 5, Tables I and II), the Mann-Whitney
+tests of final coverage, and the calibration figures beside the public runs with the robots'
+time breakdown (``evaluate.calibration``); one row per setting and method
+(``evaluate.records.group``).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from . import calibration
 from .paper_numbers import per_unk_usage, rad_usage
 from .records import (
     Key,
@@ -304,4 +307,118 @@ def mann_whitney_table(groups: dict[Key, list[dict]]) -> list[str]:
             f"p < {ALPHA}",
         ],
         rows,
+    )
+
+
+# ------------------------------------------------------------------------ calibration
+CALIBRATION_COLUMNS = (
+    # (figure, header, digits)
+    ("distance_per_robot_m", "distance per robot [m / 1000 s]", 1),
+    ("requests", "requests, team [/ 1000 s]", 1),
+    ("rounds", "rounds, sync [/ 1000 s]", 1),
+    ("points_before", "points before [median]", 1),
+    ("points_after", "points after [median]", 1),
+    ("merge_timeouts_pct", "merge timeouts [% of requests]", 1),
+)
+# Short names of the figures in the "vs public runs" column.
+VERDICT_NAMES = {
+    "distance_per_robot_m": "distance",
+    "requests": "requests",
+    "rounds": "rounds",
+    "points_before": "before",
+    "points_after": "after",
+    "merge_timeouts_pct": "timeouts",
+}
+
+
+def _spread_text(s: calibration.Spread | None, digits: int) -> str:
+    """A spread as "mean (lowest-highest)" over the episodes, the mean alone for one."""
+    if s is None:
+        return "–"
+    text = f"{s.mean:.{digits}f}"
+    return text if s.n == 1 else f"{text} ({s.lo:.{digits}f}-{s.hi:.{digits}f})"
+
+
+def _range_text(public: tuple[float, float]) -> str:
+    lo, hi = public
+    return f"{lo:g}" if lo == hi else f"{lo:g}-{hi:g}"
+
+
+def _public_row(key: Key, groups: dict[Key, list[dict]], public: dict) -> list[str]:
+    """The public runs' ranges, in the columns of ``calibration_table``."""
+    runs = calibration.PUBLIC_RUN_COUNTS[key[1], key[2]]
+    mean = calibration.PUBLIC_DISTANCE_MEANS.get((key[1], key[2]))
+    cells = []
+    for name, _, _ in CALIBRATION_COLUMNS:
+        text = _range_text(public[name]) if name in public else "–"
+        if name == "distance_per_robot_m" and mean is not None:
+            text += f" (mean {mean:g})"
+        cells.append(text)
+    setting = [*setting_cells(key, groups)[:3], *(["–"] if any(k[3] for k in groups) else [])]
+    count = f"{runs} run" + ("s" if runs > 1 else "")
+    return [*setting, "public runs", "ROS system", count, *cells, ""]
+
+
+def calibration_table(groups: dict[Key, list[dict]]) -> list[str]:
+    """A row of calibration figures per setting and method whose records hold them; at the
+    head of each Willow Garage setting the public runs' ranges, and on each row whether each
+    figure's mean is in, above or below its range. Empty when no record holds the figures."""
+    rows, shown = [], set()
+    for key, records in groups.items():
+        values = calibration.figures(records)
+        if values is None:
+            continue
+        rated = [r for r in records if calibration.has_rates(r)]
+        public = calibration.public_runs(key[0], key[1], key[2])
+        verdicts = "–"
+        if public:
+            if key[:4] not in shown:
+                shown.add(key[:4])
+                rows.append(_public_row(key, groups, public))
+            verdicts = ", ".join(
+                f"{VERDICT_NAMES[name]} {calibration.compare(value.mean, public[name])}"
+                for name, value in values.items()
+                if name in public and value is not None
+            )
+        rows.append(
+            [
+                *setting_cells(key, groups),
+                ", ".join(sorted({calibration.profile_of(r) for r in rated})),
+                str(len(rated)),
+                *(_spread_text(values[name], digits) for name, _, digits in CALIBRATION_COLUMNS),
+                verdicts,
+            ]
+        )
+    if not rows:
+        return []
+    return markdown_table(
+        [
+            *setting_head(groups),
+            "profile",
+            "n [episodes]",
+            *(header for _, header, _ in CALIBRATION_COLUMNS),
+            "vs public runs",
+        ],
+        rows,
+    )
+
+
+def time_breakdown_table(groups: dict[Key, list[dict]]) -> list[str]:
+    """The mean share of the robots' time in each activity [%], a row per setting whose
+    records hold the breakdown; empty when none does."""
+    shares = {key: calibration.activity_shares(records) for key, records in groups.items()}
+    shares = {key: s for key, s in shares.items() if s is not None}
+    if not shares:
+        return []
+    names = list(dict.fromkeys(name for s in shares.values() for name in s))
+    rows = [
+        [
+            *setting_cells(key, groups),
+            str(sum(calibration.has_breakdown(r) for r in groups[key])),
+            *(f"{100 * s.get(name, 0.0):.1f}" for name in names),
+        ]
+        for key, s in shares.items()
+    ]
+    return markdown_table(
+        [*setting_head(groups), "n [episodes]", *(f"{n} [%]" for n in names)], rows
     )
