@@ -264,7 +264,9 @@ def time_breakdown(groups: dict[tuple, list[dict]], path: Path) -> bool:
     ax.set_ylabel("share of the robots' time [%]")
     ax.set_ylim(0, 100)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    handles, labels = ax.get_legend_handles_labels()  # listed top down, as stacked
+    ax.legend(handles[::-1], labels[::-1], fontsize=8, loc="center left", bbox_to_anchor=(1, 0.5))
+    ax.set_title("the robots' time by activity (mean over episodes)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
