@@ -97,8 +97,8 @@ class EnvConfig:
         "simulated seconds per second of the env's clock, as Gazebo's real-time factor while "
         "the logs count wall-clock seconds: the robots move, and their ROS timers run "
         "(goal_timeout_s, stuck_timeout_s, planner_patience_s, controller_overhead_s, "
-        "server_period_s, retarget_period_s, rrt_rate_hz), this much slower than the env's clock, on which the "
-        "server's time per request and per point is counted",
+        "server_period_s, retarget_period_s, rrt_rate_hz) this much slower than the env's "
+        "clock, on which the server's time per request and per point is counted",
         lo=0.01,
         hi=1.0,
     )

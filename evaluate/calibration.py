@@ -45,20 +45,7 @@ from typing import Any
 
 import numpy as np
 
-# What a robot is doing, in this order; the simulator writes them (``robots.activity_s``):
-# driving: moving forward; rotating: turning in place towards its path (not a recovery);
-# waiting_for_server: no goal, or a goal the server has not released yet; planning: waiting out
-# move_base's planner patience (no plan yet); recovering: a recovery behaviour (clearing,
-# rotating in place); stalled: a goal under way but the robot not moving (blocked, waiting for
-# a path check or the no-progress timeout).
-ACTIVITIES = (
-    "driving",
-    "rotating",
-    "waiting_for_server",
-    "planning",
-    "recovering",
-    "stalled",
-)
+from acslam_env.robot import ACTIVITIES  # what each robot's time went to (records)
 
 PER_S = 1000.0  # [s] the figures are per this much time, as the reference's
 PUBLIC_MAP = "willow_garage"  # the map of the public runs
