@@ -259,6 +259,17 @@ class EnvConfig:
         "runs all three: ('opencv', 'rrt_global', 'rrt_local')",
         choices_each=("opencv", "rrt_global", "rrt_local"),
     )
+    frontier_memory_s: float = setting(
+        0.0,
+        "each robot's filter keeps every point its detectors published in the last this many "
+        "seconds and clusters and checks all of them at every update, as Placed's filter node "
+        "(filter.py: a point stays 5 s after it was last published, whether or not it is "
+        "found again); 0: the list is made afresh from the current OpenCV points and the RRT "
+        "points whose cell is still a frontier",
+        "s",
+        lo=0.0,
+        hi=1e6,
+    )
     rrt_global_eta_m: float = setting(
         15.0, "steer step of the global RRT detector", "m", lo=0.05, hi=100.0
     )

@@ -71,6 +71,10 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             "acslam_env default: points within candidate_merge_radius_m (0.5 m) become one",
         ),
         "frontier_detectors": (("opencv",), "acslam_env default: the OpenCV detector only"),
+        "frontier_memory_s": (
+            0.0,
+            "acslam_env default: no memory, each list made afresh from the current detections",
+        ),
         "start_layout": (
             "seeded",
             "acslam_env default: start poses drawn close together from "
@@ -180,6 +184,14 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             ("opencv", "rrt_global", "rrt_local"),
             f"{_REF}, Frontier candidates: OpenCV "
             "detector plus global and local RRT detectors (graph_dopt.launch)",
+        ),
+        "frontier_memory_s": (
+            5.0,
+            f"{_REF}, Frontier candidates: the filter node (filter.py of "
+            "JulioPlaced/active_graph_slam) stores every point the detectors publish, refreshes "
+            "the time of one published again at the same coordinates, deletes those older than "
+            "5 s, and clusters and checks the whole store each cycle; the store is not replaced "
+            "by the surviving centres (that line, rrt_exploration's, is commented out)",
         ),
         "start_layout": (
             "paper",

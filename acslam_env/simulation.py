@@ -315,7 +315,9 @@ class Simulation:
         self._rrt_time_s = self.time_s
         xy, radius = [], []
         for robot in self.robots:
-            local_xy, rad = robot.frontiers.update(robot.map, robot.est_pose[:2], rrt_iterations)
+            local_xy, rad = robot.frontiers.update(
+                robot.map, robot.est_pose[:2], rrt_iterations, self.time_s
+            )
             xy.append(transform_points(robot.world_from_local, local_xy))
             radius.append(rad)
         return candidate_table(xy, radius, self.finished_goals_xy_m, self.config)

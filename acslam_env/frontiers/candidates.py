@@ -9,8 +9,10 @@ each robot's own list: the rows the env's actions index.
 
 Placed's system (the ``ahmed2024`` profile) is available as settings: ``filter_list`` clusters a
 robot's points by mean shift and drops those with little unknown around them or on its
-costmap's obstacles (his filter node), and ``candidate_merge="exact"`` merges the lists by
-dropping exact duplicates only (his server). By default neither runs.
+costmap's obstacles (his filter node), ``frontier_memory_s`` > 0 makes the points it takes the
+filter's store (every point published in that many seconds, ``FrontierStore``) instead of the
+current detections, and ``candidate_merge="exact"`` merges the lists by dropping exact
+duplicates only (his server). By default none of them runs.
 """
 
 from __future__ import annotations
@@ -65,16 +67,30 @@ class FrontierList:
         self._raw: np.ndarray | None = None  # the points the filter took last, and what it gave
         self._xy_m = np.empty((0, 2))
         self._radius_px = np.empty(0)
+        self.store = FrontierStore(config.frontier_memory_s)  # used when memory_s > 0
+        self._time_s = 0.0  # the time of the last call [s] (the RRT iterations ran since)
 
     def update(
-        self, lmap: LogOddsMap, robot_xy_m: np.ndarray, rrt_iterations: int
+        self,
+        lmap: LogOddsMap,
+        robot_xy_m: np.ndarray,
+        rrt_iterations: int,
+        time_s: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The list on the seen part of ``lmap`` (the robot's map), ``robot_xy_m`` its position
-        in its frame: (K, 2) points in the robot's frame and each point's enclosing radius
-        (K,) [px]; RRT points have no contour and get 0, so they rank after the OpenCV
-        detector's. The OpenCV detector runs once per map version; the RRT trees grow at every
-        call, and the filter runs again only when the points it takes changed."""
+        in its frame, at simulated time ``time_s`` [s]: (K, 2) points in the robot's frame and
+        each point's enclosing radius (K,) [px]; RRT points have no contour and get 0, so they
+        rank after the OpenCV detector's. The OpenCV detector runs once per map version; the
+        RRT trees grow at every call, and the filter runs again only when the points it takes
+        changed.
+
+        With ``frontier_memory_s`` > 0 the filter takes the store (``FrontierStore``): the
+        current OpenCV points are published at ``time_s``, each RRT point at the time of the
+        iteration that found it (the ``rrt_iterations`` spread evenly since the last call), and
+        the store keeps what was published within ``frontier_memory_s`` of ``time_s``."""
         cfg = self.config
+        if cfg.frontier_memory_s > 0:
+            return self._update_stored(lmap, robot_xy_m, rrt_iterations, time_s)
         if self._version != lmap.version:
             self._version = lmap.version
             self._grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
@@ -108,6 +124,92 @@ class FrontierList:
         self._raw = raw
         self._xy_m, self._radius_px = filter_list(grid, raw, np.concatenate(radius), cfg)
         return self._xy_m, self._radius_px
+
+    def _update_stored(
+        self, lmap: LogOddsMap, robot_xy_m: np.ndarray, rrt_iterations: int, time_s: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``update`` with Placed's store: publish the detections into it, then filter it."""
+        cfg = self.config
+        since_s = self._time_s
+        self._time_s = time_s
+        changed = self._version != lmap.version
+        if changed:
+            self._version = lmap.version
+            self._grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
+            if "opencv" in cfg.frontier_detectors:
+                rc, rad = detect_frontiers(
+                    self._grid.cells,
+                    cfg.frontier_min_radius_px,
+                    canny_thresholds=(0.0, cfg.frontier_canny_high),
+                )
+                self._opencv = (self._grid.cell_to_world(rc).reshape(-1, 2), rad)
+        grid = self._grid
+        assert grid is not None  # made at the first call (no map has version -1)
+        # The OpenCV detector publishes its points at every cycle: they are all current.
+        self.store.publish(self._opencv[0], self._opencv[1], np.full(len(self._opencv[0]), time_s))
+        for detector in self.rrt:
+            found, at = detector.step_found(grid, robot_xy_m, rrt_iterations)
+            when = since_s + (at + 1) * ((time_s - since_s) / max(rrt_iterations, 1))
+            self.store.publish(found, np.zeros(len(found)), when)
+        self.store.expire(time_s)
+        if not changed and self._raw is not None and np.array_equal(self.store.xy_m, self._raw):
+            return self._xy_m, self._radius_px
+        self._raw = self.store.xy_m.copy()
+        self._xy_m, self._radius_px = filter_list(grid, self._raw, self.store.radius_px, cfg)
+        return self._xy_m, self._radius_px
+
+
+class FrontierStore:
+    """The points a robot's filter node holds: every point its detectors published in the last
+    ``memory_s`` seconds, in the order first published.
+
+    Placed's filter (``filter.py`` of JulioPlaced/active_graph_slam) appends each published
+    point to one list; a point with exactly the coordinates of one already there only refreshes
+    that one's time stamp; points stamped more than 5 s before the present are deleted. Each
+    filter cycle clusters the whole list (``filter_list``); the surviving centres are published
+    but do not replace the list, and a centre that fails a check removes nothing from it. So a
+    point stays ``memory_s`` after it was last published, whatever the map does meanwhile, and
+    the list is bounded by what the detectors publish in ``memory_s``, not by the checks.
+
+    Args:
+        memory_s: how long a point stays after it was last published [s], > 0.
+    """
+
+    def __init__(self, memory_s: float) -> None:
+        self.memory_s = float(memory_s)
+        self.xy_m = np.empty((0, 2))  # (N, 2) the stored points, in the robot's frame [m]
+        self.radius_px = np.empty(0)  # (N,) their enclosing radii [px] (0: an RRT point)
+        self.stamp_s = np.empty(0)  # (N,) when each was last published [s]
+
+    def publish(self, xy_m: np.ndarray, radius_px: np.ndarray, stamp_s: np.ndarray) -> None:
+        """Points published at times ``stamp_s`` [s]: each is appended, or, when the store
+        already holds a point with exactly its coordinates, that point's stamp (and radius, the
+        larger) is refreshed; the store keeps its order of first publication."""
+        xy_m = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+        if len(xy_m) == 0:
+            return
+        xy = np.concatenate([self.xy_m, xy_m])
+        radius = np.concatenate([self.radius_px, np.asarray(radius_px, dtype=np.float64)])
+        stamp = np.concatenate([self.stamp_s, np.asarray(stamp_s, dtype=np.float64)])
+        _, first, group = np.unique(xy, axis=0, return_index=True, return_inverse=True)
+        group = group.reshape(-1)
+        top_radius = np.zeros(len(first))
+        np.maximum.at(top_radius, group, radius)
+        last_stamp = np.full(len(first), -np.inf)
+        np.maximum.at(last_stamp, group, stamp)
+        order = np.argsort(first)
+        self.xy_m = xy[first[order]]
+        self.radius_px = top_radius[order]
+        self.stamp_s = last_stamp[order]
+
+    def expire(self, time_s: float) -> None:
+        """Delete the points last published more than ``memory_s`` before ``time_s`` [s]."""
+        keep = time_s - self.stamp_s <= self.memory_s
+        self.xy_m, self.radius_px, self.stamp_s = (
+            self.xy_m[keep],
+            self.radius_px[keep],
+            self.stamp_s[keep],
+        )
 
 
 def filter_list(

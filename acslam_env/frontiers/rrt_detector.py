@@ -101,11 +101,13 @@ def _grow(
     robot_x,
     robot_y,
     frontiers,
+    found_at,
 ):
     """Run one RRT iteration per sample; returns (vertex count, number of frontier points).
 
     ``vertices`` (capacity, 2) and ``parents`` (capacity,) are filled in place up to the
-    returned count; ``frontiers`` (len(samples), 2) receives the frontier points in order.
+    returned count; ``frontiers`` (len(samples), 2) receives the frontier points in order, and
+    ``found_at`` (len(samples),) the index of the iteration that found each.
     """
     capacity = vertices.shape[0]
     n_frontiers = 0
@@ -138,6 +140,7 @@ def _grow(
         if outcome == _FRONTIER:
             frontiers[n_frontiers, 0] = point[0]
             frontiers[n_frontiers, 1] = point[1]
+            found_at[n_frontiers] = i
             n_frontiers += 1
             restart = local
         elif outcome == _CLEAR:
@@ -244,6 +247,13 @@ class RRTFrontierDetector:
         self._count = 1
 
     def step(self, grid: OccupancyGrid, robot_xy_m: np.ndarray, iterations: int) -> np.ndarray:
+        """Grow the tree for ``iterations`` samples on ``grid``: the points of
+        :meth:`step_found`, without the iterations that found them."""
+        return self.step_found(grid, robot_xy_m, iterations)[0]
+
+    def step_found(
+        self, grid: OccupancyGrid, robot_xy_m: np.ndarray, iterations: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Grow the tree for ``iterations`` samples on ``grid``.
 
         Args:
@@ -255,8 +265,9 @@ class RRTFrontierDetector:
         Returns:
             float64 (K, 2) the frontier points (x, y) [m] found in these iterations, in the
             order found (the same region is reported again and again, as in the original; a
-            filter such as rrt_exploration's mean-shift clustering reduces them). (0, 2) when
-            there is none.
+            filter such as rrt_exploration's mean-shift clustering reduces them), (0, 2) when
+            there is none; and int64 (K,) the iteration (0 .. ``iterations`` - 1) that found
+            each, from which a caller can date the points as the detector publishes them.
         """
         if not (int(iterations) == iterations and iterations >= 0):
             raise ConfigError(f"iterations must be an integer >= 0, got {iterations}")
@@ -271,6 +282,7 @@ class RRTFrontierDetector:
         # All samples in one draw: uniform over [origin, origin + size) per axis.
         samples = origin + self._rng.random((iterations, 2)) * np.array([width_m, height_m])
         frontiers = np.empty((iterations, 2), np.float64)
+        found_at = np.empty(iterations, np.int64)
         self._count, n_frontiers = _grow(
             self._vertices,
             self._parents,
@@ -285,5 +297,6 @@ class RRTFrontierDetector:
             float(robot[0]),
             float(robot[1]),
             frontiers,
+            found_at,
         )
-        return frontiers[:n_frontiers].copy()
+        return frontiers[:n_frontiers].copy(), found_at[:n_frontiers].copy()
