@@ -33,6 +33,7 @@ AHMED2024 = {
     "frontier_costmap_threshold": 70,
     "candidate_merge": "exact",
     "frontier_detectors": ("opencv", "rrt_global", "rrt_local"),
+    "frontier_memory_s": 5.0,
     "start_layout": "paper",
     "keyframe_edges": "scan_match",
     "planner_resolution_m": None,
