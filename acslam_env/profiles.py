@@ -99,6 +99,7 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         ),
         "planner_patience_s": (5.0, "acslam_env default (inactive: navfn_goal_tolerance_m None)"),
         "recovery_behaviors": ((), "acslam_env default: no recovery behaviours"),
+        "real_time_factor": (1.0, "acslam_env default: the robots' clock is the env's"),
         "max_turn_rate_radps": (1.5, "acslam_env default"),
         "max_turn_accel_radps2": (math.inf, "acslam_env default: no turn-acceleration limit"),
         "planner_resolution_m": (
@@ -264,6 +265,15 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             f"{_REF}, Robots and navigation: move_base's default recovery behaviours "
             "(move_base.cpp, loadDefaultRecoveryBehaviors: conservative_reset, rotate_recovery, "
             "aggressive_reset, rotate_recovery; clearing_rotation_allowed true)",
+        ),
+        "real_time_factor": (
+            0.27,
+            f"{_REF}, Observed behaviour of the real runs: a fit (docs/results/calibration.md): "
+            "the value that minimises the run-weighted squared log error of distance per robot "
+            "and requests (sync: rounds) per 1000 s over the four Willow Garage settings, "
+            "acslam, 2 seeds of 1200 s at 0.2, 0.3 and 1.0, interpolated log-log; RMS log "
+            "residual 0.42 (a factor 1.5). Distance alone gives 0.21, requests alone 0.46: no "
+            "one factor fits both (the robots here drive about twice as far per goal)",
         ),
         "max_turn_rate_radps": (
             3.0,

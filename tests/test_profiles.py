@@ -41,6 +41,7 @@ AHMED2024 = {
     "planner_patience_s": 5.0,
     "recovery_behaviors": ("clear", "rotate", "clear", "rotate"),
     "max_turn_rate_radps": 3.0,
+    "real_time_factor": 0.27,
     "max_turn_accel_radps2": 1.0,
     "unknown_cost": float("inf"),
     "planner_window_m": 45.0,
