@@ -151,7 +151,9 @@ class MoveBase:
         cached = robot.traversal_cache
         assert cached is not None  # assign() planned on this map version
         grid, cost = cached[1], cached[2]
-        local = transform_points(inverse(robot.world_from_local), robot.goal_world_xy_m[None, :])
+        goal = robot.goal_world_xy_m
+        assert goal is not None  # only a robot with a goal plans
+        local = transform_points(inverse(robot.world_from_local), goal[None, :])
         tolerance_m = self.config.navfn_goal_tolerance_m
         assert tolerance_m is not None  # only called when enabled
         return bool(

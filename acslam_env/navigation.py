@@ -108,7 +108,9 @@ class Navigator:
         tolerance_m = self.config.navfn_goal_tolerance_m
         if tolerance_m is None or len(plan.lengths_m) == 0:
             return plan
-        grid, cost = robot.traversal_cache[1], robot.traversal_cache[2]
+        cached = robot.traversal_cache
+        assert cached is not None  # the search cached this map version's costs
+        grid, cost = cached[1], cached[2]
         local_xy = transform_points(inverse(robot.world_from_local), goals_world_xy)
         accepted = navfn_accepts(
             cost, grid.world_to_cell(local_xy).reshape(-1, 2), tolerance_m / grid.resolution_m

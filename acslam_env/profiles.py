@@ -28,8 +28,13 @@ Gazebo world frame, yaw 0; the hospital's third is moved off furniture, see ther
 three robots; on any other map, or with more robots, the poses are drawn from the seed as by
 default. An explicit ``start_poses`` overrides it. Open Karto's sequential scan matcher is in
 ``ahmed2024`` as ``keyframe_edges="scan_match"``: each keyframe edge is a scan match whose error
-follows the scan's geometry (``acslam_env.slam.scan_matching``). Not (yet) in ``ahmed2024``,
-though the reference describes them: Karto's loop matcher (loop closures stay the simulated
+follows the scan's geometry (``acslam_env.slam.scan_matching``). move_base is in ``ahmed2024``
+as its code runs with the paper's launch files (``acslam_env.move_base``): navfn's goal rule,
+the planner's patience, the default recovery behaviours and the abort, with
+TrajectoryPlannerROS's turn limits from the paper's ``trajectory_planner.yaml``; so is
+Placed's 5 s filter store (``frontier_memory_s``), and Gazebo's real-time factor, fitted to the
+public runs' pace (``docs/results/calibration.md``). Not (yet) in ``ahmed2024``, though the
+reference describes them: Karto's loop matcher (loop closures stay the simulated
 ones of ``acslam_env.slam.graph_slam``) and its keyframe spacing; their settings keep the
 default values.
 """
@@ -268,7 +273,8 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
         ),
         "real_time_factor": (
             0.27,
-            f"{_REF}, Observed behaviour of the real runs: a fit (docs/results/calibration.md): "
+            f"{_REF}, What the real runs did (calibration figures): a fit "
+            "(docs/results/calibration.md): "
             "the value that minimises the run-weighted squared log error of distance per robot "
             "and requests (sync: rounds) per 1000 s over the four Willow Garage settings, "
             "acslam, 2 seeds of 1200 s at 0.2, 0.3 and 1.0, interpolated log-log; RMS log "

@@ -323,8 +323,9 @@ def test_handing_points_charges_the_server_per_point_and_waits_for_its_answer():
     goal = int(handed[np.argmax(obs["reward"][handed])])
     robot = env.env.unwrapped.sim.robots[0]
     env.step(goal)
-    # Released when the server has answered, plus the controller's 1.5 s.
-    assert not robot.idle and robot.released_s == pytest.approx(now + 11.5 + 1.5)
+    # Released when the server has answered, plus the controller's 1.5 s of ROS time, 1.5 / 0.27
+    # s of the env's clock (real_time_factor).
+    assert not robot.idle and robot.released_s == pytest.approx(now + 11.5 + 1.5 / 0.27)
     # Count 0: no service, no charge; the robot chooses among all it can reach.
     obs, _ = env.reset(seed=0)
     obs, *_ = env.step(0)

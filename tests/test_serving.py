@@ -216,4 +216,5 @@ def test_the_ahmed2024_profile_charges_13_9_s_for_three_points():
     server.reward_matrix("robot_0", points(server, 3))
     assert server.busy_until_s == pytest.approx(6.7 + 3 * 2.4)
     env.step({"robot_0": nearest_candidate(obs["robot_0"])})
-    assert env.sim.robots[0].released_s == pytest.approx(13.9 + 1.5)
+    # The controller's 1.5 s are ROS time: 1.5 / 0.27 s of the env's clock (real_time_factor).
+    assert env.sim.robots[0].released_s == pytest.approx(13.9 + 1.5 / 0.27)
