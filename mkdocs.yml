@@ -60,6 +60,8 @@ nav:
       - RL coordinators: results/rl-coordinators.md
       - Speed: results/speed.md
       - "Calibration: ahmed2024": results/calibration.md
+      - "Report: calibration, ahmed2024": results/calibration_ahmed2024/report.md
+      - "Report: calibration, default": results/calibration_default/report.md
       - "Report: paper, ahmed2024": results/paper_ahmed2024/report.md
       - "Report: paper, default": results/paper_default/report.md
       - "Report: RL hand points, ahmed2024": results/rl_hand_points_ahmed2024/report.md
