@@ -8,7 +8,9 @@ IROS 2021.
 For each request the central server
 
 1. takes the merged list: every candidate of the shared table the requesting robot can reach
-   (its action mask);
+   (its action mask); with ``candidates="merged"``, as the paper's server ran it, every row of
+   the table, reachable or not: the server merges all robots' lists and manages them before any
+   plan, and the controller's reward of a point it cannot plan is -inf (still charged);
 2. frontier management (III-A, ``management.manage_frontiers``): keeps the points whose circle
    of radius RAD on the merged map is at least PER_UNK % unknown; RAD grows by ``rad_step_m``
    while more than MAX_PTS remain, PER_UNK drops by ``per_unk_step`` while fewer than MIN_PTS
@@ -87,6 +89,11 @@ class ACSlamCoordinator(Coordinator):
         on_empty: what an empty filtered list does: "relax", "unfiltered" or "wait" (see the
             module docstring).
         reward_variant: the ``variant`` passed to ``server.reward_matrix`` ("placed").
+        candidates: the merged list a request starts from: "reachable" (the candidates the
+            robot can reach) or "merged" (every candidate of the table, as the paper's server
+            held it: the merge-points call, its timeout and the management see the whole list,
+            and the reward is computed, and charged, for every kept point; see the module
+            docstring).
 
     Attributes:
         decisions: one dict per request the server processed: ``time_s``, ``agent``,
@@ -103,6 +110,7 @@ class ACSlamCoordinator(Coordinator):
 
     name = "acslam"
     ON_EMPTY: ClassVar[tuple[str, ...]] = ("relax", "unfiltered", "wait")
+    CANDIDATES: ClassVar[tuple[str, ...]] = ("reachable", "merged")
 
     def __init__(
         self,
@@ -116,6 +124,7 @@ class ACSlamCoordinator(Coordinator):
         goal_skip_wait: int = PAPER_MANAGEMENT.goal_skip_wait,
         on_empty: str = "relax",
         reward_variant: str = "placed",
+        candidates: str = "reachable",
     ) -> None:
         super().__init__()
         try:
@@ -133,6 +142,8 @@ class ACSlamCoordinator(Coordinator):
             raise ConfigError(f"{self.name}: {err}") from None
         check_choice(self.name, "on_empty", on_empty, self.ON_EMPTY)
         check_choice(self.name, "reward_variant", reward_variant, REWARD_VARIANTS)
+        check_choice(self.name, "candidates", candidates, self.CANDIDATES)
+        self.candidates = candidates
         self.on_empty = on_empty
         self.reward_variant = reward_variant
         self.decisions: list[dict[str, Any]] = []
@@ -177,7 +188,10 @@ class ACSlamCoordinator(Coordinator):
     def _serve(self, agent: str, obs: Any, info: Any) -> int | None:
         """One request: the merged list, management, reward matrix, spread, best point."""
         server = self.env.server
-        allowed = allowed_candidates(obs)
+        reachable = allowed_candidates(obs)
+        allowed = (
+            np.arange(len(self.candidates_xy_m())) if self.candidates == "merged" else reachable
+        )
         record: dict[str, Any] = {
             "time_s": info.get("time_s"),
             "agent": agent,
@@ -224,7 +238,8 @@ class ACSlamCoordinator(Coordinator):
             return None
         R = server.reward_matrix(agent, self.candidates_xy_m()[kept], variant=self.reward_variant)
         R = spread_update(R, self.assigned_goals_xy_m)
-        best = best_finite(R[:, 0])
+        # The action mask has the last word: a point the env does not let it take is -inf.
+        best = best_finite(np.where(np.isin(kept, reachable), R[:, 0], -np.inf))
         if best is None:
             return None
         k = int(kept[best])
