@@ -64,6 +64,7 @@ nav:
       - "Report: calibration, default": results/calibration_default/report.md
       - "Report: paper, ahmed2024": results/paper_ahmed2024/report.md
       - "Report: paper, default": results/paper_default/report.md
+      - "Report: RL hand points, ahmed2024 (calibrated)": results/rl_hand_points_ahmed2024_calibrated/report.md
       - "Report: RL hand points, ahmed2024": results/rl_hand_points_ahmed2024/report.md
       - "Report: RL hand points, default": results/rl_hand_points_default/report.md
       - "Report: RL, 5 robots, ahmed2024": results/rl_5_robots_ahmed2024/report.md
