@@ -91,17 +91,8 @@ class FrontierList:
         cfg = self.config
         if cfg.frontier_memory_s > 0:
             return self._update_stored(lmap, robot_xy_m, rrt_iterations, time_s)
-        if self._version != lmap.version:
-            self._version = lmap.version
-            self._grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
+        if self._detect(lmap):
             self._raw = None  # the filter reads the map too
-            if "opencv" in cfg.frontier_detectors:
-                rc, rad = detect_frontiers(
-                    self._grid.cells,
-                    cfg.frontier_min_radius_px,
-                    canny_thresholds=(0.0, cfg.frontier_canny_high),
-                )
-                self._opencv = (self._grid.cell_to_world(rc).reshape(-1, 2), rad)
         elif not self.rrt:
             return self._xy_m, self._radius_px
         grid = self._grid
@@ -125,6 +116,23 @@ class FrontierList:
         self._xy_m, self._radius_px = filter_list(grid, raw, np.concatenate(radius), cfg)
         return self._xy_m, self._radius_px
 
+    def _detect(self, lmap: LogOddsMap) -> bool:
+        """On a new version of ``lmap``: its crop, and the OpenCV detector's points on it (run
+        once per map version). Whether the version was new."""
+        if self._version == lmap.version:
+            return False
+        cfg = self.config
+        self._version = lmap.version
+        self._grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
+        if "opencv" in cfg.frontier_detectors:
+            rc, rad = detect_frontiers(
+                self._grid.cells,
+                cfg.frontier_min_radius_px,
+                canny_thresholds=(0.0, cfg.frontier_canny_high),
+            )
+            self._opencv = (self._grid.cell_to_world(rc).reshape(-1, 2), rad)
+        return True
+
     def _update_stored(
         self, lmap: LogOddsMap, robot_xy_m: np.ndarray, rrt_iterations: int, time_s: float
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -132,17 +140,7 @@ class FrontierList:
         cfg = self.config
         since_s = self._time_s
         self._time_s = time_s
-        changed = self._version != lmap.version
-        if changed:
-            self._version = lmap.version
-            self._grid = lmap.crop_grid(lmap.crop_box(FRONTIER_CROP_MARGIN_CELLS))
-            if "opencv" in cfg.frontier_detectors:
-                rc, rad = detect_frontiers(
-                    self._grid.cells,
-                    cfg.frontier_min_radius_px,
-                    canny_thresholds=(0.0, cfg.frontier_canny_high),
-                )
-                self._opencv = (self._grid.cell_to_world(rc).reshape(-1, 2), rad)
+        changed = self._detect(lmap)
         grid = self._grid
         assert grid is not None  # made at the first call (no map has version -1)
         # The OpenCV detector publishes its points at every cycle: they are all current.
