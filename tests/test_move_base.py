@@ -63,7 +63,10 @@ def _wall_ahead(env, x0_m, x1_m, occupied=True):
     robot.map.version += 1
 
 
-def test_a_goal_no_plan_reaches_waits_the_patience_then_the_recoveries_then_is_aborted(tmp_path):
+def _goal_then_a_wall(tmp_path):
+    """The robot sent to (14, 1.5); then a wall appears across the corridor around the goal
+    (13.5-14.5 m; the 8 m lidar from x <= 5.5 m does not reach it): at the path check at 1 s
+    the path is blocked and no plan reaches the goal, whose cell is now an obstacle."""
     env = corridor_env(tmp_path, **MOVE_BASE)
     sim = env.unwrapped.sim
     robot = sim.robots[0]
@@ -72,10 +75,12 @@ def test_a_goal_no_plan_reaches_waits_the_patience_then_the_recoveries_then_is_a
     assert np.isfinite(plan.lengths_m[0])
     assert sim.move_base.send(robot, plan, 0, goal, sim.time_s)
     assert robot.nav_state is NavState.CONTROLLING
-    # A wall appears across the corridor around the goal (13.5-14.5 m; the 8 m lidar from
-    # x <= 5.5 m does not reach it): at the path check at 1 s the path is blocked and no plan
-    # reaches the goal, whose cell is now an obstacle.
     _wall_ahead(env, 13.5, 14.5)
+    return env, sim, robot
+
+
+def test_a_goal_no_plan_reaches_waits_the_patience_then_the_recoveries_then_is_aborted(tmp_path):
+    _, sim, robot = _goal_then_a_wall(tmp_path)
     dt = sim.dt_s
     states, aborted_s = {}, None
     while aborted_s is None and sim.time_s < 40.0:
@@ -106,13 +111,7 @@ def test_a_goal_no_plan_reaches_waits_the_patience_then_the_recoveries_then_is_a
 
 
 def test_a_plan_found_after_a_recovery_resets_the_list_and_the_robot_goes_on(tmp_path):
-    env = corridor_env(tmp_path, **MOVE_BASE)
-    sim = env.unwrapped.sim
-    robot = sim.robots[0]
-    goal = np.array([14.0, 1.5])
-    plan = sim.navigator.plan(robot, goal[None])
-    assert sim.move_base.send(robot, plan, 0, goal, sim.time_s)
-    _wall_ahead(env, 13.5, 14.5)
+    env, sim, robot = _goal_then_a_wall(tmp_path)
     while robot.nav_state is not NavState.RECOVERING:
         sim.tick()
     assert sim.time_s == pytest.approx(6.0) and robot.recovery_index == 2
