@@ -35,8 +35,8 @@ from __future__ import annotations
 import numpy as np
 
 from acslam_env.config import EnvConfig
-from acslam_env.geometry import inverse, transform_points, wrap_angle
-from acslam_env.navigation import Navigator, Plan, navfn_accepts
+from acslam_env.geometry import wrap_angle
+from acslam_env.navigation import Navigator, Plan
 from acslam_env.robot import GoalOutcome, NavState, Robot
 
 # rotate_recovery stops within its tolerance of a full turn: the yaw_goal_tolerance it reads
@@ -74,11 +74,11 @@ class MoveBase:
         self, robot: Robot, plan: Plan, k: int, goal_world_xy: np.ndarray, released_s: float
     ) -> bool:
         """``robot`` gets candidate ``k`` of ``plan`` as its goal from ``released_s`` on; False
-        when the candidate is unreachable. A goal navfn cannot plan is accepted with no path,
-        in PLANNING until ``planner_patience_s`` after its release."""
+        when the candidate is unreachable (``plan`` applies navfn's goal rule). A goal sent with
+        no path waits in PLANNING until ``planner_patience_s`` after its release."""
         if not self.navigator.assign(robot, plan, k, goal_world_xy, released_s):
             return False
-        if self.enabled and not self._plannable(robot):
+        if self.enabled and len(robot.waypoints) == 0:
             self._start_planning(robot, released_s)
         return True
 
@@ -125,37 +125,17 @@ class MoveBase:
         robot.nav_until_s = since_s + self.config.env_s(self.config.planner_patience_s)
 
     def _try_plan(self, robot: Robot, now_s: float) -> bool:
-        """Plan ``robot``'s goal from where it is; on success it follows the new path, its
-        recovery list reset (move_base's ``recovery_index_ = 0`` on a valid plan)."""
+        """Plan ``robot``'s goal from where it is (navfn's goal rule included); on success it
+        follows the new path, its recovery list reset (move_base's ``recovery_index_ = 0`` on a
+        valid plan)."""
         goal = robot.goal_world_xy_m
         assert goal is not None  # only a robot with a goal plans
         plan = self.navigator.plan(robot, goal[None, :])
         started, index = robot.goal_started_s, robot.recovery_index
-        if not self.navigator.assign(robot, plan, 0, goal, now_s):
-            robot.goal_started_s, robot.recovery_index = started, index
-            robot.nav_state = NavState.PLANNING
-            return False
+        found = self.navigator.assign(robot, plan, 0, goal, now_s) and len(robot.waypoints) > 0
         robot.goal_started_s = started  # the same goal: the controller's wait goes on
-        if not self._plannable(robot):
+        if not found:
             robot.recovery_index = index
             robot.waypoints = np.empty((0, 2))
             robot.nav_state = NavState.PLANNING
-            return False
-        return True
-
-    def _plannable(self, robot: Robot) -> bool:
-        """Whether navfn plans ``robot``'s goal on its map now (``navfn_accepts``) and the
-        navigator found a path to it."""
-        if len(robot.waypoints) == 0:
-            return False
-        cached = robot.traversal_cache
-        assert cached is not None  # assign() planned on this map version
-        grid, cost = cached[1], cached[2]
-        goal = robot.goal_world_xy_m
-        assert goal is not None  # only a robot with a goal plans
-        local = transform_points(inverse(robot.world_from_local), goal[None, :])
-        tolerance_m = self.config.navfn_goal_tolerance_m
-        assert tolerance_m is not None  # only called when enabled
-        return bool(
-            navfn_accepts(cost, grid.world_to_cell(local), tolerance_m / grid.resolution_m)[0]
-        )
+        return found
