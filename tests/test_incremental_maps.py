@@ -82,3 +82,30 @@ def test_a_change_the_map_did_not_report_makes_the_whole_map_changed():
     lmap.version += 1
     assert watcher.take(lmap.version) == (0, 0, 20, 30)
     np.testing.assert_array_equal(lmap.cells, classify(lmap.evidence))
+
+
+def test_a_change_off_the_world_grid_changes_no_merged_pixel():
+    """A robot's map is larger than the building (room for drift): a scan that changes only
+    cells whose world pixels lie off the world grid changes nothing in the merge (it once made
+    an empty box of negative size: office, 3 robots, mags, seed 2, 600 s)."""
+    from acslam_env.slam.merge import _MapWarp
+    from acslam_env.world import OccupancyGrid
+
+    world = OccupancyGrid(np.zeros((20, 30), dtype=np.int8), 0.1, (0.0, 0.0))
+    local = LogOddsMap((60, 80), 0.1, (-2.0, -2.0))  # 2 m of room around the world's 3 x 2 m
+    warp = _MapWarp(local, world)
+    identity = np.zeros(3)
+    assert warp.update(local, identity) == (0, 0, 20, 30)  # the first update: the whole grid
+    # A change 2 m beyond the world's top-right corner (local cells from (40, 50) on).
+    local.evidence[45:50, 65:70] = 7
+    local.version += 1
+    local._changed((45, 65, 50, 70), local.version - 1)
+    before = warp.warped.copy()
+    assert warp.update(local, identity) is None
+    np.testing.assert_array_equal(warp.warped, before)
+    # A change inside it is still read.
+    local.evidence[25:27, 25:27] = 9
+    local.version += 1
+    local._changed((25, 25, 27, 27), local.version - 1)
+    box = warp.update(local, identity)
+    assert box is not None and warp.warped[5:7, 5:7].min() == 9

@@ -144,6 +144,8 @@ class _MapWarp:
             src_col = _warp(col_image, self._matrix, world.shape, -1.0).astype(np.int32)
             self._source = np.where(src_row >= 0, src_row * cols + src_col, -1)
         wr0, wc0, wr1, wc1 = world_box = self._world_box(box)
+        if wr0 >= wr1 or wc0 >= wc1:  # the changed cells all land off the world grid
+            return None
         source = self._source[wr0:wr1, wc0:wc1]
         values = local.evidence.ravel()[source]  # -1 reads the last cell: masked next
         self.warped[wr0:wr1, wc0:wc1] = np.where(source >= 0, values, 0)
@@ -161,11 +163,12 @@ class _MapWarp:
         world_px = (self._world_px_from_local_px @ corners.T)[:2]
         (x0, y0), (x1, y1) = np.floor(world_px.min(axis=1)), np.ceil(world_px.max(axis=1))
         rows, cols = self._world.shape
+        # Clipped to the grid; a box wholly off it comes out empty (r0 >= r1 or c0 >= c1).
         return (
-            int(max(y0 - 1, 0)),
-            int(max(x0 - 1, 0)),
-            int(min(y1 + 2, rows)),
-            int(min(x1 + 2, cols)),
+            int(min(max(y0 - 1, 0), rows)),
+            int(min(max(x0 - 1, 0), cols)),
+            int(max(min(y1 + 2, rows), 0)),
+            int(max(min(x1 + 2, cols), 0)),
         )
 
 
