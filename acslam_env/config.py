@@ -254,7 +254,8 @@ class EnvConfig:
         2.0,
         "path cost of an unknown cell relative to a free one; inf: unknown space is "
         "impassable, as navfn with allow_unknown false (goals are still reached at a free cell "
-        "within goal_tolerance_m plus robot_radius_m of them)",
+        "within goal_tolerance_m plus robot_radius_m of them, unless navfn_goal_tolerance_m "
+        "asks for the goal's own cell)",
         lo=1.0,
         hi=1000.0,
         inf_ok=True,

@@ -22,9 +22,11 @@ As move_base's global planner, optionally (the ``ahmed2024`` profile): the searc
 square window of ``planner_window_m`` centred on the robot (its rolling global costmap), and
 ``unknown_cost=inf`` makes unknown cells impassable (navfn's ``allow_unknown: false``); the
 robots' goals and the server's rewards use the same plans, so a point the planner cannot reach
-is neither assignable nor rewarded. Frontier goals stay reachable: a goal is reached at the
-cheapest cell within ``goal_tolerance_m`` plus ``robot_radius_m`` of it, which for a point on
-the edge of the known space is a free cell.
+is neither assignable nor rewarded. A goal is reached at the cheapest cell within
+``goal_tolerance_m`` plus ``robot_radius_m`` of it, which for a point on the edge of the known
+space is a free cell; with ``navfn_goal_tolerance_m`` set (``ahmed2024``: 0), navfn's rule
+comes first: a point whose own cell (or every cell within that tolerance) is impassable is
+unreachable (``navfn_accepts``).
 """
 
 from __future__ import annotations

@@ -225,7 +225,7 @@ PROFILES: dict[str, dict[str, tuple[Any, str]]] = {
             f"{_REF}, Robots and navigation: global planner navfn, unknown space not "
             "allowed (NavfnROS allow_unknown: false, base_global_planner_params.yaml); the "
             "controller's makePlan is the same planner, so the reward's paths avoid it too; "
-            "frontier goals are still reached at a free cell within the goal tolerance",
+            "with navfn_goal_tolerance_m 0 a point on an unknown cell is unreachable",
         ),
         "planner_window_m": (
             45.0,
