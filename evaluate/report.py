@@ -28,6 +28,7 @@ from .store import EpisodeLog, slug, truth_file
 from .tables import (
     calibration_table,
     coverage_table,
+    learned_vs_best_table,
     management_tables,
     mann_whitney_table,
     map_quality_table,
@@ -71,6 +72,9 @@ def build_report(out_dir: Path) -> Path:
     if groups:
         lines += ["## Claims of the paper, on these numbers", "", *claims(groups)]
         lines += paper_comparison(groups)
+        learned = learned_vs_best_table(groups)
+        if learned:
+            lines += ["## Learned coordinators against the best scripted method", "", *learned]
         plots.coverage_over_time(groups, methods, out_dir / "coverage_over_time.png")
         plots.final_coverage(groups, methods, out_dir / "final_coverage.png")
         lines += [

@@ -310,6 +310,111 @@ def mann_whitney_table(groups: dict[Key, list[dict]]) -> list[str]:
     )
 
 
+# ------------------------------------------------------------ learned vs best scripted
+# Issue 29's goal: a learned coordinator covers at least this much more than the best scripted
+# method of its setting at ``BEST_BASELINE_TIME_S``, significantly, with maps no worse.
+LEARNED_GOAL_PP = 5.0
+BEST_BASELINE_TIME_S = 600.0
+
+
+def is_learned(method: str) -> bool:
+    """A trained coordinator (``rl``, ``rl:PATH``), as opposed to a scripted one."""
+    return method == "rl" or method.startswith("rl:")
+
+
+def coverage_at(records: Sequence[dict], time_s: float) -> list[float]:
+    """Each episode's coverage at ``time_s`` [s] (``series_at``), the unrecorded left out."""
+    return finite([series_at(r, "coverage", time_s) for r in records])
+
+
+def best_scripted(
+    groups: dict[Key, list[dict]], setting: tuple, time_s: float = BEST_BASELINE_TIME_S
+) -> str | None:
+    """The scripted method of ``setting`` with the highest mean coverage at ``time_s`` [s] (the
+    paper's order breaks ties); None when the setting has none recorded at that time."""
+    scored = []
+    for method in method_order([k[-1] for k in groups if k[:-1] == setting]):
+        values = coverage_at(groups[(*setting, method)], time_s)
+        if not is_learned(method) and values:
+            scored.append((float(np.mean(values)), method))
+    return max(scored, key=lambda s: s[0])[1] if scored else None
+
+
+def learned_vs_best_table(
+    groups: dict[Key, list[dict]], time_s: float = BEST_BASELINE_TIME_S
+) -> list[str]:
+    """Each learned coordinator against the best scripted method of its setting (chosen by
+    mean coverage at ``time_s`` [s]): coverage at ``time_s`` and at the end, SSIM and AE at the
+    end, each difference with its two-sided Mann-Whitney p; [] when no setting has both."""
+    rows = []
+    for setting in setting_keys(groups):
+        best = best_scripted(groups, setting, time_s)
+        learned = [k[-1] for k in groups if k[:-1] == setting and is_learned(k[-1])]
+        if best is None:
+            continue
+        base = groups[(*setting, best)]
+        for method in sorted(learned):
+            mine = groups[(*setting, method)]
+            at_t = compare(coverage_at(mine, time_s), coverage_at(base, time_s))
+            end = compare(values_of(mine, "coverage"), values_of(base, "coverage"))
+            ssim = compare(values_of(mine, "ssim"), values_of(base, "ssim"))
+            ae = compare(
+                values_of(mine, "alignment_error_m"),
+                values_of(base, "alignment_error_m"),
+                higher_is_better=False,
+            )
+            maps_no_worse = ssim["verdict"] != "reversed" and ae["verdict"] != "reversed"
+            goal = (
+                at_t["verdict"] == "significant"
+                and 100 * at_t["diff"] >= LEARNED_GOAL_PP
+                and maps_no_worse
+            )
+            rows.append(
+                [
+                    *setting_cells((*setting, ""), groups)[:-1],
+                    method,
+                    best,
+                    f"{len(coverage_at(mine, time_s))} vs {len(coverage_at(base, time_s))}",
+                    summary_text(
+                        summary(coverage_at(mine, time_s), (0, 1), ci=False), 100, 1, False
+                    ),
+                    summary_text(
+                        summary(coverage_at(base, time_s), (0, 1), ci=False), 100, 1, False
+                    ),
+                    f"{100 * at_t['diff']:+.1f}, {at_t['p']:.2g}",
+                    f"{100 * end['diff']:+.1f}, {end['p']:.2g}",
+                    f"{ssim['diff']:+.3f}, {ssim['p']:.2g}",
+                    f"{ae['diff']:+.3f}, {ae['p']:.2g}",
+                    "yes" if goal else "no",
+                ]
+            )
+    if not rows:
+        return []
+    return [
+        f"Each learned coordinator against the best scripted method of its setting (the highest "
+        f"mean coverage at {time_s:g} s), mean ± std over seeds; Δ learned − best, with the "
+        f"two-sided Mann-Whitney p. The goal (issue 29): at least +{LEARNED_GOAL_PP:g} pp at "
+        f"{time_s:g} s with p < {ALPHA}, and neither SSIM nor AE significantly worse.",
+        "",
+        *markdown_table(
+            [
+                *setting_head(groups)[:-1],
+                "learned",
+                "best scripted",
+                "n [seeds]",
+                f"learned, coverage at {time_s:g} s [%]",
+                f"best, coverage at {time_s:g} s [%]",
+                f"Δ at {time_s:g} s [pp], p",
+                "Δ at the end [pp], p",
+                "Δ SSIM [–], p",
+                "Δ AE [m], p",
+                "goal met",
+            ],
+            rows,
+        ),
+    ]
+
+
 # ------------------------------------------------------------------------ calibration
 CALIBRATION_COLUMNS = (
     # (figure, header, digits)
