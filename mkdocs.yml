@@ -68,8 +68,11 @@ nav:
       - "Report: RL hand points, ahmed2024": results/rl_hand_points_ahmed2024/report.md
       - "Report: RL hand points, default (new defaults)": results/rl_hand_points_default_new_defaults/report.md
       - "Report: RL hand points, default": results/rl_hand_points_default/report.md
+      - "Report: RL, 5 robots, ahmed2024 (calibrated)": results/rl_5_robots_ahmed2024_calibrated/report.md
       - "Report: RL, 5 robots, ahmed2024": results/rl_5_robots_ahmed2024/report.md
+      - "Report: RL, open plan, ahmed2024 (calibrated)": results/rl_open_plan_ahmed2024_calibrated/report.md
       - "Report: RL, open plan, ahmed2024": results/rl_open_plan_ahmed2024/report.md
+      - "Report: RL, open plan, default (new defaults)": results/rl_open_plan_default_new_defaults/report.md
       - "Report: RL, open plan, default": results/rl_open_plan_default/report.md
       - RL training runs: results/rl_training/README.md
   - Architecture: architecture.md
