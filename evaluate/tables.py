@@ -349,13 +349,14 @@ def learned_vs_best_table(
     rows = []
     for setting in setting_keys(groups):
         best = best_scripted(groups, setting, time_s)
-        learned = [k[-1] for k in groups if k[:-1] == setting and is_learned(k[-1])]
         if best is None:
             continue
         base = groups[(*setting, best)]
-        for method in sorted(learned):
+        base_t = coverage_at(base, time_s)
+        for method in sorted(k[-1] for k in groups if k[:-1] == setting and is_learned(k[-1])):
             mine = groups[(*setting, method)]
-            at_t = compare(coverage_at(mine, time_s), coverage_at(base, time_s))
+            mine_t = coverage_at(mine, time_s)
+            at_t = compare(mine_t, base_t)
             end = compare(values_of(mine, "coverage"), values_of(base, "coverage"))
             ssim = compare(values_of(mine, "ssim"), values_of(base, "ssim"))
             ae = compare(
@@ -374,13 +375,9 @@ def learned_vs_best_table(
                     *setting_cells((*setting, ""), groups)[:-1],
                     method,
                     best,
-                    f"{len(coverage_at(mine, time_s))} vs {len(coverage_at(base, time_s))}",
-                    summary_text(
-                        summary(coverage_at(mine, time_s), (0, 1), ci=False), 100, 1, False
-                    ),
-                    summary_text(
-                        summary(coverage_at(base, time_s), (0, 1), ci=False), 100, 1, False
-                    ),
+                    f"{len(mine_t)} vs {len(base_t)}",
+                    summary_text(summary(mine_t, (0, 1), ci=False), 100, 1, False),
+                    summary_text(summary(base_t, (0, 1), ci=False), 100, 1, False),
                     f"{100 * at_t['diff']:+.1f}, {at_t['p']:.2g}",
                     f"{100 * end['diff']:+.1f}, {end['p']:.2g}",
                     f"{ssim['diff']:+.3f}, {ssim['p']:.2g}",
