@@ -333,9 +333,10 @@ def best_scripted(
     """The scripted method of ``setting`` with the highest mean coverage at ``time_s`` [s] (the
     paper's order breaks ties); None when the setting has none recorded at that time."""
     scored = []
-    for method in method_order([k[-1] for k in groups if k[:-1] == setting]):
+    methods = [k[-1] for k in groups if k[:-1] == setting and not is_learned(k[-1])]
+    for method in method_order(methods):
         values = coverage_at(groups[(*setting, method)], time_s)
-        if not is_learned(method) and values:
+        if values:
             scored.append((float(np.mean(values)), method))
     return max(scored, key=lambda s: s[0])[1] if scored else None
 
