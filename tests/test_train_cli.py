@@ -24,6 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
         (["ppo", "--help"], "usage: python -m train [-h]"),
         (["central", "--help"], "usage: python -m train [-h]"),
         (["plot", "--help"], "usage: python -m train plot [-h] [--png FILE] dir"),
+        (["baselines", "--help"], "usage: python -m train baselines [-h] dir METHOD"),
     ],
 )
 def test_help_on_every_subcommand(argv, usage, capsys):
@@ -206,3 +207,70 @@ def test_a_settings_json_written_before_the_algorithm_rename_still_resumes(tmp_p
     assert (resumed.algorithm, resumed.robots, name) == ("central", [2, 3], "old")
     with pytest.raises(ConfigError, match="trained 'central', not 'ppo'"):
         run._resumed(Settings(out=str(out)), out, set())
+
+
+def test_baselines_run_on_the_runs_held_out_episodes_and_replace_their_own_rows(tmp_path, capsys):
+    """``python -m train baselines DIR METHOD ...``: each method on the run's evaluation
+    episodes under the run's env settings (two robots, the larger of ``--robots 1 2``), its
+    rows replaced on a second call and other methods' rows kept."""
+    import dataclasses
+    import json
+
+    import policies
+    from train.evaluation import evaluation_episode
+
+    settings = Settings(
+        algorithm="central",
+        map=["small"],
+        robots=[1, 2],
+        max_time_s=60.0,
+        eval_maps=["small"],
+        eval_episodes=2,
+        eval_seed=5,
+        env=["slam=perfect"],
+    )
+    (tmp_path / "settings.json").write_text(
+        json.dumps({"run_name": "x", "settings": dataclasses.asdict(settings)})
+    )
+
+    def rows() -> list[tuple[str, str, str, float]]:
+        with (tmp_path / "baselines.csv").open() as f:
+            return [
+                (r["method"], r["map"], r["seed"], float(r["coverage"])) for r in csv.DictReader(f)
+            ]
+
+    assert main(["baselines", str(tmp_path), "frontier"]) == 0
+    env = {
+        "num_robots": 2,
+        "coordination": "async",
+        "max_time_s": 60.0,
+        "max_candidates": 32,
+        "obs_map_crop_px": 0,
+        "slam": "perfect",
+    }
+    expected = [
+        evaluation_episode(policies.make("frontier"), "frontier", "small", seed, env).coverage
+        for seed in (5, 6)
+    ]
+    assert rows() == [
+        ("frontier", "small", "5", expected[0]),
+        ("frontier", "small", "6", expected[1]),
+    ]
+    assert "frontier: coverage" in capsys.readouterr().out
+
+    assert main(["baselines", str(tmp_path), "acslam"]) == 0
+    assert main(["baselines", str(tmp_path), "frontier"]) == 0
+    assert [r[:3] for r in rows()] == [
+        ("acslam", "small", "5"),
+        ("acslam", "small", "6"),
+        ("frontier", "small", "5"),
+        ("frontier", "small", "6"),
+    ]
+    assert [r[3] for r in rows()[2:]] == expected
+
+    other = tmp_path / "no_run"
+    other.mkdir()
+    assert main(["baselines", str(other), "frontier"]) == 2
+    assert capsys.readouterr().err == (
+        f"error: {str(other)!r} has no settings.json: is it a python -m train output folder?\n"
+    )

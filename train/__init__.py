@@ -3,6 +3,7 @@
     python -m train ppo|central --map PRESET_OR_YAML ... --robots N --coordination sync|async \\
         --timesteps T --seed S --out DIR [--resume]
     python -m train plot DIR [--png FILE]
+    python -m train baselines DIR METHOD [METHOD ...]
 
 - ``ppo``: decentralised, parameter sharing: the ParallelEnv through SuperSuit, SB3 ``PPO``, one
   candidate-scoring policy (``policies.rl.network.CandidatePolicy``) for every robot. Busy robots
@@ -14,6 +15,9 @@ The output folder holds ``settings.json``, ``model.zip`` (loads as
 ``policies.make("rl", path=...)``), ``checkpoints/``, ``tb/<run name>/`` (TensorBoard:
 ``charts/``, ``losses/``, ``eval/``), ``eval.csv`` (held-out episodes), ``baselines.csv``,
 ``episodes.csv`` (training episodes), ``progress.csv`` and ``learning_curve.png``.
+``baselines`` runs coordinators (scripted names, or ``rl:PATH`` for another model) on a run's
+held-out episodes, the run's own env settings, into its ``baselines.csv``: the reference lines
+of its learning curve, also for a run that was started without ``--eval-baselines``.
 ``python -m train --help`` lists every setting (``python -m train plot --help`` the plot's).
 A bad setting prints one ``error: ...`` line and exits with status 2, as ``python -m evaluate``
 does. An ``--out`` that holds a run is refused, naming what differs, unless ``--resume`` (the
@@ -41,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args[:1] == ["plot"]:
         return _plot(args[1:])
+    if args[:1] == ["baselines"]:
+        return _baselines(args[1:])
     return run_command(
         lambda: _train(args),
         interrupted="interrupted: the checkpoints so far are kept; --resume "
@@ -88,3 +94,45 @@ def _plot(args: list[str]) -> int:
             raise ConfigError(str(err)) from err
 
     return run_command(plot)
+
+
+def _baselines(args: list[str]) -> int:
+    import argparse
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from .evaluation import evaluation_jobs, reference_results, write_reference
+
+    parser = argparse.ArgumentParser(
+        prog=f"{program_name('train')} baselines",
+        description="Run coordinators on a python -m train run's held-out episodes (its "
+        "--eval-maps, --eval-episodes, --eval-seed and env settings) and put them into "
+        "DIR/baselines.csv, replacing their earlier rows: the reference lines of the "
+        "learning curve (python -m train plot).",
+    )
+    parser.add_argument("dir", type=Path, help="the output folder of a run (--out)")
+    parser.add_argument(
+        "methods",
+        nargs="+",
+        metavar="METHOD",
+        help="a coordinator name (acslam, frontier, explore_lite, ...) or rl:PATH (a model)",
+    )
+    parsed = parser.parse_args(args)
+
+    def run() -> None:
+        saved = parsed.dir / "settings.json"
+        if not saved.is_file():
+            raise ConfigError(
+                f"{str(parsed.dir)!r} has no settings.json: is it a python -m train output folder?"
+            )
+        settings = Settings.from_saved(json.loads(saved.read_text())["settings"])
+        jobs = evaluation_jobs(settings.eval_maps, settings.eval_episodes, settings.eval_seed)
+        results = reference_results(parsed.methods, jobs, settings.env_settings())
+        write_reference(parsed.dir / "baselines.csv", results)
+        for spec in parsed.methods:
+            mine = [r.coverage for r in results if r.method == spec]
+            print(f"{spec}: coverage {np.mean(mine):.1%} over {len(mine)} episodes")
+
+    return run_command(run)

@@ -18,11 +18,10 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 
-import policies
 from policies.rl import RLCoordinator, save
 
 from .envs import env_steps
-from .evaluation import EpisodeResult, evaluation_episode, evaluation_jobs
+from .evaluation import EpisodeResult, evaluation_episode, evaluation_jobs, reference_results
 from .settings import Settings
 
 # SB3's logger keys -> CleanRL's (sign: the entropy is logged, not SB3's entropy loss).
@@ -230,11 +229,7 @@ class Evaluation(BaseCallback):
 
     def run_baselines(self) -> None:
         """The scripted coordinators on the evaluation episodes, once per run."""
-        results = [
-            evaluation_episode(policies.make(name), name, m, seed, self.env_settings)
-            for name in self.settings.eval_baselines
-            for m, seed in self.jobs
-        ]
+        results = reference_results(self.settings.eval_baselines, self.jobs, self.env_settings)
         self.baselines_csv.write(r.row() for r in results)
         for name in self.settings.eval_baselines:
             mine = [r.coverage for r in results if r.method == name]

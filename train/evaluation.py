@@ -7,8 +7,10 @@ seeded by its own generators); a ``PRESET:random`` spec takes its layout from th
 
 from __future__ import annotations
 
+import csv
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -85,3 +87,38 @@ def evaluation_episode(
         env_steps=steps,
         wall_s=time.perf_counter() - start,
     )
+
+
+def coordinator(spec: str) -> Any:
+    """The coordinator of ``spec``: a name of ``policies.available()``, or ``NAME:PATH`` for a
+    trained model (``rl:models/x.zip``)."""
+    name, _, path = spec.partition(":")
+    return policies.make(name, path=path) if path else policies.make(name)
+
+
+def reference_results(
+    methods: list[str], jobs: list[tuple[str, int]], env_settings: dict[str, Any]
+) -> list[EpisodeResult]:
+    """Each of ``methods`` (``coordinator`` specs) on the held-out episodes ``jobs``: the
+    reference levels a run's learning curve is drawn against."""
+    return [
+        evaluation_episode(coordinator(spec), spec, m, seed, env_settings)
+        for spec in methods
+        for m, seed in jobs
+    ]
+
+
+def write_reference(path: Path, results: list[EpisodeResult]) -> None:
+    """Put ``results`` into the CSV ``path`` (a run's ``baselines.csv``): the rows of their
+    methods are replaced, those of other methods kept."""
+    fields = list(EpisodeResult.__dataclass_fields__)
+    methods = {r.method for r in results}
+    kept = []
+    if path.is_file():
+        with path.open(newline="") as f:
+            kept = [row for row in csv.DictReader(f) if row["method"] not in methods]
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(kept)
+        writer.writerows(r.row() for r in results)
