@@ -75,6 +75,7 @@ nav:
       - "Report: RL, open plan, default (new defaults)": results/rl_open_plan_default_new_defaults/report.md
       - "Report: RL, open plan, default": results/rl_open_plan_default/report.md
       - "Report: RL test grid, ahmed2024": results/rl_grid_ahmed2024/report.md
+      - "Report: RL test grid, default": results/rl_grid_default/report.md
       - RL training runs: results/rl_training/README.md
   - Architecture: architecture.md
   - The paper's real system: reference/ahmed2024-real-system.md
