@@ -246,3 +246,29 @@ def test_a_model_is_saved_whole_or_not_at_all(tmp_path):
             save(KilledWhileSaving(), path, {})
     assert (tmp_path / "model.zip").read_bytes() == b"the previous model"
     assert latest_checkpoint(tmp_path) is None
+
+
+def test_a_resumed_central_run_counts_its_decision_points_on_from_its_checkpoint(tmp_path):
+    """``central`` counts decision points in its env copies, which start again at 0 in a new
+    process: the checkpoint records the count (``env_steps``) and the resumed run goes on from
+    it, so ``progress.csv``'s ``charts/env_steps`` and ``episodes.csv`` read as one run."""
+    pytest.importorskip("sb3_contrib")
+    from policies.rl import read_metadata
+
+    out = tmp_path / "run"
+    assert main(["central", *TINY, "--out", str(out)]) == 0
+    first = read_metadata(out / "model.zip")
+    assert first["timesteps"] == 64 and first["env_steps"] > 0
+    assert main(["central", "--resume", "--timesteps", "128", "--out", str(out)]) == 0
+    final = read_metadata(out / "model.zip")
+    assert final["timesteps"] == 128 and final["env_steps"] > first["env_steps"]
+    counts = [
+        float(row["charts/env_steps"])
+        for row in csv.DictReader((out / "progress.csv").open())
+        if row.get("charts/env_steps")
+    ]
+    assert len(counts) == 4  # a rollout of 32 timesteps (16 x 2 copies) each
+    assert counts == sorted(set(counts)), counts
+    assert counts[1] == first["env_steps"] and counts[-1] == final["env_steps"]
+    logged = _rows(out / "episodes.csv", "env_steps")
+    assert logged == sorted(logged), logged

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import time
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +49,16 @@ class CleanRLLogger(Logger):
         if sign != 1.0 and isinstance(value, (int, float, np.floating)):
             value = sign * value
         super().record(name, value, exclude)
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """Where a resumed run stood at its checkpoint, so that its logs go on from there: the
+    training wall time [s] and, for ``central``, the decision points of the env copies (their
+    counters start at 0 in the new process; ppo's follow from the timesteps)."""
+
+    wall_s: float = 0.0
+    env_steps: int = 0
 
 
 class CsvLog:
@@ -105,10 +116,10 @@ class EpisodeLog(BaseCallback):
 
     FIELDS = ("timesteps", "env_steps", "wall_s", "map", "coverage", "time_s", "return")
 
-    def __init__(self, settings: Settings, out: Path, wall_offset_s: float = 0.0) -> None:
+    def __init__(self, settings: Settings, out: Path, resumed: Resumed = Resumed()) -> None:
         super().__init__()
         self.settings = settings
-        self.wall_offset_s = wall_offset_s
+        self.resumed = resumed
         # ppo: every robot's slot reports the same (team) episode; keep robot_0's.
         self.stride = settings.num_robots if settings.algorithm == "ppo" else 1
         self.csv = CsvLog(out / "episodes.csv", self.FIELDS)
@@ -116,7 +127,7 @@ class EpisodeLog(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._start_wall = time.perf_counter()
-        self._start_steps = env_steps(self.settings, self.training_env, self.num_timesteps)
+        self._start_steps = self._steps()
 
     def _on_step(self) -> bool:
         rows = []
@@ -131,7 +142,7 @@ class EpisodeLog(BaseCallback):
                 {
                     "timesteps": self.num_timesteps,
                     "wall_s": self._wall(),
-                    "env_steps": env_steps(self.settings, self.training_env, self.num_timesteps),
+                    "env_steps": self._steps(),
                     "return": info.get("episode", {}).get("r"),
                     **final,
                 }
@@ -141,10 +152,10 @@ class EpisodeLog(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        steps = env_steps(self.settings, self.training_env, self.num_timesteps)
+        steps = self._steps()
         wall = self._wall()
         self.logger.record("charts/env_steps", steps)
-        rate = (steps - self._start_steps) / max(wall - self.wall_offset_s, 1e-9)
+        rate = (steps - self._start_steps) / max(wall - self.resumed.wall_s, 1e-9)
         self.logger.record("charts/env_steps_per_s", rate)
         if self._coverage:
             self.logger.record("charts/episode_coverage", float(np.mean(self._coverage)))
@@ -156,19 +167,27 @@ class EpisodeLog(BaseCallback):
             self._coverage = []
 
     def _wall(self) -> float:
-        return time.perf_counter() - self._start_wall + self.wall_offset_s
+        return time.perf_counter() - self._start_wall + self.resumed.wall_s
+
+    def _steps(self) -> int:
+        return run_env_steps(self.settings, self.training_env, self.num_timesteps, self.resumed)
 
 
 class Checkpoints(BaseCallback):
-    """``checkpoints/model_<timesteps>.zip`` every ``every`` timesteps (the rl model format),
-    recording the training wall time so far (``wall_s``) for a resumed run."""
+    """``checkpoints/model_<timesteps>.zip`` every ``settings.checkpoint_every`` timesteps (the
+    rl model format), recording the training wall time (``wall_s``) and the decision points
+    (``env_steps``) so far, where a resumed run goes on from."""
 
     def __init__(
-        self, every: int, folder: Path, metadata: dict[str, Any], wall_offset_s: float = 0.0
+        self,
+        settings: Settings,
+        folder: Path,
+        metadata: dict[str, Any],
+        resumed: Resumed = Resumed(),
     ) -> None:
         super().__init__()
-        self.every, self.folder, self.metadata = every, folder, metadata
-        self.wall_offset_s = wall_offset_s
+        self.settings, self.folder, self.metadata = settings, folder, metadata
+        self.every, self.resumed = settings.checkpoint_every, resumed
         self.folder.mkdir(parents=True, exist_ok=True)
 
     def _on_training_start(self) -> None:
@@ -178,12 +197,26 @@ class Checkpoints(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
             self._next += self.every
-            path = checkpoint_path(self.folder, self.num_timesteps)
-            wall = time.perf_counter() - self._start_wall + self.wall_offset_s
-            save(
-                self.model, path, {**self.metadata, "timesteps": self.num_timesteps, "wall_s": wall}
-            )
+            save(self.model, checkpoint_path(self.folder, self.num_timesteps), self.stand())
         return True
+
+    def stand(self) -> dict[str, Any]:
+        """The metadata of a model saved now: the run's, and where training stands."""
+        return {
+            **self.metadata,
+            "timesteps": self.num_timesteps,
+            "wall_s": time.perf_counter() - self._start_wall + self.resumed.wall_s,
+            "env_steps": run_env_steps(
+                self.settings, self.training_env, self.num_timesteps, self.resumed
+            ),
+        }
+
+
+def run_env_steps(settings: Settings, venv: Any, timesteps: int, resumed: Resumed) -> int:
+    """The run's decision points so far: those of this process (``env_steps``), plus, for
+    ``central``, those before the checkpoint it resumed from."""
+    offset = resumed.env_steps if settings.algorithm == "central" else 0
+    return offset + env_steps(settings, venv, timesteps)
 
 
 def checkpoint_path(folder: Path, timesteps: int) -> Path:
@@ -210,10 +243,10 @@ class Evaluation(BaseCallback):
         *EpisodeResult.__dataclass_fields__,
     )
 
-    def __init__(self, settings: Settings, out: Path, wall_offset_s: float = 0.0) -> None:
+    def __init__(self, settings: Settings, out: Path, resumed: Resumed = Resumed()) -> None:
         super().__init__()
         self.settings = settings
-        self.wall_offset_s = wall_offset_s
+        self.resumed = resumed
         self.jobs = evaluation_jobs(settings.eval_maps, settings.eval_episodes, settings.eval_seed)
         self.env_settings = settings.env_settings()
         self.csv = CsvLog(out / "eval.csv", self.FIELDS)
@@ -253,8 +286,8 @@ class Evaluation(BaseCallback):
             evaluation_episode(coordinator, "rl", m, seed, self.env_settings)
             for m, seed in self.jobs
         ]
-        steps = env_steps(self.settings, self.training_env, self.num_timesteps)
-        wall = time.perf_counter() - self._start_wall + self.wall_offset_s
+        steps = run_env_steps(self.settings, self.training_env, self.num_timesteps, self.resumed)
+        wall = time.perf_counter() - self._start_wall + self.resumed.wall_s
         self.csv.write(
             {
                 "train_timesteps": self.num_timesteps,

@@ -14,6 +14,7 @@ resume point: it is also saved as the last checkpoint (``checkpoints/model_<time
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import importlib.util
 import json
@@ -40,6 +41,7 @@ from .callbacks import (
     Curriculum,
     EpisodeLog,
     Evaluation,
+    Resumed,
     checkpoint_path,
     latest_checkpoint,
 )
@@ -122,7 +124,7 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     is written.
     """
     out = Path(settings.out)
-    checkpoint, wall_offset = None, 0.0
+    checkpoint, resumed = None, Resumed()
     settings.validate()
     if settings.resume:
         settings, checkpoint, name = _resumed(settings, out, given or set())
@@ -151,8 +153,8 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
         model: BaseAlgorithm = algorithm.load(checkpoint, env=venv, device="cpu")
         # Fresh episodes, not the first run's again.
         venv.seed(settings.seed + model.num_timesteps)
-        wall_offset = float(read_metadata(checkpoint).get("wall_s", 0.0))
         cut_logs(out, model.num_timesteps)
+        resumed = _resumed_at(read_metadata(checkpoint), out)
         print(f"[train] resuming {name} from {checkpoint} ({model.num_timesteps} timesteps)")
     else:
         lr = (
@@ -217,10 +219,11 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     formats[0].writer.flush()
 
     metadata = model_metadata(settings, name)
+    checkpoints = Checkpoints(settings, out / "checkpoints", metadata, resumed)
     callbacks = [
-        EpisodeLog(settings, out, wall_offset),
-        Checkpoints(settings.checkpoint_every, out / "checkpoints", metadata, wall_offset),
-        Evaluation(settings, out, wall_offset),
+        EpisodeLog(settings, out, resumed),
+        checkpoints,
+        Evaluation(settings, out, resumed),
     ]
     if settings.curriculum_fraction:
         curriculum = Curriculum(settings.curriculum_fraction, settings.timesteps)
@@ -231,12 +234,11 @@ def train(settings: Settings, given: set[str] | None = None) -> Path:
     remaining, note = timesteps_to_learn(settings, model.num_timesteps)
     if note:
         print(f"[train] {note}")
-    start = time.perf_counter()
     model.learn(
         total_timesteps=remaining, callback=callbacks, reset_num_timesteps=checkpoint is None
     )
-    wall = time.perf_counter() - start + wall_offset
-    final = {**metadata, "timesteps": model.num_timesteps, "wall_s": wall}
+    final = checkpoints.stand()
+    wall = final["wall_s"]
     path = save(model, out / "model.zip", final)
     save(model, checkpoint_path(out / "checkpoints", model.num_timesteps), final)
     venv.close()
@@ -273,6 +275,18 @@ def _differences(settings: Settings, out: Path) -> list[str] | None:
         dataclasses.asdict(saved),
         ignored=("out", "resume", "overwrite"),
     )
+
+
+def _resumed_at(checkpoint_metadata: dict[str, Any], out: Path) -> Resumed:
+    """Where the checkpoint left the run. A checkpoint from before ``env_steps`` was recorded
+    gives the last count logged in ``episodes.csv`` up to it (the logs are cut back to the
+    checkpoint first): short by the steps since that episode ended."""
+    steps = checkpoint_metadata.get("env_steps")
+    if steps is None:
+        logged = out / "episodes.csv"
+        rows = list(csv.DictReader(logged.open())) if logged.is_file() else []
+        steps = int(rows[-1]["env_steps"]) if rows else 0
+    return Resumed(wall_s=float(checkpoint_metadata.get("wall_s", 0.0)), env_steps=int(steps))
 
 
 def _resumed(settings: Settings, out: Path, given: set[str]) -> tuple[Settings, Path, str]:
