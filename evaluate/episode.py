@@ -54,10 +54,10 @@ import numpy as np
 import acslam_env
 import policies
 from acslam_env import metrics
-from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.robot import ACTIVITIES
 from acslam_env.world import paper_area_m2
+from policies import parse_method
 
 from . import probes
 from .paper_numbers import points_reduction
@@ -176,24 +176,6 @@ class Job:
 
     def as_dict(self) -> dict[str, Any]:
         return jsonable(dataclasses.asdict(self))
-
-
-def parse_method(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"name"`` -> (name, {}); ``"name:KEY=VALUE,..."`` -> (name, {KEY: VALUE, ...}), each
-    VALUE read as JSON or kept as a string (``mags:candidates=merged``); ``"name:ARG"``
-    otherwise -> (name, {"path": ARG}) (``rl:runs/ppo/model.zip``)."""
-    name, sep, arg = spec.partition(":")
-    if not name or (sep and not arg):
-        raise ConfigError(
-            f"method {spec!r}: expected NAME, NAME:KEY=VALUE,... or NAME:PATH, "
-            "e.g. acslam, mags:candidates=merged or rl:runs/ppo/model.zip"
-        )
-    if not sep:
-        return name, {}
-    parts = arg.split(",")
-    if all("=" in part for part in parts):
-        return name, parse_env_settings(parts, option=f"method {spec!r}:")
-    return name, {"path": arg}
 
 
 def method_env_settings(spec: str) -> dict[str, Any]:

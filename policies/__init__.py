@@ -43,6 +43,7 @@ import difflib
 import inspect
 from typing import Any
 
+from acslam_env.cli_settings import parse_env_settings
 from acslam_env.errors import ConfigError
 from acslam_env.rollout import EpisodeOutcome, Transition, run_episode
 from policies import management
@@ -74,6 +75,7 @@ __all__ = [
     "env_settings",
     "make",
     "management",
+    "parse_method",
     "register",
     "run_episode",
     "scripted",
@@ -175,3 +177,22 @@ for _cls in (
 ):
     register(_cls.name, _cls)
 del _cls
+
+
+def parse_method(spec: str) -> tuple[str, dict[str, Any]]:
+    """A method spec as ``python -m evaluate --methods`` and ``python -m train baselines`` take it:
+    ``"name"`` -> (name, {}); ``"name:KEY=VALUE,..."`` -> (name, {KEY: VALUE, ...}), each
+    VALUE read as JSON or kept as a string (``mags:candidates=merged``); ``"name:ARG"``
+    otherwise -> (name, {"path": ARG}) (``rl:runs/ppo/model.zip``)."""
+    name, sep, arg = spec.partition(":")
+    if not name or (sep and not arg):
+        raise ConfigError(
+            f"method {spec!r}: expected NAME, NAME:KEY=VALUE,... or NAME:PATH, "
+            "e.g. acslam, mags:candidates=merged or rl:runs/ppo/model.zip"
+        )
+    if not sep:
+        return name, {}
+    parts = arg.split(",")
+    if all("=" in part for part in parts):
+        return name, parse_env_settings(parts, option=f"method {spec!r}:")
+    return name, {"path": arg}

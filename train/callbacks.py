@@ -54,8 +54,7 @@ class CleanRLLogger(Logger):
 @dataclass(frozen=True)
 class Resumed:
     """Where a resumed run stood at its checkpoint, so that its logs go on from there: the
-    training wall time [s] and, for ``central``, the decision points of the env copies (their
-    counters start at 0 in the new process; ppo's follow from the timesteps)."""
+    training wall time [s] and the decision points (``train.envs.env_steps``)."""
 
     wall_s: float = 0.0
     env_steps: int = 0
@@ -170,7 +169,9 @@ class EpisodeLog(BaseCallback):
         return time.perf_counter() - self._start_wall + self.resumed.wall_s
 
     def _steps(self) -> int:
-        return run_env_steps(self.settings, self.training_env, self.num_timesteps, self.resumed)
+        return env_steps(
+            self.settings, self.training_env, self.num_timesteps, self.resumed.env_steps
+        )
 
 
 class Checkpoints(BaseCallback):
@@ -206,17 +207,10 @@ class Checkpoints(BaseCallback):
             **self.metadata,
             "timesteps": self.num_timesteps,
             "wall_s": time.perf_counter() - self._start_wall + self.resumed.wall_s,
-            "env_steps": run_env_steps(
-                self.settings, self.training_env, self.num_timesteps, self.resumed
+            "env_steps": env_steps(
+                self.settings, self.training_env, self.num_timesteps, self.resumed.env_steps
             ),
         }
-
-
-def run_env_steps(settings: Settings, venv: Any, timesteps: int, resumed: Resumed) -> int:
-    """The run's decision points so far: those of this process (``env_steps``), plus, for
-    ``central``, those before the checkpoint it resumed from."""
-    offset = resumed.env_steps if settings.algorithm == "central" else 0
-    return offset + env_steps(settings, venv, timesteps)
 
 
 def checkpoint_path(folder: Path, timesteps: int) -> Path:
@@ -286,7 +280,9 @@ class Evaluation(BaseCallback):
             evaluation_episode(coordinator, "rl", m, seed, self.env_settings)
             for m, seed in self.jobs
         ]
-        steps = run_env_steps(self.settings, self.training_env, self.num_timesteps, self.resumed)
+        steps = env_steps(
+            self.settings, self.training_env, self.num_timesteps, self.resumed.env_steps
+        )
         wall = time.perf_counter() - self._start_wall + self.resumed.wall_s
         self.csv.write(
             {

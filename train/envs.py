@@ -53,11 +53,13 @@ def make_vec_env(settings: Settings) -> VecEnv:
     return VecMonitor(venv)
 
 
-def env_steps(settings: Settings, venv: VecEnv, timesteps: int) -> int:
+def env_steps(settings: Settings, venv: VecEnv, timesteps: int, resumed_steps: int = 0) -> int:
     """Decision points of the wrapped ParallelEnvs so far (all copies).
 
     ppo: one per ``robots`` timesteps (every robot acts at every env step); central: counted by
-    the ``CentralEnv`` copies (a step of the wrapped env per served cycle, plus WAIT steps)."""
+    the ``CentralEnv`` copies (a step of the wrapped env per served cycle, plus WAIT steps),
+    which count from 0 in each process, so a resumed run adds ``resumed_steps``, the count its
+    checkpoint recorded."""
     if settings.algorithm == "ppo":
         return timesteps // settings.num_robots
-    return int(np.sum(venv.get_attr("env_steps")))
+    return resumed_steps + int(np.sum(venv.get_attr("env_steps")))

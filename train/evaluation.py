@@ -90,10 +90,10 @@ def evaluation_episode(
 
 
 def coordinator(spec: str) -> Any:
-    """The coordinator of ``spec``: a name of ``policies.available()``, or ``NAME:PATH`` for a
-    trained model (``rl:models/x.zip``)."""
-    name, _, path = spec.partition(":")
-    return policies.make(name, path=path) if path else policies.make(name)
+    """The coordinator of a method spec (``policies.parse_method``: ``acslam``,
+    ``acslam:max_pts=5``, ``rl:models/x.zip``)."""
+    name, params = policies.parse_method(spec)
+    return policies.make(name, **params)
 
 
 def reference_results(

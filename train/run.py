@@ -284,7 +284,7 @@ def _resumed_at(checkpoint_metadata: dict[str, Any], out: Path) -> Resumed:
     steps = checkpoint_metadata.get("env_steps")
     if steps is None:
         logged = out / "episodes.csv"
-        rows = list(csv.DictReader(logged.open())) if logged.is_file() else []
+        rows = list(csv.DictReader(logged.read_text().splitlines())) if logged.is_file() else []
         steps = int(rows[-1]["env_steps"]) if rows else 0
     return Resumed(wall_s=float(checkpoint_metadata.get("wall_s", 0.0)), env_steps=int(steps))
 
