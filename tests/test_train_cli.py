@@ -268,6 +268,12 @@ def test_baselines_run_on_the_runs_held_out_episodes_and_replace_their_own_rows(
     ]
     assert [r[3] for r in rows()[2:]] == expected
 
+    # A bad spec after a good one: refused before any episode runs, nothing written.
+    before = (tmp_path / "baselines.csv").read_text()
+    assert main(["baselines", str(tmp_path), "frontier", "acslam:bogus=1"]) == 2
+    assert "unknown parameter(s) 'bogus' of coordinator 'acslam'" in capsys.readouterr().err
+    assert (tmp_path / "baselines.csv").read_text() == before
+
     other = tmp_path / "no_run"
     other.mkdir()
     assert main(["baselines", str(other), "frontier"]) == 2

@@ -15,7 +15,8 @@ The output folder holds ``settings.json``, ``model.zip`` (loads as
 ``policies.make("rl", path=...)``), ``checkpoints/``, ``tb/<run name>/`` (TensorBoard:
 ``charts/``, ``losses/``, ``eval/``), ``eval.csv`` (held-out episodes), ``baselines.csv``,
 ``episodes.csv`` (training episodes), ``progress.csv`` and ``learning_curve.png``.
-``baselines`` runs coordinators (scripted names, or ``rl:PATH`` for another model) on a run's
+``baselines`` runs coordinators (method specs as ``python -m evaluate --methods`` takes them:
+``acslam``, ``acslam:max_pts=5``, ``rl:PATH`` for another model) on a run's
 held-out episodes, the run's own env settings, into its ``baselines.csv``: the reference lines
 of its learning curve, also for a run that was started without ``--eval-baselines``.
 ``python -m train --help`` lists every setting (``python -m train plot --help`` the plot's).
@@ -103,7 +104,7 @@ def _baselines(args: list[str]) -> int:
 
     import numpy as np
 
-    from .evaluation import evaluation_jobs, reference_results, write_reference
+    from .evaluation import coordinator, evaluation_jobs, reference_results, write_reference
 
     parser = argparse.ArgumentParser(
         prog=f"{program_name('train')} baselines",
@@ -117,7 +118,8 @@ def _baselines(args: list[str]) -> int:
         "methods",
         nargs="+",
         metavar="METHOD",
-        help="a coordinator name (acslam, frontier, explore_lite, ...) or rl:PATH (a model)",
+        help="a method as python -m evaluate --methods takes it: NAME (acslam, frontier, ...), "
+        "NAME:KEY=VALUE,... or rl:PATH (a model)",
     )
     parsed = parser.parse_args(args)
 
@@ -128,6 +130,8 @@ def _baselines(args: list[str]) -> int:
                 f"{str(parsed.dir)!r} has no settings.json: is it a python -m train output folder?"
             )
         settings = Settings.from_saved(json.loads(saved.read_text())["settings"])
+        for spec in parsed.methods:  # every spec checked before any episode runs
+            coordinator(spec)
         jobs = evaluation_jobs(settings.eval_maps, settings.eval_episodes, settings.eval_seed)
         results = reference_results(parsed.methods, jobs, settings.env_settings())
         write_reference(parsed.dir / "baselines.csv", results)
